@@ -1,0 +1,182 @@
+"""The ``paraswarm`` command line.
+
+Every command that takes a scenario takes a built-in name (``paper``) or a TOML path.
+Bad input exits with status 2 and one line naming the file, the field and the fix.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from .scenario import BUILTIN_NAMES, ScenarioError, load_scenario, scenario_toml
+
+__all__ = ["main"]
+
+
+class _Progress:
+    """Progress on stderr: one updating line on a terminal, periodic lines otherwise."""
+
+    def __init__(self, every_s: float = 10.0):
+        self.tty = sys.stderr.isatty()
+        self.every = every_s
+        self._last = -np.inf
+
+    def __call__(self, text: str, t_sim: float) -> None:
+        if self.tty:
+            click.echo("\r" + text.ljust(79), nl=False, err=True)
+        elif t_sim - self._last >= self.every:
+            click.echo(text, err=True)
+            self._last = t_sim
+
+    def done(self) -> None:
+        if self.tty:
+            click.echo("", err=True)
+
+
+def _fail(msg: str) -> None:
+    click.echo(f"paraswarm: error: {msg}", err=True)
+    sys.exit(2)
+
+
+def _load(name: str):
+    try:
+        return load_scenario(name)
+    except ScenarioError as exc:
+        _fail(str(exc))
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="paraswarm")
+def main() -> None:
+    """Coordinated guidance and control of many parafoils landing together."""
+
+
+@main.command("scenario")
+@click.argument("name", type=click.Choice(BUILTIN_NAMES))
+def scenario_cmd(name: str) -> None:
+    """Print built-in scenario NAME as TOML (copy it, edit it, pass its path)."""
+    click.echo(scenario_toml(name), nl=False)
+
+
+@main.command("trim")
+@click.option("--brake", "delta_s", type=click.FloatRange(0.0, 1.0, max_open=True), default=None,
+              help="Symmetric deflection of the glide (default: a table of several).")
+def trim_cmd(delta_s: float | None) -> None:
+    """Print the nominal vehicle's trim: glides, turn rates and kinematic-model speeds."""
+    from .models.trim import glide, kinematic_speeds, turn_rate_curve
+
+    brakes = [delta_s] if delta_s is not None else [0.0, 0.25, 0.5, 0.76]
+    click.echo("steady straight glide (still air, nominal vehicle)")
+    click.echo(f"{'delta_s':>8} {'u':>7} {'w':>6} {'theta':>7} {'alpha':>7} {'V':>6} {'v_h':>6} {'v_d':>6} {'L/D':>5}")
+    for b in brakes:
+        g = glide(None, b)
+        click.echo(f"{b:8.2f} {g.state[6]:7.2f} {g.state[8]:6.2f} {g.theta_deg:7.2f} {g.alpha_deg:7.2f} "
+                   f"{g.airspeed:6.2f} {g.horizontal_speed:6.2f} {g.sink_rate:6.2f} {g.glide_ratio:5.2f}")
+    click.echo("\nsteady turns: turn rate (rad/s) against asymmetric deflection delta_a")
+    for b in brakes:
+        curve = turn_rate_curve(None, b, np.linspace(0.0, 1.0 - b, 6))
+        row = "  ".join(f"{p.delta_a:.2f}:{p.turn_rate:.4f}" for p in curve)
+        click.echo(f"delta_s={b:.2f}  {row}")
+    click.echo("\nkinematic model (eq. 10) speeds")
+    for b in brakes:
+        k = kinematic_speeds(None, b)
+        click.echo(f"delta_s={b:.2f}  v_h={k.v_h:.3f} m/s  v_d={k.v_d:.3f} m/s  psi_dot_max={k.psi_dot_max:.4f} rad/s")
+
+
+@main.command("wind")
+@click.option("--altitude", type=float, required=True, help="Altitude above the landing area, m.")
+@click.option("--airspeed", type=click.FloatRange(min=0.0, min_open=True), required=True, help="Airspeed, m/s.")
+@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), required=True, help="Length, s.")
+@click.option("--dt", type=click.FloatRange(min=0.0, min_open=True), default=0.1, show_default=True,
+              help="Sample period, s.")
+@click.option("--intensity", type=click.Choice(["light", "moderate", "severe"], case_sensitive=False),
+              default="light", show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="CSV file.")
+def wind_cmd(altitude, airspeed, duration, dt, intensity, seed, out) -> None:
+    """Write one Dryden realisation at constant altitude: columns t,u,v,w (m/s, mean-wind axes)."""
+    from .wind.dryden import DrydenTurbulence, intensities, scale_lengths
+
+    if not np.isfinite(altitude) or altitude < 0:
+        _fail(f"--altitude: expected a non-negative altitude in m, got {altitude}")
+    d = DrydenTurbulence(intensity, 1, seed)
+    data = d.series(altitude, airspeed, duration, dt)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savetxt(out, data, delimiter=",", header="t,u,v,w", comments="", fmt="%.6f")
+    su, sv, sw = intensities(altitude, intensity)
+    lu, lv, lw = scale_lengths(altitude, intensity)
+    click.echo(f"wrote {len(data)} samples to {out}")
+    click.echo(f"standard: sigma_u,v,w = {float(su):.3f}, {float(sv):.3f}, {float(sw):.3f} m/s; "
+               f"L_u,v,w = {float(lu):.1f}, {float(lv):.1f}, {float(lw):.1f} m")
+    click.echo("sample:   std u,v,w = " + ", ".join(f"{s:.3f}" for s in data[:, 1:].std(axis=0)) + " m/s")
+
+
+@main.command("simulate")
+@click.argument("scenario", default="paper")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
+@click.option("--brake", type=click.FloatRange(0.0, 1.0), default=None,
+              help="Constant symmetric deflection (default: the scenario's vehicle.trim_brake).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed.")
+def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None) -> None:
+    """Fly SCENARIO open loop at a constant symmetric brake; write trajectories, summary, figure."""
+    from .report.figures import trajectories_3d
+    from .report.outputs import trajectory_rows, write_json, write_trajectories_csv
+    from .sim.simulator import TruthSimulator
+
+    sc = _load(scenario)
+    seed = sc.seed if seed is None else seed
+    brake = sc.vehicle.trim_brake if brake is None else brake
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    sim = TruthSimulator(sc.vehicle_params(seed), sc.initial_states(), sc.wind_field(seed), sc.sim_config())
+    progress = _Progress()
+    complete = True
+    try:
+        sim.set_controls(np.full((sc.n, 2), brake))
+        while not sim.all_landed:
+            sim.advance(1.0)
+            progress(f"simulate {sc.name}: t = {sim.t:6.1f} s, airborne {int(sim.airborne.sum())}/{sc.n}", sim.t)
+    except KeyboardInterrupt:
+        complete = False
+        click.echo("\ninterrupted: writing what was simulated so far", err=True)
+    except (RuntimeError, FloatingPointError) as exc:
+        complete = False
+        click.echo(f"\nsimulation stopped: {exc}", err=True)
+    progress.done()
+    t, x, u, _ = sim.log.arrays()
+    td_u = np.full((sc.n, 2), brake)
+    rows = trajectory_rows(t, x, u, sim.touchdown_time, sim.touchdown_state, td_u)
+    write_trajectories_csv(out / "trajectories.csv", rows)
+    summary = {
+        "scenario": sc.name,
+        "seed": seed,
+        "complete": complete,
+        "n_parafoils": sc.n,
+        "brake": brake,
+        "touchdown": [[float(s[0]), float(s[1])] for s in sim.touchdown_state],
+        "touchdown_time_s": sim.touchdown_time,
+        "parafoils": [
+            {"id": i + 1, "touchdown_x": sim.touchdown_state[i, 0], "touchdown_y": sim.touchdown_state[i, 1],
+             "touchdown_time_s": sim.touchdown_time[i], "landed": bool(np.isfinite(sim.touchdown_time[i]))}
+            for i in range(sc.n)
+        ],
+        "wall_time_s": time.perf_counter() - wall0,
+    }
+    write_json(out / "summary.json", summary)
+    trajectories_3d(out / "trajectories_3d.png", rows, sc.landing.points_array(), sc.landing.center,
+                    sc.landing.area_radius, f"{sc.name}: open loop, delta_s = {brake:g}")
+    click.echo(f"wrote {out / 'trajectories.csv'}, {out / 'summary.json'}, {out / 'trajectories_3d.png'}")
+    for i in range(sc.n):
+        s = sim.touchdown_state[i]
+        click.echo(f"parafoil {i + 1}: touchdown at ({s[0]:8.1f}, {s[1]:8.1f}) m, t = {sim.touchdown_time[i]:6.1f} s")
+    if not complete:
+        sys.exit(130)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

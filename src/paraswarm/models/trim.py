@@ -1,0 +1,217 @@
+"""Trim of the 6-DOF model: steady straight glide and steady turns.
+
+The kinematic planning model (eq. 10) needs a constant horizontal speed ``v_h``, sink
+rate ``v_d`` and maximum turn rate ``psi_dot_max``; here they are computed from the
+6-DOF model itself (never typed in), by solving for its equilibria in still air.
+
+A steady turn at constant deflections is an equilibrium of the body-axis dynamics with
+constant roll and pitch and a constant heading rate ``psi_dot``; then the body rates are
+``omega_B = psi_dot (-sin theta, sin phi cos theta, cos phi cos theta)`` and the six
+body-axis accelerations of eq. 2 vanish. Unknowns ``(phi, theta, u, v, w, psi_dot)``,
+six equations, solved by Newton's method (CasADi ``rootfinder``) from the straight-glide
+solution, continued in ``delta_a``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .params import PARAM_NAMES, ParafoilParams
+from .sixdof import dynamics_functions
+
+__all__ = ["TrimPoint", "trim", "glide", "turn_rate_curve", "KinematicSpeeds", "kinematic_speeds"]
+
+
+@dataclass(frozen=True)
+class TrimPoint:
+    """A steady flight condition of the 6-DOF model in still air.
+
+    Attributes
+    ----------
+    delta_s, delta_a : float
+        Symmetric and asymmetric deflection.
+    state : ndarray, shape (12,)
+        The trimmed state (position zero, heading zero).
+    airspeed : float
+        ``V``, m/s.
+    alpha_deg, beta_deg : float
+        Angles of attack and sideslip, deg.
+    horizontal_speed : float
+        Ground speed in the horizontal plane in still air, m/s.
+    sink_rate : float
+        Descent rate (positive down), m/s.
+    turn_rate : float
+        Heading rate ``psi_dot``, rad/s (positive toward +y, i.e. right turn).
+    """
+
+    delta_s: float
+    delta_a: float
+    state: np.ndarray
+    airspeed: float
+    alpha_deg: float
+    beta_deg: float
+    horizontal_speed: float
+    sink_rate: float
+    turn_rate: float
+
+    @property
+    def glide_ratio(self) -> float:
+        """Horizontal distance per height lost in still air."""
+        return self.horizontal_speed / self.sink_rate
+
+    @property
+    def phi_deg(self) -> float:
+        """Roll angle, deg."""
+        return float(np.degrees(self.state[3]))
+
+    @property
+    def theta_deg(self) -> float:
+        """Pitch angle, deg."""
+        return float(np.degrees(self.state[4]))
+
+
+def _state_from_unknowns(z):
+    phi, theta, u, v, w, psidot = (z[i] for i in range(6))
+    om = psidot * ca.vertcat(-ca.sin(theta), ca.sin(phi) * ca.cos(theta), ca.cos(phi) * ca.cos(theta))
+    return ca.vertcat(0, 0, 0, phi, theta, 0, u, v, w, om)
+
+
+@lru_cache(maxsize=1)
+def _solver() -> ca.Function:
+    z = ca.SX.sym("z", 6)
+    par = ca.SX.sym("par", 2 + len(PARAM_NAMES))  # delta_s, delta_a, p
+    f = dynamics_functions().f_sa
+    xdot = f(_state_from_unknowns(z), par[0:2], ca.DM.zeros(3), par[2:])
+    g = ca.Function("trim_residual", [z, par], [xdot[6:12]])
+    return ca.rootfinder("trim", "newton", g, {"abstol": 1e-11, "max_iter": 60, "error_on_fail": True})
+
+
+@lru_cache(maxsize=1)
+def _state_fn() -> ca.Function:
+    z = ca.SX.sym("z", 6)
+    return ca.Function("trim_state", [z], [_state_from_unknowns(z)])
+
+
+def _solve(params: ParafoilParams, delta_s: float, delta_a: float, guess: np.ndarray) -> np.ndarray:
+    par = np.concatenate([[delta_s, delta_a], params.to_vector()])
+    try:
+        z = np.asarray(_solver()(guess, par)).ravel()
+    except RuntimeError as exc:  # Newton failed: report which condition
+        raise RuntimeError(f"trim did not converge at delta_s={delta_s}, delta_a={delta_a}: {exc}") from exc
+    return z
+
+
+def trim(params: ParafoilParams | None = None, delta_s: float = 0.0, delta_a: float = 0.0) -> TrimPoint:
+    """Steady glide (``delta_a = 0``) or steady turn of the 6-DOF model in still air.
+
+    Parameters
+    ----------
+    params : ParafoilParams, optional
+        Vehicle (nominal when omitted).
+    delta_s, delta_a : float
+        Deflections satisfying eq. 3 (``0 <= delta_s``, ``delta_s +- delta_a <= 1``).
+
+    Raises
+    ------
+    ValueError
+        Deflections outside eq. 3.
+    RuntimeError
+        Newton's method did not converge.
+    """
+    params = params or ParafoilParams()
+    if delta_s < 0 or delta_s + abs(delta_a) > 1 + 1e-12:
+        raise ValueError(
+            f"trim: deflections must satisfy 0 <= delta_s and delta_s + |delta_a| <= 1 (eq. 3), "
+            f"got delta_s={delta_s}, delta_a={delta_a}"
+        )
+    # Straight glide first, from a guess at the moment-balance angle of attack.
+    a0 = -params.C_m0 / params.C_malpha
+    guess = np.array([0.0, 0.0, 17.0 * np.cos(a0), 0.0, 17.0 * np.sin(a0), 0.0])
+    z = _solve(params, delta_s, 0.0, guess)
+    # Continue in delta_a so Newton always starts close to the turn solution.
+    if delta_a != 0.0:
+        for da in np.linspace(0.0, delta_a, 1 + int(np.ceil(abs(delta_a) / 0.05)))[1:]:
+            z = _solve(params, delta_s, float(da), z)
+    return _trim_point(params, delta_s, delta_a, z)
+
+
+def _trim_point(params: ParafoilParams, delta_s: float, delta_a: float, z: np.ndarray) -> TrimPoint:
+    x = np.asarray(_state_fn()(z)).ravel()
+    fun = dynamics_functions()
+    xdot = np.asarray(fun.f_sa(x, [delta_s, delta_a], np.zeros(3), params.to_vector())).ravel()
+    d = fun.diagnostics(x, [delta_s, delta_a], np.zeros(3), params.to_vector())
+    return TrimPoint(
+        delta_s=float(delta_s),
+        delta_a=float(delta_a),
+        state=x,
+        airspeed=float(d[0]),
+        alpha_deg=float(np.degrees(float(d[1]))),
+        beta_deg=float(np.degrees(float(d[2]))),
+        horizontal_speed=float(np.hypot(xdot[0], xdot[1])),
+        sink_rate=float(-xdot[2]),
+        turn_rate=float(xdot[5]),
+    )
+
+
+def glide(params: ParafoilParams | None = None, delta_s: float = 0.0) -> TrimPoint:
+    """Steady straight glide at symmetric deflection ``delta_s``."""
+    return trim(params, delta_s, 0.0)
+
+
+def turn_rate_curve(
+    params: ParafoilParams | None = None, delta_s: float = 0.0, delta_a: np.ndarray | None = None
+) -> list[TrimPoint]:
+    """Steady turns over a range of asymmetric deflection at fixed ``delta_s``.
+
+    By default ``delta_a`` spans ``[0, 1 - delta_s]`` (the admissible range of eq. 3).
+    """
+    params = params or ParafoilParams()
+    if delta_a is None:
+        delta_a = np.linspace(0.0, 1.0 - delta_s, 11)
+    out = []
+    a0 = -params.C_m0 / params.C_malpha
+    z = _solve(params, delta_s, 0.0, np.array([0.0, 0.0, 17.0 * np.cos(a0), 0.0, 17.0 * np.sin(a0), 0.0]))
+    prev = 0.0
+    for da in np.asarray(delta_a, dtype=float):
+        for step in np.linspace(prev, da, 1 + int(np.ceil(abs(da - prev) / 0.05)))[1:]:
+            z = _solve(params, delta_s, float(step), z)
+        prev = float(da)
+        out.append(_trim_point(params, delta_s, float(da), z))
+    return out
+
+
+@dataclass(frozen=True)
+class KinematicSpeeds:
+    """Speeds of the kinematic planning model (eq. 10), from the 6-DOF trim.
+
+    Attributes
+    ----------
+    v_h : float
+        Horizontal air-relative speed of the straight glide, m/s.
+    v_d : float
+        Sink rate of the straight glide, m/s (positive down).
+    psi_dot_max : float
+        Steady turn rate at the largest admissible asymmetric deflection
+        ``delta_a = 1 - delta_s`` at the operating symmetric deflection, rad/s.
+    delta_s : float
+        The operating symmetric deflection these speeds belong to.
+    """
+
+    v_h: float
+    v_d: float
+    psi_dot_max: float
+    delta_s: float
+
+
+def kinematic_speeds(params: ParafoilParams | None = None, delta_s: float = 0.5) -> KinematicSpeeds:
+    """``v_h``, ``v_d`` and ``psi_dot_max`` of eq. 10 at operating brake ``delta_s``."""
+    params = params or ParafoilParams()
+    if not (0.0 <= delta_s < 1.0):
+        raise ValueError(f"operating symmetric deflection delta_s must lie in [0, 1), got {delta_s}")
+    g = glide(params, delta_s)
+    t = trim(params, delta_s, 1.0 - delta_s)
+    return KinematicSpeeds(v_h=g.horizontal_speed, v_d=g.sink_rate, psi_dot_max=abs(t.turn_rate), delta_s=delta_s)

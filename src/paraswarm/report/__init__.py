@@ -1,0 +1,1 @@
+"""Reports: data files and figures written from plain result data."""

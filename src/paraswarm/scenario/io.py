@@ -1,0 +1,97 @@
+"""Reading and writing scenario files (TOML)."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+
+import tomli_w
+
+from .builtin import BUILTIN_NAMES, builtin_raw
+from .schema import Scenario, ScenarioError, parse_scenario
+
+__all__ = ["load_scenario", "loads_scenario", "dumps_scenario", "scenario_toml"]
+
+
+def loads_scenario(text: str, source: str = "<string>") -> Scenario:
+    """Parse and validate TOML text; errors name ``source`` and the line or field."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: TOML syntax error: {exc}") from None
+    return parse_scenario(raw, source)
+
+
+def load_scenario(name_or_path: "str | Path") -> Scenario:
+    """A built-in scenario by name, or a scenario file by path.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name, unreadable file, TOML syntax error or invalid content.
+    """
+    s = str(name_or_path)
+    p = Path(s)
+    if p.is_file():
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"{s}: cannot read the scenario file: {exc}") from None
+        return loads_scenario(text, s)
+    if s in BUILTIN_NAMES:
+        return parse_scenario(builtin_raw(s), f"<built-in {s}>")
+    if p.exists():
+        raise ScenarioError(f"{s}: is not a file; give a scenario TOML file or a built-in name")
+    raise ScenarioError(
+        f"{s}: no such scenario file and no built-in scenario of that name (built-ins: {', '.join(BUILTIN_NAMES)})"
+    )
+
+
+def dumps_scenario(scenario: Scenario) -> str:
+    """The scenario as TOML text (its fields as written, defaults filled in)."""
+    sc = scenario
+    raw = {
+        "name": sc.name,
+        "seed": sc.seed,
+        "wind": {"speed": sc.wind.speed, "turbulence": sc.wind.turbulence},
+        "landing": {
+            "center": list(sc.landing.center),
+            "area_radius": sc.landing.area_radius,
+            "safety_distance": sc.landing.safety_distance,
+            "altitude": sc.landing.altitude,
+            "heading_deg": sc.landing.heading_deg,
+            "points": sc.landing.points_spec,
+        },
+        "vehicle": {"aero_dispersion": sc.vehicle.aero_dispersion, "trim_brake": sc.vehicle.trim_brake},
+        "rates": {"guidance_hz": sc.rates.guidance_hz, "control_hz": sc.rates.control_hz},
+        "simulation": {"dt": sc.simulation.dt, "wind_dt": sc.simulation.wind_dt, "max_time": sc.simulation.max_time},
+        "parafoil": [
+            {
+                **({"label": p.label} if p.label else {}),
+                "position": list(p.position),
+                "attitude_deg": list(p.attitude_deg),
+                "velocity_body": list(p.velocity_body),
+                "rates_deg": list(p.rates_deg),
+            }
+            for p in sc.parafoils
+        ],
+    }
+    header = (
+        f"# paraswarm scenario '{sc.name}'. Units: m, m/s, deg, Hz, s. Ground frame: origin at the\n"
+        "# landing-area centre, x along the known constant wind, h = altitude (up).\n"
+    )
+    return header + _inline_arrays(tomli_w.dumps(raw))
+
+
+_ARRAY = re.compile(r"\[\n((?:[ ]+[^\[\]\n{}]+,\n)+)\]")
+
+
+def _inline_arrays(text: str) -> str:
+    """Put tomli-w's one-element-per-line arrays of scalars on one line (readability)."""
+    return _ARRAY.sub(lambda m: "[" + ", ".join(e.strip().rstrip(",") for e in m.group(1).splitlines()) + "]", text)
+
+
+def scenario_toml(name: str) -> str:
+    """A built-in scenario as TOML text (for ``paraswarm scenario NAME``)."""
+    return dumps_scenario(load_scenario(name))

@@ -1,0 +1,415 @@
+"""Scenario: the typed description of one mass drop, validated at the boundary.
+
+A scenario file is TOML; :func:`parse_scenario` turns its table into a
+:class:`Scenario` or raises :class:`ScenarioError` with one line naming the file, the
+field and what is expected. Inside the package only the typed, validated values are
+used (plain floats and tuples, SI units, angles in the ``_deg`` fields converted once).
+
+Fields (units in brackets; defaults are the seed paper's setup):
+
+``name``, ``seed``
+``[wind]`` ``speed`` [m/s, along +x], ``turbulence`` (none | light | moderate | severe)
+``[landing]`` ``center`` [[x, y] m], ``area_radius`` (d_f) [m], ``safety_distance``
+(d_s) [m], ``altitude`` (z_f) [m], ``heading_deg`` (psi_f, default 180 = into the wind),
+``points``: a list of [x, y] [m, ground frame] or ``{ circle_radius = R, start_deg = 0,
+count = N }`` for ``count`` (default: one per parafoil) evenly spaced points on a circle
+about the centre
+``[vehicle]`` ``aero_dispersion`` (3-sigma fraction of every aerodynamic coefficient),
+``trim_brake`` (operating symmetric deflection of the planning model)
+``[rates]`` ``guidance_hz``, ``control_hz``
+``[simulation]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
+``[[parafoil]]`` ``position`` [[x, y, h] m], ``attitude_deg`` ([phi, theta, psi]),
+``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..models.params import ParafoilParams
+from ..wind.dryden import Intensity
+
+__all__ = [
+    "ScenarioError",
+    "Scenario",
+    "WindSpec",
+    "LandingSpec",
+    "VehicleSpec",
+    "RatesSpec",
+    "SimulationSpec",
+    "ParafoilSpec",
+    "parse_scenario",
+    "MAX_BODY_SPEED",
+    "MIN_BODY_SPEED",
+]
+
+#: Flight-envelope bounds on the initial body speed |(u, v, w)|, m/s.
+MIN_BODY_SPEED = 5.0
+MAX_BODY_SPEED = 40.0
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message is one line naming file and field."""
+
+
+@dataclass(frozen=True)
+class WindSpec:
+    """Known constant wind along +x (m/s) and the turbulence level."""
+
+    speed: float = 3.0
+    turbulence: str = "light"
+
+
+@dataclass(frozen=True)
+class LandingSpec:
+    """The landing area, its points and the safety requirement.
+
+    Attributes
+    ----------
+    center : tuple of float
+        Area centre (x_f, y_f), m.
+    area_radius : float
+        d_f, m.
+    safety_distance : float
+        d_s, m.
+    altitude : float
+        Landing altitude z_f, m.
+    heading_deg : float
+        Terminal heading psi_f, deg (180 = into the wind).
+    points : tuple of (float, float)
+        Landing points theta^k in ground coordinates, m.
+    points_spec : Any
+        The points field as written (list or circle table), for writing back.
+    """
+
+    center: tuple[float, float] = (0.0, 0.0)
+    area_radius: float = 300.0
+    safety_distance: float = 50.0
+    altitude: float = 0.0
+    heading_deg: float = 180.0
+    points: tuple[tuple[float, float], ...] = ()
+    points_spec: Any = None
+
+    @property
+    def heading(self) -> float:
+        """Terminal heading psi_f, rad."""
+        return math.radians(self.heading_deg)
+
+    def points_array(self) -> np.ndarray:
+        """Landing points as an (M, 2) array, m."""
+        return np.array(self.points, dtype=float).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """Vehicle-level settings: dispersion of the aerodynamics and the planning trim."""
+
+    aero_dispersion: float = 0.05
+    trim_brake: float = 0.5
+
+
+@dataclass(frozen=True)
+class RatesSpec:
+    """Guidance and control update rates, Hz."""
+
+    guidance_hz: float = 0.1
+    control_hz: float = 1.0
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Truth-simulator integration settings (s)."""
+
+    dt: float = 0.05
+    wind_dt: float = 0.1
+    max_time: float = 3600.0
+
+
+@dataclass(frozen=True)
+class ParafoilSpec:
+    """Initial condition of one parafoil (the seed's Table 1 row)."""
+
+    position: tuple[float, float, float]
+    attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity_body: tuple[float, float, float] = (15.65, 0.0, 8.27)
+    rates_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    label: str = ""
+
+    def state(self) -> np.ndarray:
+        """The 12-state initial condition (SI, rad)."""
+        return np.array(
+            [*self.position, *np.radians(self.attitude_deg), *self.velocity_body, *np.radians(self.rates_deg)],
+            dtype=float,
+        )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    Use :meth:`vehicle_params`, :meth:`initial_states` and :meth:`wind_field` to build
+    the simulated world; all draws are reproducible from :attr:`seed`.
+    """
+
+    name: str
+    seed: int
+    wind: WindSpec
+    landing: LandingSpec
+    vehicle: VehicleSpec
+    rates: RatesSpec
+    simulation: SimulationSpec
+    parafoils: tuple[ParafoilSpec, ...]
+    source: str = "<memory>"
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of parafoils."""
+        return len(self.parafoils)
+
+    def initial_states(self) -> np.ndarray:
+        """(N, 12) initial states."""
+        return np.array([p.state() for p in self.parafoils])
+
+    def vehicle_params(self, seed: int | None = None) -> list[ParafoilParams]:
+        """Each parafoil's dispersed parameters (stream ``(seed, 1, i)`` for vehicle i)."""
+        s = self.seed if seed is None else int(seed)
+        nominal = ParafoilParams()
+        return [
+            nominal.dispersed(np.random.default_rng(np.random.SeedSequence([s, 1, i])), self.vehicle.aero_dispersion)
+            for i in range(self.n)
+        ]
+
+    def wind_field(self, seed: int | None = None):
+        """The wind: constant along +x plus one Dryden realisation per parafoil."""
+        from ..wind.field import WindField
+
+        s = self.seed if seed is None else int(seed)
+        return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s)
+
+    def sim_config(self):
+        """The truth simulator's settings for this scenario."""
+        from ..sim.simulator import SimConfig
+
+        return SimConfig(
+            dt=self.simulation.dt,
+            wind_dt=self.simulation.wind_dt,
+            landing_altitude=self.landing.altitude,
+            max_time=self.simulation.max_time,
+        )
+
+
+# ---------------------------------------------------------------------------- parsing
+_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "simulation", "parafoil"}
+_TABLES = {
+    "wind": {"speed", "turbulence"},
+    "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
+    "vehicle": {"aero_dispersion", "trim_brake"},
+    "rates": {"guidance_hz", "control_hz"},
+    "simulation": {"dt", "wind_dt", "max_time"},
+}
+_PARAFOIL_KEYS = {"position", "attitude_deg", "velocity_body", "rates_deg", "label"}
+_CIRCLE_KEYS = {"circle_radius", "start_deg", "count"}
+
+
+class _Ctx:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, path: str, msg: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: field '{path}': {msg}")
+
+    def unknown(self, table: dict, allowed: set[str], prefix: str) -> None:
+        for key in table:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, sorted(allowed), n=1)
+                hint = f" (did you mean '{prefix}{close[0]}'?)" if close else f"; allowed: {', '.join(sorted(allowed))}"
+                raise ScenarioError(f"{self.source}: unknown field '{prefix}{key}'{hint}")
+
+    def number(self, table: dict, key: str, path: str, default=None, *, positive=False, nonneg=False,
+               integer=False, unit: str = "") -> float:
+        if key not in table:
+            if default is None:
+                raise self.fail(path, f"is required ({'an integer' if integer else 'a number'}{unit})")
+            return default
+        v = table[key]
+        what = "an integer" if integer else "a number"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+            raise self.fail(path, f"expected {what}{unit}, got {type(v).__name__} {v!r}")
+        if not math.isfinite(v):
+            raise self.fail(path, f"expected a finite number{unit}, got {v!r}")
+        if positive and not v > 0:
+            raise self.fail(path, f"expected a positive number{unit}, got {v!r}")
+        if nonneg and v < 0:
+            raise self.fail(path, f"expected a non-negative number{unit}, got {v!r}")
+        return int(v) if integer else float(v)
+
+    def vector(self, table: dict, key: str, path: str, n: int, default=None, unit: str = "") -> tuple:
+        if key not in table:
+            if default is None:
+                raise self.fail(path, f"is required (a list of {n} numbers{unit})")
+            return tuple(default)
+        v = table[key]
+        if not isinstance(v, list) or len(v) != n:
+            raise self.fail(path, f"expected a list of {n} numbers{unit}, got {v!r}")
+        out = []
+        for i, e in enumerate(v):
+            if isinstance(e, bool) or not isinstance(e, (int, float)):
+                raise self.fail(f"{path}[{i}]", f"expected a number{unit}, got {type(e).__name__} {e!r}")
+            if not math.isfinite(e):
+                raise self.fail(f"{path}[{i}]", f"expected a finite number{unit}, got {e!r}")
+            out.append(float(e))
+        return tuple(out)
+
+    def table(self, raw: dict, key: str) -> dict:
+        t = raw.get(key, {})
+        if not isinstance(t, dict):
+            raise ScenarioError(f"{self.source}: field '{key}': expected a table [{key}], got {type(t).__name__}")
+        self.unknown(t, _TABLES[key], f"{key}.")
+        return t
+
+
+def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
+    """Validate a scenario table (as read from TOML) and build a :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        On the first problem found, with a one-line message naming ``source``, the
+        field and what is expected.
+    """
+    c = _Ctx(source)
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: expected a TOML table at top level")
+    c.unknown(raw, _TOP, "")
+
+    name = raw.get("name", "scenario")
+    if not isinstance(name, str) or not name.strip():
+        raise c.fail("name", f"expected a non-empty string, got {name!r}")
+    seed = c.number(raw, "seed", "seed", 0, integer=True, nonneg=True)
+
+    tw = c.table(raw, "wind")
+    speed = c.number(tw, "speed", "wind.speed", 3.0, nonneg=True, unit=" (m/s along +x)")
+    turb = tw.get("turbulence", "light")
+    if not isinstance(turb, str):
+        raise c.fail("wind.turbulence", f"expected one of none, light, moderate, severe; got {turb!r}")
+    try:
+        turb = Intensity.parse(turb).value
+    except ValueError:
+        close = difflib.get_close_matches(turb.lower(), [i.value for i in Intensity], n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise c.fail("wind.turbulence", f"expected one of none, light, moderate, severe; got {turb!r}{hint}") from None
+    wind = WindSpec(speed=speed, turbulence=turb)
+
+    tv = c.table(raw, "vehicle")
+    disp = c.number(tv, "aero_dispersion", "vehicle.aero_dispersion", 0.05, nonneg=True,
+                    unit=" (3-sigma fraction, e.g. 0.05)")
+    if disp >= 1:
+        raise c.fail("vehicle.aero_dispersion", f"expected a 3-sigma fraction below 1 (0.05 = 5 %), got {disp!r}")
+    brake = c.number(tv, "trim_brake", "vehicle.trim_brake", 0.5, nonneg=True, unit=" (symmetric deflection)")
+    if brake >= 1:
+        raise c.fail("vehicle.trim_brake", f"expected a symmetric deflection in [0, 1), got {brake!r}")
+    vehicle = VehicleSpec(aero_dispersion=disp, trim_brake=brake)
+
+    tr = c.table(raw, "rates")
+    g_hz = c.number(tr, "guidance_hz", "rates.guidance_hz", 0.1, positive=True, unit=" (Hz)")
+    c_hz = c.number(tr, "control_hz", "rates.control_hz", 1.0, positive=True, unit=" (Hz)")
+    if c_hz < g_hz:
+        raise c.fail("rates.control_hz", f"must be at least guidance_hz ({g_hz} Hz), got {c_hz}")
+    ratio = c_hz / g_hz
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise c.fail("rates.control_hz", f"must be a whole multiple of guidance_hz ({g_hz} Hz), got {c_hz}")
+    rates = RatesSpec(guidance_hz=g_hz, control_hz=c_hz)
+
+    ts = c.table(raw, "simulation")
+    sim = SimulationSpec(
+        dt=c.number(ts, "dt", "simulation.dt", 0.05, positive=True, unit=" (s)"),
+        wind_dt=c.number(ts, "wind_dt", "simulation.wind_dt", 0.1, positive=True, unit=" (s)"),
+        max_time=c.number(ts, "max_time", "simulation.max_time", 3600.0, positive=True, unit=" (s)"),
+    )
+    if sim.dt > sim.wind_dt:
+        raise c.fail("simulation.dt", f"must not exceed simulation.wind_dt ({sim.wind_dt} s), got {sim.dt}")
+    if sim.wind_dt > 1.0 / c_hz:
+        raise c.fail("simulation.wind_dt", f"must not exceed the control period ({1.0 / c_hz} s), got {sim.wind_dt}")
+
+    # Parafoils.
+    plist = raw.get("parafoil")
+    if plist is None or (isinstance(plist, list) and len(plist) == 0):
+        raise ScenarioError(f"{source}: field 'parafoil': no parafoil given; add at least one [[parafoil]] table")
+    if not isinstance(plist, list) or not all(isinstance(p, dict) for p in plist):
+        raise c.fail("parafoil", "expected one [[parafoil]] table per vehicle")
+    tl = c.table(raw, "landing")
+    z_f = c.number(tl, "altitude", "landing.altitude", 0.0, unit=" (m)")
+    parafoils = []
+    for i, p in enumerate(plist):
+        pre = f"parafoil[{i + 1}]"
+        c.unknown(p, _PARAFOIL_KEYS, f"{pre}.")
+        pos = c.vector(p, "position", f"{pre}.position", 3, unit=" ([x, y, h] in m)")
+        att = c.vector(p, "attitude_deg", f"{pre}.attitude_deg", 3, (0.0, 0.0, 0.0), " ([phi, theta, psi] in deg)")
+        vel = c.vector(p, "velocity_body", f"{pre}.velocity_body", 3, (15.65, 0.0, 8.27), " ([u, v, w] in m/s)")
+        rat = c.vector(p, "rates_deg", f"{pre}.rates_deg", 3, (0.0, 0.0, 0.0), " ([p, q, r] in deg/s)")
+        label = p.get("label", "")
+        if not isinstance(label, str):
+            raise c.fail(f"{pre}.label", f"expected a string, got {label!r}")
+        if pos[2] <= z_f:
+            raise c.fail(f"{pre}.position", f"altitude h = {pos[2]} m must be above landing.altitude = {z_f} m")
+        if abs(att[0]) >= 90 or abs(att[1]) >= 90:
+            raise c.fail(f"{pre}.attitude_deg", f"roll and pitch must lie within (-90, 90) deg, got {list(att)}")
+        speed_b = math.sqrt(sum(v * v for v in vel))
+        if not (MIN_BODY_SPEED <= speed_b <= MAX_BODY_SPEED):
+            raise c.fail(
+                f"{pre}.velocity_body",
+                f"body speed {speed_b:.1f} m/s is outside the flight envelope "
+                f"[{MIN_BODY_SPEED:g}, {MAX_BODY_SPEED:g}] m/s (trim is about 17.7 m/s)",
+            )
+        parafoils.append(ParafoilSpec(position=pos, attitude_deg=att, velocity_body=vel, rates_deg=rat, label=label))
+
+    # Landing area and points.
+    center = c.vector(tl, "center", "landing.center", 2, (0.0, 0.0), " ([x, y] in m)")
+    d_f = c.number(tl, "area_radius", "landing.area_radius", 300.0, positive=True, unit=" (m)")
+    d_s = c.number(tl, "safety_distance", "landing.safety_distance", 50.0, positive=True, unit=" (m)")
+    heading = c.number(tl, "heading_deg", "landing.heading_deg", 180.0, unit=" (deg)")
+    spec = tl.get("points", {"circle_radius": 100.0})
+    points = _points(c, spec, center, d_f, len(parafoils))
+    if len(points) < len(parafoils):
+        raise c.fail(
+            "landing.points",
+            f"{len(points)} landing points for {len(parafoils)} parafoils; give at least one point per parafoil",
+        )
+    landing = LandingSpec(
+        center=center, area_radius=d_f, safety_distance=d_s, altitude=z_f, heading_deg=heading,
+        points=tuple(points), points_spec=spec,
+    )
+    return Scenario(
+        name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates, simulation=sim,
+        parafoils=tuple(parafoils), source=source, raw=raw,
+    )
+
+
+def _points(c: _Ctx, spec, center, d_f: float, n: int) -> list[tuple[float, float]]:
+    if isinstance(spec, dict):
+        c.unknown(spec, _CIRCLE_KEYS, "landing.points.")
+        r = c.number(spec, "circle_radius", "landing.points.circle_radius", None, positive=True, unit=" (m)")
+        start = c.number(spec, "start_deg", "landing.points.start_deg", 0.0, unit=" (deg)")
+        count = c.number(spec, "count", "landing.points.count", n, integer=True, positive=True)
+        if r > d_f:
+            raise c.fail("landing.points.circle_radius", f"circle radius {r} m lies outside area_radius = {d_f} m")
+        ang = np.radians(start) + 2 * np.pi * np.arange(count) / count
+        return [(center[0] + r * math.cos(a), center[1] + r * math.sin(a)) for a in ang]
+    if isinstance(spec, list):
+        pts = []
+        for k, pt in enumerate(spec):
+            path = f"landing.points[{k + 1}]"
+            if not isinstance(pt, list) or len(pt) != 2:
+                raise c.fail(path, f"expected [x, y] in m, got {pt!r}")
+            xy = c.vector({"p": pt}, "p", path, 2, unit=" ([x, y] in m)")
+            if math.hypot(xy[0] - center[0], xy[1] - center[1]) > d_f + 1e-9:
+                raise c.fail(path, f"point {list(xy)} lies outside the landing area (radius {d_f} m about {list(center)})")
+            pts.append(xy)
+        return pts
+    raise c.fail("landing.points", f"expected a list of [x, y] or a table {{ circle_radius = R }}, got {spec!r}")

@@ -1,0 +1,310 @@
+"""Dryden turbulence (MIL-F-8785C, restated in MIL-HDBK-1797): the seed's ``w_d``.
+
+Scale lengths and intensities depend on altitude (low altitude below 1000 ft,
+medium/high altitude above 2000 ft from the probability-of-exceedance table, linear
+interpolation in between); see ``shared/model/dryden.md``.
+
+Realisation. Each component is the output of the standard shaping filter driven by
+continuous white noise of intensity ``pi`` (i.e. one-sided spectral density 1 per rad/s,
+the normalisation under which ``integral_0^inf |H(j w)|^2 dw = sigma^2`` reproduces the
+one-sided spectra below). The filters are propagated in *normalised coordinates* whose
+stationary covariance is the identity for every scale length and airspeed:
+
+* longitudinal, ``H_u(s) = sigma_u sqrt(2 L_u / (pi V)) / (1 + (L_u/V) s)``: one state
+  ``z``, ``z_{k+1} = e^{-t} z_k + sqrt(1 - e^{-2t}) xi``, ``t = V dt / L_u``, output
+  ``sigma_u z``;
+* lateral and vertical, ``H(s) = sigma sqrt(L / (pi V)) (1 + sqrt(3) (L/V) s) / (1 + (L/V) s)^2``:
+  the critically damped pair ``x'' + 2a x' + a^2 x = n`` (``a = V/L``) scaled by its
+  stationary deviations ``(sqrt(pi/(4a^3)), sqrt(pi/(4a)))``; in those coordinates the
+  exact transition over ``dt`` is ``e^{-t} [[1 + t, t], [-t, 1 - t]]``, the exact
+  process-noise covariance is ``I - Phi Phi^T``, and the output is
+  ``sigma (z_1 / 2 + sqrt(3) z_2 / 2)``.
+
+Both are exact discretisations (the transition is the matrix exponential, the noise
+covariance equals Van Loan's integral), so the output variance is ``sigma^2`` for any
+step size; the scale lengths and intensities are re-evaluated at every step from the
+vehicle's current altitude and airspeed, which is how a descending vehicle samples
+the frozen field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+__all__ = [
+    "Intensity",
+    "DrydenTurbulence",
+    "scale_lengths",
+    "intensities",
+    "spectrum_u",
+    "spectrum_vw",
+    "transition_u",
+    "transition_vw",
+    "FT",
+    "KNOT",
+]
+
+FT = 0.3048  #: metres per foot
+KNOT = 1852.0 / 3600.0  #: metres per second per knot
+
+_LOW_ALT_FT = 1000.0
+_HIGH_ALT_FT = 2000.0
+_MIN_ALT_FT = 10.0
+_HIGH_SCALE_FT = 1750.0
+
+# Probability-of-exceedance table (MIL-F-8785C fig. 10 / MIL-HDBK-1797), sigma in ft/s.
+_POE_ALT_FT = np.array([500.0, 1750.0, 3750.0, 7500.0, 15000.0, 25000.0, 35000.0])
+_POE_SIGMA_FTPS = {
+    "light": np.array([6.6, 6.9, 7.4, 6.7, 4.6, 2.7, 0.4]),
+    "moderate": np.array([8.6, 9.6, 10.6, 10.1, 8.0, 6.6, 5.0]),
+    "severe": np.array([15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0]),
+}
+# Wind speed at 20 ft for the low-altitude model, knots.
+_W20_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
+
+
+class Intensity(str, Enum):
+    """Turbulence level (``none`` switches turbulence off)."""
+
+    NONE = "none"
+    LIGHT = "light"
+    MODERATE = "moderate"
+    SEVERE = "severe"
+
+    @classmethod
+    def parse(cls, value: "str | Intensity") -> "Intensity":
+        """Intensity from its name; a clear error lists the accepted names."""
+        if isinstance(value, Intensity):
+            return value
+        try:
+            return cls(str(value).lower())
+        except ValueError:
+            names = ", ".join(i.value for i in cls)
+            raise ValueError(f"unknown turbulence level {value!r}; expected one of: {names}") from None
+
+
+def _low_alt(h_ft: np.ndarray, w20_ftps: float):
+    den = 0.177 + 0.000823 * h_ft
+    L_w = h_ft
+    L_uv = h_ft / den**1.2
+    s_w = 0.1 * w20_ftps
+    s_uv = s_w / den**0.4
+    return L_uv, L_w, s_uv, s_w * np.ones_like(h_ft)
+
+
+def _profile_ft(altitude_m, level: Intensity):
+    """Scale lengths (ft) and intensities (ft/s) at altitude(s) in metres."""
+    h = np.maximum(np.asarray(altitude_m, dtype=float) / FT, _MIN_ALT_FT)
+    if level is Intensity.NONE:
+        z = np.zeros_like(h)
+        L_lo_uv, L_lo_w, _, _ = _low_alt(np.minimum(h, _LOW_ALT_FT), 0.0)
+        L_uv = np.where(h <= _LOW_ALT_FT, L_lo_uv, _HIGH_SCALE_FT)
+        L_w = np.where(h <= _LOW_ALT_FT, L_lo_w, _HIGH_SCALE_FT)
+        return L_uv, L_w, z, z
+    w20 = _W20_KT[level.value] * KNOT / FT
+    hl = np.minimum(h, _LOW_ALT_FT)
+    L_lo_uv, L_lo_w, s_lo_uv, s_lo_w = _low_alt(hl, w20)
+    hh = np.maximum(h, _HIGH_ALT_FT)
+    s_hi = np.interp(hh, _POE_ALT_FT, _POE_SIGMA_FTPS[level.value])
+    L_hi = np.full_like(h, _HIGH_SCALE_FT)
+    # Linear interpolation between the 1000 ft and 2000 ft values.
+    L1uv, L1w, s1uv, s1w = _low_alt(np.array(_LOW_ALT_FT), w20)
+    s2 = np.interp(_HIGH_ALT_FT, _POE_ALT_FT, _POE_SIGMA_FTPS[level.value])
+    f = np.clip((h - _LOW_ALT_FT) / (_HIGH_ALT_FT - _LOW_ALT_FT), 0.0, 1.0)
+    mid_L_uv = L1uv + f * (_HIGH_SCALE_FT - L1uv)
+    mid_L_w = L1w + f * (_HIGH_SCALE_FT - L1w)
+    mid_s_uv = s1uv + f * (s2 - s1uv)
+    mid_s_w = s1w + f * (s2 - s1w)
+    low = h <= _LOW_ALT_FT
+    high = h >= _HIGH_ALT_FT
+    L_uv = np.where(low, L_lo_uv, np.where(high, L_hi, mid_L_uv))
+    L_w = np.where(low, L_lo_w, np.where(high, L_hi, mid_L_w))
+    s_uv = np.where(low, s_lo_uv, np.where(high, s_hi, mid_s_uv))
+    s_w = np.where(low, s_lo_w, np.where(high, s_hi, mid_s_w))
+    return L_uv, L_w, s_uv, s_w
+
+
+def scale_lengths(altitude_m, level: "str | Intensity" = "light"):
+    """Dryden scale lengths ``(L_u, L_v, L_w)`` in metres at altitude(s) in metres.
+
+    Low altitude (h < 1000 ft, h clipped at 10 ft): ``L_w = h``,
+    ``L_u = L_v = h / (0.177 + 0.000823 h)^1.2``; above 2000 ft all are 1750 ft;
+    linear in between.
+    """
+    L_uv, L_w, _, _ = _profile_ft(altitude_m, Intensity.parse(level))
+    return L_uv * FT, L_uv * FT, L_w * FT
+
+
+def intensities(altitude_m, level: "str | Intensity" = "light"):
+    """Dryden intensities ``(sigma_u, sigma_v, sigma_w)`` in m/s at altitude(s) in metres.
+
+    Low altitude: ``sigma_w = 0.1 W20``, ``sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4``;
+    above 2000 ft from the probability-of-exceedance table; linear in between.
+    """
+    _, _, s_uv, s_w = _profile_ft(altitude_m, Intensity.parse(level))
+    return s_uv * FT, s_uv * FT, s_w * FT
+
+
+def spectrum_u(omega_spatial, sigma, L):
+    """One-sided longitudinal spectrum ``Phi_u(Omega)``, Omega in rad/m."""
+    W = np.asarray(omega_spatial, dtype=float)
+    return sigma**2 * (2 * L / np.pi) / (1 + (L * W) ** 2)
+
+
+def spectrum_vw(omega_spatial, sigma, L):
+    """One-sided lateral/vertical spectrum ``Phi_v(Omega)`` (= ``Phi_w`` with its sigma, L)."""
+    W = np.asarray(omega_spatial, dtype=float)
+    return sigma**2 * (L / np.pi) * (1 + 3 * (L * W) ** 2) / (1 + (L * W) ** 2) ** 2
+
+
+def transition_u(theta):
+    """Normalised first-order transition and noise std for ``theta = V dt / L``."""
+    phi = np.exp(-theta)
+    return phi, np.sqrt(-np.expm1(-2 * theta))
+
+
+def transition_vw(theta):
+    """Normalised second-order transition ``Phi`` (..., 2, 2) and noise Cholesky factor.
+
+    Exact for the critically damped shaping filter: ``Phi = e^{-t} [[1+t, t], [-t, 1-t]]``,
+    noise covariance ``Q = I - Phi Phi^T`` (stationary covariance identity).
+    """
+    t = np.asarray(theta, dtype=float)
+    e = np.exp(-t)
+    Phi = np.empty(t.shape + (2, 2))
+    Phi[..., 0, 0] = e * (1 + t)
+    Phi[..., 0, 1] = e * t
+    Phi[..., 1, 0] = -e * t
+    Phi[..., 1, 1] = e * (1 - t)
+    e2 = e * e
+    # Q = I - Phi Phi^T, written to avoid cancellation for small t.
+    q11 = -np.expm1(-2 * t) - e2 * (2 * t + 2 * t * t)
+    q12 = e2 * (2 * t * t)
+    q22 = -np.expm1(-2 * t) - e2 * (2 * t * t - 2 * t)
+    q11 = np.maximum(q11, 0.0)
+    l11 = np.sqrt(q11)
+    l21 = np.where(l11 > 0, q12 / np.where(l11 > 0, l11, 1.0), 0.0)
+    l22 = np.sqrt(np.maximum(q22 - l21 * l21, 0.0))
+    Lc = np.zeros_like(Phi)
+    Lc[..., 0, 0] = l11
+    Lc[..., 1, 0] = l21
+    Lc[..., 1, 1] = l22
+    return Phi, Lc
+
+
+@dataclass
+class _Stream:
+    """A per-vehicle block-buffered stream of standard normals (chunk-invariant)."""
+
+    rng: np.random.Generator
+    block: int = 2048
+
+    def __post_init__(self):
+        self._buf = np.empty((0, 5))
+        self._pos = 0
+
+    def take(self) -> np.ndarray:
+        if self._pos >= len(self._buf):
+            self._buf = self.rng.standard_normal((self.block, 5))
+            self._pos = 0
+        row = self._buf[self._pos]
+        self._pos += 1
+        return row
+
+
+class DrydenTurbulence:
+    """Independent Dryden realisations for ``n`` vehicles, stepped in time.
+
+    Each vehicle has its own random stream derived from ``(seed, vehicle index)``, so
+    a vehicle's realisation does not depend on how many others fly. The filter state
+    starts from its stationary distribution and persists between calls: one long call
+    equals the same steps taken in chunks.
+
+    Parameters
+    ----------
+    level : str or Intensity
+        ``none``, ``light``, ``moderate`` or ``severe``.
+    n : int
+        Number of vehicles.
+    seed : int
+        Base seed of the realisations.
+    """
+
+    def __init__(self, level: "str | Intensity", n: int, seed: int = 0):
+        self.level = Intensity.parse(level)
+        if n < 1:
+            raise ValueError(f"number of vehicles must be at least 1, got {n}")
+        self.n = int(n)
+        self.seed = int(seed)
+        self._streams = [
+            _Stream(np.random.default_rng(np.random.SeedSequence([self.seed, i]))) for i in range(self.n)
+        ]
+        # Stationary start: the normalised state has identity covariance.
+        self.z = np.array([s.take() for s in self._streams])  # (n, 5): u, v1, v2, w1, w2
+
+    def current(self, altitude_m) -> np.ndarray:
+        """Turbulence velocity ``(n, 3)`` in mean-wind axes (x along wind, y, z down), m/s."""
+        su, sv, sw = intensities(np.broadcast_to(np.asarray(altitude_m, float), (self.n,)), self.level)
+        z = self.z
+        return np.stack(
+            [su * z[:, 0], sv * (0.5 * z[:, 1] + 0.5 * np.sqrt(3) * z[:, 2]),
+             sw * (0.5 * z[:, 3] + 0.5 * np.sqrt(3) * z[:, 4])],
+            axis=1,
+        )
+
+    def step(self, altitude_m, airspeed, dt: float, active=None) -> np.ndarray:
+        """Return the turbulence at the current state, then advance by ``dt``.
+
+        Parameters
+        ----------
+        altitude_m, airspeed : array_like, shape (n,) or scalar
+            Each vehicle's altitude (m, above the landing area) and airspeed (m/s) over
+            the step; scale lengths and intensities are evaluated there.
+        dt : float
+            Step, s.
+        active : array_like of bool, optional
+            Vehicles to advance (others keep their state and consume no noise).
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            Turbulence held over ``[t, t + dt)`` in mean-wind axes, m/s.
+        """
+        if not dt > 0:
+            raise ValueError(f"turbulence step dt must be positive, got {dt}")
+        h = np.broadcast_to(np.asarray(altitude_m, float), (self.n,))
+        V = np.maximum(np.broadcast_to(np.asarray(airspeed, float), (self.n,)), 1e-3)
+        out = self.current(h)
+        if self.level is Intensity.NONE:
+            return out
+        act = np.ones(self.n, bool) if active is None else np.asarray(active, bool)
+        idx = np.flatnonzero(act)
+        if idx.size == 0:
+            return out
+        Luv, _, Lw = scale_lengths(h[idx], self.level)
+        xi = np.array([self._streams[i].take() for i in idx])
+        phi_u, q_u = transition_u(V[idx] * dt / Luv)
+        Phi_v, Lc_v = transition_vw(V[idx] * dt / Luv)
+        Phi_w, Lc_w = transition_vw(V[idx] * dt / Lw)
+        z = self.z[idx]
+        zn = np.empty_like(z)
+        zn[:, 0] = phi_u * z[:, 0] + q_u * xi[:, 0]
+        zn[:, 1:3] = np.einsum("nij,nj->ni", Phi_v, z[:, 1:3]) + np.einsum("nij,nj->ni", Lc_v, xi[:, 1:3])
+        zn[:, 3:5] = np.einsum("nij,nj->ni", Phi_w, z[:, 3:5]) + np.einsum("nij,nj->ni", Lc_w, xi[:, 3:5])
+        self.z[idx] = zn
+        return out
+
+    def series(self, altitude_m: float, airspeed: float, duration: float, dt: float) -> np.ndarray:
+        """A realisation at constant altitude and airspeed: ``(K, 4)`` rows ``t, u, v, w``.
+
+        Uses vehicle 0's stream; ``K = round(duration / dt) + 1`` samples from t = 0.
+        """
+        k = int(round(duration / dt)) + 1
+        out = np.empty((k, 4))
+        for i in range(k):
+            out[i, 0] = i * dt
+            out[i, 1:] = self.step(altitude_m, airspeed, dt)[0]
+        return out
