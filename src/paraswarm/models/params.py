@@ -50,6 +50,14 @@ class ParafoilParams:
     C_D0 ... C_ndeltaa : float
         Aerodynamic coefficients (dimensionless, rates per rad); see
         ``shared/model/parafoil-6dof.md`` for the force and moment build-up.
+    am_air : float
+        Model option, 1 or 0: the velocity in the apparent-mass terms of eq. 2 is the
+        air-relative one (1, default) or the inertial ``v_B`` as eq. 2 is printed (0).
+        Both are identical in still air. With wind, the printed form is not Galilean
+        invariant: a sustained 5 m/s downdraft, well inside light turbulence at the
+        paper's release altitudes, makes it tumble from Table 1's parafoil 4 state,
+        while the air-relative form settles to the same trim as in still air
+        (``tests/test_sixdof.py::test_apparent_mass_galilean_invariance``).
     """
 
     rho: float = 1.225
@@ -91,6 +99,7 @@ class ParafoilParams:
     C_np: float = -0.082
     C_nr: float = -0.27
     C_ndeltaa: float = 0.0115
+    am_air: float = 1.0
 
     #: Canopy thickness and arc height (m): geometry behind the apparent-mass values,
     #: kept for reference; not used by the equations of motion.

@@ -171,7 +171,10 @@ def sixdof_terms(x, delta_s, delta_a, wind, p) -> dict:
     B22 = -(W @ (J + Ja) - ra @ W @ ma @ ra)
     A = ca.vertcat(ca.horzcat(A11, A12), ca.horzcat(A21, A22))
     Bm = ca.vertcat(ca.horzcat(B11, B12), ca.horzcat(B21, B22))
-    s = ca.vertcat(vB, om)
+    # Velocity the apparent mass sees: air-relative (am_air = 1) or inertial as in the
+    # seed's eq. 2 literally (am_air = 0); identical in still air.
+    v_am = vB - P.am_air * (C @ wind)
+    s = ca.vertcat(v_am, om)
     Bs = Bm @ s
     rhs = ca.vertcat(F_aero + F_grav, M_aero) + Bs
     sdot = ca.solve(A, rhs)
@@ -241,7 +244,7 @@ def check_controls_lr(u_lr, what: str = "controls") -> np.ndarray:
     if u.shape[-1] != 2:
         raise ValueError(f"{what}: expected (delta_l, delta_r) pairs, got shape {u.shape}")
     if not np.all(np.isfinite(u)):
-        raise ValueError(f"{what}: deflections must be finite, got {u!r}")
+        raise ValueError(f"{what}: deflections (delta_l, delta_r) must be finite, got {u.tolist()}")
     if np.any(u < -_CONTROL_TOL) or np.any(u > 1.0 + _CONTROL_TOL):
         raise ValueError(
             f"{what}: deflections (delta_l, delta_r) must lie in [0, 1] (delta_max = 1), got {u.tolist()}"

@@ -29,7 +29,6 @@ the frozen field.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
@@ -195,24 +194,44 @@ def transition_vw(theta):
     return Phi, Lc
 
 
-@dataclass
-class _Stream:
-    """A per-vehicle block-buffered stream of standard normals (chunk-invariant)."""
+def _advance_vw(z1, z2, theta, xi1, xi2):
+    """Exact normalised second-order step (as :func:`transition_vw`), fused and vectorised."""
+    e = np.exp(-theta)
+    et = e * theta
+    e2 = e * e
+    one_m = -np.expm1(-2 * theta)
+    q11 = np.maximum(one_m - e2 * (2 * theta + 2 * theta * theta), 0.0)
+    q12 = e2 * (2 * theta * theta)
+    q22 = one_m - e2 * (2 * theta * theta - 2 * theta)
+    l11 = np.sqrt(q11)
+    l21 = np.divide(q12, l11, out=np.zeros_like(q12), where=l11 > 0)
+    l22 = np.sqrt(np.maximum(q22 - l21 * l21, 0.0))
+    n1 = (e + et) * z1 + et * z2 + l11 * xi1
+    n2 = -et * z1 + (e - et) * z2 + l21 * xi1 + l22 * xi2
+    return n1, n2
 
-    rng: np.random.Generator
-    block: int = 2048
 
-    def __post_init__(self):
-        self._buf = np.empty((0, 5))
-        self._pos = 0
+class _Streams:
+    """Per-vehicle block-buffered streams of standard normals (chunk-invariant).
 
-    def take(self) -> np.ndarray:
-        if self._pos >= len(self._buf):
-            self._buf = self.rng.standard_normal((self.block, 5))
-            self._pos = 0
-        row = self._buf[self._pos]
-        self._pos += 1
-        return row
+    Vehicle k's normals come from its own generator only, in order, whatever the
+    others do; buffering is an implementation detail invisible in the output.
+    """
+
+    def __init__(self, rngs: list, block: int = 1024):
+        self.rngs = rngs
+        self.block = block
+        self.buf = np.stack([r.standard_normal((block, 5)) for r in rngs])  # (n, block, 5)
+        self.pos = np.zeros(len(rngs), dtype=np.int64)
+
+    def take(self, idx: np.ndarray) -> np.ndarray:
+        empty = idx[self.pos[idx] >= self.block]
+        for k in empty:
+            self.buf[k] = self.rngs[k].standard_normal((self.block, 5))
+            self.pos[k] = 0
+        rows = self.buf[idx, self.pos[idx]]
+        self.pos[idx] += 1
+        return rows
 
 
 class DrydenTurbulence:
@@ -233,27 +252,30 @@ class DrydenTurbulence:
         Base seed of the realisations.
     """
 
-    def __init__(self, level: "str | Intensity", n: int, seed: int = 0):
+    def __init__(self, level: "str | Intensity", n: int, seed: int = 0, ids=None):
         self.level = Intensity.parse(level)
         if n < 1:
             raise ValueError(f"number of vehicles must be at least 1, got {n}")
         self.n = int(n)
         self.seed = int(seed)
-        self._streams = [
-            _Stream(np.random.default_rng(np.random.SeedSequence([self.seed, i]))) for i in range(self.n)
-        ]
+        self.ids = tuple(range(self.n)) if ids is None else tuple(int(i) for i in ids)
+        if len(self.ids) != self.n:
+            raise ValueError(f"ids: expected {self.n} vehicle indices, got {len(self.ids)}")
+        # Vehicle k draws from the stream (seed, 2, ids[k]): independent of the others.
+        self._streams = _Streams([np.random.default_rng(np.random.SeedSequence([self.seed, 2, i])) for i in self.ids])
         # Stationary start: the normalised state has identity covariance.
-        self.z = np.array([s.take() for s in self._streams])  # (n, 5): u, v1, v2, w1, w2
+        self.z = self._streams.take(np.arange(self.n))  # (n, 5): u, v1, v2, w1, w2
 
     def current(self, altitude_m) -> np.ndarray:
         """Turbulence velocity ``(n, 3)`` in mean-wind axes (x along wind, y, z down), m/s."""
-        su, sv, sw = intensities(np.broadcast_to(np.asarray(altitude_m, float), (self.n,)), self.level)
+        _, _, s_uv, s_w = _profile_ft(np.broadcast_to(np.asarray(altitude_m, float), (self.n,)), self.level)
+        return self._output(s_uv * FT, s_w * FT)
+
+    def _output(self, s_uv, s_w) -> np.ndarray:
         z = self.z
-        return np.stack(
-            [su * z[:, 0], sv * (0.5 * z[:, 1] + 0.5 * np.sqrt(3) * z[:, 2]),
-             sw * (0.5 * z[:, 3] + 0.5 * np.sqrt(3) * z[:, 4])],
-            axis=1,
-        )
+        r3 = 0.5 * np.sqrt(3.0)
+        return np.stack([s_uv * z[:, 0], s_uv * (0.5 * z[:, 1] + r3 * z[:, 2]), s_w * (0.5 * z[:, 3] + r3 * z[:, 4])],
+                        axis=1)
 
     def step(self, altitude_m, airspeed, dt: float, active=None) -> np.ndarray:
         """Return the turbulence at the current state, then advance by ``dt``.
@@ -277,23 +299,26 @@ class DrydenTurbulence:
             raise ValueError(f"turbulence step dt must be positive, got {dt}")
         h = np.broadcast_to(np.asarray(altitude_m, float), (self.n,))
         V = np.maximum(np.broadcast_to(np.asarray(airspeed, float), (self.n,)), 1e-3)
-        out = self.current(h)
+        L_uv, L_w, s_uv, s_w = _profile_ft(h, self.level)
+        out = self._output(s_uv * FT, s_w * FT)
         if self.level is Intensity.NONE:
             return out
         act = np.ones(self.n, bool) if active is None else np.asarray(active, bool)
         idx = np.flatnonzero(act)
         if idx.size == 0:
             return out
-        Luv, _, Lw = scale_lengths(h[idx], self.level)
-        xi = np.array([self._streams[i].take() for i in idx])
-        phi_u, q_u = transition_u(V[idx] * dt / Luv)
-        Phi_v, Lc_v = transition_vw(V[idx] * dt / Luv)
-        Phi_w, Lc_w = transition_vw(V[idx] * dt / Lw)
+        Luv, Lw = L_uv[idx] * FT, L_w[idx] * FT
+        xi = self._streams.take(idx)
+        Vi = V[idx]
+        phi_u, q_u = transition_u(Vi * dt / Luv)
         z = self.z[idx]
         zn = np.empty_like(z)
         zn[:, 0] = phi_u * z[:, 0] + q_u * xi[:, 0]
-        zn[:, 1:3] = np.einsum("nij,nj->ni", Phi_v, z[:, 1:3]) + np.einsum("nij,nj->ni", Lc_v, xi[:, 1:3])
-        zn[:, 3:5] = np.einsum("nij,nj->ni", Phi_w, z[:, 3:5]) + np.einsum("nij,nj->ni", Lc_w, xi[:, 3:5])
+        # v and w together: columns (v1, w1) and (v2, w2).
+        theta = np.stack([Vi * dt / Luv, Vi * dt / Lw], axis=1)
+        n1, n2 = _advance_vw(z[:, [1, 3]], z[:, [2, 4]], theta, xi[:, [1, 3]], xi[:, [2, 4]])
+        zn[:, [1, 3]] = n1
+        zn[:, [2, 4]] = n2
         self.z[idx] = zn
         return out
 

@@ -26,16 +26,19 @@ class WindField:
     n : int
         Number of vehicles (one independent realisation each).
     seed : int
-        Seed of the realisations (vehicle i uses the stream ``(seed, i)``).
+        Seed of the realisations.
+    ids : sequence of int, optional
+        Stream index of each vehicle (default ``0 .. n-1``): a vehicle flown alone with
+        ``ids=[i]`` meets the same turbulence as vehicle ``i`` of a swarm.
     """
 
-    def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0):
+    def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0, ids=None):
         if not np.isfinite(speed):
             raise ValueError(f"wind speed must be finite, got {speed!r}")
         self.speed = float(speed)
         self.level = Intensity.parse(turbulence)
         self.n = int(n)
-        self.turbulence = DrydenTurbulence(self.level, self.n, seed)
+        self.turbulence = DrydenTurbulence(self.level, self.n, seed, ids)
 
     @property
     def mean(self) -> np.ndarray:

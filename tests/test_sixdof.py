@@ -1,0 +1,232 @@
+"""6-DOF model (eq. 1-3) against independent truth.
+
+* an independent NumPy transcription of the shared model document;
+* closed-form power of the aerodynamic forces (lift and side force do no work);
+* energy bookkeeping along a high-accuracy integration;
+* the side force opposing sideslip; derivatives against finite differences;
+* Galilean invariance of the air-relative apparent-mass form.
+"""
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from paraswarm.models import ParafoilParams, SixDOF, controls_lr_to_sa, controls_sa_to_lr, dynamics_functions
+from paraswarm.models.sixdof import sixdof_terms
+
+
+# --------------------------------------------------------------------------- reference
+def _skew(a):
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def reference_rhs(x, ds, da, wind, P: ParafoilParams):
+    """Independent NumPy transcription of shared/model/parafoil-6dof.md."""
+    phi, th, psi = x[3:6]
+    v = x[6:9]
+    w = x[9:12]
+    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
+    # Rotation ground -> body as the product of elementary rotations R1(phi) R2(theta) R3(psi).
+    R1 = np.array([[1, 0, 0], [0, cf, sf], [0, -sf, cf]])
+    R2 = np.array([[ct, 0, -st], [0, 1, 0], [st, 0, ct]])
+    R3 = np.array([[cp, sp, 0], [-sp, cp, 0], [0, 0, 1]])
+    C = R1 @ R2 @ R3
+    rdot = C.T @ v
+    E = np.array([[1, sf * np.tan(th), cf * np.tan(th)], [0, cf, -sf], [0, sf / ct, cf / ct]])
+    odot = E @ w
+    va = v - C @ np.asarray(wind)
+    V = np.linalg.norm(va)
+    a = np.arctan2(va[2], va[0])
+    b = np.arcsin(va[1] / V)
+    q = 0.5 * P.rho * V**2
+    ex = va / V
+    ez = np.array([-np.sin(a), 0, np.cos(a)])
+    ey = np.cross(ez, ex)  # completes the right-handed wind triad
+    CD = P.C_D0 + P.C_Dalpha2 * a**2 + P.C_Ddeltas * ds
+    CY = P.C_Ybeta * b
+    CL = P.C_L0 + P.C_Lalpha * a + P.C_Ldeltas * ds
+    Fa = q * P.S_p * (-CD * ex - CY * ey - CL * ez) - 0.5 * P.rho * V * P.S_s * P.C_Ds * va
+    Fg = P.m * P.g * np.array([-st, ct * sf, ct * cf])
+    Cl = P.C_lbeta * b + P.b / (2 * V) * (P.C_lp * w[0] + P.C_lr * w[2]) + P.C_ldeltaa * da
+    Cm = P.C_m0 + P.C_malpha * a + P.c / (2 * V) * P.C_mq * w[1]
+    Cn = P.C_nbeta * b + P.b / (2 * V) * (P.C_np * w[0] + P.C_nr * w[2]) + P.C_ndeltaa * da
+    Ma = q * P.S_p * np.array([P.b * Cl, P.c * Cm, P.b * Cn])
+    mu = np.radians(P.mu_deg)
+    Pm = np.array([[np.cos(mu), 0, -np.sin(mu)], [0, 1, 0], [np.sin(mu), 0, np.cos(mu)]])
+    ma = Pm.T @ np.diag([P.ma_x, P.ma_y, P.ma_z]) @ Pm
+    Ja = Pm.T @ np.diag([P.Ja_x, P.Ja_y, P.Ja_z]) @ Pm
+    J = np.diag([P.Jxx, P.Jyy, P.Jzz])
+    r = _skew([P.r_ax, P.r_ay, P.r_az])
+    W = _skew(w)
+    I = np.eye(3)
+    A = np.block([[P.m * I + ma, -ma @ r], [r @ ma, J + Ja - r @ ma @ r]])
+    B = np.block([[-W @ (P.m * I + ma), W @ ma @ r], [-r @ W @ ma, -(W @ (J + Ja) - r @ W @ ma @ r)]])
+    v_am = v - P.am_air * (C @ np.asarray(wind))
+    sdot = np.linalg.solve(A, np.concatenate([Fa + Fg, Ma]) + B @ np.concatenate([v_am, w]))
+    return np.concatenate([[rdot[0], rdot[1], -rdot[2]], odot, sdot])
+
+
+def random_state(rng, trim):
+    x = trim.state.copy()
+    x[0:3] = rng.uniform(-500, 500, 3) + [0, 0, 1000]
+    x[3:6] += rng.uniform(-0.3, 0.3, 3)
+    x[6:9] += rng.uniform(-3, 3, 3)
+    x[9:12] += rng.uniform(-0.3, 0.3, 3)
+    return x
+
+
+# ------------------------------------------------------------------------------ tests
+@pytest.mark.parametrize("am_air", [0.0, 1.0])
+def test_matches_independent_transcription(rng, trim050, am_air):
+    params = ParafoilParams().dispersed(rng, 0.05)
+    params = ParafoilParams(**{**params.as_dict(), "am_air": am_air})
+    model = SixDOF(params)
+    for _ in range(25):
+        x = random_state(rng, trim050)
+        ds = rng.uniform(0, 0.6)
+        da = rng.uniform(-(1 - ds), 1 - ds)
+        wind = rng.normal(0, 3, 3) + [3, 0, 0]
+        ref = reference_rhs(x, ds, da, wind, params)
+        got = model.rhs(x, controls_sa_to_lr([ds, da]), wind)
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(model.rhs_sa(x, [ds, da], wind), ref, rtol=1e-10, atol=1e-10)
+
+
+def test_symbolic_and_numeric_agree(rng, trim050):
+    model = SixDOF()
+    xs, us, ws = ca.MX.sym("x", 12), ca.MX.sym("u", 2), ca.MX.sym("w", 3)
+    fsym = ca.Function("fsym", [xs, us, ws], [model.symbolic_rhs(xs, us, ws)])
+    for _ in range(10):
+        x = random_state(rng, trim050)
+        u = [0.3, 0.2]
+        w = [3.0, 0.5, -0.4]
+        np.testing.assert_allclose(np.asarray(fsym(x, u, w)).ravel(), model.rhs_sa(x, u, w), rtol=1e-12, atol=1e-12)
+
+
+def test_jacobian_matches_finite_differences(trim050):
+    f = dynamics_functions().f_sa
+    p = ParafoilParams().to_vector()
+    x = ca.SX.sym("x", 12)
+    u = ca.SX.sym("u", 2)
+    jac = ca.Function("jacobian_fd_check", [x, u], [ca.jacobian(f(x, u, [3, 0, 0], p), ca.vertcat(x, u))])
+    x0 = trim050.state + np.r_[0, 0, 1000, 0.05, 0.02, 0.3, 0.5, 0.4, -0.3, 0.02, -0.03, 0.04]
+    u0 = np.array([0.5, 0.1])
+    J = np.asarray(jac(x0, u0))
+    z0 = np.concatenate([x0, u0])
+    fd = np.zeros_like(J)
+    for k in range(14):
+        e = np.zeros(14)
+        e[k] = 1e-6
+        fp = np.asarray(f((z0 + e)[:12], (z0 + e)[12:], [3, 0, 0], p)).ravel()
+        fm = np.asarray(f((z0 - e)[:12], (z0 - e)[12:], [3, 0, 0], p)).ravel()
+        fd[:, k] = (fp - fm) / 2e-6
+    np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-6)
+
+
+def test_aerodynamic_power_closed_form(rng, trim050):
+    """Lift and side force are normal to v_a: only drag does work (wind axes exact)."""
+    P = ParafoilParams()
+    m = SixDOF(P)
+    for _ in range(20):
+        x = random_state(rng, trim050)
+        ds = 0.4
+        d = m.diagnostics(x, [ds, 0.1], [0, 0, 0])
+        V, a = float(d["V"]), float(d["alpha"])
+        drag = 0.5 * P.rho * V**2 * (P.S_p * (P.C_D0 + P.C_Dalpha2 * a**2 + P.C_Ddeltas * ds) + P.S_s * P.C_Ds)
+        power = float(np.dot(d["F_aero"], x[6:9]))
+        assert power == pytest.approx(-drag * V, rel=1e-12)
+
+
+@pytest.mark.parametrize("v_side", [-4.0, -1.0, 1.0, 4.0])
+def test_side_force_opposes_sideslip(trim050, v_side):
+    m = SixDOF()
+    x = trim050.state.copy()
+    x[7] = v_side  # body lateral velocity: sideslip of its sign
+    d = m.diagnostics(x, [0.5, 0.0], [0, 0, 0])
+    assert np.sign(float(d["beta"])) == np.sign(v_side)
+    assert float(d["F_aero"][1]) * v_side < 0  # lateral aerodynamic force restores
+
+
+def test_energy_bookkeeping_no_wind(trim050):
+    """Mechanical energy lost = work of the aerodynamic forces and moments (+ the small
+    gyroscopic power of eq. 2's apparent-mass terms), along a DOP853 integration."""
+    P = ParafoilParams()
+    f = dynamics_functions()
+    p = P.to_vector()
+    u = [0.3, 0.4]
+    x0 = trim050.state + np.r_[0, 0, 1000, 0.1, 0.05, 0, 1.0, 1.5, -0.5, 0.05, 0.02, -0.03]
+
+    def energy(x):
+        d = f.diagnostics(x, u, np.zeros(3), p)
+        A = np.asarray(d[6])
+        s = x[6:12]
+        return 0.5 * s @ A @ s + P.m * P.g * x[2]
+
+    def rhs(t, z):
+        x = z[:12]
+        xd = np.asarray(f.f_sa(x, u, np.zeros(3), p)).ravel()
+        d = f.diagnostics(x, u, np.zeros(3), p)
+        s = x[6:12]
+        p_aero = float(np.dot(np.asarray(d[3]).ravel(), s[:3]) + np.dot(np.asarray(d[5]).ravel(), s[3:]))
+        p_gyro = float(np.dot(np.asarray(d[7]).ravel(), s))
+        return np.concatenate([xd, [p_aero, p_gyro]])
+
+    sol = solve_ivp(rhs, (0, 40), np.concatenate([x0, [0, 0]]), method="DOP853", rtol=1e-11, atol=1e-9)
+    x1 = sol.y[:12, -1]
+    w_aero, w_gyro = sol.y[12, -1], sol.y[13, -1]
+    dE = energy(x1) - energy(x0)
+    assert w_aero < 0  # the air takes energy out
+    assert dE == pytest.approx(w_aero + w_gyro, rel=1e-8)
+    # eq. 2's apparent-mass terms are nearly, not exactly, power-free.
+    assert abs(w_gyro) < 1e-3 * abs(w_aero)
+
+
+def test_apparent_mass_galilean_invariance(rng, trim050):
+    """Air-relative form: body accelerations depend on v_B - C w only (not on w itself)."""
+    m = SixDOF()
+    for _ in range(10):
+        x = random_state(rng, trim050)
+        w = rng.normal(0, 4, 3)
+        C = np.asarray(ca.Function("C", [], [sixdof_terms(ca.DM(x), 0.0, 0.0, ca.DM(w), ca.DM(m.p))["va"]])()["o0"])
+        x_rel = x.copy()
+        x_rel[6:9] = C.ravel()  # same air-relative velocity, no wind
+        a_wind = m.rhs_sa(x, [0.4, 0.1], w)[6:]
+        a_still = m.rhs_sa(x_rel, [0.4, 0.1], [0, 0, 0])[6:]
+        np.testing.assert_allclose(a_wind, a_still, rtol=1e-9, atol=1e-9)
+
+
+def test_printed_form_tumbles_in_downdraft_air_relative_does_not():
+    """Why the air-relative form is the default (see ParafoilParams.am_air)."""
+    from paraswarm.scenario import load_scenario
+
+    x0 = load_scenario("paper").initial_states()[3]
+    wind = [1.5, 2.3, 5.0]
+    out = {}
+    for am in (0.0, 1.0):
+        m = SixDOF(ParafoilParams(am_air=am))
+        sol = solve_ivp(lambda t, x: m.rhs_sa(x, [0.5, 0.0], wind), (0, 4), x0, rtol=1e-9, atol=1e-9)
+        out[am] = np.abs(sol.y[4]).max()
+    assert out[1.0] < np.radians(25)  # settles (from 4.65 deg to a new trim)
+    assert out[0.0] > np.radians(60)  # pitches through and tumbles
+
+
+@pytest.mark.parametrize("bad", [(-0.1, 0.5), (0.5, 1.2), (np.nan, 0.2)])
+def test_controls_outside_bounds_are_errors(trim050, bad):
+    with pytest.raises(ValueError, match="delta"):
+        SixDOF().rhs(trim050.state, bad, (0, 0, 0))
+
+
+def test_bad_state_and_wind_are_errors(trim050):
+    m = SixDOF()
+    with pytest.raises(ValueError, match="state"):
+        m.rhs(trim050.state[:10], (0.5, 0.5))
+    with pytest.raises(ValueError, match="wind"):
+        m.rhs(trim050.state, (0.5, 0.5), (1.0, np.inf, 0.0))
+
+
+def test_control_transforms_roundtrip(rng):
+    lr = rng.uniform(0, 1, (50, 2))
+    sa = controls_lr_to_sa(lr)
+    assert np.all(sa[:, 0] >= 0) and np.all(sa[:, 0] + np.abs(sa[:, 1]) <= 1 + 1e-12)  # eq. 3
+    np.testing.assert_allclose(controls_sa_to_lr(sa), lr, atol=1e-15)
