@@ -11,6 +11,16 @@ simulator); ``scenario``; then planning, control, coordination and the closed lo
 __version__ = "0.1.0"
 
 from .models import KinematicModel, ParafoilParams, SixDOF  # noqa: E402
+from .planning.allocation import allocate  # noqa: E402
 from .scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
 
-__all__ = ["KinematicModel", "ParafoilParams", "Scenario", "ScenarioError", "SixDOF", "load_scenario", "__version__"]
+__all__ = [
+    "KinematicModel",
+    "ParafoilParams",
+    "Scenario",
+    "ScenarioError",
+    "SixDOF",
+    "allocate",
+    "load_scenario",
+    "__version__",
+]

@@ -97,10 +97,11 @@ class KinematicModel:
 
     @classmethod
     def from_trim(
-        cls, params: ParafoilParams | None = None, wind_speed: float = 0.0, delta_s: float = 0.5
+        cls, params: ParafoilParams | None = None, wind_speed: float = 0.0, delta_s: float = 0.5,
+        turn_fraction: float = 0.8,
     ) -> "KinematicModel":
         """Speeds from the 6-DOF trim at operating brake ``delta_s`` (never typed in)."""
-        s: KinematicSpeeds = kinematic_speeds(params, delta_s)
+        s: KinematicSpeeds = kinematic_speeds(params, delta_s, turn_fraction)
         return cls(v_h=s.v_h, v_d=s.v_d, psi_dot_max=s.psi_dot_max, w_x=float(wind_speed))
 
     @property

@@ -195,23 +195,40 @@ class KinematicSpeeds:
     v_d : float
         Sink rate of the straight glide, m/s (positive down).
     psi_dot_max : float
-        Steady turn rate at the largest admissible asymmetric deflection
-        ``delta_a = 1 - delta_s`` at the operating symmetric deflection, rad/s.
+        Planning limit on the heading rate: ``turn_fraction`` times the vehicle's
+        largest steady turn rate (``delta_s = 0``, ``delta_a = 1``, where eq. 3 admits
+        the most asymmetric deflection), rad/s.
     delta_s : float
-        The operating symmetric deflection these speeds belong to.
+        The operating symmetric deflection the speeds belong to.
+    max_turn_rate : float
+        The vehicle's largest steady turn rate, rad/s.
+    turn_fraction : float
+        Share of ``max_turn_rate`` the planner may use (the rest is the tracking
+        controller's margin).
     """
 
     v_h: float
     v_d: float
     psi_dot_max: float
     delta_s: float
+    max_turn_rate: float = float("nan")
+    turn_fraction: float = 1.0
 
 
-def kinematic_speeds(params: ParafoilParams | None = None, delta_s: float = 0.5) -> KinematicSpeeds:
-    """``v_h``, ``v_d`` and ``psi_dot_max`` of eq. 10 at operating brake ``delta_s``."""
+def kinematic_speeds(params: ParafoilParams | None = None, delta_s: float = 0.5,
+                     turn_fraction: float = 0.8) -> KinematicSpeeds:
+    """``v_h``, ``v_d`` (straight glide at ``delta_s``) and ``psi_dot_max`` of eq. 10.
+
+    The NMPC commands both ``delta_s`` and ``delta_a``, so the vehicle's turn authority
+    is its largest steady turn rate over the admissible set of eq. 3, reached at
+    ``delta_s = 0, delta_a = +-1``; the planner uses ``turn_fraction`` of it.
+    """
     params = params or ParafoilParams()
     if not (0.0 <= delta_s < 1.0):
         raise ValueError(f"operating symmetric deflection delta_s must lie in [0, 1), got {delta_s}")
+    if not (0.0 < turn_fraction <= 1.0):
+        raise ValueError(f"turn_fraction must lie in (0, 1], got {turn_fraction}")
     g = glide(params, delta_s)
-    t = trim(params, delta_s, 1.0 - delta_s)
-    return KinematicSpeeds(v_h=g.horizontal_speed, v_d=g.sink_rate, psi_dot_max=abs(t.turn_rate), delta_s=delta_s)
+    rmax = abs(trim(params, 0.0, 1.0).turn_rate)
+    return KinematicSpeeds(v_h=g.horizontal_speed, v_d=g.sink_rate, psi_dot_max=turn_fraction * rmax,
+                           delta_s=delta_s, max_turn_rate=rmax, turn_fraction=turn_fraction)

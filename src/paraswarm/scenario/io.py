@@ -63,7 +63,8 @@ def dumps_scenario(scenario: Scenario) -> str:
             "heading_deg": sc.landing.heading_deg,
             "points": sc.landing.points_spec,
         },
-        "vehicle": {"aero_dispersion": sc.vehicle.aero_dispersion, "trim_brake": sc.vehicle.trim_brake},
+        "vehicle": {"aero_dispersion": sc.vehicle.aero_dispersion, "trim_brake": sc.vehicle.trim_brake,
+                    "turn_fraction": sc.vehicle.turn_fraction},
         "rates": {"guidance_hz": sc.rates.guidance_hz, "control_hz": sc.rates.control_hz},
         "simulation": {"dt": sc.simulation.dt, "wind_dt": sc.simulation.wind_dt, "max_time": sc.simulation.max_time},
         "parafoil": [

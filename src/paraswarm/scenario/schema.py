@@ -15,7 +15,8 @@ Fields (units in brackets; defaults are the seed paper's setup):
 count = N }`` for ``count`` (default: one per parafoil) evenly spaced points on a circle
 about the centre
 ``[vehicle]`` ``aero_dispersion`` (3-sigma fraction of every aerodynamic coefficient),
-``trim_brake`` (operating symmetric deflection of the planning model)
+``trim_brake`` (operating symmetric deflection of the planning model), ``turn_fraction``
+(share of the largest steady turn rate the planner may use)
 ``[rates]`` ``guidance_hz``, ``control_hz``
 ``[simulation]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
 ``[[parafoil]]`` ``position`` [[x, y, h] m], ``attitude_deg`` ([phi, theta, psi]),
@@ -111,6 +112,7 @@ class VehicleSpec:
 
     aero_dispersion: float = 0.05
     trim_brake: float = 0.5
+    turn_fraction: float = 0.8
 
 
 @dataclass(frozen=True)
@@ -209,7 +211,7 @@ _TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "simulation", "pa
 _TABLES = {
     "wind": {"speed", "turbulence"},
     "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
-    "vehicle": {"aero_dispersion", "trim_brake"},
+    "vehicle": {"aero_dispersion", "trim_brake", "turn_fraction"},
     "rates": {"guidance_hz", "control_hz"},
     "simulation": {"dt", "wind_dt", "max_time"},
 }
@@ -314,7 +316,10 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     brake = c.number(tv, "trim_brake", "vehicle.trim_brake", 0.5, nonneg=True, unit=" (symmetric deflection)")
     if brake >= 1:
         raise c.fail("vehicle.trim_brake", f"expected a symmetric deflection in [0, 1), got {brake!r}")
-    vehicle = VehicleSpec(aero_dispersion=disp, trim_brake=brake)
+    frac = c.number(tv, "turn_fraction", "vehicle.turn_fraction", 0.8, positive=True, unit=" (fraction in (0, 1])")
+    if frac > 1:
+        raise c.fail("vehicle.turn_fraction", f"expected a fraction in (0, 1] of the largest turn rate, got {frac!r}")
+    vehicle = VehicleSpec(aero_dispersion=disp, trim_brake=brake, turn_fraction=frac)
 
     tr = c.table(raw, "rates")
     g_hz = c.number(tr, "guidance_hz", "rates.guidance_hz", 0.1, positive=True, unit=" (Hz)")

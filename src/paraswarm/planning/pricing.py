@@ -1,0 +1,133 @@
+"""Pricing every landing point from one solve: NLP sensitivity analysis (eq. 12-17).
+
+At the solution of eq. 11 for the area centre ``theta_0``, the KKT system (eq. 14) is
+differentiated with respect to the landing point (eq. 15-16): with the KKT matrix M
+already factorised, ``M ds = -N_theta dtheta`` gives the first-order change of the whole
+primal-dual solution (eq. 17). From it, for every landing point ``theta_k``:
+
+* ``first_order``: ``R_0 + g . dtheta`` with ``g = dR*/dtheta``;
+* ``second_order``: ``J*(theta_0) + g . dtheta + 1/2 dtheta' H dtheta`` where the
+  value-function gradient ``g`` is the parameter multiplier (envelope theorem; CasADi's
+  ``lam_p`` is ``-g``) and its Hessian ``H = dg / dtheta`` comes from the same sensitivity solve; this is
+  the optimal control energy whenever the terminal slacks stay zero;
+* the predicted primal-dual solution ``s_0 + ds`` (eq. 17), used as the warm start of
+  the solve to the assigned point.
+
+CasADi computes these through the solver's forward derivative, which takes the
+converged solution as input and does not solve again.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .landing import P_THETA, LandingOCP, LandingSolution
+
+__all__ = ["PointPricing", "price_points"]
+
+
+@dataclass
+class PointPricing:
+    """Sensitivity-based prices of a set of landing points for one parafoil.
+
+    Attributes
+    ----------
+    points : ndarray (M, 2)
+    first_order, second_order : ndarray (M,)
+        Estimates of the control energy ``R`` to each point.
+    gradient : ndarray (2,)
+        ``dR*/dtheta`` at the reference point.
+    hessian : ndarray (2, 2)
+        ``d^2 J*/dtheta^2`` at the reference point.
+    dw_dtheta, dlam_g_dtheta : ndarray
+        Solution sensitivities (for warm-start predictions).
+    time_s : float
+        Wall time of the sensitivity computation and the M estimates.
+    reference : LandingSolution
+    """
+
+    points: np.ndarray
+    first_order: np.ndarray
+    second_order: np.ndarray
+    gradient: np.ndarray
+    hessian: np.ndarray
+    dw_dtheta: np.ndarray
+    dlam_g_dtheta: np.ndarray
+    time_s: float
+    reference: LandingSolution
+
+    def predicted_primal(self, k: int) -> np.ndarray:
+        """Eq. 17's predicted primal solution for point ``k``."""
+        dth = self.points[k] - np.asarray(self.reference.problem.target)
+        return self.reference.w + self.dw_dtheta @ dth
+
+    def predicted_duals(self, k: int) -> np.ndarray:
+        """Eq. 17's predicted constraint multipliers for point ``k``."""
+        dth = self.points[k] - np.asarray(self.reference.problem.target)
+        return self.reference.lam_g + self.dlam_g_dtheta @ dth
+
+
+def price_points(ocp: LandingOCP, reference: LandingSolution, points) -> PointPricing:
+    """Price landing ``points`` (M, 2) from the converged ``reference`` solution.
+
+    Raises
+    ------
+    ValueError
+        If the reference solve did not converge (its sensitivities are meaningless).
+    """
+    if not reference.success:
+        raise ValueError(f"cannot price from a failed reference solve (status {reference.status})")
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    t0 = time.perf_counter()
+    prob = reference.problem
+    P = prob.parameters(reference.psi_target)
+    lbw, ubw = ocp.bounds(prob)
+    fwd_p = np.zeros((P.size, 2))
+    fwd_p[P_THETA, :] = np.eye(2)
+    zero_w = np.zeros((ocp.n_w, 2))
+    zero_g = np.zeros((ocp.n_g, 2))
+    res = ocp.forward_sensitivity(
+        x0=reference.w, p=P, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0, lam_x0=reference.lam_w, lam_g0=reference.lam_g,
+        out_x=reference.w, out_f=reference.objective, out_g=np.zeros(ocp.n_g), out_lam_x=reference.lam_w,
+        out_lam_g=reference.lam_g, out_lam_p=reference.lam_p,
+        fwd_x0=zero_w, fwd_p=fwd_p, fwd_lbx=zero_w, fwd_ubx=zero_w, fwd_lbg=zero_g, fwd_ubg=zero_g,
+        fwd_lam_x0=zero_w, fwd_lam_g0=zero_g,
+    )
+    dw = np.asarray(res["fwd_x"])
+    dlam_g = np.asarray(res["fwd_lam_g"])
+    dlam_p = np.asarray(res["fwd_lam_p"])
+    gradR = np.asarray(ocp.R_grad(reference.w)).ravel() @ dw
+    # CasADi's lam_p is minus the gradient of the optimal value with respect to p.
+    g_val = -reference.lam_p[P_THETA]
+    H = -dlam_p[P_THETA, :]
+    H = 0.5 * (H + H.T)
+    dth = pts - np.asarray(prob.target)[None, :]
+    first = reference.control_energy + dth @ gradR
+    second = reference.objective + dth @ g_val + 0.5 * np.einsum("mi,ij,mj->m", dth, H, dth)
+    return PointPricing(points=pts, first_order=first, second_order=second, gradient=gradR, hessian=H,
+                        dw_dtheta=dw, dlam_g_dtheta=dlam_g, time_s=time.perf_counter() - t0, reference=reference)
+
+
+def _silence_mumps_at_exit() -> None:
+    """MUMPS, used for the sensitivity solves, prints a banner on stdout when CasADi
+    releases it at interpreter exit; everything of ours is flushed by then, so the C
+    stdout is pointed at /dev/null for the teardown only."""
+    import atexit
+    import os
+    import sys
+
+    def _quiet():
+        try:
+            sys.stdout.flush()
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+        except (OSError, ValueError):
+            pass
+
+    atexit.register(_quiet)
+
+
+_silence_mumps_at_exit()

@@ -1,0 +1,165 @@
+"""Landing planning (eq. 11-21) against independent truth: exact re-integration,
+re-solves, brute-force assignment, the paper's Table 2."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from paraswarm import allocate
+from paraswarm.models import KinematicModel
+from paraswarm.planning.allocation import AllocationError, assignment_cost
+from paraswarm.planning.collocation import radau_basis
+from paraswarm.planning.landing import LandingOCP, LandingProblem, LandingSettings
+from paraswarm.planning.pricing import price_points
+from paraswarm.scenario import load_scenario
+
+TABLE2 = np.array([
+    [11.70, 12.74, 12.66, 11.55, 10.52, 10.59],
+    [11.47, 12.59, 12.54, 11.36, 10.24, 10.29],
+    [12.52, 13.62, 13.53, 12.34, 11.24, 11.33],
+    [9.78, 10.61, 10.67, 9.91, 9.08, 9.02],
+    [10.95, 12.22, 12.56, 11.63, 10.35, 10.02],
+    [11.73, 12.65, 12.68, 11.81, 10.89, 10.86],
+])
+TABLE2_MARKED = [3, 5, 4, 1, 0, 2]  # LP 4, 6, 5, 2, 1, 3 (0-based)
+
+
+@pytest.fixture(scope="module")
+def km():
+    return KinematicModel.from_trim(None, 3.0, 0.5)
+
+
+@pytest.fixture(scope="module")
+def ocp():
+    return LandingOCP()
+
+
+@pytest.fixture(scope="module")
+def paper_refs(ocp, km):
+    sc = load_scenario("paper")
+    out = []
+    for x in sc.initial_states():
+        pr = LandingProblem(x0=(x[0], x[1], x[2], x[5]), model=km, target=(0.0, 0.0))
+        out.append(ocp.solve_best_branch(pr))
+    return out
+
+
+# ------------------------------------------------------------------- collocation
+@pytest.mark.parametrize("d", [1, 2, 3, 5])
+def test_radau_basis_integrates_and_differentiates_polynomials_exactly(d):
+    b = radau_basis(d)
+    assert b.tau[-1] == pytest.approx(1.0)
+    for p in range(d + 1):  # degree-d polynomials are represented exactly
+        vals = b.tau**p
+        np.testing.assert_allclose(vals @ b.C, p * b.tau ** max(p - 1, 0) * (p > 0), atol=1e-10)
+        assert vals @ b.D == pytest.approx(1.0)
+        assert b.B @ vals == pytest.approx(1.0 / (p + 1))
+
+
+# ------------------------------------------------------------------- landing OCP
+def test_solutions_reach_the_centre_and_reintegrate_exactly(paper_refs, km):
+    """Re-integrating eq. 10 in closed form with the optimal piecewise-constant control
+    reproduces the collocation states to well within a metre."""
+    for sol in paper_refs:
+        assert sol.success and sol.reachable, sol.status
+        tr = sol.trajectory
+        x = np.array(sol.problem.x0, dtype=float)
+        bps = tr.breakpoints
+        worst = 0.0
+        for k in range(tr.elements):
+            x = km.propagate(x, tr.controls[k], bps[k + 1] - bps[k])
+            worst = max(worst, np.max(np.abs(x[:3] - tr.state(bps[k + 1])[0, :3])))
+        assert worst < 1.0
+        end = tr.state(tr.t_final)[0]
+        assert np.hypot(end[0], end[1]) < 0.5 and abs(end[2]) < 0.5
+        assert abs(end[3] - sol.psi_target) < math.radians(0.5)
+        assert np.all(np.abs(tr.controls) <= km.psi_dot_max + 1e-9)
+
+
+def test_beta_dominates_the_terminal_multipliers(paper_refs):
+    for sol in paper_refs:
+        assert sol.beta_ok and np.max(np.abs(sol.terminal_multipliers)) < 10.0
+
+
+def test_warm_start_converges_at_once(ocp, paper_refs):
+    sol = paper_refs[3]
+    again = ocp.solve(sol.problem, warm=sol)
+    assert again.success and again.iterations <= 3
+    assert again.control_energy == pytest.approx(sol.control_energy, rel=1e-6)
+
+
+def test_unreachable_point_returns_the_miss(ocp, km):
+    """Too far to glide: a solution still comes back, with the slack showing the miss."""
+    pr = LandingProblem(x0=(0.0, -800.0, 300.0, 0.0), model=km, target=(0.0, 2000.0))
+    sol = ocp.solve(pr)
+    assert sol.success and not sol.reachable
+    assert np.hypot(*sol.terminal_miss[:2]) > 500.0  # 2.8 km away, about 0.6 km of glide
+
+
+def test_trajectory_sampling_includes_every_control_switch(paper_refs):
+    tr = paper_refs[0].trajectory
+    s = tr.sample(1.0)
+    t = np.array(s["t"])
+    assert np.all(np.diff(t) <= 1.0 + 1e-9) and t[0] == tr.t0 and t[-1] == pytest.approx(tr.t_final)
+    for b in tr.breakpoints:
+        assert np.min(np.abs(t - b)) < 1e-9
+    # u_psi[k] is the control on [t[k], t[k+1]).
+    mid = 0.5 * (t[:-1] + t[1:])
+    np.testing.assert_allclose(np.array(s["u_psi"])[:-1], tr.control(mid))
+
+
+# ---------------------------------------------------------------------- pricing
+@pytest.mark.parametrize("radius, tol1, tol2", [(100.0, 0.02, 0.01), (250.0, 0.10, 0.03)])
+def test_sensitivity_prices_match_resolves(ocp, km, paper_refs, radius, tol1, tol2):
+    ang = np.linspace(0, 2 * np.pi, 6, endpoint=False) + 0.3
+    pts = np.c_[radius * np.cos(ang), radius * np.sin(ang)]
+    for ref in paper_refs[::2]:
+        pp = price_points(ocp, ref, pts)
+        resolved = np.array([
+            ocp.solve(LandingProblem(x0=ref.problem.x0, model=km, target=tuple(p)), warm=ref).control_energy
+            for p in pts
+        ])
+        assert np.max(np.abs(pp.first_order / resolved - 1)) < tol1
+        assert np.max(np.abs(pp.second_order / resolved - 1)) < tol2
+
+
+def test_prediction_is_a_better_warm_start(ocp, km, paper_refs):
+    ref = paper_refs[4]
+    pts = np.array([[100.0, 0.0]])
+    pp = price_points(ocp, ref, pts)
+    pr = LandingProblem(x0=ref.problem.x0, model=km, target=(100.0, 0.0))
+    from_pred = ocp.solve(pr, warm=pp.predicted_primal(0), psi_target=ref.psi_target)
+    cold = ocp.solve(pr, psi_target=ref.psi_target)
+    assert from_pred.success
+    assert from_pred.control_energy == pytest.approx(cold.control_energy, rel=1e-5)
+    assert from_pred.iterations <= cold.iterations
+
+
+# -------------------------------------------------------------------- allocation
+def test_paper_table2_assignment():
+    a = allocate(TABLE2)
+    assert a == TABLE2_MARKED
+    assert assignment_cost(TABLE2, a) == pytest.approx(67.32, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("shape", [(5, 5), (4, 6)])
+def test_allocation_matches_brute_force(seed, shape):
+    R = np.random.default_rng(seed).uniform(0, 10, shape)
+    a = allocate(R)
+    assert len(set(a)) == shape[0]
+    best = min(sum(R[i, k] for i, k in enumerate(p)) for p in itertools.permutations(range(shape[1]), shape[0]))
+    assert assignment_cost(R, a) == pytest.approx(best)
+
+
+@pytest.mark.parametrize("R, msg", [
+    (np.ones((3, 2)), "only 2 landing points"),
+    (np.array([[1.0, np.nan], [2.0, 3.0]]), "finite"),
+    (np.array([[1.0, np.inf], [2.0, 3.0]]), "finite"),
+    (np.ones(3), "2-D"),
+])
+def test_allocation_rejects_bad_matrices(R, msg):
+    with pytest.raises(AllocationError, match=msg):
+        allocate(R)
