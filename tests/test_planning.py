@@ -163,3 +163,67 @@ def test_allocation_matches_brute_force(seed, shape):
 def test_allocation_rejects_bad_matrices(R, msg):
     with pytest.raises(AllocationError, match=msg):
         allocate(R)
+
+
+def test_sensitivity_solves_the_kkt_system_of_eq_16(ocp, paper_refs):
+    """Independent check of eq. 16-17: assemble the KKT matrix at the solution (active
+    bounds fixed), solve M ds = -N_theta, and compare with CasADi's forward derivative."""
+    import casadi as ca
+    import scipy.sparse as sps
+    import scipy.sparse.linalg as spl
+
+    ref = paper_refs[1]
+    nlp = ocp._nlp
+    lam = ca.MX.sym("lam", nlp["g"].numel())
+    L = nlp["f"] + ca.dot(lam, nlp["g"])
+    H = ca.Function("H", [nlp["x"], nlp["p"], lam], [ca.hessian(L, nlp["x"])[0]])
+    J = ca.Function("J", [nlp["x"], nlp["p"]], [ca.jacobian(nlp["g"], nlp["x"])])
+    G = ca.Function("G", [nlp["x"], nlp["p"]], [ca.jacobian(nlp["g"], nlp["p"])[:, 0:2]])
+    P = ref.problem.parameters(ref.psi_target)
+    Hm, Jm, Gm = H(ref.w, P, ref.lam_g).sparse(), J(ref.w, P).sparse(), np.asarray(G(ref.w, P))
+    free = np.flatnonzero(np.abs(ref.lam_w) < 1e-6)
+    K = sps.bmat([[Hm[free][:, free], Jm[:, free].T], [Jm[:, free], None]], format="csc")
+    sol = spl.splu(K).solve(np.vstack([np.zeros((free.size, 2)), -Gm]))
+    dw = np.zeros((ocp.n_w, 2))
+    dw[free] = sol[: free.size]
+    pp = price_points(ocp, ref, [[50.0, 50.0]])
+    np.testing.assert_allclose(dw, pp.dw_dtheta, atol=1e-7)
+    # Envelope theorem: the value gradient is the multiplier term lam' dg/dtheta.
+    np.testing.assert_allclose(Gm.T @ ref.lam_g, pp.gradient, rtol=1e-5, atol=1e-9)
+
+
+def test_plan_command_writes_a_consistent_plan(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path), "--verify-sensitivity"])
+    assert res.exit_code == 0, res.output + res.stderr
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    for key in ("landing_points", "cost_matrix", "cost_matrix_resolved", "assignment", "kinematic", "trajectories",
+                "timing_s", "solves"):
+        assert key in plan
+    R = np.array(plan["cost_matrix"])
+    Rr = np.array(plan["cost_matrix_resolved"])
+    assert R.shape == (6, 6) and np.max(np.abs(R / Rr - 1)) < 0.01
+    assert sorted(plan["assignment"]) == list(range(6))
+    assert plan["assignment"] == allocate(R)
+    for key in ("pricing", "resolve", "allocation", "trajectories"):
+        assert plan["timing_s"][key] >= 0
+    assert all(s["success"] for s in plan["solves"])
+    # Integrating eq. 10 with the sampled controls (u_psi[k] on [t_k, t_k+1)) reproduces the states.
+    for tr, kin in zip(plan["trajectories"], plan["kinematic"]):
+        km = KinematicModel(v_h=kin["v_h"], v_d=kin["v_d"], psi_dot_max=kin["psi_dot_max"], w_x=kin["w_x"])
+        t = np.array(tr["t"])
+        X = np.c_[tr["x"], tr["y"], tr["h"], tr["psi"]]
+        assert np.all(np.diff(t) <= 1.0 + 1e-9)
+        x = X[0]
+        for k in range(len(t) - 1):
+            x = km.propagate(x, tr["u_psi"][k], t[k + 1] - t[k])
+            assert np.max(np.abs(x[:3] - X[k + 1, :3])) < 1.0
+        lp = plan["landing_points"][tr["landing_point"]]
+        assert np.hypot(X[-1, 0] - lp[0], X[-1, 1] - lp[1]) < 1.0 and tr["reachable"]
+    assert (tmp_path / "plan_3d.png").exists()
+    assert "[" in res.output  # the Table 2-style matrix with the assignment marked

@@ -178,5 +178,73 @@ def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None
         sys.exit(130)
 
 
+def _cost_table(R, assignment) -> str:
+    n, m = R.shape
+    lines = ["parafoil " + "".join(f"{'LP ' + str(k + 1):>10}" for k in range(m))]
+    for i in range(n):
+        cells = []
+        for k in range(m):
+            v = f"{R[i, k]:.4f}"
+            cells.append(f"{'[' + v + ']' if assignment[i] == k else v:>10}")
+        lines.append(f"{i + 1:>8} " + "".join(cells))
+    return "\n".join(lines)
+
+
+@main.command("plan")
+@click.argument("scenario", default="paper")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
+@click.option("--verify-sensitivity", is_flag=True, help="Also re-solve every (parafoil, point) pair.")
+@click.option("--elements", type=click.IntRange(min=2), default=None, help="Collocation elements (default 30).")
+@click.option("--degree", type=click.IntRange(1, 9), default=None, help="Radau degree (default 3).")
+def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree) -> None:
+    """Price every landing point by NLP sensitivity, allocate, and plan each parafoil (eq. 11-21)."""
+    from .models.kinematic import KinematicModel
+    from .planning.landing import LandingSettings
+    from .planning.plan import plan_landing
+    from .report.figures import trajectories_3d
+    from .report.outputs import write_json
+
+    sc = _load(scenario)
+    kw = {}
+    if elements is not None:
+        kw["elements"] = elements
+    if degree is not None:
+        kw["degree"] = degree
+    settings = LandingSettings(**kw)
+    out.mkdir(parents=True, exist_ok=True)
+    x0 = sc.initial_states()
+    starts = x0[:, [0, 1, 2, 5]]
+    km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
+    click.echo(f"plan {sc.name}: {sc.n} parafoils, {len(sc.landing.points)} landing points "
+               f"(v_h = {km.v_h:.2f} m/s, v_d = {km.v_d:.2f} m/s, psi_dot_max = {km.psi_dot_max:.4f} rad/s)", err=True)
+    plan = plan_landing(starts, [km] * sc.n, sc.landing.points_array(), center=sc.landing.center,
+                        z_f=sc.landing.altitude, psi_f=sc.landing.heading, settings=settings,
+                        verify=verify_sensitivity)
+    data = {"scenario": sc.name, "settings": {"elements": settings.elements, "degree": settings.degree,
+                                              "beta": settings.beta}, **plan.to_dict()}
+    write_json(out / "plan.json", data)
+    rows = []
+    for i, tr in enumerate(data["trajectories"]):
+        rows.append(np.column_stack([tr["t"], np.full(len(tr["t"]), i + 1), tr["x"], tr["y"], tr["h"]]))
+    trajectories_3d(out / "plan_3d.png", np.vstack(rows), sc.landing.points_array(), sc.landing.center,
+                    sc.landing.area_radius, f"{sc.name}: planned landing trajectories")
+    click.echo("control energy R (sensitivity, second order); [ ] = assigned")
+    click.echo(_cost_table(plan.cost_matrix, plan.assignment))
+    if plan.cost_matrix_resolved is not None:
+        err = np.abs(plan.cost_matrix / plan.cost_matrix_resolved - 1)
+        click.echo(f"sensitivity vs re-solve: max relative error {np.nanmax(err):.2e}")
+    t = plan.timing_s
+    click.echo("timing: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
+    failed = [s for s in plan.solves if not s["success"]]
+    for s in failed:
+        click.echo(f"solve failed: {s['kind']} parafoil {s['parafoil']}: {s['status']}", err=True)
+    for i, sol in enumerate(plan.solutions):
+        if not sol.reachable:
+            miss = float(np.hypot(*sol.terminal_miss[:2]))
+            click.echo(f"parafoil {i + 1}: landing point {plan.assignment[i] + 1} not reachable "
+                       f"(miss {miss:.1f} m)", err=True)
+    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -65,7 +65,7 @@ class LandingSettings:
         IPOPT convergence tolerance.
     """
 
-    elements: int = 20
+    elements: int = 30
     degree: int = 3
     beta: float = 10.0
     max_iter: int = 300

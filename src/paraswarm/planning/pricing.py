@@ -113,8 +113,9 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points) -> PointPr
 
 def _silence_mumps_at_exit() -> None:
     """MUMPS, used for the sensitivity solves, prints a banner on stdout when CasADi
-    releases it at interpreter exit; everything of ours is flushed by then, so the C
-    stdout is pointed at /dev/null for the teardown only."""
+    releases it at interpreter exit; everything of ours (tracebacks included) is
+    written by then, so the C-level stdout and stderr point at /dev/null for the
+    teardown only."""
     import atexit
     import os
     import sys
@@ -122,8 +123,10 @@ def _silence_mumps_at_exit() -> None:
     def _quiet():
         try:
             sys.stdout.flush()
+            sys.stderr.flush()
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
         except (OSError, ValueError):
             pass
 

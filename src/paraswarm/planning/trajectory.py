@@ -57,7 +57,7 @@ class KinematicTrajectory:
     def _locate(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
         s = (t - self.t0) / self.duration * self.elements
-        k = np.clip(np.floor(s).astype(int), 0, self.elements - 1)
+        k = np.clip(np.floor(s + 1e-9).astype(int), 0, self.elements - 1)  # breakpoints belong right
         return t, k, s - k
 
     def state(self, t) -> np.ndarray:
