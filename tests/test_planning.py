@@ -78,9 +78,12 @@ def test_solutions_reach_the_centre_and_reintegrate_exactly(paper_refs, km):
         assert np.all(np.abs(tr.controls) <= km.psi_dot_max + 1e-9)
 
 
-def test_beta_dominates_the_terminal_multipliers(paper_refs):
+def test_beta_dominates_the_terminal_multipliers(paper_refs, km):
     for sol in paper_refs:
         assert sol.beta_ok and np.max(np.abs(sol.terminal_multipliers)) < 10.0
+    # A penalty weight below the multipliers trades the landing point away, and says so.
+    weak = LandingOCP(LandingSettings(beta=1e-5)).solve(paper_refs[0].problem, psi_target=paper_refs[0].psi_target)
+    assert not weak.beta_ok and not weak.reachable
 
 
 def test_warm_start_converges_at_once(ocp, paper_refs):
@@ -94,7 +97,7 @@ def test_unreachable_point_returns_the_miss(ocp, km):
     """Too far to glide: a solution still comes back, with the slack showing the miss."""
     pr = LandingProblem(x0=(0.0, -800.0, 300.0, 0.0), model=km, target=(0.0, 2000.0))
     sol = ocp.solve(pr)
-    assert sol.success and not sol.reachable
+    assert sol.success and not sol.reachable and not sol.beta_ok  # the penalty saturates
     assert np.hypot(*sol.terminal_miss[:2]) > 500.0  # 2.8 km away, about 0.6 km of glide
 
 

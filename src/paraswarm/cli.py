@@ -196,7 +196,9 @@ def _cost_table(R, assignment) -> str:
 @click.option("--verify-sensitivity", is_flag=True, help="Also re-solve every (parafoil, point) pair.")
 @click.option("--elements", type=click.IntRange(min=2), default=None, help="Collocation elements (default 30).")
 @click.option("--degree", type=click.IntRange(1, 9), default=None, help="Radau degree (default 3).")
-def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree) -> None:
+@click.option("--beta", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="l1 penalty weight of the terminal conditions (default 10).")
+def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree, beta) -> None:
     """Price every landing point by NLP sensitivity, allocate, and plan each parafoil (eq. 11-21)."""
     from .models.kinematic import KinematicModel
     from .planning.landing import LandingSettings
@@ -210,6 +212,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
         kw["elements"] = elements
     if degree is not None:
         kw["degree"] = degree
+    if beta is not None:
+        kw["beta"] = beta
     settings = LandingSettings(**kw)
     out.mkdir(parents=True, exist_ok=True)
     x0 = sc.initial_states()
@@ -235,6 +239,12 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
         click.echo(f"sensitivity vs re-solve: max relative error {np.nanmax(err):.2e}")
     t = plan.timing_s
     click.echo("timing: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
+    weak = [s for s in plan.solves if s["success"] and not s["beta_ok"]]
+    if weak:
+        click.echo(f"warning: in {len(weak)} solves a terminal multiplier saturates at beta = {settings.beta:g} "
+                   "with a nonzero miss (the paper's beta >= ||lambda||_inf fails): the l1 penalty is not exact "
+                   "there; re-run with a larger --beta (e.g. 10x), and points that still miss are unreachable",
+                   err=True)
     failed = [s for s in plan.solves if not s["success"]]
     for s in failed:
         click.echo(f"solve failed: {s['kind']} parafoil {s['parafoil']}: {s['status']}", err=True)

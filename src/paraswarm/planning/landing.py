@@ -150,7 +150,9 @@ class LandingSolution:
     terminal_multipliers : ndarray (4,)
         Multipliers of the four terminal equalities.
     beta_ok : bool
-        ``beta >= ||lambda||_inf`` as the paper requires for an exact penalty.
+        ``beta > ||lambda||_inf`` as the paper requires for an exact penalty: False when
+        a terminal multiplier saturates at ``beta`` with a nonzero miss (remedy: raise
+        ``LandingSettings.beta``; if the miss persists the point is unreachable).
     trajectory : KinematicTrajectory
     w, lam_w, lam_g, lam_p : ndarray
         Primal and dual solution (for warm starts and sensitivities).
@@ -384,7 +386,11 @@ class LandingOCP:
             objective=float(sol["f"]),
             terminal_miss=miss,
             terminal_multipliers=lam_term,
-            beta_ok=bool(np.max(np.abs(lam_term)) <= self.settings.beta * (1 + 1e-6)),
+            # At a solution of the penalised problem |lambda| <= beta always holds; the
+            # paper's condition beta >= ||lambda||_inf fails exactly where a multiplier
+            # saturates at beta with a nonzero miss: the penalty is then inexact (beta
+            # too small) or the condition is unreachable.
+            beta_ok=bool(np.all((np.abs(lam_term) < self.settings.beta * (1 - 1e-3)) | (np.abs(miss) < 1e-6))),
             trajectory=traj,
             w=w,
             lam_w=np.asarray(sol["lam_x"]).ravel(),
