@@ -230,3 +230,17 @@ def test_plan_command_writes_a_consistent_plan(tmp_path):
         assert np.hypot(X[-1, 0] - lp[0], X[-1, 1] - lp[1]) < 1.0 and tr["reachable"]
     assert (tmp_path / "plan_3d.png").exists()
     assert "[" in res.output  # the Table 2-style matrix with the assignment marked
+
+
+def test_failed_solves_are_reported_and_the_plan_carries_on(km):
+    """An IPOPT failure (iteration limit) is recorded per solve with its status; no exception."""
+    from paraswarm.planning.plan import plan_landing
+
+    sc = load_scenario("paper")
+    starts = sc.initial_states()[:3][:, [0, 1, 2, 5]]
+    plan = plan_landing(starts, [km] * 3, sc.landing.points_array()[:3], settings=LandingSettings(max_iter=2))
+    assert len(plan.solutions) == 3 and sorted(plan.assignment) == [0, 1, 2]
+    failed = [s for s in plan.solves if not s["success"]]
+    assert failed and all(s["status"] == "Maximum_Iterations_Exceeded" for s in failed)
+    assert {s["kind"] for s in plan.solves} == {"reference", "assigned"}
+    assert np.all(np.isfinite(plan.cost_matrix))
