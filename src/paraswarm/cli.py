@@ -137,10 +137,8 @@ def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None
     progress = _Progress()
     complete = True
     try:
-        sim.set_controls(np.full((sc.n, 2), brake))
-        while not sim.all_landed:
-            sim.advance(1.0)
-            progress(f"simulate {sc.name}: t = {sim.t:6.1f} s, airborne {int(sim.airborne.sum())}/{sc.n}", sim.t)
+        sim.run_open_loop(np.full((sc.n, 2), brake), progress=lambda m: progress(
+            f"simulate {sc.name}: t = {m.t:6.1f} s, airborne {int(m.airborne.sum())}/{sc.n}", m.t))
     except KeyboardInterrupt:
         complete = False
         click.echo("\ninterrupted: writing what was simulated so far", err=True)

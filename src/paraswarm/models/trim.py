@@ -123,20 +123,30 @@ def trim(params: ParafoilParams | None = None, delta_s: float = 0.0, delta_a: fl
         Newton's method did not converge.
     """
     params = params or ParafoilParams()
+    _check_eq3(delta_s, delta_a)
+    z = _continue(params, delta_s, _straight_glide(params, delta_s), 0.0, delta_a)
+    return _trim_point(params, delta_s, delta_a, z)
+
+
+def _check_eq3(delta_s: float, delta_a: float) -> None:
     if delta_s < 0 or delta_s + abs(delta_a) > 1 + 1e-12:
         raise ValueError(
             f"trim: deflections must satisfy 0 <= delta_s and delta_s + |delta_a| <= 1 (eq. 3), "
             f"got delta_s={delta_s}, delta_a={delta_a}"
         )
-    # Straight glide first, from a guess at the moment-balance angle of attack.
+
+
+def _straight_glide(params: ParafoilParams, delta_s: float) -> np.ndarray:
+    """Newton from a guess at the moment-balance angle of attack."""
     a0 = -params.C_m0 / params.C_malpha
-    guess = np.array([0.0, 0.0, 17.0 * np.cos(a0), 0.0, 17.0 * np.sin(a0), 0.0])
-    z = _solve(params, delta_s, 0.0, guess)
-    # Continue in delta_a so Newton always starts close to the turn solution.
-    if delta_a != 0.0:
-        for da in np.linspace(0.0, delta_a, 1 + int(np.ceil(abs(delta_a) / 0.05)))[1:]:
-            z = _solve(params, delta_s, float(da), z)
-    return _trim_point(params, delta_s, delta_a, z)
+    return _solve(params, delta_s, 0.0, np.array([0.0, 0.0, 17.0 * np.cos(a0), 0.0, 17.0 * np.sin(a0), 0.0]))
+
+
+def _continue(params: ParafoilParams, delta_s: float, z: np.ndarray, da_from: float, da_to: float) -> np.ndarray:
+    """Continue a trim solution in delta_a (steps <= 0.05) so Newton always starts close."""
+    for da in np.linspace(da_from, da_to, 1 + int(np.ceil(abs(da_to - da_from) / 0.05)))[1:]:
+        z = _solve(params, delta_s, float(da), z)
+    return z
 
 
 def _trim_point(params: ParafoilParams, delta_s: float, delta_a: float, z: np.ndarray) -> TrimPoint:
@@ -173,12 +183,11 @@ def turn_rate_curve(
     if delta_a is None:
         delta_a = np.linspace(0.0, 1.0 - delta_s, 11)
     out = []
-    a0 = -params.C_m0 / params.C_malpha
-    z = _solve(params, delta_s, 0.0, np.array([0.0, 0.0, 17.0 * np.cos(a0), 0.0, 17.0 * np.sin(a0), 0.0]))
+    z = _straight_glide(params, delta_s)
     prev = 0.0
     for da in np.asarray(delta_a, dtype=float):
-        for step in np.linspace(prev, da, 1 + int(np.ceil(abs(da - prev) / 0.05)))[1:]:
-            z = _solve(params, delta_s, float(step), z)
+        _check_eq3(delta_s, float(da))
+        z = _continue(params, delta_s, z, prev, float(da))
         prev = float(da)
         out.append(_trim_point(params, delta_s, float(da), z))
     return out

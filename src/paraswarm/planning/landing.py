@@ -112,11 +112,14 @@ class LandingProblem:
         if not self.x0[2] > self.z_f:
             raise ValueError(f"LandingProblem: start altitude {self.x0[2]} m must be above z_f = {self.z_f} m")
 
+    @property
+    def nearest_branch(self) -> int:
+        """The branch ``k`` whose target ``psi_f + 2 pi k`` is nearest the start heading."""
+        return round((self.x0[3] - self.psi_f) / (2 * math.pi))
+
     def branch_target(self, k: int | None = None) -> float:
-        """Terminal heading ``psi_f + 2 pi k``; default ``k``: nearest the start heading."""
-        if k is None:
-            k = round((self.x0[3] - self.psi_f) / (2 * math.pi))
-        return self.psi_f + 2 * math.pi * k
+        """Terminal heading ``psi_f + 2 pi k``; default ``k``: :attr:`nearest_branch`."""
+        return self.psi_f + 2 * math.pi * (self.nearest_branch if k is None else k)
 
     def parameters(self, psi_target: float) -> np.ndarray:
         """The NLP parameter vector ``P``."""
@@ -298,7 +301,7 @@ class LandingOCP:
         ``k0`` is the branch nearest the start heading; a vehicle may do better turning
         the other way into the wind.
         """
-        k0 = round((problem.x0[3] - problem.psi_f) / (2 * math.pi))
+        k0 = problem.nearest_branch
         best = None
         for b in branches:
             sol = self.solve(problem, psi_target=problem.branch_target(k0 + b))

@@ -99,6 +99,9 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     ocp = ocp or LandingOCP(settings)
     solves: list[dict] = []
 
+    def problem(i: int, target) -> LandingProblem:
+        return LandingProblem(x0=tuple(starts[i]), model=models[i], target=tuple(target), z_f=z_f, psi_f=psi_f, t0=t0)
+
     def record(kind, i, sol, k=None):
         solves.append({"kind": kind, "parafoil": i + 1, **({"point": k} if k is not None else {}), **sol.stats()})
 
@@ -106,8 +109,7 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     t_a = time.perf_counter()
     refs = []
     for i in range(n):
-        pr = LandingProblem(x0=tuple(starts[i]), model=models[i], target=tuple(center), z_f=z_f, psi_f=psi_f, t0=t0)
-        sol = ocp.solve_best_branch(pr)
+        sol = ocp.solve_best_branch(problem(i, center))
         record("reference", i, sol)
         refs.append(sol)
     t_ref = time.perf_counter() - t_a
@@ -133,10 +135,7 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
         t_b = time.perf_counter()
         for i, ref in enumerate(refs):
             for k in range(m):
-                pr = LandingProblem(x0=tuple(starts[i]), model=models[i], target=tuple(pts[k]), z_f=z_f,
-                                    psi_f=psi_f, t0=t0)
-                sol = ocp.solve(pr, warm=ref if ref.success else None,
-                                psi_target=ref.psi_target)
+                sol = ocp.solve(problem(i, pts[k]), warm=ref if ref.success else None, psi_target=ref.psi_target)
                 record("verify", i, sol, k)
                 R_res[i, k] = sol.control_energy if sol.success else np.nan
         t_res = time.perf_counter() - t_b
@@ -148,7 +147,7 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     t_d = time.perf_counter()
     sols = []
     for i, k in enumerate(assignment):
-        pr = LandingProblem(x0=tuple(starts[i]), model=models[i], target=tuple(pts[k]), z_f=z_f, psi_f=psi_f, t0=t0)
+        pr = problem(i, pts[k])
         pp = pricing[i]
         warm = pp.predicted_primal(k) if pp is not None else None
         sol = ocp.solve(pr, warm=warm, psi_target=refs[i].psi_target)

@@ -165,28 +165,39 @@ def transition_u(theta):
     return phi, np.sqrt(-np.expm1(-2 * theta))
 
 
+def _vw_coefficients(theta):
+    """Entries of the exact normalised second-order step for ``theta = V dt / L``.
+
+    ``Phi = [[e + et, et], [-et, e - et]]`` with ``e = exp(-theta)``, ``et = e theta``,
+    and the lower Cholesky factor ``[[l11, 0], [l21, l22]]`` of ``Q = I - Phi Phi^T``
+    (written to avoid cancellation for small theta).
+    """
+    t = np.asarray(theta, dtype=float)
+    e = np.exp(-t)
+    et = e * t
+    e2 = e * e
+    one_m = -np.expm1(-2 * t)
+    q11 = np.maximum(one_m - e2 * (2 * t + 2 * t * t), 0.0)
+    q12 = e2 * (2 * t * t)
+    q22 = one_m - e2 * (2 * t * t - 2 * t)
+    l11 = np.sqrt(q11)
+    l21 = np.divide(q12, l11, out=np.zeros_like(q12), where=l11 > 0)
+    l22 = np.sqrt(np.maximum(q22 - l21 * l21, 0.0))
+    return e, et, l11, l21, l22
+
+
 def transition_vw(theta):
     """Normalised second-order transition ``Phi`` (..., 2, 2) and noise Cholesky factor.
 
     Exact for the critically damped shaping filter: ``Phi = e^{-t} [[1+t, t], [-t, 1-t]]``,
     noise covariance ``Q = I - Phi Phi^T`` (stationary covariance identity).
     """
-    t = np.asarray(theta, dtype=float)
-    e = np.exp(-t)
-    Phi = np.empty(t.shape + (2, 2))
-    Phi[..., 0, 0] = e * (1 + t)
-    Phi[..., 0, 1] = e * t
-    Phi[..., 1, 0] = -e * t
-    Phi[..., 1, 1] = e * (1 - t)
-    e2 = e * e
-    # Q = I - Phi Phi^T, written to avoid cancellation for small t.
-    q11 = -np.expm1(-2 * t) - e2 * (2 * t + 2 * t * t)
-    q12 = e2 * (2 * t * t)
-    q22 = -np.expm1(-2 * t) - e2 * (2 * t * t - 2 * t)
-    q11 = np.maximum(q11, 0.0)
-    l11 = np.sqrt(q11)
-    l21 = np.where(l11 > 0, q12 / np.where(l11 > 0, l11, 1.0), 0.0)
-    l22 = np.sqrt(np.maximum(q22 - l21 * l21, 0.0))
+    e, et, l11, l21, l22 = _vw_coefficients(theta)
+    Phi = np.empty(np.shape(e) + (2, 2))
+    Phi[..., 0, 0] = e + et
+    Phi[..., 0, 1] = et
+    Phi[..., 1, 0] = -et
+    Phi[..., 1, 1] = e - et
     Lc = np.zeros_like(Phi)
     Lc[..., 0, 0] = l11
     Lc[..., 1, 0] = l21
@@ -195,17 +206,8 @@ def transition_vw(theta):
 
 
 def _advance_vw(z1, z2, theta, xi1, xi2):
-    """Exact normalised second-order step (as :func:`transition_vw`), fused and vectorised."""
-    e = np.exp(-theta)
-    et = e * theta
-    e2 = e * e
-    one_m = -np.expm1(-2 * theta)
-    q11 = np.maximum(one_m - e2 * (2 * theta + 2 * theta * theta), 0.0)
-    q12 = e2 * (2 * theta * theta)
-    q22 = one_m - e2 * (2 * theta * theta - 2 * theta)
-    l11 = np.sqrt(q11)
-    l21 = np.divide(q12, l11, out=np.zeros_like(q12), where=l11 > 0)
-    l22 = np.sqrt(np.maximum(q22 - l21 * l21, 0.0))
+    """One exact normalised second-order step (:func:`transition_vw`), without building matrices."""
+    e, et, l11, l21, l22 = _vw_coefficients(theta)
     n1 = (e + et) * z1 + et * z2 + l11 * xi1
     n2 = -et * z1 + (e - et) * z2 + l21 * xi1 + l22 * xi2
     return n1, n2
