@@ -20,13 +20,14 @@ from paraswarm.planning.pricing import price_points
 from paraswarm.scenario import load_scenario
 
 
-def main() -> None:
+def main() -> LandingOCP:
     sc = load_scenario("paper")
     km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
     ocp = LandingOCP()
     starts = sc.initial_states()[:, [0, 1, 2, 5]]
     pts = sc.landing.points_array()
-    cold, warm, price_t, resolve_t = [], [], [], []
+    cold, warm, price_t, price_c, resolve_t = [], [], [], [], []
+    table_est, table_res = [], []
     err1, err2, err1_far, err2_far = [], [], [], []
     rng = np.random.default_rng(0)
     for x0 in starts:
@@ -39,10 +40,14 @@ def main() -> None:
         price_points(ocp, ref, pts)  # first call builds the derivative function
         pp = price_points(ocp, ref, pts)
         price_t.append(pp.time_s)
+        price_points(ocp, ref, pts, method="casadi")
+        price_c.append(price_points(ocp, ref, pts, method="casadi").time_s)
         t0 = time.perf_counter()
         res = np.array([ocp.solve(LandingProblem(x0=tuple(x0), model=km, target=tuple(p)), warm=ref).control_energy
                         for p in pts])
         resolve_t.append(time.perf_counter() - t0)
+        table_est.append(pp.second_order)
+        table_res.append(res)
         err1.extend(np.abs(pp.first_order / res - 1))
         err2.extend(np.abs(pp.second_order / res - 1))
         r = rng.uniform(100, 250, 8)
@@ -58,6 +63,12 @@ def main() -> None:
     P, Rt = np.sum(price_t), np.sum(resolve_t)
     print(f"pricing 6 points x 6 parafoils: sensitivity {P * 1e3:.1f} ms, warm re-solves {Rt * 1e3:.1f} ms, "
           f"ratio {P / Rt:.3f}")
+    print(f"  CasADi's solver forward derivative instead: {np.sum(price_c) * 1e3:.1f} ms, "
+          f"ratio {np.sum(price_c) / Rt:.3f}")
+    print("paper scenario, second-order estimate / re-solved R (rows parafoils, columns landing points):")
+    for i, (e, r) in enumerate(zip(table_est, table_res)):
+        cells = "  ".join(f"{a:.5f}/{b:.5f}" for a, b in zip(e, r))
+        print(f"  {i + 1}: {cells}   max rel. err {np.max(np.abs(e / r - 1)):.1e}")
     print(f"  points 100 m from centre: max rel. error first order {max(err1):.2e}, second order {max(err2):.2e}")
     print(f"  points 100-250 m:         max rel. error first order {max(err1_far):.2e}, "
           f"second order {max(err2_far):.2e}")
@@ -69,7 +80,8 @@ def main() -> None:
         for _ in range(reps):
             allocate(R)
         print(f"allocation {n}x{n}: {(time.perf_counter() - t0) / reps * 1e3:.3f} ms")
+    return ocp  # kept alive to interpreter exit, where the MUMPS teardown banner is silenced
 
 
 if __name__ == "__main__":
-    main()
+    _ocp = main()

@@ -168,9 +168,12 @@ def test_allocation_rejects_bad_matrices(R, msg):
         allocate(R)
 
 
-def test_sensitivity_solves_the_kkt_system_of_eq_16(ocp, paper_refs):
+@pytest.mark.parametrize("method", ["kkt", "casadi"])
+def test_sensitivity_solves_the_kkt_system_of_eq_16(ocp, paper_refs, method):
     """Independent check of eq. 16-17: assemble the KKT matrix at the solution (active
-    bounds fixed), solve M ds = -N_theta, and compare with CasADi's forward derivative."""
+    bounds fixed) from the MX graph, solve M ds = -N_theta by sparse LU, and compare
+    with both sensitivity paths (the banded structured solve and CasADi's forward
+    derivative)."""
     import casadi as ca
     import scipy.sparse as sps
     import scipy.sparse.linalg as spl
@@ -189,7 +192,7 @@ def test_sensitivity_solves_the_kkt_system_of_eq_16(ocp, paper_refs):
     sol = spl.splu(K).solve(np.vstack([np.zeros((free.size, 2)), -Gm]))
     dw = np.zeros((ocp.n_w, 2))
     dw[free] = sol[: free.size]
-    pp = price_points(ocp, ref, [[50.0, 50.0]])
+    pp = price_points(ocp, ref, [[50.0, 50.0]], method=method)
     np.testing.assert_allclose(dw, pp.dw_dtheta, atol=1e-7)
     # Envelope theorem: the value gradient is the multiplier term lam' dg/dtheta.
     np.testing.assert_allclose(Gm.T @ ref.lam_g, pp.gradient, rtol=1e-5, atol=1e-9)
@@ -244,3 +247,20 @@ def test_failed_solves_are_reported_and_the_plan_carries_on(km):
     assert failed and all(s["status"] == "Maximum_Iterations_Exceeded" for s in failed)
     assert {s["kind"] for s in plan.solves} == {"reference", "assigned"}
     assert np.all(np.isfinite(plan.cost_matrix))
+
+
+def test_pricing_falls_back_to_casadi_when_the_kkt_solve_is_singular(ocp, paper_refs, monkeypatch):
+    from paraswarm.planning import sensitivity
+
+    ref = paper_refs[2]
+    pts = [[80.0, -40.0], [-60.0, 30.0]]
+    expected = price_points(ocp, ref, pts, method="casadi")
+
+    def singular(*args, **kwargs):
+        raise sensitivity.SensitivityError("singular")
+
+    monkeypatch.setattr(ocp.kkt_sensitivity, "solve", singular)
+    got = price_points(ocp, ref, pts)
+    np.testing.assert_allclose(got.second_order, expected.second_order, rtol=1e-9)
+    with pytest.raises(ValueError, match="method must be"):
+        price_points(ocp, ref, pts, method="exact")

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..models.kinematic import KIN_PARAM_NAMES, KinematicModel, kinematic_function
 from .collocation import radau_basis
+from .sensitivity import KKTSensitivity
 from .trajectory import KinematicTrajectory
 
 __all__ = ["LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP", "P_THETA", "N_P"]
@@ -294,6 +295,13 @@ class LandingOCP:
         returns ``d(w, f, lam_g, lam_p) / d theta`` without solving again (eq. 17).
         """
         return self.solver.forward(2)
+
+    @cached_property
+    def kkt_sensitivity(self) -> KKTSensitivity:
+        """The fast structured KKT sensitivity solve (eq. 14-17) for this discretisation."""
+        t = self._g_term.start
+        # theta enters the terminal x, y rows; T and the terminal h row couple globally.
+        return KKTSensitivity(self, theta_rows=(t, t + 1), border_vars=(self._idx_T,), border_rows=(t + 2,))
 
     def solve_best_branch(self, problem: LandingProblem, branches=(-1, 0, 1)) -> LandingSolution:
         """Solve for the terminal-heading branches ``k0 + b`` and keep the best objective.

@@ -13,8 +13,9 @@ primal-dual solution (eq. 17). From it, for every landing point ``theta_k``:
 * the predicted primal-dual solution ``s_0 + ds`` (eq. 17), used as the warm start of
   the solve to the assigned point.
 
-CasADi computes these through the solver's forward derivative, which takes the
-converged solution as input and does not solve again.
+The sensitivity solve (eq. 16) is the structured KKT factorisation of
+:mod:`.sensitivity` by default, or CasADi's solver forward derivative; neither solves
+the NLP again.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .landing import P_THETA, LandingOCP, LandingSolution
+from .sensitivity import SensitivityError
 
 __all__ = ["PointPricing", "price_points"]
 
@@ -70,21 +72,60 @@ class PointPricing:
         return self.reference.lam_g + self.dlam_g_dtheta @ dth
 
 
-def price_points(ocp: LandingOCP, reference: LandingSolution, points) -> PointPricing:
+def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: str = "kkt") -> PointPricing:
     """Price landing ``points`` (M, 2) from the converged ``reference`` solution.
+
+    Parameters
+    ----------
+    ocp : LandingOCP
+    reference : LandingSolution
+        A converged solve of eq. 11 (to the area centre, eq. 12).
+    points : array_like (M, 2)
+    method : {"kkt", "casadi"}
+        ``"kkt"``: the structured KKT solve of :mod:`.sensitivity` (fast, default);
+        ``"casadi"``: CasADi's solver forward derivative (the generic path, slower). Both
+        solve the same eq. 16; the tests check they agree. If the structured solve meets
+        a singular matrix it falls back to ``"casadi"``.
 
     Raises
     ------
     ValueError
-        If the reference solve did not converge (its sensitivities are meaningless).
+        If the reference solve did not converge (its sensitivities are meaningless) or
+        ``method`` is unknown.
     """
     if not reference.success:
         raise ValueError(f"cannot price from a failed reference solve (status {reference.status})")
+    if method not in ("kkt", "casadi"):
+        raise ValueError(f"price_points: method must be 'kkt' or 'casadi', got {method!r}")
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     t0 = time.perf_counter()
     prob = reference.problem
     P = prob.parameters(reference.psi_target)
-    lbw, ubw = ocp.bounds(prob)
+    term = ocp._g_term.start
+    dw = None
+    if method == "kkt":
+        try:
+            dw, dlam_g = ocp.kkt_sensitivity.solve(reference.w, P, reference.lam_g, reference.lam_w)
+        except SensitivityError:
+            dw = None
+    if dw is None:
+        dw, dlam_g = _casadi_sensitivity(ocp, reference, P)
+    gradR = ocp.R_grad(reference.w).full().ravel() @ dw
+    # Envelope theorem: theta enters only as g_xy = ... - theta, so dJ*/dtheta = -lambda_xy
+    # (CasADi's lam_p[theta] is the same lambda_xy), and its Hessian is -dlambda_xy/dtheta.
+    g_val = -reference.lam_g[term:term + 2]
+    H = -dlam_g[term:term + 2, :]
+    H = 0.5 * (H + H.T)
+    dth = pts - np.asarray(prob.target)[None, :]
+    first = reference.control_energy + dth @ gradR
+    second = reference.objective + dth @ g_val + 0.5 * np.einsum("mi,ij,mj->m", dth, H, dth)
+    return PointPricing(points=pts, first_order=first, second_order=second, gradient=gradR, hessian=H,
+                        dw_dtheta=dw, dlam_g_dtheta=dlam_g, time_s=time.perf_counter() - t0, reference=reference)
+
+
+def _casadi_sensitivity(ocp: LandingOCP, reference: LandingSolution, P: np.ndarray):
+    """Eq. 16 through CasADi's solver forward derivative (no re-solve)."""
+    lbw, ubw = ocp.bounds(reference.problem)
     fwd_p = np.zeros((P.size, 2))
     fwd_p[P_THETA, :] = np.eye(2)
     zero_w = np.zeros((ocp.n_w, 2))
@@ -96,19 +137,7 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points) -> PointPr
         fwd_x0=zero_w, fwd_p=fwd_p, fwd_lbx=zero_w, fwd_ubx=zero_w, fwd_lbg=zero_g, fwd_ubg=zero_g,
         fwd_lam_x0=zero_w, fwd_lam_g0=zero_g,
     )
-    dw = np.asarray(res["fwd_x"])
-    dlam_g = np.asarray(res["fwd_lam_g"])
-    dlam_p = np.asarray(res["fwd_lam_p"])
-    gradR = np.asarray(ocp.R_grad(reference.w)).ravel() @ dw
-    # CasADi's lam_p is minus the gradient of the optimal value with respect to p.
-    g_val = -reference.lam_p[P_THETA]
-    H = -dlam_p[P_THETA, :]
-    H = 0.5 * (H + H.T)
-    dth = pts - np.asarray(prob.target)[None, :]
-    first = reference.control_energy + dth @ gradR
-    second = reference.objective + dth @ g_val + 0.5 * np.einsum("mi,ij,mj->m", dth, H, dth)
-    return PointPricing(points=pts, first_order=first, second_order=second, gradient=gradR, hessian=H,
-                        dw_dtheta=dw, dlam_g_dtheta=dlam_g, time_s=time.perf_counter() - t0, reference=reference)
+    return np.asarray(res["fwd_x"]), np.asarray(res["fwd_lam_g"])
 
 
 def _silence_mumps_at_exit() -> None:
