@@ -42,15 +42,19 @@ class RadauBasis:
     D: np.ndarray
     B: np.ndarray
 
-    def interpolate(self, values: np.ndarray, s) -> np.ndarray:
-        """Evaluate the element polynomial through ``values`` ((d + 1, n)) at ``s`` in [0, 1]."""
+    def weights(self, s) -> np.ndarray:
+        """Lagrange weights ``(len(s), d + 1)`` of the element nodes at ``s`` in [0, 1]."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         L = np.ones((s.size, self.degree + 1))
         for r in range(self.degree + 1):
             for m in range(self.degree + 1):
                 if m != r:
                     L[:, r] *= (s - self.tau[m]) / (self.tau[r] - self.tau[m])
-        return L @ values
+        return L
+
+    def interpolate(self, values: np.ndarray, s) -> np.ndarray:
+        """Evaluate the element polynomial through ``values`` ((d + 1, n)) at ``s`` in [0, 1]."""
+        return self.weights(s) @ values
 
 
 @lru_cache(maxsize=16)

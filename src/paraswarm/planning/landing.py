@@ -64,6 +64,35 @@ class LandingSettings:
         IPOPT time limit per solve, s.
     tol : float
         IPOPT convergence tolerance.
+    avoidance_window_s : float
+        Half-width ``W`` (s) of the trust region on the final time within which the
+        collision-avoidance problem (eq. 25) interpolates the frozen trajectories
+        exactly (see :meth:`LandingOCP._avoidance_constraints`).
+    avoidance_window_samples : int
+        Samples ``M`` of each frozen trajectory per collocation node across the region
+        (5 over +-1 s: at most 0.5 s apart, a chord error under 5 cm at the tightest
+        planned turn).
+    avoidance_mu_init : float
+        IPOPT's initial barrier parameter for a collision-avoidance solve warm-started
+        from a previous solution (``bench/replanning.py`` compares values).
+    avoidance_checks_per_element : int
+        Points per element, uniformly spaced in time, where eq. 24 is enforced (the
+        state there is the element's collocation polynomial; the collocation nodes alone
+        leave gaps of half an element).
+    avoidance_margin_m : float
+        Added to ``d_s`` at the check points. Between check points ``dt`` apart a pair
+        passing at relative speed ``v`` dips by at most ``v^2 dt^2 / (8 d_s)`` below
+        the check-point distance: 2 m covers 13.5 m/s at the default spacing (half an
+        element, ~2.1 s, for the paper's flights); the dense 0.1 s check after every
+        pass catches the rest.
+    avoidance_form : {"halfspace", "ball"}
+        ``"ball"``: eq. 24 as written, ``||r - r_s||^2 >= d_s^2`` (non-convex).
+        ``"halfspace"``: its linearisation about the current trajectory,
+        ``n . (r - r_s) >= d_s`` with ``n`` the unit vector from the obstacle to the
+        current position: a convex inner approximation (every feasible point is at least
+        ``d_s`` away) that keeps each parafoil on its side of the others. On the paper
+        scenario it converges in 20 IPOPT iterations where the ball form takes 40-140
+        depending on the start, at 0.4 % more control energy (``bench/replanning.py``).
     """
 
     elements: int = 30
@@ -72,6 +101,12 @@ class LandingSettings:
     max_iter: int = 300
     max_cpu_time: float = 5.0
     tol: float = 1e-8
+    avoidance_window_s: float = 1.0
+    avoidance_window_samples: int = 5
+    avoidance_mu_init: float = 1e-6
+    avoidance_checks_per_element: int = 2
+    avoidance_margin_m: float = 2.0
+    avoidance_form: str = "halfspace"
 
     def __post_init__(self):
         if self.elements < 2:
@@ -80,6 +115,18 @@ class LandingSettings:
             raise ValueError(f"LandingSettings.degree must lie in 1..9, got {self.degree}")
         if not self.beta > 0:
             raise ValueError(f"LandingSettings.beta must be positive, got {self.beta}")
+        if not self.avoidance_window_s > 0:
+            raise ValueError(f"LandingSettings.avoidance_window_s must be positive, got {self.avoidance_window_s}")
+        if self.avoidance_checks_per_element < 1:
+            raise ValueError("LandingSettings.avoidance_checks_per_element must be at least 1, "
+                             f"got {self.avoidance_checks_per_element}")
+        if self.avoidance_margin_m < 0:
+            raise ValueError(f"LandingSettings.avoidance_margin_m must be >= 0, got {self.avoidance_margin_m}")
+        if self.avoidance_form not in ("ball", "halfspace"):
+            raise ValueError(f"LandingSettings.avoidance_form must be 'ball' or 'halfspace', got {self.avoidance_form!r}")
+        if self.avoidance_window_samples < 2:
+            raise ValueError("LandingSettings.avoidance_window_samples must be at least 2, "
+                             f"got {self.avoidance_window_samples}")
 
 
 @dataclass(frozen=True)
@@ -202,8 +249,11 @@ class LandingOCP:
     settings : LandingSettings, optional
     """
 
-    def __init__(self, settings: LandingSettings | None = None):
+    def __init__(self, settings: LandingSettings | None = None, n_obstacles: int = 0):
+        if n_obstacles < 0:
+            raise ValueError(f"LandingOCP: n_obstacles must be >= 0, got {n_obstacles}")
         self.settings = settings or LandingSettings()
+        self.n_obstacles = int(n_obstacles)
         s = self.settings
         self.basis = radau_basis(s.degree)
         K, d = s.elements, s.degree
@@ -215,7 +265,9 @@ class LandingOCP:
         U = ca.MX.sym("U", K)
         sp = ca.MX.sym("sp", 4)
         sn = ca.MX.sym("sn", 4)
-        P = ca.MX.sym("P", N_P)
+        n_chk = K * s.avoidance_checks_per_element
+        n_obs_p = 3 * n_chk * s.avoidance_window_samples + 3 * n_chk  # per obstacle: samples, normals
+        P = ca.MX.sym("P", N_P + (3 + self.n_obstacles * n_obs_p if self.n_obstacles else 0))
         th = P[_P_KIN]
         C = self.basis.C
         h = T / K
@@ -236,6 +288,9 @@ class LandingOCP:
         x_end = X[:, -1]
         target = ca.vertcat(P[P_THETA], P[_P_ZF], P[_P_PSIF])
         g.append(x_end - target - sp + sn)
+        n_eq = sum(gi.numel() for gi in g)
+        if self.n_obstacles:
+            g.append(self._avoidance_constraints(X, T, P[N_P:]))
         R = h * ca.sumsqr(U)
         J = R + s.beta * (ca.sum1(sp) + ca.sum1(sn))
         self._w = ca.vertcat(T, ca.vec(X), U, sp, sn)
@@ -247,11 +302,107 @@ class LandingOCP:
         self._idx_U = slice(1 + 4 * self.n_nodes, 1 + 4 * self.n_nodes + K)
         self._idx_sp = slice(self._idx_U.stop, self._idx_U.stop + 4)
         self._idx_sn = slice(self._idx_sp.stop, self._idx_sp.stop + 4)
-        self._g_term = slice(self.n_g - 4, self.n_g)
+        self._g_term = slice(n_eq - 4, n_eq)
+        self._n_eq = n_eq
         self.R_fun = ca.Function("R", [self._w], [R])
         self.R_grad = ca.Function("R_grad", [self._w], [ca.gradient(R, self._w)])
         self._nlp = {"x": self._w, "p": P, "f": J, "g": self._g}
         self.solver = ca.nlpsol("landing", "ipopt", self._nlp, self._options(warm=False))
+
+    # ------------------------------------------------------- collision avoidance
+    #: How far below its touchdown point a landed obstacle is put (in units of d_s): a
+    #: parafoil on the ground is no longer airborne and imposes no constraint (eq. 22).
+    LANDED_DROP = 10.0
+
+    def _avoidance_constraints(self, X, T, Pobs):
+        """Eq. 24: ``||r(t_j) - r_s(t_j)||^2 - d_s^2 >= 0`` at every collocation time.
+
+        The node times ``t_j = tau_j T`` move with the free final time ``T``, so the
+        frozen trajectory is needed at a variable time. Within a trust region
+        ``|T - T_c| <= W`` about a centre ``T_c`` (the warm start's duration; the
+        terminal altitude condition pins ``T`` to the sink time in practice) each node's
+        obstacle position is the exact piecewise-linear interpolant, in ``T``, of the
+        frozen trajectory sampled at ``tau_j T_m`` for ``M`` values ``T_m`` uniformly
+        covering the region: one hat-function vector of ``T`` shared by every node and
+        obstacle, and a matrix-vector product per obstacle. :meth:`solve` re-centres and
+        solves again when ``T`` ends on the region's edge, so the region never binds.
+        The constraint is enforced at :meth:`check_times` (the start is excluded: it is
+        fixed, a violation there cannot be planned away) with ``d_s`` raised by
+        ``avoidance_margin_m``.
+        """
+        M = self.settings.avoidance_window_samples
+        K, d, c = self.settings.elements, self.settings.degree, self.settings.avoidance_checks_per_element
+        n = K * c
+        # States at the check points: the element's collocation polynomial, linear in X.
+        L = ca.DM(self.basis.interpolate(np.eye(d + 1), np.arange(1, c + 1) / c)).T  # (d+1, c)
+        Xc = ca.horzcat(*[ca.mtimes(X[0:3, k * d:(k + 1) * d + 1], L) for k in range(K)])  # (3, n)
+        d_s, Tc, W = Pobs[0] + self.settings.avoidance_margin_m, Pobs[1], Pobs[2]
+        s = (T - Tc + W) / (2 * W) * (M - 1)  # position on the window grid, 0..M-1
+        hats = ca.vertcat(*[ca.fmax(0, 1 - ca.fabs(s - m)) for m in range(M)])
+        out = []
+        size = 3 * n * M + 3 * n
+        for o in range(self.n_obstacles):
+            base = 3 + o * size
+            Q = ca.reshape(Pobs[base:base + 3 * n * M], 3 * n, M)
+            r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
+            if self.settings.avoidance_form == "ball":
+                out.append(ca.sum1((Xc - r_s) ** 2).T / d_s ** 2 - 1.0)  # eq. 24, scaled by d_s^2
+            else:  # half-space n . (r - r_s) >= d_s: inside eq. 24's feasible set, linear in r
+                normals = ca.reshape(Pobs[base + 3 * n * M:base + size], 3, n)
+                out.append(ca.sum1(normals * (Xc - r_s)).T / d_s - 1.0)
+        return ca.vertcat(*out)
+
+    def obstacle_parameters(self, frozen: list[KinematicTrajectory], t0: float, d_s: float, T_center: float,
+                            window: float, current: KinematicTrajectory | None = None) -> np.ndarray:
+        """Parameter tail for eq. 24: ``d_s``, the trust region, the frozen samples and,
+        for the half-space form, the separating normals.
+
+        ``frozen`` may hold fewer trajectories than ``n_obstacles``; the rest are
+        placed far below the ground (no constraint). A frozen parafoil is held at its
+        first state before its trajectory starts and is dropped ``LANDED_DROP * d_s``
+        below the ground after its touchdown. The half-space normals point from each
+        obstacle to ``current`` (the parafoil's present trajectory) at the check times
+        for duration ``T_center`` (straight up where the two coincide).
+        """
+        if len(frozen) > self.n_obstacles:
+            raise ValueError(f"{len(frozen)} frozen trajectories for a problem built for {self.n_obstacles}")
+        M = self.settings.avoidance_window_samples
+        tau = self.check_times(1.0)
+        Tm = T_center + np.linspace(-window, window, M)
+        times = t0 + np.outer(tau, Tm)  # (n, M) absolute
+        out = [np.array([d_s, T_center, window])]
+        t_now = t0 + tau * T_center
+        r_now = current.state(t_now)[:, :3] if current is not None else None
+        for tr in frozen:
+            r = tr.state(times.ravel())[:, :3].reshape(times.shape + (3,))  # (n, M, 3)
+            r[..., 2] -= np.where(times > tr.t_final, self.LANDED_DROP * d_s, 0.0)
+            out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
+            out.append(self._normals(r_now, tr, t_now, d_s))
+        far = np.zeros((M, len(tau), 3))
+        far[..., 2] = -1e3
+        up = np.tile([0.0, 0.0, 1.0], len(tau))
+        for _ in range(self.n_obstacles - len(frozen)):
+            out.extend([far.ravel(), up])
+        return np.concatenate(out)
+
+    def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s) -> np.ndarray:
+        n = np.zeros((len(t_now), 3))
+        n[:, 2] = 1.0
+        if r_now is not None:
+            r_s = tr.state(t_now)[:, :3]
+            r_s[:, 2] -= np.where(t_now > tr.t_final, self.LANDED_DROP * d_s, 0.0)
+            diff = r_now - r_s
+            norm = np.linalg.norm(diff, axis=1)
+            ok = norm > 1e-6
+            n[ok] = diff[ok] / norm[ok, None]
+        return n.ravel()
+
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lbg, ubg)``: equalities, then the separation inequalities (>= 0)."""
+        lbg = np.zeros(self.n_g)
+        ubg = np.zeros(self.n_g)
+        ubg[self._n_eq:] = np.inf
+        return lbg, ubg
 
     # --------------------------------------------------------------- structure
     def _options(self, warm: bool) -> dict:
@@ -272,13 +423,18 @@ class LandingOCP:
             "clip_inactive_lam": True,
             "sens_linsol": "mumps",
         }
+        if self.n_obstacles:
+            opts["expand"] = True  # scalar graph: ~3x faster evaluations with the separation rows
         if warm:
             opts.update({
                 "ipopt.warm_start_init_point": "yes",
                 "ipopt.warm_start_bound_push": 1e-9,
                 "ipopt.warm_start_slack_bound_push": 1e-9,
                 "ipopt.warm_start_mult_bound_push": 1e-9,
-                "ipopt.mu_init": 1e-6,
+                # Near a previous solution the barrier can start near zero; for the
+                # collision-avoidance problem the value is a setting (its start violates
+                # the new separation rows, whose multipliers start at zero).
+                "ipopt.mu_init": s.avoidance_mu_init if self.n_obstacles else 1e-6,
             })
         return opts
 
@@ -299,6 +455,8 @@ class LandingOCP:
     @cached_property
     def kkt_sensitivity(self) -> KKTSensitivity:
         """The fast structured KKT sensitivity solve (eq. 14-17) for this discretisation."""
+        if self.n_obstacles:
+            raise ValueError("sensitivity pricing is defined on the landing problem without obstacles (eq. 11)")
         t = self._g_term.start
         # theta enters the terminal x, y rows; T and the terminal h row couple globally.
         return KKTSensitivity(self, theta_rows=(t, t + 1), border_vars=(self._idx_T,), border_rows=(t + 2,))
@@ -346,6 +504,12 @@ class LandingOCP:
         w[self._idx_sn] = np.maximum(-miss, 0)
         return w
 
+    def check_times(self, T: float) -> np.ndarray:
+        """Times (from the start) where eq. 24 is enforced for duration ``T``: each
+        element's ``avoidance_checks_per_element`` uniformly spaced points, its end included."""
+        K, c = self.settings.elements, self.settings.avoidance_checks_per_element
+        return (np.arange(K)[:, None] + np.arange(1, c + 1)[None, :] / c).ravel() * T / K
+
     def node_times(self, T: float) -> np.ndarray:
         """Times (from the start) of the collocation nodes for duration ``T``."""
         K = self.settings.elements
@@ -357,29 +521,69 @@ class LandingOCP:
 
     # --------------------------------------------------------------- solving
     def solve(self, problem: LandingProblem, warm: "LandingSolution | np.ndarray | None" = None,
-              psi_target: float | None = None) -> LandingSolution:
-        """Solve eq. 11 for ``problem``, warm-started from a previous solution if given.
+              psi_target: float | None = None, frozen: list[KinematicTrajectory] | None = None,
+              d_s: float | None = None) -> LandingSolution:
+        """Solve eq. 11 (or eq. 25 with ``frozen``) for ``problem``.
 
-        ``warm`` may be a :class:`LandingSolution` (primal and dual start) or a primal
-        vector (e.g. the sensitivity prediction). IPOPT failures are reported in the
-        result (``success``, ``status``), never raised.
+        ``warm`` may be a :class:`LandingSolution` (primal and dual start; with
+        obstacles, a solution of the problem without them gives the primal start only)
+        or a primal vector (e.g. the sensitivity prediction). ``frozen`` are the other
+        parafoils' trajectories kept fixed (at most ``n_obstacles``) and ``d_s`` the
+        safety distance (m), both required when the problem has obstacles. IPOPT
+        failures are reported in the result (``success``, ``status``), never raised.
         """
         if psi_target is None:
             psi_target = warm.psi_target if isinstance(warm, LandingSolution) else problem.branch_target()
         P = problem.parameters(psi_target)
+        if not self.n_obstacles and frozen:
+            raise ValueError("LandingOCP.solve: frozen trajectories given to a problem built without obstacles")
+        if self.n_obstacles and d_s is None:
+            raise ValueError("LandingOCP.solve: d_s is required for a problem with obstacles")
         lbw, ubw = self.bounds(problem)
-        args = dict(p=P, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
+        lbg, ubg = self.constraint_bounds()
+        if isinstance(warm, LandingSolution) and warm.lam_g.size not in (self.n_g, self._n_eq):
+            warm = warm.w  # a solution of another problem: primal start only
         if isinstance(warm, LandingSolution):
-            args.update(x0=warm.w, lam_x0=warm.lam_w, lam_g0=warm.lam_g)
+            lam_g0 = np.zeros(self.n_g)  # separation multipliers start at zero
+            lam_g0[:warm.lam_g.size] = warm.lam_g
+            args = dict(x0=warm.w, lam_x0=warm.lam_w, lam_g0=lam_g0)
         elif warm is not None:
-            args.update(x0=np.asarray(warm, dtype=float))
+            args = dict(x0=np.asarray(warm, dtype=float))
         else:
-            args.update(x0=self.initial_guess(problem, psi_target))
+            args = dict(x0=self.initial_guess(problem, psi_target))
         solver = self.warm_solver if isinstance(warm, LandingSolution) else self.solver
-        t0 = time.perf_counter()
-        sol = solver(**args)
-        elapsed = time.perf_counter() - t0
-        return self._result(problem, sol, elapsed, psi_target, solver.stats())
+        if not self.n_obstacles:
+            t0 = time.perf_counter()
+            sol = solver(p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **args)
+            elapsed = time.perf_counter() - t0
+            return self._result(problem, sol, elapsed, psi_target, solver.stats())
+        # Eq. 25: the trust region on T (see _avoidance_constraints), re-centred while it binds.
+        W = self.settings.avoidance_window_s
+        Tc = float(args["x0"][self._idx_T])
+        elapsed, iters = 0.0, 0
+        for _ in range(4):
+            Tc = float(np.clip(Tc, lbw[self._idx_T], ubw[self._idx_T]))
+            lo, hi = lbw.copy(), ubw.copy()
+            lo[self._idx_T] = max(lbw[self._idx_T], Tc - W)
+            hi[self._idx_T] = min(ubw[self._idx_T], Tc + W)
+            current = self.trajectory(np.asarray(args["x0"]), problem.t0)
+            Pfull = np.concatenate([P, self.obstacle_parameters(frozen or [], problem.t0, d_s, Tc, W, current)])
+            t0 = time.perf_counter()
+            sol = solver(p=Pfull, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
+            elapsed += time.perf_counter() - t0
+            st = dict(solver.stats())
+            iters += int(st.get("iter_count", 0))
+            T = float(sol["x"][self._idx_T])
+            binding = (T - lo[self._idx_T] < 1e-6 and lo[self._idx_T] > lbw[self._idx_T]) or \
+                      (hi[self._idx_T] - T < 1e-6 and hi[self._idx_T] < ubw[self._idx_T])
+            if not (st.get("success") and binding):
+                break
+            Tc = T
+            args = dict(x0=np.asarray(sol["x"]).ravel(), lam_x0=np.asarray(sol["lam_x"]).ravel(),
+                        lam_g0=np.asarray(sol["lam_g"]).ravel())
+            solver = self.warm_solver
+        st["iter_count"] = iters
+        return self._result(problem, sol, elapsed, psi_target, st)
 
     def _result(self, problem, sol, elapsed, psi_target, st) -> LandingSolution:
         w = np.asarray(sol["x"]).ravel()

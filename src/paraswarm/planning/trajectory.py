@@ -64,12 +64,9 @@ class KinematicTrajectory:
         """States at absolute time(s) ``t`` (clamped to the trajectory's span): (n, 4)."""
         t, k, frac = self._locate(np.clip(t, self.t0, self.t_final))
         d = self.basis.degree
-        out = np.empty((t.size, 4))
-        for e in np.unique(k):
-            m = k == e
-            vals = self.nodes[e * d:(e + 1) * d + 1]
-            out[m] = self.basis.interpolate(vals, frac[m])
-        return out
+        L = self.basis.weights(frac)  # (n, d + 1)
+        idx = k[:, None] * d + np.arange(d + 1)[None, :]
+        return np.einsum("nr,nrc->nc", L, self.nodes[idx])
 
     def control(self, t) -> np.ndarray:
         """Heading rate in force at absolute time(s) ``t`` (right-continuous)."""
