@@ -196,12 +196,27 @@ def _cost_table(R, assignment) -> str:
 @click.option("--degree", type=click.IntRange(1, 9), default=None, help="Radau degree (default 3).")
 @click.option("--beta", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="l1 penalty weight of the terminal conditions (default 10).")
-def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree, beta) -> None:
-    """Price every landing point by NLP sensitivity, allocate, and plan each parafoil (eq. 11-21)."""
+@click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned", "none"]),
+              default="sequential", show_default=True,
+              help="How conflicts are removed: sequential replanning (eq. 22-25), the centralized NLP "
+                   "(eq. 8) paired by collocation index as in the paper or on the common clock, or none.")
+@click.option("--order", type=click.Choice(["ascending", "descending", "id", "random"]), default="ascending",
+              show_default=True, help="Replanning order (ascending control energy = the paper).")
+@click.option("--max-passes", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Bound on the replanning passes.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random order.")
+@click.option("--centralized-max-time", type=click.FloatRange(min=0.0, min_open=True), default=120.0,
+              show_default=True, help="IPOPT time limit of the centralized solve, s.")
+def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree, beta, method, order,
+             max_passes, seed, centralized_max_time) -> None:
+    """Price every landing point by NLP sensitivity, allocate, plan each parafoil (eq. 11-21)
+    and remove conflicts (eq. 22-25, or eq. 8 centralized)."""
     from .models.kinematic import KinematicModel
+    from .planning.conflicts import separation_history
     from .planning.landing import LandingSettings
-    from .planning.plan import plan_landing
-    from .report.figures import trajectories_3d
+    from .planning.plan import make_collision_free, plan_landing
+    from .planning.replanning import ReplanSettings
+    from .report.figures import relative_distances, trajectories_3d
     from .report.outputs import write_json
 
     sc = _load(scenario)
@@ -222,19 +237,40 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
     plan = plan_landing(starts, [km] * sc.n, sc.landing.points_array(), center=sc.landing.center,
                         z_f=sc.landing.altitude, psi_f=sc.landing.heading, settings=settings,
                         verify=verify_sensitivity)
+    replan = ReplanSettings(d_s=sc.landing.safety_distance, order=order, max_passes=max_passes, seed=seed)
+    if method.startswith("centralized"):
+        click.echo(f"centralized solve ({method}), time limit {centralized_max_time:g} s ...", err=True)
+    make_collision_free(plan, method, replan, settings, centralized_max_time_s=centralized_max_time)
     data = {"scenario": sc.name, "settings": {"elements": settings.elements, "degree": settings.degree,
-                                              "beta": settings.beta}, **plan.to_dict()}
+                                              "beta": settings.beta, "d_s": replan.d_s, "order": order,
+                                              "max_passes": max_passes}, **plan.to_dict()}
     write_json(out / "plan.json", data)
     rows = []
     for i, tr in enumerate(data["trajectories"]):
         rows.append(np.column_stack([tr["t"], np.full(len(tr["t"]), i + 1), tr["x"], tr["y"], tr["h"]]))
     trajectories_3d(out / "plan_3d.png", np.vstack(rows), sc.landing.points_array(), sc.landing.center,
                     sc.landing.area_radius, f"{sc.name}: planned landing trajectories")
+    hist = separation_history([sol.trajectory for sol in plan.solutions], replan.clock_dt)
+    relative_distances(out / "plan_distances.png", hist.t, hist.pairs, hist.distance, replan.d_s,
+                       f"{sc.name}: relative distances after planning ({method})")
     click.echo("control energy R (sensitivity, second order); [ ] = assigned")
     click.echo(_cost_table(plan.cost_matrix, plan.assignment))
     if plan.cost_matrix_resolved is not None:
         err = np.abs(plan.cost_matrix / plan.cost_matrix_resolved - 1)
         click.echo(f"sensitivity vs re-solve: max relative error {np.nanmax(err):.2e}")
+    for label, rep in (("before", plan.conflicts_before), ("after", plan.conflicts_after)):
+        pairs = ", ".join(f"{c.i + 1}-{c.j + 1} {c.min_distance_m:.2f} m at {c.time_s:.1f} s" for c in rep.conflicts)
+        click.echo(f"conflicts {label} ({method}): {pairs or 'none'}; min separation {rep.min_separation_m:.2f} m")
+    if plan.replanned:
+        click.echo("replanned (in order): " + ", ".join(str(i + 1) for i in plan.replanned))
+    click.echo(f"total control energy {plan.total_control_energy:.4f}")
+    co = plan.coordination
+    if co and not co.get("clean", True):
+        click.echo(f"warning: conflicts remain after {method} ({co.get('status', '')}): see conflicts_after in "
+                   "plan.json", err=True)
+    for f in co.get("failures", []):
+        click.echo(f"replanning failed: parafoil {f['parafoil']} pass {f['pass']}: {f['status']} "
+                   "(kept its previous trajectory)", err=True)
     t = plan.timing_s
     click.echo("timing: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
     weak = [s for s in plan.solves if s["success"] and not s["beta_ok"]]
@@ -251,7 +287,7 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
             miss = float(np.hypot(*sol.terminal_miss[:2]))
             click.echo(f"parafoil {i + 1}: landing point {plan.assignment[i] + 1} not reachable "
                        f"(miss {miss:.1f} m)", err=True)
-    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}")
+    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,10 +16,16 @@ import numpy as np
 
 from ..models.kinematic import KinematicModel
 from .allocation import allocate
+from .centralized import plan_centralized
+from .conflicts import ConflictReport, detect_conflicts
 from .landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
 from .pricing import PointPricing, price_points
+from .replanning import ReplanRecord, ReplanSettings, SequentialReplanner
 
-__all__ = ["LandingPlan", "plan_landing"]
+__all__ = ["METHODS", "LandingPlan", "make_collision_free", "plan_landing"]
+
+#: Ways of making the assigned trajectories collision-free.
+METHODS = ("sequential", "centralized", "centralized-aligned", "none")
 
 _FAILED_COST = 1e6  # cost of a point a parafoil could not be priced for (keeps the matrix finite)
 
@@ -39,6 +45,16 @@ class LandingPlan:
     solutions: list[LandingSolution]
     timing_s: dict
     solves: list[dict] = field(default_factory=list)
+    method: str = "none"
+    conflicts_before: ConflictReport | None = None
+    conflicts_after: ConflictReport | None = None
+    replanned: list[int] = field(default_factory=list)
+    replan_records: list[ReplanRecord] = field(default_factory=list)
+    coordination: dict = field(default_factory=dict)
+
+    @property
+    def total_control_energy(self) -> float:
+        return float(sum(s.control_energy for s in self.solutions))
 
     def to_dict(self, sample_dt: float = 1.0) -> dict:
         """The plan as JSON-ready data (the ``plan.json`` layout)."""
@@ -55,6 +71,17 @@ class LandingPlan:
         }
         if self.cost_matrix_resolved is not None:
             out["cost_matrix_resolved"] = self.cost_matrix_resolved.tolist()
+        out["method"] = self.method
+        out["total_control_energy"] = self.total_control_energy
+        if self.conflicts_before is not None:
+            out["conflicts_before"] = [c.to_dict() for c in self.conflicts_before.conflicts]
+            out["conflicts_after"] = [c.to_dict() for c in self.conflicts_after.conflicts]
+            out["min_separation_m"] = _finite(self.conflicts_after.min_separation_m)
+            pair = self.conflicts_after.min_separation_pair
+            out["min_separation_pair"] = [pair[0] + 1, pair[1] + 1] if pair else None
+            out["replanned"] = [i + 1 for i in self.replanned]
+            out["replan_solves"] = [r.to_dict() for r in self.replan_records]
+            out["coordination"] = dict(self.coordination)
         for i, sol in enumerate(self.solutions):
             tr = sol.trajectory.sample(sample_dt)
             tr.update({
@@ -163,3 +190,60 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     return LandingPlan(landing_points=pts, models=list(models), references=refs, pricing=pricing, cost_matrix=R2,
                        cost_matrix_first_order=R1, cost_matrix_resolved=R_res, assignment=assignment,
                        solutions=sols, timing_s=timing, solves=solves)
+
+
+def _finite(v: float):
+    return float(v) if np.isfinite(v) else None
+
+
+def make_collision_free(plan: LandingPlan, method: str = "sequential", replan: ReplanSettings | None = None,
+                        settings: LandingSettings | None = None, replanner: SequentialReplanner | None = None,
+                        centralized_max_time_s: float = 120.0) -> LandingPlan:
+    """Detect conflicts among the plan's trajectories and remove them (eq. 22-25 or eq. 8).
+
+    ``method``: ``sequential`` (the paper's method), ``centralized`` (eq. 8 paired by
+    collocation index, as the paper did), ``centralized-aligned`` (eq. 8 on the common
+    absolute clock) or ``none`` (detect only). Updates ``plan`` in place and returns it:
+    ``solutions`` become the final trajectories, ``timing_s`` gains ``replanning`` or
+    ``centralized``.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    replan = replan or ReplanSettings()
+    costs = [s.control_energy for s in plan.solutions]
+    trajs = [s.trajectory for s in plan.solutions]
+    t0 = time.perf_counter()
+    before = detect_conflicts(trajs, replan.d_s, replan.clock_dt, costs)
+    t_detect = time.perf_counter() - t0
+    plan.method = method
+    plan.conflicts_before = before
+    plan.timing_s["detection"] = t_detect
+    if method == "none":
+        plan.conflicts_after = before
+    elif method == "sequential":
+        rp = replanner or SequentialReplanner(settings, replan)
+        rp.prepare(max(1, len(plan.solutions) - 1) if len(plan.solutions) <= 8 else 1)
+        res = rp.replan(plan.solutions)
+        plan.solutions = res.solutions
+        plan.conflicts_after = res.conflicts_after
+        plan.replanned = res.replanned
+        plan.replan_records = res.records
+        plan.timing_s["replanning"] = res.time_s
+        plan.timing_s["replanning_setup"] = rp.setup_time_s
+        plan.coordination = {"order": replan.order, "passes": res.passes, "max_passes": replan.max_passes,
+                             "failures": [r.to_dict() for r in res.failures], "d_s": replan.d_s,
+                             "clean": res.clean}
+    else:
+        res = plan_centralized(plan.solutions, replan.d_s, aligned=(method == "centralized-aligned"),
+                               settings=settings, max_time_s=centralized_max_time_s, clock_dt=replan.clock_dt)
+        if res.success:
+            plan.solutions = res.solutions
+        plan.conflicts_after = res.conflicts if res.success else before
+        plan.timing_s["centralized"] = res.time_s
+        plan.timing_s["centralized_build"] = res.build_time_s
+        plan.coordination = {"success": res.success, "status": res.status, "iterations": res.iterations,
+                             "d_s": replan.d_s, "aligned": res.aligned, "max_time_shift_s": res.max_time_shift_s,
+                             "clean": res.success and res.conflicts.clean,
+                             "min_separation_m_unaccepted": _finite(res.conflicts.min_separation_m),
+                             "total_control_energy_unaccepted": res.total_control_energy}
+    return plan

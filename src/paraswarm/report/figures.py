@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["trajectories_3d"]
+__all__ = ["relative_distances", "trajectories_3d"]
 
 
 def trajectories_3d(path: "str | Path", rows: np.ndarray, landing_points=None, center=(0.0, 0.0),
@@ -49,4 +49,39 @@ def trajectories_3d(path: "str | Path", rows: np.ndarray, landing_points=None, c
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def relative_distances(path: "str | Path", t: np.ndarray, pairs, distance: np.ndarray, d_s: float,
+                       title: str = "", highlight: int = 6) -> None:
+    """Distance of every pair over time with ``d_s`` marked (the paper's Fig. 8b/9b).
+
+    Parameters
+    ----------
+    t : (T,) clock times, s.
+    pairs : list of (i, j), 0-based.
+    distance : (P, T) distances, m (NaN where the pair is not both airborne).
+    d_s : safety distance, m.
+    highlight : the closest pairs drawn in colour and labelled; the rest in grey.
+    """
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if len(pairs):
+        closest = np.argsort(np.nanmin(np.where(np.isnan(distance), np.inf, distance), axis=1))[:highlight]
+        for p in range(len(pairs)):
+            if p not in closest:
+                ax.plot(t, distance[p], color="0.8", lw=0.6)
+        for p in closest:
+            i, j = pairs[p]
+            ax.plot(t, distance[p], lw=1.2, label=f"{i + 1}-{j + 1}")
+        ax.legend(fontsize=8, ncol=2, loc="upper right")
+    ax.axhline(d_s, color="r", ls="--", lw=1.2)
+    ax.text(t[0] if len(t) else 0.0, d_s, f" d_s = {d_s:g} m", color="r", va="bottom", fontsize=8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("relative distance [m]")
+    top = np.nanmax(distance) if np.any(np.isfinite(distance)) else 4 * d_s
+    ax.set_ylim(0, min(top, 8 * d_s) * 1.05)
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)

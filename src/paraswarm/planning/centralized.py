@@ -1,0 +1,155 @@
+"""The centralized baseline: all parafoils in one NLP (seed paper eq. 8, Table 3).
+
+Every parafoil's discretised landing problem (eq. 11, same penalised terminal conditions
+as eq. 25, so the comparison is like for like) is stacked into one NLP with the pairwise
+separation constraints (eq. 4) and the summed objective (eq. 7), solved by IPOPT.
+
+Two ways of pairing the constraint in time:
+
+* ``aligned=False`` (the paper's formulation): the i-th collocation point of one parafoil
+  is paired with the i-th of the other. Their final times differ, so the two points are
+  at different absolute times, and the constraint protects nothing in particular; the
+  paper's Table 3 shows the result (43.55 m < d_s).
+* ``aligned=True`` (correct): at each check time of parafoil i (absolute ``tau_c T_i``)
+  the other parafoil's position at that same absolute time is its own collocation
+  polynomial evaluated at ``sigma = tau_c T_i / T_j``, with ``sigma`` taken from the
+  initial guess (the terminal altitude condition pins every ``T`` to its sink time;
+  :attr:`CentralizedResult.max_time_shift_s` reports how far the final times moved, and
+  the dense-clock check of the result is the measure). Checked both ways for every pair
+  while both are airborne.
+
+The result's separations are then measured on the dense 0.1 s clock like every plan.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .conflicts import ConflictReport, detect_conflicts
+from .landing import LandingOCP, LandingSettings, LandingSolution
+
+__all__ = ["CentralizedResult", "plan_centralized"]
+
+
+@dataclass
+class CentralizedResult:
+    """Result of :func:`plan_centralized` (plain data)."""
+
+    solutions: list[LandingSolution]
+    success: bool
+    status: str
+    iterations: int
+    time_s: float
+    build_time_s: float
+    aligned: bool
+    conflicts: ConflictReport
+    max_time_shift_s: float = 0.0
+
+    @property
+    def total_control_energy(self) -> float:
+        return float(sum(s.control_energy for s in self.solutions))
+
+
+def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool = True,
+                     settings: LandingSettings | None = None, max_time_s: float = 120.0,
+                     max_iter: int = 3000, clock_dt: float = 0.1) -> CentralizedResult:
+    """Solve eq. 8 for all parafoils at once, starting from their independent plans.
+
+    Parameters
+    ----------
+    solutions : list of LandingSolution
+        Each parafoil's plan to its assigned point (problem and initial guess).
+    d_s : float
+        Safety distance, m.
+    aligned : bool
+        Pair the constraint on a common absolute clock (True) or by collocation index
+        (False, the paper's formulation).
+    settings : LandingSettings, optional
+    max_time_s, max_iter : IPOPT limits (the baseline is slow; it must not hang).
+    clock_dt : float
+        Dense clock of the separation check of the result, s.
+    """
+    if not d_s > 0:
+        raise ValueError(f"plan_centralized: d_s must be positive (m), got {d_s}")
+    t_build = time.perf_counter()
+    ocp = LandingOCP(settings)
+    st = ocp.settings
+    K, d = st.elements, st.degree
+    n = len(solutions)
+    fg = ca.Function("vehicle", [ocp._nlp["x"], ocp._nlp["p"]], [ocp._nlp["f"], ocp._nlp["g"]])
+    W = [ca.MX.sym(f"w{i}", ocp.n_w) for i in range(n)]
+    J, G, lbg, ubg = 0, [], [], []
+    for i, sol in enumerate(solutions):
+        f_i, g_i = fg(W[i], sol.problem.parameters(sol.psi_target))
+        J += f_i
+        G.append(g_i)
+        lbg.append(np.zeros(ocp.n_g))
+        ubg.append(np.zeros(ocp.n_g))
+    X = [ca.reshape(W[i][ocp._idx_X], 4, ocp.n_nodes) for i in range(n)]
+    T0 = [float(sol.w[ocp._idx_T]) for sol in solutions]
+    c = st.avoidance_checks_per_element
+    Lc = ca.DM(ocp.basis.weights(np.arange(1, c + 1) / c)).T  # (d+1, c)
+    tau_c = ocp.check_times(1.0)
+    sep = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            if not aligned:
+                diff = X[i][0:3, 1:] - X[j][0:3, 1:]
+                sep.append(ca.sum1(diff ** 2).T / d_s ** 2 - 1.0)
+                continue
+            for a, b in ((i, j), (j, i)):
+                Xc = ca.horzcat(*[ca.mtimes(X[a][0:3, k * d:(k + 1) * d + 1], Lc) for k in range(K)])
+                sigma0 = tau_c * T0[a] / T0[b]
+                rows = np.flatnonzero(sigma0 <= 1.0)  # b still airborne in the initial guess
+                if rows.size == 0:
+                    continue
+                # b's position at a's check time: its element polynomial at the initial
+                # guess's sigma (a fixed linear map of b's nodes).
+                k = np.minimum(np.floor(sigma0[rows] * K).astype(int), K - 1)
+                wts = ocp.basis.weights(sigma0[rows] * K - k)  # (rows, d+1)
+                Pb = np.zeros((ocp.n_nodes, rows.size))
+                for col, (kk, wr) in enumerate(zip(k, wts)):
+                    Pb[kk * d:kk * d + d + 1, col] = wr
+                pos_b = ca.mtimes(X[b][0:3, :], ca.DM(Pb))
+                diff = Xc[:, rows.tolist()] - pos_b
+                d_c = d_s + st.avoidance_margin_m  # same check points and margin as eq. 25
+                sep.append(ca.sum1(diff ** 2).T / d_c ** 2 - 1.0)
+    g = ca.vertcat(*G, *sep)
+    n_sep = g.numel() - n * ocp.n_g
+    lbg = np.concatenate(lbg + [np.zeros(n_sep)])
+    ubg = np.concatenate(ubg + [np.full(n_sep, np.inf)])
+    w = ca.vertcat(*W)
+    opts = ocp._options(warm=False)
+    opts.update({"ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_time_s), "expand": True,
+                 "calc_lam_p": False})
+    opts.pop("clip_inactive_lam", None)
+    opts.pop("sens_linsol", None)
+    solver = ca.nlpsol("centralized", "ipopt", {"x": w, "f": J, "g": g}, opts)
+    lbw = np.concatenate([ocp.bounds(s.problem)[0] for s in solutions])
+    ubw = np.concatenate([ocp.bounds(s.problem)[1] for s in solutions])
+    x0 = np.concatenate([s.w for s in solutions])
+    build = time.perf_counter() - t_build
+    t0 = time.perf_counter()
+    res = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    elapsed = time.perf_counter() - t0
+    stats = solver.stats()
+    wv = np.asarray(res["x"]).ravel()
+    lam_x = np.asarray(res["lam_x"]).ravel()
+    lam_g = np.asarray(res["lam_g"]).ravel()
+    out = []
+    for i, sol in enumerate(solutions):
+        wi = wv[i * ocp.n_w:(i + 1) * ocp.n_w]
+        part = {"x": wi, "f": float(fg(wi, sol.problem.parameters(sol.psi_target))[0]),
+                "lam_x": lam_x[i * ocp.n_w:(i + 1) * ocp.n_w], "lam_g": lam_g[i * ocp.n_g:(i + 1) * ocp.n_g],
+                "lam_p": np.zeros(0)}
+        out.append(ocp._result(sol.problem, part, elapsed, sol.psi_target, stats))
+    report = detect_conflicts([s.trajectory for s in out], d_s, clock_dt, [s.control_energy for s in out])
+    return CentralizedResult(solutions=out, success=bool(stats.get("success", False)),
+                             status=str(stats.get("return_status", "unknown")),
+                             iterations=int(stats.get("iter_count", -1)), time_s=elapsed, build_time_s=build,
+                             aligned=aligned, conflicts=report,
+                             max_time_shift_s=float(max(abs(o.trajectory.duration - t) for o, t in zip(out, T0))))
