@@ -56,11 +56,59 @@ def main() -> None:
     """Coordinated guidance and control of many parafoils landing together."""
 
 
-@main.command("scenario")
-@click.argument("name", type=click.Choice(BUILTIN_NAMES))
-def scenario_cmd(name: str) -> None:
-    """Print built-in scenario NAME as TOML (copy it, edit it, pass its path)."""
-    click.echo(scenario_toml(name), nl=False)
+class _ScenarioGroup(click.Group):
+    """``scenario NAME`` prints a built-in scenario; ``scenario generate`` makes one."""
+
+    def get_command(self, ctx, name):
+        if name in BUILTIN_NAMES:
+            @click.command(name, help=f"Print the built-in scenario {name!r} as TOML.")
+            def show() -> None:
+                click.echo(scenario_toml(name), nl=False)
+            return show
+        return super().get_command(ctx, name)
+
+    def list_commands(self, ctx):
+        return [*BUILTIN_NAMES, *super().list_commands(ctx)]
+
+
+@main.group("scenario", cls=_ScenarioGroup)
+def scenario_cmd() -> None:
+    """Print a built-in scenario as TOML (paraswarm scenario paper) or generate a mass drop."""
+
+
+@scenario_cmd.command("generate")
+@click.option("--n", "n", type=click.IntRange(min=1), required=True, help="Number of parafoils.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed (heading scatter, and the run's seed).")
+@click.option("--spacing", type=click.FloatRange(min=0.0, min_open=True), default=80.0, show_default=True,
+              help="Release spacing along the track, m.")
+@click.option("--altitude", type=click.FloatRange(min=0.0, min_open=True), default=1500.0, show_default=True,
+              help="Release altitude of the first stick, m.")
+@click.option("--per-stick", type=click.IntRange(min=1), default=16, show_default=True,
+              help="Parafoils per aircraft pass.")
+@click.option("--points", type=click.Choice(["rings", "grid"]), default="rings", show_default=True,
+              help="Landing-point layout.")
+@click.option("--point-spacing", type=click.FloatRange(min=0.0, min_open=True), default=80.0, show_default=True,
+              help="Distance between landing points, m.")
+@click.option("--area-radius", type=click.FloatRange(min=0.0, min_open=True), default=300.0, show_default=True,
+              help="Landing-area radius d_f, m.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the TOML here (default: standard output).")
+def scenario_generate_cmd(n, seed, spacing, altitude, per_stick, points, point_spacing, area_radius, out) -> None:
+    """Generate a mass-drop scenario: N parafoils released in sticks, landing points on rings or a grid."""
+    from .scenario.generator import generate_mass_drop
+    from .scenario.io import dumps_scenario
+
+    try:
+        sc = generate_mass_drop(n, seed, spacing_m=spacing, altitude_m=altitude, per_stick=per_stick, points=points,
+                                point_spacing_m=point_spacing, area_radius_m=area_radius)
+    except ScenarioError as exc:
+        _fail(str(exc))
+    text = dumps_scenario(sc)
+    if out is None:
+        click.echo(text, nl=False)
+    else:
+        out.write_text(text)
+        click.echo(f"wrote {out} ({n} parafoils)", err=True)
 
 
 @main.command("trim")

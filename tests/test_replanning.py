@@ -1,0 +1,214 @@
+"""Collision detection, sequential replanning and the centralized baseline (eq. 8, 22-25)
+against closed forms, brute force and the dense absolute clock."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from paraswarm.models import KinematicModel
+from paraswarm.planning.centralized import plan_centralized
+from paraswarm.planning.collocation import radau_basis
+from paraswarm.planning.conflicts import detect_conflicts, min_distances_to, separation_history
+from paraswarm.planning.landing import LandingOCP, LandingSettings
+from paraswarm.planning.plan import plan_landing
+from paraswarm.planning.replanning import ReplanSettings, SequentialReplanner, replan_order
+from paraswarm.planning.trajectory import KinematicTrajectory
+from paraswarm.scenario import ScenarioError, load_scenario
+from paraswarm.scenario.generator import generate_mass_drop, landing_points
+
+
+def straight(p0, v, duration, t0=0.0, elements=5):
+    """A straight constant-velocity trajectory (the collocation polynomial is exact)."""
+    basis = radau_basis(3)
+    ocp_t = np.concatenate([[0.0], ((np.arange(elements)[:, None] + basis.tau[1:][None, :]) / elements).ravel()])
+    t = ocp_t * duration
+    nodes = np.c_[p0[0] + v[0] * t, p0[1] + v[1] * t, p0[2] + v[2] * t, np.zeros_like(t)]
+    return KinematicTrajectory(t0=t0, duration=duration, nodes=nodes, controls=np.zeros(elements), basis=basis)
+
+
+# ------------------------------------------------------------------- detection
+def test_head_on_pair_closed_form():
+    # Two vehicles 20 m apart laterally, closing head-on at 30 m/s: closest 20 m at t = 10 s.
+    a = straight((-150.0, 0.0, 500.0), (15.0, 0.0, -5.0), 20.0)
+    b = straight((150.0, 20.0, 500.0), (-15.0, 0.0, -5.0), 20.0)
+    rep = detect_conflicts([a, b], d_s=50.0)
+    assert len(rep.conflicts) == 1
+    c = rep.conflicts[0]
+    assert (c.i, c.j) == (0, 1) and c.min_distance_m == pytest.approx(20.0, abs=1e-6)
+    assert c.time_s == pytest.approx(10.0, abs=1e-9)
+    assert rep.involved == [0, 1] and rep.min_separation_m == pytest.approx(20.0, abs=1e-6)
+    assert detect_conflicts([a, b], d_s=19.0).clean
+
+
+def test_landed_parafoil_is_not_a_conflict_and_clock_is_absolute():
+    # b lands (trajectory ends) at 8 s, before the crossing at 10 s.
+    a = straight((-150.0, 0.0, 500.0), (15.0, 0.0, -5.0), 20.0)
+    b = straight((150.0, 0.0, 500.0), (-15.0, 0.0, -5.0), 8.0)
+    rep = detect_conflicts([a, b], d_s=50.0)
+    assert rep.clean
+    # closest while both airborne: at 8 s the gap is 300 - 30 * 8 = 60 m
+    assert rep.min_separation_m == pytest.approx(60.0, abs=1e-6)
+    h = separation_history([a, b], dt=0.1)
+    assert np.allclose(h.t / 0.1, np.round(h.t / 0.1)) and np.all(np.isnan(h.distance[0, h.t > 8.0 + 1e-9]))
+
+
+def test_detection_matches_brute_force_and_orders_by_cost(rng):
+    trajs = [straight(rng.uniform(-200, 200, 3) + [0, 0, 600], rng.uniform(-15, 15, 3) * [1, 1, 0] + [0, 0, -8],
+                      rng.uniform(30, 60)) for _ in range(7)]
+    costs = rng.uniform(0, 1, 7)
+    rep = detect_conflicts(trajs, d_s=80.0, costs=costs)
+    t = np.round(np.arange(0, 60.01, 0.1), 10)
+    brute = set()
+    for i in range(7):
+        for j in range(i + 1, 7):
+            m = (t <= min(trajs[i].t_final, trajs[j].t_final) + 1e-9)
+            d = np.linalg.norm(trajs[i].state(t[m])[:, :3] - trajs[j].state(t[m])[:, :3], axis=1)
+            if d.min() < 80.0:
+                brute.add((i, j))
+    assert {(c.i, c.j) for c in rep.conflicts} == brute
+    assert [costs[m] for m in rep.involved] == sorted(costs[m] for m in rep.involved)
+    dm = min_distances_to(trajs, 0)
+    for c in rep.conflicts:
+        if c.i == 0:
+            assert dm[c.j] == pytest.approx(c.min_distance_m)
+
+
+@pytest.mark.parametrize("order, expected", [("ascending", [2, 0, 1]), ("descending", [1, 0, 2]),
+                                             ("id", [0, 1, 2])])
+def test_replan_order(order, expected):
+    assert replan_order([1, 0, 2], [0.5, 0.9, 0.1], order) == expected
+    assert sorted(replan_order([1, 0, 2], [0.5, 0.9, 0.1], "random", np.random.default_rng(1))) == [0, 1, 2]
+
+
+@pytest.mark.parametrize("kw, msg", [({"d_s": 0.0}, "d_s"), ({"order": "cost"}, "order"),
+                                     ({"max_passes": 0}, "max_passes"), ({"relevance_radius_m": 10.0}, "relevance")])
+def test_replan_settings_reject_bad_values(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        ReplanSettings(**kw)
+
+
+# ------------------------------------------------------------------ replanning
+@pytest.fixture(scope="module")
+def paper_plan():
+    sc = load_scenario("paper")
+    km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
+    starts = sc.initial_states()[:, [0, 1, 2, 5]]
+    return plan_landing(starts, [km] * sc.n, sc.landing.points_array())
+
+
+@pytest.mark.parametrize("form", ["halfspace", "ball"])
+def test_sequential_replanning_removes_the_paper_conflict(paper_plan, form):
+    before = detect_conflicts([s.trajectory for s in paper_plan.solutions], 50.0)
+    assert not before.clean and before.min_separation_m < 50.0  # the paper: one pair, 32.89 m
+    rp = SequentialReplanner(LandingSettings(avoidance_form=form), ReplanSettings(d_s=50.0))
+    res = rp.replan(paper_plan.solutions)
+    assert res.clean and not res.failures
+    # Independent check on a finer clock than the one the replanner used.
+    fine = detect_conflicts([s.trajectory for s in res.solutions], 50.0, dt=0.02)
+    assert fine.clean and fine.min_separation_m >= 50.0
+    for i in res.replanned:
+        sol = res.solutions[i]
+        assert sol.success and sol.reachable  # landing kept: the detour costs energy, not accuracy
+        assert sol.control_energy > paper_plan.solutions[i].control_energy
+    untouched = set(range(6)) - set(res.replanned)
+    for i in untouched:
+        assert res.solutions[i] is paper_plan.solutions[i]
+
+
+def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_plan):
+    """The obstacle samples of eq. 24 at T in the window equal the frozen trajectory
+    evaluated at tau_c T (piecewise-linear interpolation in T is exact at the samples)."""
+    ocp = LandingOCP(n_obstacles=1)
+    tr = paper_plan.solutions[1].trajectory
+    Tc = 120.0
+    P = ocp.obstacle_parameters([tr], 0.0, 50.0, Tc, 1.0)
+    M = ocp.settings.avoidance_window_samples
+    tau = ocp.check_times(1.0)
+    Q = P[3:3 + 3 * len(tau) * M].reshape(M, len(tau), 3)
+    Tm = Tc + np.linspace(-1.0, 1.0, M)
+    for m in (0, M // 2, M - 1):
+        np.testing.assert_allclose(Q[m], tr.state(tau * Tm[m])[:, :3], atol=1e-9)
+
+
+def test_failed_subproblems_keep_previous_trajectories(paper_plan):
+    rp = SequentialReplanner(LandingSettings(max_iter=1), ReplanSettings(d_s=50.0, max_passes=2))
+    res = rp.replan(paper_plan.solutions)
+    assert res.failures and all(r.kept_previous for r in res.failures)
+    assert all(f.status != "Solve_Succeeded" for f in res.failures)
+    assert [s.trajectory for s in res.solutions] == [s.trajectory for s in paper_plan.solutions]
+    assert not res.clean and res.passes == 2  # reported, bounded, no exception
+
+
+def test_centralized_paired_by_index_versus_aligned(paper_plan):
+    """Eq. 8 on the two conflicting parafoils: on the common clock the result is clean on
+    the dense clock; paired by collocation index the constraint is not about the same
+    instants (the measured separation is whatever it happens to be)."""
+    sols = [paper_plan.solutions[2], paper_plan.solutions[3]]
+    aligned = plan_centralized(sols, 50.0, aligned=True, max_time_s=60)
+    assert aligned.success and aligned.conflicts.clean
+    assert aligned.conflicts.min_separation_m >= 50.0 and aligned.max_time_shift_s < 0.5
+    paired = plan_centralized(sols, 50.0, aligned=False, max_time_s=60)
+    assert paired.success
+    # by-index pairing: nodes k of both are at tau_k T_i and tau_k T_j, T_i != T_j
+    assert abs(sols[0].trajectory.duration - sols[1].trajectory.duration) > 1.0
+
+
+# ----------------------------------------------------------------- generator/CLI
+def test_generator_makes_a_valid_mass_drop():
+    sc = generate_mass_drop(24, seed=2)
+    assert sc.n == 24 and len(sc.landing.points) == 24
+    x0 = sc.initial_states()
+    d = np.linalg.norm(x0[:, None, :3] - x0[None, :, :3], axis=2) + np.eye(24) * 1e9
+    assert d.min() >= 50.0  # nobody starts in conflict
+    pts = sc.landing.points_array()
+    dp = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(24) * 1e9
+    assert dp.min() >= 80.0 - 1e-6 and np.max(np.hypot(pts[:, 0], pts[:, 1])) <= sc.landing.area_radius
+    assert generate_mass_drop(24, seed=2).initial_states().tolist() == x0.tolist()  # reproducible
+
+
+@pytest.mark.parametrize("layout", ["rings", "grid"])
+def test_landing_point_layouts(layout):
+    pts = np.array(landing_points(30, 50.0, layout, 400.0))
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(30) * 1e9
+    assert len(pts) == 30 and d.min() >= 50.0 - 1e-9
+
+
+def test_generator_rejects_bad_input():
+    with pytest.raises(ScenarioError, match="safety distance"):
+        generate_mass_drop(6, spacing_m=20.0)
+    with pytest.raises(ScenarioError, match="point-spacing"):
+        generate_mass_drop(60, point_spacing_m=100.0)
+
+
+def test_cli_scenario_generate_and_plan_none(tmp_path):
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    path = tmp_path / "drop.toml"
+    res = CliRunner().invoke(main, ["scenario", "generate", "--n", "4", "--seed", "1", "--out", str(path)])
+    assert res.exit_code == 0, res.output
+    assert load_scenario(str(path)).n == 4
+    res = CliRunner().invoke(main, ["plan", str(path), "--out", str(tmp_path / "p"), "--method", "none"])
+    assert res.exit_code == 0, res.output
+    plan = json.loads((tmp_path / "p" / "plan.json").read_text())
+    for key in ("conflicts_before", "conflicts_after", "min_separation_m", "replanned", "total_control_energy"):
+        assert key in plan
+    assert plan["conflicts_before"] == plan["conflicts_after"] and plan["replanned"] == []
+    assert (tmp_path / "p" / "plan_distances.png").stat().st_size > 0
+    assert math.isclose(plan["total_control_energy"], sum(t["control_energy"] for t in plan["trajectories"]))
+
+
+def test_cli_plan_sequential_reports_replanning(tmp_path):
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path), "--order", "descending"])
+    assert res.exit_code == 0, res.output
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert plan["conflicts_before"] and not plan["conflicts_after"]
+    assert plan["min_separation_m"] >= 50.0 and plan["replanned"]
+    assert plan["timing_s"]["replanning"] > 0 and plan["coordination"]["order"] == "descending"
