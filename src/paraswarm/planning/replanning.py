@@ -20,6 +20,7 @@ IPOPT status, and the pass goes on.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -160,21 +161,28 @@ class SequentialReplanner:
         self._ocps: dict[int, LandingOCP] = {}
         self.setup_time_s = 0.0
 
-    def ocp(self, n_obstacles: int) -> LandingOCP:
-        """The eq. 25 problem for at least ``n_obstacles`` frozen trajectories."""
+    def ocp(self, n_obstacles: int, form: str | None = None) -> LandingOCP:
+        """The eq. 25 problem for ``n_obstacles`` frozen trajectories (constraint ``form``:
+        the settings' by default)."""
         size = max(1, int(n_obstacles))
-        if size not in self._ocps:
+        form = form or self.landing.avoidance_form
+        key = (size, form)
+        if key not in self._ocps:
             t0 = time.perf_counter()
-            ocp = LandingOCP(self.landing, n_obstacles=size)
+            settings = self.landing if form == self.landing.avoidance_form else \
+                dataclasses.replace(self.landing, avoidance_form=form)
+            ocp = LandingOCP(settings, n_obstacles=size)
             ocp.solver, ocp.warm_solver  # noqa: B018 - build both IPOPT instances now
-            self._ocps[size] = ocp
+            self._ocps[key] = ocp
             self.setup_time_s += time.perf_counter() - t0
-        return self._ocps[size]
+        return self._ocps[key]
 
     def prepare(self, max_obstacles: int) -> None:
         """Build the problems for up to ``max_obstacles`` ahead of time (setup, not replanning)."""
         for n in range(1, max_obstacles + 1):
             self.ocp(n)
+            if self.landing.avoidance_form == "halfspace":
+                self.ocp(n, "ball")
 
     def replan(self, solutions: list[LandingSolution], t_start: float | None = None) -> ReplanResult:
         """Detect conflicts among ``solutions`` and replan until clean or ``max_passes``.
@@ -223,9 +231,13 @@ class SequentialReplanner:
         frozen = [trajs[j] for j in obstacles]
         sol = ocp.solve(prev.problem, warm=prev, psi_target=prev.psi_target, frozen=frozen, d_s=self.settings.d_s)
         time_s, iters = sol.solve_time, sol.iterations
-        if not sol.success:  # retry from the primal point with IPOPT's default barrier start
-            retry = ocp.solve(prev.problem, warm=prev.w, psi_target=prev.psi_target, frozen=frozen,
-                              d_s=self.settings.d_s)
+        if not sol.success:
+            # The half-space form can be infeasible where the ball is not (a parafoil
+            # between two obstacles closer than 2 d_s); retry with eq. 24 as written, from
+            # the primal point with IPOPT's default barrier start.
+            other = "ball" if self.landing.avoidance_form == "halfspace" else self.landing.avoidance_form
+            retry = self.ocp(len(obstacles), other).solve(prev.problem, warm=prev.w, psi_target=prev.psi_target,
+                                                          frozen=frozen, d_s=self.settings.d_s)
             time_s += retry.solve_time
             iters += retry.iterations
             if retry.success:

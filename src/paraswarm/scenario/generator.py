@@ -2,9 +2,11 @@
 
 Parafoils leave the aircraft along its track ("sticks"): release points ``spacing_m``
 apart on a line crossing the approach at ``release_distance_m`` upwind of the area
-centre, alternating ``altitude_stagger_m`` up and down so that neighbours differ in both
-position and height; more than ``per_stick`` parafoils use further passes, each
-``stick_offset_m`` farther upwind and ``stick_climb_m`` higher. Each starts in the
+centre; more than ``per_stick`` parafoils use further passes, each
+``stick_offset_m`` farther upwind and ``stick_climb_m`` higher. Along a stick the
+release altitudes cycle over ``levels`` heights ``altitude_stagger_m`` apart (centred on
+``altitude_m``), so that neighbours differ in height and not all land at once (with one
+sink rate, equal release heights mean equal landing times). Each starts in the
 vehicle's steady glide at the scenario's ``trim_brake`` with a heading near the track's
 (small seeded scatter), in still-air trim. Landing points fill rings about the centre
 (``ring``: radii ``point_spacing_m``, 2x, ..., points at least ``point_spacing_m``
@@ -59,7 +61,7 @@ def generate_mass_drop(n: int, seed: int = 0, *, spacing_m: float = 80.0, altitu
                        stick_climb_m: float = 150.0, points: str = "rings", point_spacing_m: float = 80.0,
                        wind_speed: float = 3.0, turbulence: str = "light", safety_distance_m: float = 50.0,
                        area_radius_m: float = 300.0, heading_scatter_deg: float = 5.0,
-                       trim_brake: float = 0.5) -> Scenario:
+                       trim_brake: float = 0.5, levels: int = 4) -> Scenario:
     """A validated :class:`Scenario` of ``n`` parafoils dropped in sticks (see module doc).
 
     Distances in m, angles in degrees; the wind blows along +x, so upwind is -x.
@@ -72,6 +74,8 @@ def generate_mass_drop(n: int, seed: int = 0, *, spacing_m: float = 80.0, altitu
     if spacing_m < safety_distance_m:
         raise ScenarioError(f"generate: release spacing {spacing_m} m is below the safety distance "
                             f"{safety_distance_m} m; parafoils would start in conflict")
+    if levels < 1:
+        raise ScenarioError(f"generate: levels must be at least 1, got {levels}")
     if per_stick < 1:
         raise ScenarioError(f"generate: per_stick must be at least 1, got {per_stick}")
     rng = np.random.default_rng(seed)
@@ -87,7 +91,7 @@ def generate_mass_drop(n: int, seed: int = 0, *, spacing_m: float = 80.0, altitu
         s = (slot - (m - 1) / 2) * spacing_m
         base = np.array([-(release_distance_m + stick * stick_offset_m), 0.0])
         xy = base + s * along
-        h = altitude_m + stick * stick_climb_m + (altitude_stagger_m if slot % 2 else -altitude_stagger_m) / 2
+        h = altitude_m + stick * stick_climb_m + (slot % levels - (levels - 1) / 2) * altitude_stagger_m
         psi = track_heading_deg + float(rng.normal(0.0, heading_scatter_deg))
         parafoils.append({"label": f"stick {stick + 1} #{slot + 1}", "position": [float(xy[0]), float(xy[1]), h],
                           "attitude_deg": [0.0, theta_deg, psi], "velocity_body": [u, v, w],
