@@ -1,0 +1,289 @@
+"""NMPC tracking of a reference trajectory on the nominal 6-DOF model (seed paper eq. 27-31).
+
+The controller knows the NOMINAL vehicle and the known constant wind only. Every
+``T_track`` it minimises eq. 27,
+
+    sum_{l=1}^{N-1} ||p_l - p_ref(t_n + l T)||_Q^2 + ||p_N - p_ref(t_n + N T)||_Qf^2
+      + sum_{l=0}^{N-1} ||u_l - u_ref(t_n + l T)||_R^2,     p = (x, y, h, psi),
+
+subject to the 6-DOF dynamics (eq. 28, each interval integrated by ``substeps`` RK4
+steps of the one symbolic model), ``x_0 = x(t_n)`` (eq. 29) and the control limits of
+eq. 30 (``0 <= delta_s``, ``delta_s +- delta_a <= 1``), with the controls held over each
+interval. The dynamics are eliminated (single shooting; a parafoil is open-loop stable
+over a 10-20 s horizon), leaving a problem in the ``2 N`` controls solved by a
+Gauss-Newton SQP: each iteration linearises the residuals with one compiled CasADi
+function and solves a dense QP (CasADi ``qrqp``) with the eq. 30 rows, with a
+backtracking step on the cost. Warm start: the previous solution shifted by one
+interval. Every solve has an iteration and a wall-time limit; a solve that fails (QP
+failure or no decrease) returns the shifted previous solution, flagged.
+
+The control reference (the ``u_ref`` of eq. 27) comes from the reference turn rate
+through the steady-turn trim relation of the nominal vehicle (``turn_rate_curve``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..codegen import compiled
+from ..models.params import ParafoilParams
+from ..models.sixdof import dynamics_functions
+from ..models.trim import turn_rate_curve
+
+__all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "TurnRateMap"]
+
+
+@dataclass(frozen=True)
+class NMPCSettings:
+    """Settings of the tracking NMPC (eq. 27-31).
+
+    Attributes
+    ----------
+    horizon : int
+        ``N_track``, intervals.
+    period_s : float
+        ``T_track``, s.
+    substeps : int
+        RK4 steps per interval.
+    q_pos, q_alt, q_psi : float
+        Weights of horizontal position (1/m^2), altitude (1/m^2) and heading (1/rad^2).
+    terminal_factor : float
+        ``Q_f = terminal_factor * Q``.
+    r_delta : float
+        Weight of ``(delta_s, delta_a) - u_ref``.
+    max_iter : int
+        Gauss-Newton iterations per solve.
+    max_time_s : float
+        Wall-time limit of one solve, s.
+    trim_brake : float
+        Symmetric brake of the control reference in straight flight.
+    """
+
+    horizon: int = 10
+    period_s: float = 1.0
+    substeps: int = 4
+    q_pos: float = 1.0
+    q_alt: float = 0.0
+    q_psi: float = 100.0
+    terminal_factor: float = 5.0
+    r_delta: float = 20.0
+    max_iter: int = 3
+    max_time_s: float = 0.5
+    trim_brake: float = 0.5
+
+    def __post_init__(self):
+        if self.horizon < 1:
+            raise ValueError(f"NMPCSettings.horizon must be at least 1, got {self.horizon}")
+        if not self.period_s > 0:
+            raise ValueError(f"NMPCSettings.period_s must be positive (s), got {self.period_s}")
+        if self.substeps < 1:
+            raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
+        for name in ("q_pos", "q_alt", "q_psi", "r_delta", "terminal_factor"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.trim_brake < 1.0:
+            raise ValueError(f"NMPCSettings.trim_brake must lie in [0, 1), got {self.trim_brake}")
+
+
+class TurnRateMap:
+    """Steady turn rate versus ``(delta_s, delta_a)`` of a vehicle, inverted.
+
+    ``controls(r)`` returns the ``(delta_s, delta_a)`` giving the steady turn rate ``r``
+    (rad/s): ``delta_s = trim_brake`` while that brake can turn at ``r``, lower brake
+    (down to 0, the largest turn rates) beyond.
+    """
+
+    def __init__(self, params: ParafoilParams | None = None, trim_brake: float = 0.5, levels: int = 3):
+        self.brakes = np.linspace(trim_brake, 0.0, levels) if trim_brake > 0 else np.array([0.0])
+        self.curves = []
+        for ds in self.brakes:
+            pts = turn_rate_curve(params, float(ds))
+            da = np.array([p.delta_a for p in pts])
+            r = np.array([p.turn_rate for p in pts])
+            self.curves.append((da, r))
+
+    def controls(self, rate: float) -> tuple[float, float]:
+        sign = 1.0 if rate >= 0 else -1.0
+        a = abs(rate)
+        for ds, (da, r) in zip(self.brakes, self.curves):
+            if a <= r[-1] or ds == self.brakes[-1]:
+                return float(ds), sign * float(np.interp(a, r, da))
+        raise AssertionError("unreachable")
+
+
+@dataclass
+class NMPCResult:
+    """One NMPC solve."""
+
+    u: np.ndarray            # (N, 2) (delta_s, delta_a)
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    cost: float
+
+
+class NMPCTracker:
+    """The eq. 31 controller for one vehicle model (nominal parameters by default).
+
+    Parameters
+    ----------
+    settings : NMPCSettings, optional
+    params : ParafoilParams, optional
+        The controller's model (the NOMINAL vehicle, not the flown one).
+    wind : tuple
+        The known constant wind (ground frame, m/s).
+    """
+
+    def __init__(self, settings: NMPCSettings | None = None, params: ParafoilParams | None = None,
+                 wind=(0.0, 0.0, 0.0)):
+        self.settings = s = settings or NMPCSettings()
+        self.params = params or ParafoilParams()
+        self.wind = np.asarray(wind, dtype=float)
+        self.turn_map = TurnRateMap(self.params, s.trim_brake)
+        N = s.horizon
+        f = dynamics_functions().f_sa
+        pv = ca.DM(self.params.to_vector())
+        x = ca.SX.sym("x", 12)
+        u = ca.SX.sym("u", 2)
+        w = ca.SX.sym("w", 3)
+        h = s.period_s / s.substeps
+        xk = x
+        for _ in range(s.substeps):  # RK4 over one interval, controls held (eq. 28)
+            k1 = f(xk, u, w, pv)
+            k2 = f(xk + h / 2 * k1, u, w, pv)
+            k3 = f(xk + h / 2 * k2, u, w, pv)
+            k4 = f(xk + h * k3, u, w, pv)
+            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._step = compiled(ca.Function("nmpc_step", [x, u, w], [xk]))
+        # One interval and its Jacobians; the horizon's sensitivities are chained from
+        # these (a compiled unrolled horizon is too large for the C compiler).
+        self._step_jac = compiled(ca.Function("nmpc_step_jac", [x, u, w],
+                                              [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)]))
+        q = np.array([s.q_pos, s.q_pos, s.q_alt, s.q_psi])
+        self._sq = np.sqrt(q)
+        self._sq_f = np.sqrt(q * s.terminal_factor)
+        self._sr = math.sqrt(s.r_delta)
+        # Eq. 30 rows on U + dU: -ds <= 0, ds + da <= 1, ds - da <= 1 (per interval).
+        A = np.zeros((3 * N, 2 * N))
+        for l in range(N):
+            A[3 * l, 2 * l] = -1.0
+            A[3 * l + 1, 2 * l:2 * l + 2] = (1.0, 1.0)
+            A[3 * l + 2, 2 * l:2 * l + 2] = (1.0, -1.0)
+        self._A = A
+        self._ub = np.tile([0.0, 1.0, 1.0], N)
+        self._qp = ca.conic("nmpc_qp", "qrqp", {"h": ca.Sparsity.dense(2 * N, 2 * N), "a": ca.Sparsity.dense(3 * N, 2 * N)},
+                            {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False})
+        self._U = None
+
+    # ------------------------------------------------------------------ model
+    def predict(self, x, u_sa, duration: float | None = None) -> np.ndarray:
+        """The nominal model's state after ``duration`` (default one period) under ``u_sa``."""
+        s = self.settings
+        n = 1 if duration is None else max(1, int(round(duration / s.period_s)))
+        x = np.asarray(x, dtype=float)
+        for _ in range(n):
+            x = np.asarray(self._step(x, u_sa, self.wind)).ravel()
+        return x
+
+    def control_reference(self, rates) -> np.ndarray:
+        """``u_ref`` (N, 2) for reference turn rates (rad/s) via the trim relation."""
+        return np.array([self.turn_map.controls(float(r)) for r in np.atleast_1d(rates)])
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, x0, ref_states, ref_rates) -> NMPCResult:
+        """Solve eq. 31 from ``x0`` for references at ``t_n + l T``, ``l = 1..N``.
+
+        Parameters
+        ----------
+        x0 : (12,) the (predicted) state at ``t_n``.
+        ref_states : (N, 4) reference ``(x, y, h, psi)`` at ``t_n + l T``, l = 1..N.
+        ref_rates : (N,) reference heading rate on each interval, rad/s.
+        """
+        s = self.settings
+        N = s.horizon
+        t0 = time.perf_counter()
+        ref = np.array(ref_states, dtype=float).reshape(N, 4)
+        # Heading branch: move the reference by 2 pi k next to the vehicle's heading.
+        ref[:, 3] += 2 * math.pi * np.round((x0[5] - ref[0, 3]) / (2 * math.pi))
+        uref = self.control_reference(ref_rates)
+        U = self._U if self._U is not None else uref.ravel().copy()
+        U = self._project(U).ravel()
+        x0 = np.asarray(x0, dtype=float)
+        uref = uref.ravel()
+        r, J = self._residuals(x0, U, ref, uref)
+        cost = float(r @ r)
+        status, ok, it = "max_iter", True, 0
+        for it in range(1, s.max_iter + 1):
+            H = J.T @ J + 1e-8 * np.eye(2 * N)
+            g = J.T @ r
+            qp = self._qp(h=H, g=g, a=self._A, lba=-np.inf, uba=self._ub - self._A @ U)
+            if not self._qp.stats().get("success", False):
+                status, ok = "qp_failed", False
+                break
+            dU = np.asarray(qp["x"]).ravel()
+            alpha = 1.0
+            while True:
+                Un = U + alpha * dU
+                rn, Jn = self._residuals(x0, Un, ref, uref)
+                cn = float(rn @ rn)
+                if cn <= cost or alpha < 0.1:
+                    break
+                alpha *= 0.5
+            if cn > cost and alpha < 0.1:
+                status = "no_decrease"
+                break
+            step_norm = float(np.max(np.abs(alpha * dU)))
+            U, r, J, cost = Un, rn, Jn, cn
+            if step_norm < 1e-4:
+                status = "converged"
+                break
+            if time.perf_counter() - t0 > s.max_time_s:
+                status = "time_limit"
+                break
+        if not ok:
+            U = self._shifted(uref)
+        Uo = self._project(U)
+        self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()  # warm start: shifted by one interval
+        return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
+                          solve_time_s=time.perf_counter() - t0, cost=cost)
+
+    def _residuals(self, x0, U, ref, uref):
+        """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
+        N = self.settings.horizon
+        r = np.empty(6 * N)
+        J = np.zeros((6 * N, 2 * N))
+        S = np.zeros((12, 2 * N))  # d x_l / d U
+        x = x0
+        sel = [0, 1, 2, 5]
+        for l in range(N):
+            xn, A, B = self._step_jac(x, U[2 * l:2 * l + 2], self.wind)
+            x = np.asarray(xn).ravel()
+            S = np.asarray(A) @ S
+            S[:, 2 * l:2 * l + 2] += np.asarray(B)
+            w = self._sq_f if l == N - 1 else self._sq
+            r[4 * l:4 * l + 4] = w * (x[sel] - ref[l])
+            J[4 * l:4 * l + 4] = w[:, None] * S[sel]
+        r[4 * N:] = self._sr * (U - uref)
+        J[4 * N:] = self._sr * np.eye(2 * N)
+        return r, J
+
+    def _shifted(self, uref) -> np.ndarray:
+        return self._U.copy() if self._U is not None else uref.ravel().copy()
+
+    @staticmethod
+    def _project(U) -> np.ndarray:
+        """Nearest point satisfying eq. 30 (guards the round-off of the QP)."""
+        U = np.array(U, dtype=float).reshape(-1, 2)
+        U[:, 0] = np.clip(U[:, 0], 0.0, 1.0)
+        U[:, 1] = np.clip(U[:, 1], -(1.0 - U[:, 0]), 1.0 - U[:, 0])
+        return U
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._U = None

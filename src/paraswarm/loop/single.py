@@ -1,0 +1,154 @@
+"""One parafoil's closed loop: Algorithm 2 of the seed paper without the coordinator.
+
+Plan to the parafoil's assigned landing point (pricing and allocation over the whole
+scenario, eq. 11-21), then fly the truth simulator (its own dispersed coefficients and
+its own Dryden turbulence) under NMPC (eq. 27-31, nominal model, known wind only) at
+``T_track``; every guidance period re-plan eq. 11 from the measured state with the
+kinematic model corrected by eq. 26 (switchable), until touchdown.
+
+Timing as in the paper: at ``t_n - T_track`` the state at ``t_n`` is predicted with the
+nominal model and the command in force, the NMPC solves, and its first command is
+applied at ``t_n``. A solve longer than ``T_track`` is counted as late; a failed solve
+applies the shifted previous solution and is counted.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control.correction import CorrectionSettings, correct_model
+from ..control.nmpc import NMPCSettings, NMPCTracker
+from ..models.kinematic import KinematicModel
+from ..models.params import ParafoilParams
+from ..models.sixdof import controls_sa_to_lr
+from ..planning.landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
+from ..planning.plan import plan_landing
+from ..sim.simulator import TruthSimulator
+from ..wind.field import WindField
+
+__all__ = ["LoopSettings", "SingleRun", "fly_single"]
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """Settings of the closed loop.
+
+    Attributes
+    ----------
+    guidance_period_s : float
+        Re-planning period (1 / f_guide), s; ``None`` takes the scenario's.
+    correction : bool
+        Apply eq. 26 before each re-plan.
+    nmpc, moving_horizon, landing : settings of the layers.
+    """
+
+    guidance_period_s: float | None = None
+    correction: bool = True
+    nmpc: NMPCSettings = field(default_factory=NMPCSettings)
+    moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
+    landing: LandingSettings = field(default_factory=LandingSettings)
+
+
+@dataclass
+class SingleRun:
+    """Result of :func:`fly_single` (plain data)."""
+
+    parafoil: int
+    landing_point: np.ndarray
+    touchdown: np.ndarray
+    touchdown_time_s: float
+    landing_error_m: float
+    nmpc_times_s: list[float]
+    correction_times_s: list[float]
+    guidance_times_s: list[float]
+    corrections: list[tuple[float, float, float]]  # (t, lambda_h, lambda_d)
+    tracking: list[tuple[float, float, float]]     # (t, cross-track m, altitude m) errors to the reference
+    nmpc_failures: int
+    late_solves: int
+    guidance_failures: int
+    sim: TruthSimulator
+    references: list[tuple[float, LandingSolution]]
+
+
+def _kin_state(x) -> np.ndarray:
+    return np.array([x[0], x[1], x[2], x[5]])
+
+
+def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSettings | None = None,
+               progress=None) -> SingleRun:
+    """Fly parafoil ``parafoil`` (0-based) of scenario ``sc`` alone through the closed loop."""
+    settings = settings or LoopSettings()
+    seed = sc.seed if seed is None else int(seed)
+    if not 0 <= parafoil < sc.n:
+        raise ValueError(f"parafoil index {parafoil + 1} is outside 1..{sc.n}")
+    T = settings.nmpc.period_s
+    Tg = settings.guidance_period_s or 1.0 / sc.rates.guidance_hz
+    x_all = sc.initial_states()
+    km0 = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
+    ocp = LandingOCP(settings.landing)
+    plan = plan_landing(x_all[:, [0, 1, 2, 5]], [km0] * sc.n, sc.landing.points_array(), center=sc.landing.center,
+                        z_f=sc.landing.altitude, psi_f=sc.landing.heading, ocp=ocp)
+    ref = plan.solutions[parafoil]
+    point = sc.landing.points_array()[plan.assignment[parafoil]]
+    params = sc.vehicle_params(seed)[parafoil]
+    wind = WindField(sc.wind.speed, sc.wind.turbulence, 1, seed=seed, ids=[parafoil])
+    sim = TruthSimulator([params], x_all[parafoil][None], wind, sc.sim_config())
+    nmpc = NMPCTracker(settings.nmpc, ParafoilParams(), wind=(sc.wind.speed, 0.0, 0.0))
+    N = settings.nmpc.horizon
+    u_sa = nmpc.control_reference([ref.trajectory.control(0.0)[0]])[0]
+    meas = [_kin_state(sim.x[0])]
+    model = km0
+    out = SingleRun(parafoil=parafoil, landing_point=point, touchdown=np.full(2, np.nan), touchdown_time_s=math.nan,
+                    landing_error_m=math.nan, nmpc_times_s=[], correction_times_s=[], guidance_times_s=[],
+                    corrections=[], tracking=[], nmpc_failures=0, late_solves=0, guidance_failures=0, sim=sim,
+                    references=[(0.0, ref)])
+    t, next_guidance = 0.0, Tg
+    while sim.airborne[0]:
+        x = sim.x[0].copy()
+        z = _kin_state(x)
+        rs = ref.trajectory.state(t)[0]
+        heading = rs[3]
+        cross = -(z[0] - rs[0]) * math.sin(heading) + (z[1] - rs[1]) * math.cos(heading)
+        out.tracking.append((t, float(cross), float(z[2] - rs[2])))
+        if t >= next_guidance - 1e-9 and z[2] > sc.landing.altitude + 1.0:
+            next_guidance += Tg
+            if settings.correction and len(meas) >= 3:
+                window = np.array(meas[-(settings.moving_horizon.horizon + 1):])
+                corr = correct_model(km0, window, T, settings.moving_horizon)
+                out.correction_times_s.append(corr.solve_time_s)
+                out.corrections.append((t, corr.lambda_h, corr.lambda_d))
+                model = corr.model
+            t0 = time.perf_counter()
+            prob = LandingProblem(x0=tuple(z), model=model, target=tuple(point), z_f=sc.landing.altitude,
+                                  psi_f=sc.landing.heading, t0=t)
+            branch = ref.psi_target + 2 * math.pi * round((z[3] - ref.trajectory.state(t)[0, 3]) / (2 * math.pi))
+            new = ocp.solve(prob, psi_target=branch)
+            out.guidance_times_s.append(time.perf_counter() - t0)
+            if new.success:
+                ref = new
+                out.references.append((t, ref))
+            else:
+                out.guidance_failures += 1
+        # Predict x(t + T) under the command in force, solve for the command applied at t + T.
+        x_pred = nmpc.predict(x, u_sa)
+        times = t + T + T * np.arange(1, N + 1)
+        res = nmpc.solve(x_pred, ref.trajectory.state(times), ref.trajectory.control(t + T + T * np.arange(N)))
+        out.nmpc_times_s.append(res.solve_time_s)
+        out.late_solves += int(res.solve_time_s > T)
+        out.nmpc_failures += int(not res.success)
+        sim.advance(T, controls_sa_to_lr(u_sa)[None])
+        u_sa = res.u[0]
+        t += T
+        if sim.airborne[0]:
+            meas.append(_kin_state(sim.x[0]))
+        if progress is not None:
+            progress(t, float(sim.x[0, 2]), res.solve_time_s)
+    td = sim.touchdown_state[0]
+    out.touchdown = td[:2].copy()
+    out.touchdown_time_s = float(sim.touchdown_time[0])
+    out.landing_error_m = float(np.hypot(*(td[:2] - point)))
+    return out
