@@ -116,8 +116,11 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                     Pb[kk * d:kk * d + d + 1, col] = wr
                 pos_b = ca.mtimes(X[b][0:3, :], ca.DM(Pb))
                 diff = Xc[:, rows.tolist()] - pos_b
-                d_c = d_s + st.avoidance_margin_m  # same check points and margin as eq. 25
-                sep.append(ca.sum1(diff ** 2).T / d_c ** 2 - 1.0)
+                # Same check points and demanded distance as eq. 25 (relative speeds
+                # from the initial guess).
+                ta = solutions[a].trajectory
+                d_c = ocp._required_distance(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], tau_c * T0[a], d_s)
+                sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
     g = ca.vertcat(*G, *sep)
     n_sep = g.numel() - n * ocp.n_g
     lbg = np.concatenate(lbg + [np.zeros(n_sep)])

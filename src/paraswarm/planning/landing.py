@@ -80,11 +80,11 @@ class LandingSettings:
         state there is the element's collocation polynomial; the collocation nodes alone
         leave gaps of half an element).
     avoidance_margin_m : float
-        Added to ``d_s`` at the check points. Between check points ``dt`` apart a pair
-        passing at relative speed ``v`` dips by at most ``v^2 dt^2 / (8 d_s)`` below
-        the check-point distance: 2 m covers 13.5 m/s at the default spacing (half an
-        element, ~2.1 s, for the paper's flights); the dense 0.1 s check after every
-        pass catches the rest.
+        Added to the distance demanded at the check points, which is
+        ``sqrt(d_s^2 + (v dt / 2)^2)`` for a pair at relative speed ``v`` (from the
+        current trajectories) with check points ``dt`` apart: then ``d_s`` holds between
+        check points for straight relative motion; the margin covers the curvature, and
+        the dense 0.1 s check after every pass catches the rest.
     avoidance_form : {"halfspace", "ball"}
         ``"ball"``: eq. 24 as written, ``||r - r_s||^2 >= d_s^2`` (non-convex).
         ``"halfspace"``: its linearisation about the current trajectory,
@@ -105,7 +105,7 @@ class LandingSettings:
     avoidance_window_samples: int = 5
     avoidance_mu_init: float = 1e-6
     avoidance_checks_per_element: int = 2
-    avoidance_margin_m: float = 2.0
+    avoidance_margin_m: float = 1.0
     avoidance_form: str = "halfspace"
 
     def __post_init__(self):
@@ -266,7 +266,7 @@ class LandingOCP:
         sp = ca.MX.sym("sp", 4)
         sn = ca.MX.sym("sn", 4)
         n_chk = K * s.avoidance_checks_per_element
-        n_obs_p = 3 * n_chk * s.avoidance_window_samples + 3 * n_chk  # per obstacle: samples, normals
+        n_obs_p = 3 * n_chk * s.avoidance_window_samples + 4 * n_chk  # per obstacle: samples, normals, d_eff
         P = ca.MX.sym("P", N_P + (3 + self.n_obstacles * n_obs_p if self.n_obstacles else 0))
         th = P[_P_KIN]
         C = self.basis.C
@@ -336,20 +336,21 @@ class LandingOCP:
         # States at the check points: the element's collocation polynomial, linear in X.
         L = ca.DM(self.basis.interpolate(np.eye(d + 1), np.arange(1, c + 1) / c)).T  # (d+1, c)
         Xc = ca.horzcat(*[ca.mtimes(X[0:3, k * d:(k + 1) * d + 1], L) for k in range(K)])  # (3, n)
-        d_s, Tc, W = Pobs[0] + self.settings.avoidance_margin_m, Pobs[1], Pobs[2]
+        Tc, W = Pobs[1], Pobs[2]
         s = (T - Tc + W) / (2 * W) * (M - 1)  # position on the window grid, 0..M-1
         hats = ca.vertcat(*[ca.fmax(0, 1 - ca.fabs(s - m)) for m in range(M)])
         out = []
-        size = 3 * n * M + 3 * n
+        size = 3 * n * M + 4 * n
         for o in range(self.n_obstacles):
             base = 3 + o * size
             Q = ca.reshape(Pobs[base:base + 3 * n * M], 3 * n, M)
             r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
+            d_eff = Pobs[base + 3 * n * M + 3 * n:base + size]  # per check point, m
             if self.settings.avoidance_form == "ball":
-                out.append(ca.sum1((Xc - r_s) ** 2).T / d_s ** 2 - 1.0)  # eq. 24, scaled by d_s^2
-            else:  # half-space n . (r - r_s) >= d_s: inside eq. 24's feasible set, linear in r
-                normals = ca.reshape(Pobs[base + 3 * n * M:base + size], 3, n)
-                out.append(ca.sum1(normals * (Xc - r_s)).T / d_s - 1.0)
+                out.append(ca.sum1((Xc - r_s) ** 2).T / d_eff ** 2 - 1.0)  # eq. 24, scaled
+            else:  # half-space n . (r - r_s) >= d: inside eq. 24's feasible set, linear in r
+                normals = ca.reshape(Pobs[base + 3 * n * M:base + 3 * n * M + 3 * n], 3, n)
+                out.append(ca.sum1(normals * (Xc - r_s)).T / d_eff - 1.0)
         return ca.vertcat(*out)
 
     def obstacle_parameters(self, frozen: list[KinematicTrajectory], t0: float, d_s: float, T_center: float,
@@ -378,12 +379,31 @@ class LandingOCP:
             r[..., 2] -= np.where(times > tr.t_final, self.LANDED_DROP * d_s, 0.0)
             out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
             out.append(self._normals(r_now, tr, t_now, d_s))
+            out.append(self._required_distance(current, tr, t_now, tau * T_center, d_s))
         far = np.zeros((M, len(tau), 3))
         far[..., 2] = -1e3
         up = np.tile([0.0, 0.0, 1.0], len(tau))
         for _ in range(self.n_obstacles - len(frozen)):
-            out.extend([far.ravel(), up])
+            out.extend([far.ravel(), up, np.full(len(tau), d_s + self.settings.avoidance_margin_m)])
         return np.concatenate(out)
+
+    def _required_distance(self, current, tr, t_now, t_rel, d_s) -> np.ndarray:
+        """Distance to demand at each check point so that ``d_s`` holds between them.
+
+        With relative velocity ``v`` (from the current trajectories) and check points
+        ``dt`` apart, the closest approach lies within ``dt / 2`` of a check point, where
+        straight relative motion gives ``d_check^2 <= d_min^2 + (v dt / 2)^2``:
+        demanding ``sqrt(d_s^2 + (v dt / 2)^2)`` (plus ``avoidance_margin_m``) keeps
+        ``d_min >= d_s`` between check points for crossing traffic too.
+        """
+        dt = np.diff(np.concatenate([[0.0], t_rel]))
+        if current is None:
+            v = np.zeros_like(t_now)
+        else:
+            e = 0.05
+            rel = lambda t: current.state(t)[:, :3] - tr.state(t)[:, :3]  # noqa: E731
+            v = np.linalg.norm(rel(t_now + e) - rel(t_now - e), axis=1) / (2 * e)
+        return np.sqrt(d_s ** 2 + (v * dt / 2) ** 2) + self.settings.avoidance_margin_m
 
     def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s) -> np.ndarray:
         n = np.zeros((len(t_now), 3))
