@@ -28,7 +28,7 @@ TABLE2_MARKED = [3, 5, 4, 1, 0, 2]  # LP 4, 6, 5, 2, 1, 3 (0-based)
 
 @pytest.fixture(scope="module")
 def km():
-    return KinematicModel.from_trim(None, 3.0, 0.5)
+    return KinematicModel.from_trim(None, 3.0, 0.25)  # the paper scenario's trim_brake
 
 
 @pytest.fixture(scope="module")

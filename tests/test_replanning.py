@@ -122,14 +122,18 @@ def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_pl
     evaluated at tau_c T (piecewise-linear interpolation in T is exact at the samples)."""
     ocp = LandingOCP(n_obstacles=1)
     tr = paper_plan.solutions[1].trajectory
-    Tc = 120.0
+    Tc = tr.duration - 0.5  # the window reaches past the obstacle's touchdown
     P = ocp.obstacle_parameters([tr], 0.0, 50.0, Tc, 1.0)
     M = ocp.settings.avoidance_window_samples
     tau = ocp.check_times(1.0)
     Q = P[3:3 + 3 * len(tau) * M].reshape(M, len(tau), 3)
     Tm = Tc + np.linspace(-1.0, 1.0, M)
-    for m in (0, M // 2, M - 1):
-        np.testing.assert_allclose(Q[m], tr.state(tau * Tm[m])[:, :3], atol=1e-9)
+    for m in range(M):
+        t = tau * Tm[m]
+        expected = tr.state(t)[:, :3]
+        expected[t > tr.t_final, 2] -= ocp.LANDED_DROP * 50.0  # landed: no longer an obstacle
+        np.testing.assert_allclose(Q[m], expected, atol=1e-9)
+    assert np.any(tau * Tm[-1] > tr.t_final)
 
 
 def test_failed_subproblems_keep_previous_trajectories(paper_plan):

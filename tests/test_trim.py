@@ -78,11 +78,11 @@ def test_kinematic_speeds_come_from_trim():
     k = kinematic_speeds(None, 0.5, turn_fraction=0.8)
     g = glide(None, 0.5)
     assert (k.v_h, k.v_d) == (g.horizontal_speed, g.sink_rate)
-    assert k.max_turn_rate == pytest.approx(abs(trim(None, 0.0, 1.0).turn_rate))
+    # One operating point: the turn limit is that of the same brake with the largest
+    # admissible asymmetric deflection (eq. 3), not the faster turns of lower brakes.
+    assert k.max_turn_rate == pytest.approx(abs(trim(None, 0.5, 0.5).turn_rate))
     assert k.psi_dot_max == pytest.approx(0.8 * k.max_turn_rate)
-    # The largest admissible asymmetric deflection at any other symmetric brake turns slower.
-    for ds in (0.2, 0.5):
-        assert abs(trim(None, ds, 1.0 - ds).turn_rate) < k.max_turn_rate
+    assert abs(trim(None, 0.5, 0.45).turn_rate) < k.max_turn_rate < abs(trim(None, 0.0, 1.0).turn_rate)
     km = KinematicModel.from_trim(None, wind_speed=3.0, delta_s=0.5, turn_fraction=0.8)
     assert (km.v_h, km.v_d, km.psi_dot_max, km.w_x) == (k.v_h, k.v_d, k.psi_dot_max, 3.0)
 

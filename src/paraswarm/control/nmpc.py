@@ -11,9 +11,10 @@ steps of the one symbolic model), ``x_0 = x(t_n)`` (eq. 29) and the control limi
 eq. 30 (``0 <= delta_s``, ``delta_s +- delta_a <= 1``), with the controls held over each
 interval. The dynamics are eliminated (single shooting; a parafoil is open-loop stable
 over a 10-20 s horizon), leaving a problem in the ``2 N`` controls solved by a
-Gauss-Newton SQP: each iteration linearises the residuals with one compiled CasADi
-function and solves a dense QP (CasADi ``qrqp``) with the eq. 30 rows, with a
-backtracking step on the cost. Warm start: the previous solution shifted by one
+Gauss-Newton SQP: each iteration linearises the residuals (compiled per-interval
+Jacobians, chained over the horizon) and solves a dense QP (qpOASES: 0.3 ms here where
+CasADi's ``qrqp`` takes 1.7 ms) with the eq. 30 rows, with a backtracking step on the
+cost. Warm start: the previous solution shifted by one
 interval. Every solve has an iteration and a wall-time limit; a solve that fails (QP
 failure or no decrease) returns the shifted previous solution, flagged.
 
@@ -50,8 +51,12 @@ class NMPCSettings:
         ``T_track``, s.
     substeps : int
         RK4 steps per interval.
-    q_pos, q_alt, q_psi : float
-        Weights of horizontal position (1/m^2), altitude (1/m^2) and heading (1/rad^2).
+    q_along, q_cross, q_alt, q_psi : float
+        Weights of the horizontal position error along and across the reference
+        heading (1/m^2), altitude (1/m^2) and heading (1/rad^2): ``Q`` of eq. 27 in the
+        reference's path frame. A small along-track weight keeps the controller from
+        trading altitude for speed (the brake sets both); the guidance re-plans absorb
+        along-track errors every period.
     terminal_factor : float
         ``Q_f = terminal_factor * Q``.
     r_delta : float
@@ -67,12 +72,13 @@ class NMPCSettings:
     horizon: int = 10
     period_s: float = 1.0
     substeps: int = 4
-    q_pos: float = 1.0
+    q_along: float = 0.01
+    q_cross: float = 1.0
     q_alt: float = 0.0
     q_psi: float = 100.0
     terminal_factor: float = 5.0
     r_delta: float = 20.0
-    max_iter: int = 3
+    max_iter: int = 2
     max_time_s: float = 0.5
     trim_brake: float = 0.5
 
@@ -83,7 +89,7 @@ class NMPCSettings:
             raise ValueError(f"NMPCSettings.period_s must be positive (s), got {self.period_s}")
         if self.substeps < 1:
             raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
-        for name in ("q_pos", "q_alt", "q_psi", "r_delta", "terminal_factor"):
+        for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor"):
             if getattr(self, name) < 0:
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.trim_brake < 1.0:
@@ -160,15 +166,36 @@ class NMPCTracker:
             k3 = f(xk + h / 2 * k2, u, w, pv)
             k4 = f(xk + h * k3, u, w, pv)
             xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._step = compiled(ca.Function("nmpc_step", [x, u, w], [xk]))
+        step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
+        self._step = compiled(step_sx)
         # One interval and its Jacobians; the horizon's sensitivities are chained from
-        # these (a compiled unrolled horizon is too large for the C compiler).
-        self._step_jac = compiled(ca.Function("nmpc_step_jac", [x, u, w],
-                                              [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)]))
-        q = np.array([s.q_pos, s.q_pos, s.q_alt, s.q_psi])
+        # these (a fully unrolled scalar horizon is too large for the C compiler).
+        step_jac_sx = ca.Function("nmpc_step_jac", [x, u, w], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
+        # The horizon: an MX graph calling the interval functions N times (compiled C
+        # contains each interval function once), returning the predicted outputs
+        # p_l = (x, y, h, psi) and their sensitivities to all controls.
+        x0m = ca.MX.sym("x0", 12)
+        Um = ca.MX.sym("U", 2 * N)
+        wm = ca.MX.sym("w", 3)
+        xs, S, P, dP, Pv = x0m, ca.MX(12, 2 * N), [], [], []
+        xv = x0m
+        sel = [0, 1, 2, 5]
+        for l in range(N):
+            xn, A, B = step_jac_sx(xs, Um[2 * l:2 * l + 2], wm)
+            S = ca.mtimes(A, S)
+            S = S + ca.horzcat(ca.MX(12, 2 * l), B, ca.MX(12, 2 * (N - l - 1)))
+            xs = xn
+            P.append(xs[sel])
+            dP.append(S[sel, :])
+            xv = step_sx(xv, Um[2 * l:2 * l + 2], wm)
+            Pv.append(xv[sel])
+        self._horizon = compiled(ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)]))
+        self._horizon_value = compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)]))
+        q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi])
         self._sq = np.sqrt(q)
         self._sq_f = np.sqrt(q * s.terminal_factor)
         self._sr = math.sqrt(s.r_delta)
+        self._wdiag = np.vstack([np.tile(self._sq, (N - 1, 1)), self._sq_f])  # (N, 4)
         # Eq. 30 rows on U + dU: -ds <= 0, ds + da <= 1, ds - da <= 1 (per interval).
         A = np.zeros((3 * N, 2 * N))
         for l in range(N):
@@ -177,8 +204,7 @@ class NMPCTracker:
             A[3 * l + 2, 2 * l:2 * l + 2] = (1.0, -1.0)
         self._A = A
         self._ub = np.tile([0.0, 1.0, 1.0], N)
-        self._qp = ca.conic("nmpc_qp", "qrqp", {"h": ca.Sparsity.dense(2 * N, 2 * N), "a": ca.Sparsity.dense(3 * N, 2 * N)},
-                            {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False})
+        self._qp = _dense_qp(2 * N, 3 * N)
         self._U = None
 
     # ------------------------------------------------------------------ model
@@ -228,25 +254,27 @@ class NMPCTracker:
                 break
             dU = np.asarray(qp["x"]).ravel()
             alpha = 1.0
-            while True:
+            while True:  # backtracking on the cost, value-only rollouts
                 Un = U + alpha * dU
-                rn, Jn = self._residuals(x0, Un, ref, uref)
-                cn = float(rn @ rn)
+                cn = self._cost(x0, Un, ref, uref)
                 if cn <= cost or alpha < 0.1:
                     break
                 alpha *= 0.5
-            if cn > cost and alpha < 0.1:
-                status = "no_decrease"
+            if cn > cost:
+                status = "converged" if float(np.max(np.abs(dU))) < 1e-3 else "no_decrease"
                 break
             step_norm = float(np.max(np.abs(alpha * dU)))
-            U, r, J, cost = Un, rn, Jn, cn
+            U, cost = Un, cn
             if step_norm < 1e-4:
                 status = "converged"
                 break
             if time.perf_counter() - t0 > s.max_time_s:
                 status = "time_limit"
                 break
-        if not ok:
+            if it < s.max_iter:
+                r, J = self._residuals(x0, U, ref, uref)
+        if not ok or status == "no_decrease":
+            ok = False
             U = self._shifted(uref)
         Uo = self._project(U)
         self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()  # warm start: shifted by one interval
@@ -256,22 +284,32 @@ class NMPCTracker:
     def _residuals(self, x0, U, ref, uref):
         """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
         N = self.settings.horizon
-        r = np.empty(6 * N)
-        J = np.zeros((6 * N, 2 * N))
-        S = np.zeros((12, 2 * N))  # d x_l / d U
-        x = x0
-        sel = [0, 1, 2, 5]
-        for l in range(N):
-            xn, A, B = self._step_jac(x, U[2 * l:2 * l + 2], self.wind)
-            x = np.asarray(xn).ravel()
-            S = np.asarray(A) @ S
-            S[:, 2 * l:2 * l + 2] += np.asarray(B)
-            w = self._sq_f if l == N - 1 else self._sq
-            r[4 * l:4 * l + 4] = w * (x[sel] - ref[l])
-            J[4 * l:4 * l + 4] = w[:, None] * S[sel]
-        r[4 * N:] = self._sr * (U - uref)
-        J[4 * N:] = self._sr * np.eye(2 * N)
+        P, dP = self._horizon(x0, U, self.wind)
+        W = self._weight_matrix(ref)
+        r = np.concatenate([W @ (np.asarray(P).ravel() - ref.ravel()), self._sr * (U - uref)])
+        J = np.vstack([W @ np.asarray(dP), self._sr * np.eye(2 * N)])
         return r, J
+
+    def _weight_matrix(self, ref) -> np.ndarray:
+        """Block-diagonal ``Q^(1/2)``: the horizontal error rotated into the reference's
+        along/cross-track frame, then weighted."""
+        N = self.settings.horizon
+        W = np.zeros((4 * N, 4 * N))
+        c, s_ = np.cos(ref[:, 3]), np.sin(ref[:, 3])
+        for l in range(N):
+            w = self._wdiag[l]
+            b = 4 * l
+            W[b, b:b + 2] = w[0] * c[l], w[0] * s_[l]
+            W[b + 1, b:b + 2] = -w[1] * s_[l], w[1] * c[l]
+            W[b + 2, b + 2] = w[2]
+            W[b + 3, b + 3] = w[3]
+        return W
+
+    def _cost(self, x0, U, ref, uref) -> float:
+        """Eq. 27's value (the residuals' squared norm) by a value-only rollout."""
+        P = np.asarray(self._horizon_value(x0, U, self.wind)).ravel()
+        e = self._weight_matrix(ref) @ (P - ref.ravel())
+        return float(e @ e) + self.settings.r_delta * float(np.sum((U - uref) ** 2))
 
     def _shifted(self, uref) -> np.ndarray:
         return self._U.copy() if self._U is not None else uref.ravel().copy()
@@ -287,3 +325,23 @@ class NMPCTracker:
     def reset(self) -> None:
         """Forget the warm start."""
         self._U = None
+
+
+def _dense_qp(n: int, m: int) -> ca.Function:
+    """A dense QP solver (qpOASES; its licence banner, printed once on stdout when the
+    plugin starts, is kept off the terminal)."""
+    import os
+    import sys
+
+    opts = {"printLevel": "none", "error_on_fail": False, "sparse": False}
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            qp = ca.conic("nmpc_qp", "qpoases", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)}, opts)
+            qp(h=np.eye(n), g=np.zeros(n), a=np.zeros((m, n)), lba=-np.inf, uba=np.ones(m))
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    return qp

@@ -14,6 +14,7 @@ applies the shifted previous solution and is counted.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -41,12 +42,25 @@ class LoopSettings:
     ----------
     guidance_period_s : float
         Re-planning period (1 / f_guide), s; ``None`` takes the scenario's.
+    terminal_altitude_m, terminal_period_s : float
+        Below this altitude the guidance re-plans every ``terminal_period_s`` instead
+        (beyond the paper: the last seconds decide the landing error, and a 10 s old
+        plan has absorbed up to 10 s of gusts).
+    altitude_sync : bool
+        Sample the reference for the NMPC at the times where its altitude equals the
+        vehicle's (the kinematic altitude is linear in time, so the reference is as
+        much a function of altitude): a gust that changes the sink rate then shifts
+        the vehicle along its path instead of making it chase a clock (beyond the
+        paper, which samples at ``t_n + l T``).
     correction : bool
         Apply eq. 26 before each re-plan.
     nmpc, moving_horizon, landing : settings of the layers.
     """
 
     guidance_period_s: float | None = None
+    terminal_altitude_m: float = 150.0
+    terminal_period_s: float = 2.0
+    altitude_sync: bool = True
     correction: bool = True
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
@@ -85,7 +99,7 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
     seed = sc.seed if seed is None else int(seed)
     if not 0 <= parafoil < sc.n:
         raise ValueError(f"parafoil index {parafoil + 1} is outside 1..{sc.n}")
-    T = settings.nmpc.period_s
+    T = 1.0 / sc.rates.control_hz
     Tg = settings.guidance_period_s or 1.0 / sc.rates.guidance_hz
     x_all = sc.initial_states()
     km0 = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
@@ -97,7 +111,8 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
     params = sc.vehicle_params(seed)[parafoil]
     wind = WindField(sc.wind.speed, sc.wind.turbulence, 1, seed=seed, ids=[parafoil])
     sim = TruthSimulator([params], x_all[parafoil][None], wind, sc.sim_config())
-    nmpc = NMPCTracker(settings.nmpc, ParafoilParams(), wind=(sc.wind.speed, 0.0, 0.0))
+    nmpc_settings = dataclasses.replace(settings.nmpc, trim_brake=sc.vehicle.trim_brake, period_s=T)
+    nmpc = NMPCTracker(nmpc_settings, ParafoilParams(), wind=(sc.wind.speed, 0.0, 0.0))
     N = settings.nmpc.horizon
     u_sa = nmpc.control_reference([ref.trajectory.control(0.0)[0]])[0]
     meas = [_kin_state(sim.x[0])]
@@ -115,7 +130,8 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
         cross = -(z[0] - rs[0]) * math.sin(heading) + (z[1] - rs[1]) * math.cos(heading)
         out.tracking.append((t, float(cross), float(z[2] - rs[2])))
         if t >= next_guidance - 1e-9 and z[2] > sc.landing.altitude + 1.0:
-            next_guidance += Tg
+            low = z[2] - sc.landing.altitude < settings.terminal_altitude_m
+            next_guidance = t + (settings.terminal_period_s if low else Tg)
             if settings.correction and len(meas) >= 3:
                 window = np.array(meas[-(settings.moving_horizon.horizon + 1):])
                 corr = correct_model(km0, window, T, settings.moving_horizon)
@@ -135,8 +151,13 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
                 out.guidance_failures += 1
         # Predict x(t + T) under the command in force, solve for the command applied at t + T.
         x_pred = nmpc.predict(x, u_sa)
-        times = t + T + T * np.arange(1, N + 1)
-        res = nmpc.solve(x_pred, ref.trajectory.state(times), ref.trajectory.control(t + T + T * np.arange(N)))
+        t_ref = t + T
+        if settings.altitude_sync:  # the reference time whose altitude is the predicted one
+            h_ref = ref.trajectory.state(t_ref)[0, 2]
+            sink = ref.problem.model.v_d + ref.problem.model.lambda_d
+            t_ref = float(np.clip(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0, ref.trajectory.t_final))
+        times = t_ref + T * np.arange(1, N + 1)
+        res = nmpc.solve(x_pred, ref.trajectory.state(times), ref.trajectory.control(t_ref + T * np.arange(N)))
         out.nmpc_times_s.append(res.solve_time_s)
         out.late_solves += int(res.solve_time_s > T)
         out.nmpc_failures += int(not res.success)

@@ -228,9 +228,11 @@ def kinematic_speeds(params: ParafoilParams | None = None, delta_s: float = 0.5,
                      turn_fraction: float = 0.8) -> KinematicSpeeds:
     """``v_h``, ``v_d`` (straight glide at ``delta_s``) and ``psi_dot_max`` of eq. 10.
 
-    The NMPC commands both ``delta_s`` and ``delta_a``, so the vehicle's turn authority
-    is its largest steady turn rate over the admissible set of eq. 3, reached at
-    ``delta_s = 0, delta_a = +-1``; the planner uses ``turn_fraction`` of it.
+    ``psi_dot_max`` is ``turn_fraction`` of the steady turn rate at the same brake with
+    the largest admissible asymmetric deflection (``delta_a = 1 - delta_s``, eq. 3), so
+    the planner's speeds and turn rates belong to one operating point: planning turns
+    that only a lower brake can fly (the largest rate over all brakes is at
+    ``delta_s = 0``) makes the vehicle sink faster than the plan whenever it turns.
     """
     params = params or ParafoilParams()
     if not (0.0 <= delta_s < 1.0):
@@ -238,6 +240,6 @@ def kinematic_speeds(params: ParafoilParams | None = None, delta_s: float = 0.5,
     if not (0.0 < turn_fraction <= 1.0):
         raise ValueError(f"turn_fraction must lie in (0, 1], got {turn_fraction}")
     g = glide(params, delta_s)
-    rmax = abs(trim(params, 0.0, 1.0).turn_rate)
+    rmax = abs(trim(params, delta_s, 1.0 - delta_s).turn_rate)
     return KinematicSpeeds(v_h=g.horizontal_speed, v_d=g.sink_rate, psi_dot_max=turn_fraction * rmax,
                            delta_s=delta_s, max_turn_rate=rmax, turn_fraction=turn_fraction)

@@ -61,7 +61,7 @@ def generate_mass_drop(n: int, seed: int = 0, *, spacing_m: float = 80.0, altitu
                        stick_climb_m: float = 150.0, points: str = "rings", point_spacing_m: float = 80.0,
                        wind_speed: float = 3.0, turbulence: str = "light", safety_distance_m: float = 50.0,
                        area_radius_m: float = 300.0, heading_scatter_deg: float = 5.0,
-                       trim_brake: float = 0.5, levels: int = 4) -> Scenario:
+                       trim_brake: float = 0.25, levels: int = 4) -> Scenario:
     """A validated :class:`Scenario` of ``n`` parafoils dropped in sticks (see module doc).
 
     Distances in m, angles in degrees; the wind blows along +x, so upwind is -x.

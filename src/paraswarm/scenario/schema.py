@@ -111,7 +111,7 @@ class VehicleSpec:
     """Vehicle-level settings: dispersion of the aerodynamics and the planning trim."""
 
     aero_dispersion: float = 0.05
-    trim_brake: float = 0.5
+    trim_brake: float = 0.25
     turn_fraction: float = 0.8
 
 
@@ -313,7 +313,7 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
                     unit=" (3-sigma fraction, e.g. 0.05)")
     if disp >= 1:
         raise c.fail("vehicle.aero_dispersion", f"expected a 3-sigma fraction below 1 (0.05 = 5 %), got {disp!r}")
-    brake = c.number(tv, "trim_brake", "vehicle.trim_brake", 0.5, nonneg=True, unit=" (symmetric deflection)")
+    brake = c.number(tv, "trim_brake", "vehicle.trim_brake", 0.25, nonneg=True, unit=" (symmetric deflection)")
     if brake >= 1:
         raise c.fail("vehicle.trim_brake", f"expected a symmetric deflection in [0, 1), got {brake!r}")
     frac = c.number(tv, "turn_fraction", "vehicle.turn_fraction", 0.8, positive=True, unit=" (fraction in (0, 1])")
