@@ -338,5 +338,68 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
     click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}")
 
 
+@main.command("run")
+@click.argument("scenario", default="paper")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
+@click.option("--only", "only", type=click.IntRange(min=1), default=None,
+              help="Fly parafoil ID alone through the closed loop (planning, NMPC, correction).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed.")
+@click.option("--no-correction", is_flag=True, help="Do not correct the kinematic model (eq. 26).")
+@click.option("--estimate-wind", is_flag=True, help="Estimate the constant wind jointly with eq. 26's lambda.")
+def run_cmd(scenario: str, out: Path, only, seed, no_correction: bool, estimate_wind: bool) -> None:
+    """Fly the closed loop (Algorithm 2): guidance re-plans, NMPC tracking, model correction."""
+    import dataclasses
+
+    from .control.correction import CorrectionSettings
+    from .loop.single import LoopSettings, fly_single
+    from .report.figures import trajectories_3d
+    from .report.outputs import trajectory_rows, write_json, write_trajectories_csv
+
+    sc = _load(scenario)
+    if only is None:
+        _fail("the coordinated loop of all parafoils is not built yet; fly one with --only ID (1.."
+              f"{sc.n})")
+    if only > sc.n:
+        _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
+    seed = sc.seed if seed is None else seed
+    settings = LoopSettings(correction=not no_correction,
+                            moving_horizon=dataclasses.replace(CorrectionSettings(), estimate_wind=estimate_wind))
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    progress = _Progress()
+    res = fly_single(sc, only - 1, seed, settings, progress=lambda t, h, dt: progress(
+        f"run {sc.name} --only {only}: t = {t:6.1f} s, h = {h:7.1f} m, last NMPC {dt * 1e3:5.1f} ms", t))
+    progress.done()
+    sim = res.sim
+    t, x, u, _ = sim.log.arrays()
+    rows = trajectory_rows(t, x, u, sim.touchdown_time, sim.touchdown_state, sim.u)
+    rows[:, 1] = only
+    write_trajectories_csv(out / "trajectories.csv", rows)
+    nm = np.array(res.nmpc_times_s) if res.nmpc_times_s else np.array([np.nan])
+    summary = {
+        "scenario": sc.name, "seed": seed, "complete": res.complete, "parafoil": only,
+        "correction": not no_correction, "estimate_wind": estimate_wind,
+        "landing_points": [res.landing_point.tolist()],
+        "touchdown": [res.touchdown.tolist()], "touchdown_time_s": [res.touchdown_time_s],
+        "landing_error_m": [res.landing_error_m], "max_landing_error_m": res.landing_error_m,
+        "timing_s": {"nmpc_median": float(np.median(nm)), "nmpc_max": float(np.max(nm)),
+                     "correction_max": max(res.correction_times_s, default=0.0),
+                     "guidance_max": max(res.guidance_times_s, default=0.0)},
+        "nmpc_failures": res.nmpc_failures, "late_solves": res.late_solves,
+        "guidance_failures": res.guidance_failures,
+        "corrections": [{"t": c[0], "lambda_h": c[1], "lambda_d": c[2]} for c in res.corrections],
+        "wall_time_s": time.perf_counter() - wall0,
+    }
+    write_json(out / "summary.json", summary)
+    trajectories_3d(out / "trajectories_3d.png", rows, sc.landing.points_array(), sc.landing.center,
+                    sc.landing.area_radius, f"{sc.name}: parafoil {only}, closed loop")
+    click.echo(f"parafoil {only}: landing error {res.landing_error_m:.2f} m, NMPC median "
+               f"{summary['timing_s']['nmpc_median'] * 1e3:.1f} ms, max {summary['timing_s']['nmpc_max'] * 1e3:.1f} ms")
+    click.echo(f"wrote {out / 'trajectories.csv'}, {out / 'summary.json'}, {out / 'trajectories_3d.png'}")
+    if not res.complete:
+        click.echo("interrupted: the files hold the flight so far (summary complete = false)", err=True)
+        sys.exit(130)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -86,6 +86,7 @@ class SingleRun:
     guidance_failures: int
     sim: TruthSimulator
     references: list[tuple[float, LandingSolution]]
+    complete: bool = True
 
 
 def _kin_state(x) -> np.ndarray:
@@ -121,6 +122,21 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
                     landing_error_m=math.nan, nmpc_times_s=[], correction_times_s=[], guidance_times_s=[],
                     corrections=[], tracking=[], nmpc_failures=0, late_solves=0, guidance_failures=0, sim=sim,
                     references=[(0.0, ref)])
+    t, next_guidance = 0.0, Tg
+    try:
+        _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg, N, u_sa, progress)
+    except KeyboardInterrupt:
+        out.complete = False
+    td = sim.touchdown_state[0]
+    if np.all(np.isfinite(td)):
+        out.touchdown = td[:2].copy()
+        out.touchdown_time_s = float(sim.touchdown_time[0])
+        out.landing_error_m = float(np.hypot(*(td[:2] - point)))
+    return out
+
+
+def _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg, N, u_sa, progress) -> None:
+    """Algorithm 2 for one parafoil until touchdown (fills ``out``)."""
     t, next_guidance = 0.0, Tg
     while sim.airborne[0]:
         x = sim.x[0].copy()
@@ -168,8 +184,3 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
             meas.append(_kin_state(sim.x[0]))
         if progress is not None:
             progress(t, float(sim.x[0, 2]), res.solve_time_s)
-    td = sim.touchdown_state[0]
-    out.touchdown = td[:2].copy()
-    out.touchdown_time_s = float(sim.touchdown_time[0])
-    out.landing_error_m = float(np.hypot(*(td[:2] - point)))
-    return out

@@ -1,0 +1,138 @@
+"""NMPC (eq. 27-31) and moving-horizon correction (eq. 26) against independent truth:
+the truth simulator's integration, closed-form kinematics, the trim relation."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from paraswarm.control.correction import CorrectionSettings, correct_model
+from paraswarm.control.nmpc import NMPCSettings, NMPCTracker, TurnRateMap
+from paraswarm.models import KinematicModel, ParafoilParams, trim
+from paraswarm.models.sixdof import controls_sa_to_lr
+from paraswarm.sim.simulator import SimConfig, TruthSimulator
+from paraswarm.wind.field import WindField
+
+
+@pytest.fixture(scope="module")
+def tracker():
+    return NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def x_trim():
+    x = trim(None, 0.25, 0.0).state.copy()
+    x[2] = 1000.0
+    return x
+
+
+# -------------------------------------------------------------- correction (eq. 26)
+@pytest.mark.parametrize("estimate_wind", [False, True])
+def test_correction_recovers_speeds_and_wind_exactly(estimate_wind):
+    km = KinematicModel(v_h=15.0, v_d=9.0, psi_dot_max=0.1, w_x=3.0)
+    truth = dataclasses.replace(km, lambda_h=0.8, lambda_d=-0.4,
+                                w_x=3.0 + (0.6 if estimate_wind else 0.0), w_y=(-0.3 if estimate_wind else 0.0))
+    x = np.array([0.0, 0.0, 1000.0, 0.3])
+    z = [x]
+    for k in range(10):
+        x = truth.propagate(x, 0.05 * np.sin(k), 1.0)
+        z.append(x)
+    s = CorrectionSettings(r_lambda=0.0, r_wind=0.0, estimate_wind=estimate_wind)
+    c = correct_model(km, np.array(z), 1.0, s)
+    assert (c.lambda_h, c.lambda_d) == pytest.approx((0.8, -0.4), abs=1e-9)
+    if estimate_wind:
+        assert c.wind_correction == pytest.approx((0.6, -0.3), abs=1e-9)
+    assert c.residual_rms_m < 1e-9
+    # regularisation shrinks the estimate toward the uncorrected model
+    shrunk = correct_model(km, np.array(z), 1.0, CorrectionSettings(r_lambda=100.0))
+    assert abs(shrunk.lambda_h) < 0.8 and abs(shrunk.lambda_d) < 0.4
+
+
+def test_correction_is_zero_in_steady_nominal_flight(x_trim):
+    km = KinematicModel.from_trim(None, 3.0, 0.25)
+    sim = TruthSimulator([ParafoilParams()], x_trim[None], WindField(3.0, "none", 1), SimConfig())
+    sim.advance(40.0, controls_sa_to_lr(np.array([0.25, 0.0]))[None])  # settle in the wind
+    z = []
+    for _ in range(11):
+        z.append(sim.x[0][[0, 1, 2, 5]].copy())
+        sim.advance(1.0)
+    c = correct_model(km, np.array(z), 1.0)
+    assert abs(c.lambda_h) < 0.02 and abs(c.lambda_d) < 0.02
+
+
+def test_correction_rejects_bad_measurements():
+    km = KinematicModel(v_h=15.0, v_d=9.0, psi_dot_max=0.1)
+    with pytest.raises(ValueError, match="measurements"):
+        correct_model(km, np.zeros((1, 4)), 1.0)
+
+
+# --------------------------------------------------------------------- NMPC
+def test_nmpc_prediction_matches_the_truth_simulator(tracker, x_trim):
+    """The NMPC's discretised nominal model (eq. 28) against the truth simulator's
+    integration of the same equations in the same constant wind."""
+    U = [(0.25, 0.3)] * 5 + [(0.1, -0.5)] * 5
+    sim = TruthSimulator([ParafoilParams()], x_trim[None], WindField(3.0, "none", 1), SimConfig(dt=0.01))
+    x = x_trim
+    for u in U:
+        x = tracker.predict(x, u)
+        sim.advance(1.0, controls_sa_to_lr(np.array(u))[None])
+    assert np.max(np.abs(x[:3] - sim.x[0, :3])) < 0.05
+    assert abs(x[5] - sim.x[0, 5]) < 1e-3
+
+
+def test_turn_rate_map_inverts_the_trim_relation():
+    m = TurnRateMap(None, 0.25)
+    for rate in (0.0, 0.02, -0.05, 0.08):
+        ds, da = m.controls(rate)
+        assert 0.0 <= ds and ds + abs(da) <= 1.0 + 1e-12
+        assert trim(None, ds, da).turn_rate == pytest.approx(rate, abs=2e-3)
+
+
+def test_nmpc_tracks_a_reference_flown_by_its_own_model(tracker, x_trim):
+    """Reference = the nominal model flown under a known control sequence: the NMPC
+    reproduces the path within a metre and its commands satisfy eq. 30."""
+    u_true = [(0.25, 0.4)] * tracker.settings.horizon
+    x = x_trim
+    ref = []
+    for u in u_true:
+        x = tracker.predict(x, u)
+        ref.append([x[0], x[1], x[2], x[5]])
+    tracker.reset()
+    rates = np.full(tracker.settings.horizon, trim(None, 0.25, 0.4).turn_rate)
+    for _ in range(3):
+        res = tracker.solve(x_trim, np.array(ref), rates)
+    assert res.success
+    U = res.u
+    assert np.all(U[:, 0] >= -1e-9) and np.all(U[:, 0] + np.abs(U[:, 1]) <= 1 + 1e-9)
+    x = x_trim
+    for u in U:
+        x = tracker.predict(x, u)
+    assert np.hypot(x[0] - ref[-1][0], x[1] - ref[-1][1]) < 1.0
+
+
+@pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0}])
+def test_nmpc_settings_reject_bad_values(kw):
+    with pytest.raises(ValueError, match="NMPCSettings"):
+        NMPCSettings(**kw)
+
+
+# ----------------------------------------------------------------- closed loop
+def test_run_only_flies_one_parafoil_and_writes_the_summary(tmp_path):
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "4", "--seed", "2"])
+    assert res.exit_code == 0, res.output
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("touchdown", "landing_error_m", "max_landing_error_m"):
+        assert key in s
+    assert set(s["timing_s"]) >= {"nmpc_median", "nmpc_max", "correction_max", "guidance_max"}
+    td = np.array(s["touchdown"][0])
+    assert np.hypot(*(td - np.array(s["landing_points"][0]))) == pytest.approx(s["landing_error_m"][0])
+    assert s["corrections"] and s["complete"] is True
+    rows = np.loadtxt(tmp_path / "trajectories.csv", delimiter=",", skiprows=1)
+    assert rows[-1, 4] == pytest.approx(0.0, abs=1e-6) and np.all(rows[:, 1] == 4)
+    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "--only" in res.output
