@@ -90,9 +90,11 @@ class LandingSettings:
         ``"halfspace"``: its linearisation about the current trajectory,
         ``n . (r - r_s) >= d_s`` with ``n`` the unit vector from the obstacle to the
         current position: a convex inner approximation (every feasible point is at least
-        ``d_s`` away) that keeps each parafoil on its side of the others. On the paper
-        scenario it converges in 20 IPOPT iterations where the ball form takes 40-140
-        depending on the start, at 0.4 % more control energy (``bench/replanning.py``).
+        ``d_s`` away) that keeps each parafoil on its side of the others, and is
+        solved in fewer IPOPT iterations from the warm start (on the paper scenario 11
+        against 13 for the ball, which takes 40-140 for other barrier starts), at a
+        slightly higher control energy (``bench/replanning.py`` prints both). Where the
+        half-space is infeasible (between two obstacles) the replanner retries the ball.
     """
 
     elements: int = 30
@@ -103,7 +105,7 @@ class LandingSettings:
     tol: float = 1e-8
     avoidance_window_s: float = 1.0
     avoidance_window_samples: int = 5
-    avoidance_mu_init: float = 1e-6
+    avoidance_mu_init: float = 1e-4
     avoidance_checks_per_element: int = 2
     avoidance_margin_m: float = 1.0
     avoidance_form: str = "halfspace"
