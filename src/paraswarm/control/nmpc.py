@@ -72,7 +72,7 @@ class NMPCSettings:
     horizon: int = 10
     period_s: float = 1.0
     substeps: int = 4
-    q_along: float = 0.01
+    q_along: float = 0.0
     q_cross: float = 1.0
     q_alt: float = 0.0
     q_psi: float = 100.0

@@ -52,8 +52,23 @@ class LoopSettings:
         much a function of altitude): a gust that changes the sink rate then shifts
         the vehicle along its path instead of making it chase a clock (beyond the
         paper, which samples at ``t_n + l T``).
+    range_reserve : float
+        Fraction by which the guidance re-plans shorten the horizontal speed of the
+        (corrected) kinematic model (beyond the paper). A plan that reaches the point
+        exactly has no reserve, and a gust that costs range makes the point unreachable
+        for good; a plan with a reserve turns it into path (S-turns) as the re-plans
+        come, and the reserve shrinks with the remaining range. It tapers linearly from
+        ``reserve_full_altitude_m`` to zero at ``terminal_altitude_m`` (a surplus left
+        for the last seconds cannot be turned away at the planner's turn radius).
     correction : bool
         Apply eq. 26 before each re-plan.
+    correction_start_s : float
+        Measurements before this time (the release transient, where the vehicle settles
+        into its glide in the wind) are not used by eq. 26.
+    correction_floor_m : float
+        Below this altitude the last correction is kept: the final manoeuvres (turns
+        flown partly with less brake, which sinks faster) are not the steady glide
+        eq. 26 fits, and their windows mislead it.
     nmpc, moving_horizon, landing : settings of the layers.
     """
 
@@ -61,7 +76,11 @@ class LoopSettings:
     terminal_altitude_m: float = 150.0
     terminal_period_s: float = 2.0
     altitude_sync: bool = True
+    range_reserve: float = 0.08
+    reserve_full_altitude_m: float = 400.0
     correction: bool = True
+    correction_start_s: float = 15.0
+    correction_floor_m: float = 400.0
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
     landing: LandingSettings = field(default_factory=LandingSettings)
@@ -87,6 +106,21 @@ class SingleRun:
     sim: TruthSimulator
     references: list[tuple[float, LandingSolution]]
     complete: bool = True
+
+
+def _reference(sol: LandingSolution, times) -> np.ndarray:
+    """The reference at ``times``, continued past its touchdown along its final heading
+    (eq. 10 with zero turn rate): a reference that stopped at the landing point would
+    make the controller brake in the last seconds and float past the point."""
+    tr = sol.trajectory
+    times = np.atleast_1d(np.asarray(times, dtype=float))
+    out = tr.state(times)
+    late = times > tr.t_final
+    if np.any(late):
+        end = tr.state(tr.t_final)[0]
+        model = sol.problem.model
+        out[late] = [model.propagate(end, 0.0, dt) for dt in times[late] - tr.t_final]
+    return out
 
 
 def _kin_state(x) -> np.ndarray:
@@ -148,14 +182,20 @@ def _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg
         if t >= next_guidance - 1e-9 and z[2] > sc.landing.altitude + 1.0:
             low = z[2] - sc.landing.altitude < settings.terminal_altitude_m
             next_guidance = t + (settings.terminal_period_s if low else Tg)
-            if settings.correction and len(meas) >= 3:
-                window = np.array(meas[-(settings.moving_horizon.horizon + 1):])
+            usable = meas[int(math.ceil(settings.correction_start_s / T)):]
+            frozen = z[2] - sc.landing.altitude < settings.correction_floor_m
+            if settings.correction and len(usable) >= 3 and not frozen:
+                window = np.array(usable[-(settings.moving_horizon.horizon + 1):])
                 corr = correct_model(km0, window, T, settings.moving_horizon)
                 out.correction_times_s.append(corr.solve_time_s)
                 out.corrections.append((t, corr.lambda_h, corr.lambda_d))
                 model = corr.model
             t0 = time.perf_counter()
-            prob = LandingProblem(x0=tuple(z), model=model, target=tuple(point), z_f=sc.landing.altitude,
+            above = z[2] - sc.landing.altitude - settings.terminal_altitude_m
+            taper = float(np.clip(above / max(settings.reserve_full_altitude_m - settings.terminal_altitude_m, 1e-9),
+                                  0.0, 1.0))
+            plan_model = dataclasses.replace(model, v_h=model.v_h * (1.0 - settings.range_reserve * taper))
+            prob = LandingProblem(x0=tuple(z), model=plan_model, target=tuple(point), z_f=sc.landing.altitude,
                                   psi_f=sc.landing.heading, t0=t)
             branch = ref.psi_target + 2 * math.pi * round((z[3] - ref.trajectory.state(t)[0, 3]) / (2 * math.pi))
             new = ocp.solve(prob, psi_target=branch)
@@ -169,11 +209,11 @@ def _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg
         x_pred = nmpc.predict(x, u_sa)
         t_ref = t + T
         if settings.altitude_sync:  # the reference time whose altitude is the predicted one
-            h_ref = ref.trajectory.state(t_ref)[0, 2]
+            h_ref = _reference(ref, t_ref)[0, 2]
             sink = ref.problem.model.v_d + ref.problem.model.lambda_d
-            t_ref = float(np.clip(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0, ref.trajectory.t_final))
+            t_ref = float(max(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0))
         times = t_ref + T * np.arange(1, N + 1)
-        res = nmpc.solve(x_pred, ref.trajectory.state(times), ref.trajectory.control(t_ref + T * np.arange(N)))
+        res = nmpc.solve(x_pred, _reference(ref, times), ref.trajectory.control(t_ref + T * np.arange(N)))
         out.nmpc_times_s.append(res.solve_time_s)
         out.late_solves += int(res.solve_time_s > T)
         out.nmpc_failures += int(not res.success)
