@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from ..models.kinematic import KinematicModel
 
@@ -47,6 +48,11 @@ class CorrectionSettings:
         Also estimate the constant wind correction ``(dw_x, dw_y)`` (beyond the paper).
     r_wind : float
         Regularisation of the wind correction, (s/m)^2.
+    lambda_bound : float or None
+        Bound on ``|lambda_h|`` and ``|lambda_d|`` (m/s), making eq. 26 a box-constrained
+        least-squares problem (beyond the paper): the persistent model error of a 5 %
+        dispersion is a few tenths of a m/s, while a 10 s window in light turbulence
+        above 600 m (sigma 2.2 m/s, 30 s correlation) can suggest +-6 m/s.
     """
 
     horizon: int = 10
@@ -55,8 +61,11 @@ class CorrectionSettings:
     r_lambda: float = 0.01
     estimate_wind: bool = False
     r_wind: float = 0.1
+    lambda_bound: float | None = 0.5
 
     def __post_init__(self):
+        if self.lambda_bound is not None and not self.lambda_bound > 0:
+            raise ValueError(f"CorrectionSettings.lambda_bound must be positive or None, got {self.lambda_bound}")
         if self.horizon < 1:
             raise ValueError(f"CorrectionSettings.horizon must be at least 1, got {self.horizon}")
         for name in ("q_pos", "q_alt", "r_lambda", "r_wind"):
@@ -113,7 +122,12 @@ def correct_model(model: KinematicModel, measurements, dt: float,
     n = len(rates)
     A_reg = np.vstack([A, np.diag(np.sqrt(n * np.array(reg)))])
     b_reg = np.concatenate([b, np.zeros(len(reg))])
-    theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
+    if s.lambda_bound is None:
+        theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
+    else:
+        lo = np.full(A_reg.shape[1], -np.inf)
+        lo[:2] = -s.lambda_bound
+        theta = lsq_linear(A_reg, b_reg, bounds=(lo, -lo), method="bvls").x
     lam_h, lam_d = float(theta[0]), float(theta[1])
     dw = (float(theta[2]), float(theta[3])) if s.estimate_wind else (0.0, 0.0)
     corrected = dataclasses.replace(model, lambda_h=lam_h, lambda_d=lam_d, w_x=model.w_x + dw[0],
