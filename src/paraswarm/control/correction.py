@@ -124,6 +124,11 @@ def correct_model(model: KinematicModel, measurements, dt: float,
     b_reg = np.concatenate([b, np.zeros(len(reg))])
     if s.lambda_bound is None:
         theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
+    elif not s.estimate_wind:
+        # lambda_h enters only the x, y rows and lambda_d only the h rows: two separate
+        # one-dimensional problems, whose bounded solutions are the clipped ones (exact).
+        theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
+        theta = np.clip(theta, -s.lambda_bound, s.lambda_bound)
     else:
         lo = np.full(A_reg.shape[1], -np.inf)
         lo[:2] = -s.lambda_bound
