@@ -141,7 +141,10 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
         refs.append(sol)
     t_ref = time.perf_counter() - t_a
 
-    # Pricing by sensitivity.
+    # Pricing by sensitivity (the KKT structure is analysed once per discretisation: setup).
+    t_s = time.perf_counter()
+    ocp.kkt_sensitivity  # noqa: B018
+    t_setup = time.perf_counter() - t_s
     R2 = np.full((n, m), _FAILED_COST)
     R1 = np.full((n, m), _FAILED_COST)
     pricing: list[PointPricing | None] = []
@@ -184,7 +187,8 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
         sols.append(sol)
     t_traj = time.perf_counter() - t_d
 
-    timing = {"reference": t_ref, "pricing": t_price, "allocation": t_alloc, "trajectories": t_traj}
+    timing = {"reference": t_ref, "pricing": t_price, "pricing_setup": t_setup, "allocation": t_alloc,
+              "trajectories": t_traj}
     if verify:
         timing["resolve"] = t_res
     return LandingPlan(landing_points=pts, models=list(models), references=refs, pricing=pricing, cost_matrix=R2,
