@@ -65,6 +65,10 @@ class LoopSettings:
     correction_start_s : float
         Measurements before this time (the release transient, where the vehicle settles
         into its glide in the wind) are not used by eq. 26.
+    correction_gain : float
+        Each window's estimate moves the correction in use by this fraction (1: the
+        paper, each window alone; the default 0.1 is an exponential filter across
+        windows with a ~100 s memory, against gusts correlated over ~30 s).
     correction_floor_m : float
         Below this altitude the last correction is kept: the final manoeuvres (turns
         flown partly with less brake, which sinks faster) are not the steady glide
@@ -81,6 +85,7 @@ class LoopSettings:
     correction: bool = True
     correction_start_s: float = 15.0
     correction_floor_m: float = 400.0
+    correction_gain: float = 0.1
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
     landing: LandingSettings = field(default_factory=LandingSettings)
@@ -188,8 +193,11 @@ def _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg
                 window = np.array(usable[-(settings.moving_horizon.horizon + 1):])
                 corr = correct_model(km0, window, T, settings.moving_horizon)
                 out.correction_times_s.append(corr.solve_time_s)
-                out.corrections.append((t, corr.lambda_h, corr.lambda_d))
-                model = corr.model
+                g = settings.correction_gain  # filter across windows (1 = each window alone)
+                lam_h = model.lambda_h + g * (corr.lambda_h - model.lambda_h)
+                lam_d = model.lambda_d + g * (corr.lambda_d - model.lambda_d)
+                model = dataclasses.replace(corr.model, lambda_h=lam_h, lambda_d=lam_d)
+                out.corrections.append((t, lam_h, lam_d))
             t0 = time.perf_counter()
             above = z[2] - sc.landing.altitude - settings.terminal_altitude_m
             taper = float(np.clip(above / max(settings.reserve_full_altitude_m - settings.terminal_altitude_m, 1e-9),
