@@ -126,7 +126,7 @@ def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_pl
     P = ocp.obstacle_parameters([tr], 0.0, 50.0, Tc, 1.0)
     M = ocp.settings.avoidance_window_samples
     tau = ocp.check_times(1.0)
-    Q = P[3:3 + 3 * len(tau) * M].reshape(M, len(tau), 3)
+    Q = P[2:2 + 3 * len(tau) * M].reshape(M, len(tau), 3)  # after the trust region (T_c, W)
     Tm = Tc + np.linspace(-1.0, 1.0, M)
     for m in range(M):
         t = tau * Tm[m]

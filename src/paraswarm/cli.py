@@ -348,8 +348,6 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--estimate-wind", is_flag=True, help="Estimate the constant wind jointly with eq. 26's lambda.")
 def run_cmd(scenario: str, out: Path, only, seed, no_correction: bool, estimate_wind: bool) -> None:
     """Fly the closed loop (Algorithm 2): guidance re-plans, NMPC tracking, model correction."""
-    import dataclasses
-
     from .control.correction import CorrectionSettings
     from .loop.single import LoopSettings, fly_single
     from .report.figures import trajectories_3d
@@ -363,7 +361,7 @@ def run_cmd(scenario: str, out: Path, only, seed, no_correction: bool, estimate_
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
     seed = sc.seed if seed is None else seed
     settings = LoopSettings(correction=not no_correction,
-                            moving_horizon=dataclasses.replace(CorrectionSettings(), estimate_wind=estimate_wind))
+                            moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     progress = _Progress()

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..codegen import compiled
 from ..models.params import ParafoilParams
-from ..models.sixdof import dynamics_functions
+from ..models.sixdof import dynamics_functions, rk4_steps
 from ..models.trim import turn_rate_curve
 
 __all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "TurnRateMap"]
@@ -158,14 +158,7 @@ class NMPCTracker:
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 2)
         w = ca.SX.sym("w", 3)
-        h = s.period_s / s.substeps
-        xk = x
-        for _ in range(s.substeps):  # RK4 over one interval, controls held (eq. 28)
-            k1 = f(xk, u, w, pv)
-            k2 = f(xk + h / 2 * k1, u, w, pv)
-            k3 = f(xk + h / 2 * k2, u, w, pv)
-            k4 = f(xk + h * k3, u, w, pv)
-            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xk = rk4_steps(f, x, u, w, pv, s.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
         step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
         self._step = compiled(step_sx)
         # One interval and its Jacobians; the horizon's sensitivities are chained from
@@ -208,14 +201,9 @@ class NMPCTracker:
         self._U = None
 
     # ------------------------------------------------------------------ model
-    def predict(self, x, u_sa, duration: float | None = None) -> np.ndarray:
-        """The nominal model's state after ``duration`` (default one period) under ``u_sa``."""
-        s = self.settings
-        n = 1 if duration is None else max(1, int(round(duration / s.period_s)))
-        x = np.asarray(x, dtype=float)
-        for _ in range(n):
-            x = np.asarray(self._step(x, u_sa, self.wind)).ravel()
-        return x
+    def predict(self, x, u_sa) -> np.ndarray:
+        """The nominal model's state one period after ``x`` under ``u_sa`` (eq. 28)."""
+        return np.asarray(self._step(np.asarray(x, dtype=float), u_sa, self.wind)).ravel()
 
     def control_reference(self, rates) -> np.ndarray:
         """``u_ref`` (N, 2) for reference turn rates (rad/s) via the trim relation."""
@@ -242,7 +230,8 @@ class NMPCTracker:
         U = self._project(U).ravel()
         x0 = np.asarray(x0, dtype=float)
         uref = uref.ravel()
-        r, J = self._residuals(x0, U, ref, uref)
+        W = self._weight_matrix(ref)  # fixed during the solve
+        r, J = self._residuals(x0, U, ref, uref, W)
         cost = float(r @ r)
         status, ok, it = "max_iter", True, 0
         for it in range(1, s.max_iter + 1):
@@ -256,12 +245,15 @@ class NMPCTracker:
             alpha = 1.0
             while True:  # backtracking on the cost, value-only rollouts
                 Un = U + alpha * dU
-                cn = self._cost(x0, Un, ref, uref)
+                cn = self._cost(x0, Un, ref, uref, W)
                 if cn <= cost or alpha < 0.1:
                     break
                 alpha *= 0.5
             if cn > cost:
-                status = "converged" if float(np.max(np.abs(dU))) < 1e-3 else "no_decrease"
+                if float(np.max(np.abs(dU))) < 1e-3:
+                    status = "converged"
+                else:
+                    status, ok = "no_decrease", False
                 break
             step_norm = float(np.max(np.abs(alpha * dU)))
             U, cost = Un, cn
@@ -272,23 +264,22 @@ class NMPCTracker:
                 status = "time_limit"
                 break
             if it < s.max_iter:
-                r, J = self._residuals(x0, U, ref, uref)
-        if not ok or status == "no_decrease":
-            ok = False
+                r, J = self._residuals(x0, U, ref, uref, W)
+        if not ok:
             U = self._shifted(uref)
         Uo = self._project(U)
         self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()  # warm start: shifted by one interval
         return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
                           solve_time_s=time.perf_counter() - t0, cost=cost)
 
-    def _residuals(self, x0, U, ref, uref):
+    def _residuals(self, x0, U, ref, uref, W):
         """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
-        N = self.settings.horizon
         P, dP = self._horizon(x0, U, self.wind)
-        W = self._weight_matrix(ref)
-        r = np.concatenate([W @ (np.asarray(P).ravel() - ref.ravel()), self._sr * (U - uref)])
-        J = np.vstack([W @ np.asarray(dP), self._sr * np.eye(2 * N)])
-        return r, J
+        J = np.vstack([W @ np.asarray(dP), self._sr * np.eye(2 * self.settings.horizon)])
+        return self._residual_vector(P, U, ref, uref, W), J
+
+    def _residual_vector(self, P, U, ref, uref, W) -> np.ndarray:
+        return np.concatenate([W @ (np.asarray(P).ravel() - ref.ravel()), self._sr * (U - uref)])
 
     def _weight_matrix(self, ref) -> np.ndarray:
         """Block-diagonal ``Q^(1/2)``: the horizontal error rotated into the reference's
@@ -305,11 +296,10 @@ class NMPCTracker:
             W[b + 3, b + 3] = w[3]
         return W
 
-    def _cost(self, x0, U, ref, uref) -> float:
+    def _cost(self, x0, U, ref, uref, W) -> float:
         """Eq. 27's value (the residuals' squared norm) by a value-only rollout."""
-        P = np.asarray(self._horizon_value(x0, U, self.wind)).ravel()
-        e = self._weight_matrix(ref) @ (P - ref.ravel())
-        return float(e @ e) + self.settings.r_delta * float(np.sum((U - uref) ** 2))
+        r = self._residual_vector(self._horizon_value(x0, U, self.wind), U, ref, uref, W)
+        return float(r @ r)
 
     def _shifted(self, uref) -> np.ndarray:
         return self._U.copy() if self._U is not None else uref.ravel().copy()

@@ -161,7 +161,6 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: LoopSetting
                     landing_error_m=math.nan, nmpc_times_s=[], correction_times_s=[], guidance_times_s=[],
                     corrections=[], tracking=[], nmpc_failures=0, late_solves=0, guidance_failures=0, sim=sim,
                     references=[(0.0, ref)])
-    t, next_guidance = 0.0, Tg
     try:
         _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg, N, u_sa, progress)
     except KeyboardInterrupt:
@@ -181,8 +180,7 @@ def _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg
         x = sim.x[0].copy()
         z = _kin_state(x)
         rs = ref.trajectory.state(t)[0]
-        heading = rs[3]
-        cross = -(z[0] - rs[0]) * math.sin(heading) + (z[1] - rs[1]) * math.cos(heading)
+        cross = -(z[0] - rs[0]) * math.sin(rs[3]) + (z[1] - rs[1]) * math.cos(rs[3])
         out.tracking.append((t, float(cross), float(z[2] - rs[2])))
         if t >= next_guidance - 1e-9 and z[2] > sc.landing.altitude + 1.0:
             low = z[2] - sc.landing.altitude < settings.terminal_altitude_m
@@ -205,7 +203,7 @@ def _loop(sc, settings, sim, nmpc, ocp, km0, ref, point, meas, model, out, T, Tg
             plan_model = dataclasses.replace(model, v_h=model.v_h * (1.0 - settings.range_reserve * taper))
             prob = LandingProblem(x0=tuple(z), model=plan_model, target=tuple(point), z_f=sc.landing.altitude,
                                   psi_f=sc.landing.heading, t0=t)
-            branch = ref.psi_target + 2 * math.pi * round((z[3] - ref.trajectory.state(t)[0, 3]) / (2 * math.pi))
+            branch = ref.psi_target + 2 * math.pi * round((z[3] - rs[3]) / (2 * math.pi))
             new = ocp.solve(prob, psi_target=branch)
             out.guidance_times_s.append(time.perf_counter() - t0)
             if new.success:

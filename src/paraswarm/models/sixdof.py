@@ -44,6 +44,7 @@ __all__ = [
     "controls_lr_to_sa",
     "controls_sa_to_lr",
     "check_controls_lr",
+    "rk4_steps",
 ]
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "h", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
@@ -220,6 +221,19 @@ def dynamics_functions() -> DynamicsFunctions:
     names = ["V", "alpha", "beta", "F_aero", "F_grav", "M_aero", "A", "Bs"]
     diag = ca.Function("sixdof_diag", [x, u, w, p], [t[n] for n in names], ["x", "u_sa", "wind", "p"], names)
     return DynamicsFunctions(f_sa, f_lr, diag)
+
+
+def rk4_steps(f, x, u, wind, p, h, substeps: int):
+    """``substeps`` classical RK4 steps of size ``h`` of ``xdot = f(x, u, wind, p)``
+    with control and wind held (symbolic; the discretisation the simulator and the NMPC
+    share)."""
+    for _ in range(substeps):
+        k1 = f(x, u, wind, p)
+        k2 = f(x + h / 2 * k1, u, wind, p)
+        k3 = f(x + h / 2 * k2, u, wind, p)
+        k4 = f(x + h * k3, u, wind, p)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
 
 
 def controls_lr_to_sa(u_lr):

@@ -91,8 +91,6 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
         ubg.append(np.zeros(ocp.n_g))
     X = [ca.reshape(W[i][ocp._idx_X], 4, ocp.n_nodes) for i in range(n)]
     T0 = [float(sol.w[ocp._idx_T]) for sol in solutions]
-    c = st.avoidance_checks_per_element
-    Lc = ca.DM(ocp.basis.weights(np.arange(1, c + 1) / c)).T  # (d+1, c)
     tau_c = ocp.check_times(1.0)
     sep = []
     for i in range(n):
@@ -102,7 +100,7 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                 sep.append(ca.sum1(diff ** 2).T / d_s ** 2 - 1.0)
                 continue
             for a, b in ((i, j), (j, i)):
-                Xc = ca.horzcat(*[ca.mtimes(X[a][0:3, k * d:(k + 1) * d + 1], Lc) for k in range(K)])
+                Xc = ocp.check_positions(X[a])
                 sigma0 = tau_c * T0[a] / T0[b]
                 rows = np.flatnonzero(sigma0 <= 1.0)  # b still airborne in the initial guess
                 if rows.size == 0:

@@ -269,7 +269,7 @@ class LandingOCP:
         sn = ca.MX.sym("sn", 4)
         n_chk = K * s.avoidance_checks_per_element
         n_obs_p = 3 * n_chk * s.avoidance_window_samples + 4 * n_chk  # per obstacle: samples, normals, d_eff
-        P = ca.MX.sym("P", N_P + (3 + self.n_obstacles * n_obs_p if self.n_obstacles else 0))
+        P = ca.MX.sym("P", N_P + (2 + self.n_obstacles * n_obs_p if self.n_obstacles else 0))
         th = P[_P_KIN]
         C = self.basis.C
         h = T / K
@@ -333,18 +333,15 @@ class LandingOCP:
         ``avoidance_margin_m``.
         """
         M = self.settings.avoidance_window_samples
-        K, d, c = self.settings.elements, self.settings.degree, self.settings.avoidance_checks_per_element
-        n = K * c
-        # States at the check points: the element's collocation polynomial, linear in X.
-        L = ca.DM(self.basis.interpolate(np.eye(d + 1), np.arange(1, c + 1) / c)).T  # (d+1, c)
-        Xc = ca.horzcat(*[ca.mtimes(X[0:3, k * d:(k + 1) * d + 1], L) for k in range(K)])  # (3, n)
-        Tc, W = Pobs[1], Pobs[2]
+        Xc = self.check_positions(X)
+        n = Xc.size2()
+        Tc, W = Pobs[0], Pobs[1]
         s = (T - Tc + W) / (2 * W) * (M - 1)  # position on the window grid, 0..M-1
         hats = ca.vertcat(*[ca.fmax(0, 1 - ca.fabs(s - m)) for m in range(M)])
         out = []
         size = 3 * n * M + 4 * n
         for o in range(self.n_obstacles):
-            base = 3 + o * size
+            base = 2 + o * size
             Q = ca.reshape(Pobs[base:base + 3 * n * M], 3 * n, M)
             r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
             d_eff = Pobs[base + 3 * n * M + 3 * n:base + size]  # per check point, m
@@ -355,10 +352,25 @@ class LandingOCP:
                 out.append(ca.sum1(normals * (Xc - r_s)).T / d_eff - 1.0)
         return ca.vertcat(*out)
 
+    def check_positions(self, X):
+        """Positions ``(3, K c)`` at :meth:`check_times` of the node states ``X`` (4, nodes):
+        each element's collocation polynomial, linear in ``X`` (symbolic or numeric)."""
+        K, d, c = self.settings.elements, self.settings.degree, self.settings.avoidance_checks_per_element
+        L = ca.DM(self.basis.weights(np.arange(1, c + 1) / c)).T  # (d+1, c)
+        return ca.horzcat(*[ca.mtimes(X[0:3, k * d:(k + 1) * d + 1], L) for k in range(K)])
+
+    def _obstacle_positions(self, tr: KinematicTrajectory, times, d_s: float) -> np.ndarray:
+        """A frozen trajectory's positions at ``times`` (any shape), ``LANDED_DROP * d_s``
+        below its touchdown point once it has landed."""
+        times = np.asarray(times, dtype=float)
+        r = tr.state(times.ravel())[:, :3].reshape(times.shape + (3,))
+        r[..., 2] -= np.where(times > tr.t_final, self.LANDED_DROP * d_s, 0.0)
+        return r
+
     def obstacle_parameters(self, frozen: list[KinematicTrajectory], t0: float, d_s: float, T_center: float,
                             window: float, current: KinematicTrajectory | None = None) -> np.ndarray:
-        """Parameter tail for eq. 24: ``d_s``, the trust region, the frozen samples and,
-        for the half-space form, the separating normals.
+        """Parameter tail for eq. 24: the trust region, the frozen samples, the
+        half-space normals and the distance demanded at each check point.
 
         ``frozen`` may hold fewer trajectories than ``n_obstacles``; the rest are
         placed far below the ground (no constraint). A frozen parafoil is held at its
@@ -373,12 +385,11 @@ class LandingOCP:
         tau = self.check_times(1.0)
         Tm = T_center + np.linspace(-window, window, M)
         times = t0 + np.outer(tau, Tm)  # (n, M) absolute
-        out = [np.array([d_s, T_center, window])]
+        out = [np.array([T_center, window])]
         t_now = t0 + tau * T_center
         r_now = current.state(t_now)[:, :3] if current is not None else None
         for tr in frozen:
-            r = tr.state(times.ravel())[:, :3].reshape(times.shape + (3,))  # (n, M, 3)
-            r[..., 2] -= np.where(times > tr.t_final, self.LANDED_DROP * d_s, 0.0)
+            r = self._obstacle_positions(tr, times, d_s)  # (n, M, 3)
             out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
             out.append(self._normals(r_now, tr, t_now, d_s))
             out.append(self._required_distance(current, tr, t_now, tau * T_center, d_s))
@@ -411,9 +422,7 @@ class LandingOCP:
         n = np.zeros((len(t_now), 3))
         n[:, 2] = 1.0
         if r_now is not None:
-            r_s = tr.state(t_now)[:, :3]
-            r_s[:, 2] -= np.where(t_now > tr.t_final, self.LANDED_DROP * d_s, 0.0)
-            diff = r_now - r_s
+            diff = r_now - self._obstacle_positions(tr, t_now, d_s)
             norm = np.linalg.norm(diff, axis=1)
             ok = norm > 1e-6
             n[ok] = diff[ok] / norm[ok, None]

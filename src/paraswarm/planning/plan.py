@@ -226,14 +226,13 @@ def make_collision_free(plan: LandingPlan, method: str = "sequential", replan: R
         plan.conflicts_after = before
     elif method == "sequential":
         rp = replanner or SequentialReplanner(settings, replan)
-        rp.prepare(max(1, len(plan.solutions) - 1) if len(plan.solutions) <= 8 else 1)
-        res = rp.replan(plan.solutions)
+        res = rp.replan(plan.solutions)  # builds the problems it needs; their setup is not in res.time_s
         plan.solutions = res.solutions
         plan.conflicts_after = res.conflicts_after
         plan.replanned = res.replanned
         plan.replan_records = res.records
         plan.timing_s["replanning"] = res.time_s
-        plan.timing_s["replanning_setup"] = rp.setup_time_s
+        plan.timing_s["replanning_setup"] = res.setup_time_s
         plan.coordination = {"order": replan.order, "passes": res.passes, "max_passes": replan.max_passes,
                              "failures": [r.to_dict() for r in res.failures], "d_s": replan.d_s,
                              "clean": res.clean}

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -117,7 +117,11 @@ class ReplanResult:
     passes: int
     time_s: float
     setup_time_s: float = 0.0
-    failures: list[ReplanRecord] = field(default_factory=list)
+
+    @property
+    def failures(self) -> list[ReplanRecord]:
+        """Sub-problems that failed (their parafoils kept the previous trajectory)."""
+        return [r for r in self.records if not r.success and not r.skipped]
 
     @property
     def total_control_energy(self) -> float:
@@ -158,7 +162,7 @@ class SequentialReplanner:
     def __init__(self, landing: LandingSettings | None = None, settings: ReplanSettings | None = None):
         self.landing = landing or LandingSettings()
         self.settings = settings or ReplanSettings()
-        self._ocps: dict[int, LandingOCP] = {}
+        self._ocps: dict[tuple[int, str], LandingOCP] = {}
         self.setup_time_s = 0.0
 
     def ocp(self, n_obstacles: int, form: str | None = None) -> LandingOCP:
@@ -176,13 +180,6 @@ class SequentialReplanner:
             self._ocps[key] = ocp
             self.setup_time_s += time.perf_counter() - t0
         return self._ocps[key]
-
-    def prepare(self, max_obstacles: int) -> None:
-        """Build the problems for up to ``max_obstacles`` ahead of time (setup, not replanning)."""
-        for n in range(1, max_obstacles + 1):
-            self.ocp(n)
-            if self.landing.avoidance_form == "halfspace":
-                self.ocp(n, "ball")
 
     def replan(self, solutions: list[LandingSolution], t_start: float | None = None) -> ReplanResult:
         """Detect conflicts among ``solutions`` and replan until clean or ``max_passes``.
@@ -222,8 +219,7 @@ class SequentialReplanner:
         elapsed = time.perf_counter() - t_begin - (self.setup_time_s - setup0)
         return ReplanResult(solutions=current, conflicts_before=before, conflicts_after=report, replanned=replanned,
                             records=records, passes=passes, time_s=elapsed,
-                            setup_time_s=self.setup_time_s - setup0,
-                            failures=[r for r in records if not r.success and not r.skipped])
+                            setup_time_s=self.setup_time_s - setup0)
 
     def _solve_one(self, b, pass_index, current, trajs, obstacles) -> ReplanRecord:
         ocp = self.ocp(len(obstacles))

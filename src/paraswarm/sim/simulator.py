@@ -24,7 +24,7 @@ import numpy as np
 
 from ..codegen import compiled
 from ..models.params import PARAM_NAMES, ParafoilParams
-from ..models.sixdof import N_STATE, check_controls_lr, dynamics_functions, sixdof_terms
+from ..models.sixdof import N_STATE, check_controls_lr, dynamics_functions, rk4_steps, sixdof_terms
 from ..wind.field import WindField
 
 __all__ = ["SimConfig", "TruthSimulator", "SimLog", "rk4_window_function"]
@@ -79,13 +79,7 @@ def rk4_window_function(substeps: int) -> ca.Function:
     w = ca.SX.sym("w", 3)
     p = ca.SX.sym("p", len(PARAM_NAMES))
     h = ca.SX.sym("h")
-    xk = x
-    for _ in range(substeps):
-        k1 = f(xk, u, w, p)
-        k2 = f(xk + h / 2 * k1, u, w, p)
-        k3 = f(xk + h / 2 * k2, u, w, p)
-        k4 = f(xk + h * k3, u, w, p)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xk = rk4_steps(f, x, u, w, p, h, substeps)
     fun = ca.Function(f"paraswarm_rk4_window_{substeps}", [x, u, w, p, h], [xk])
     return compiled(fun)
 
