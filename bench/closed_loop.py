@@ -1,6 +1,8 @@
 """One parafoil's closed loop (Algorithm 2 without coordination) over many seeds.
 
-Run: python bench/closed_loop.py [--seeds 20] [--levels light,moderate]
+Run: python bench/closed_loop.py [--seeds 20] [--levels light,moderate] [--dispersion F]
+(``--levels none --dispersion 0`` flies the nominal vehicle in still air plus the
+constant wind: the loop's own error floor.)
 Seed k flies parafoil (k mod 6) + 1 of the paper scenario with its own dispersion and
 turbulence. Prints, per turbulence level and for the loop with and without the
 moving-horizon correction (eq. 26) and with the joint wind estimate: landing error to
@@ -26,14 +28,19 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--levels", default="light,moderate")
+    ap.add_argument("--dispersion", type=float, default=None,
+                    help="3-sigma aerodynamic dispersion (default: the scenario's 0.05)")
     args = ap.parse_args()
     base = load_scenario("paper")
+    if args.dispersion is not None:
+        base = dataclasses.replace(base, vehicle=dataclasses.replace(base.vehicle, aero_dispersion=args.dispersion))
     configs = [("no correction", LoopSettings(correction=False)),
                ("correction (eq. 26)", LoopSettings()),
                ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True)))]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))
-        print(f"\n{level} turbulence, {args.seeds} seeds (parafoil = seed mod 6 + 1)")
+        print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds "
+              "(parafoil = seed mod 6 + 1)")
         print(f"  {'loop':<22} {'mean err':>8} {'max err':>8} {'xtrack rms':>10} {'dh rms':>7} "
               f"{'lambda_h':>13} {'lambda_d':>13} {'nmpc med/max ms':>16} {'corr max ms':>11} {'guid max ms':>11}")
         for name, settings in configs:
