@@ -127,16 +127,19 @@ def test_run_only_flies_one_parafoil_and_writes_the_summary(tmp_path):
 
     from paraswarm.cli import main
 
-    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "4", "--seed", "2"])
+    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "4", "--seed", "2",
+                                    "--no-compare", "--no-verify-pricing"])
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "summary.json").read_text())
     for key in ("touchdown", "landing_error_m", "max_landing_error_m"):
         assert key in s
     assert set(s["timing_s"]) >= {"nmpc_median", "nmpc_max", "correction_max", "guidance_max"}
+    assert s["flown"] == [4] and len(s["touchdown"]) == 1
     td = np.array(s["touchdown"][0])
-    assert np.hypot(*(td - np.array(s["landing_points"][0]))) == pytest.approx(s["landing_error_m"][0])
-    assert s["corrections"] and s["complete"] is True
+    point = np.array(s["landing_points"][s["assignment"][3]])
+    assert np.hypot(*(td - point)) == pytest.approx(s["landing_error_m"][0])
+    assert s["corrections"]["4"] and s["complete"] is True
     rows = np.loadtxt(tmp_path / "trajectories.csv", delimiter=",", skiprows=1)
     assert rows[-1, 4] == pytest.approx(0.0, abs=1e-6) and np.all(rows[:, 1] == 4)
-    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path)])
-    assert res.exit_code == 2 and "--only" in res.output
+    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "7"])
+    assert res.exit_code == 2 and "--only 7" in res.output

@@ -340,61 +340,88 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 
 @main.command("run")
 @click.argument("scenario", default="paper")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
-@click.option("--only", "only", type=click.IntRange(min=1), default=None,
-              help="Fly parafoil ID alone through the closed loop (planning, NMPC, correction).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
+              help="Output directory.")
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed.")
+@click.option("--jobs", type=click.IntRange(min=0), default=1, show_default=True,
+              help="1: agents in this process; K: K worker processes; 0: one worker per agent.")
+@click.option("--only", "only", type=click.IntRange(min=1), default=None,
+              help="Fly parafoil ID alone (all are priced and allocated).")
 @click.option("--no-correction", is_flag=True, help="Do not correct the kinematic model (eq. 26).")
 @click.option("--estimate-wind", is_flag=True, help="Estimate the constant wind jointly with eq. 26's lambda.")
-def run_cmd(scenario: str, out: Path, only, seed, no_correction: bool, estimate_wind: bool) -> None:
-    """Fly the closed loop (Algorithm 2): guidance re-plans, NMPC tracking, model correction."""
+@click.option("--no-replan", is_flag=True, help="Detect conflicts but never replan (the paper's Fig. 14).")
+@click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]),
+              default="sequential", show_default=True, help="The initial collision-free plan.")
+@click.option("--compare-centralized", is_flag=True,
+              help="Also solve the centralized baseline at t0 for Table 3 / Fig. 9 (not flown).")
+@click.option("--centralized-max-time", type=click.FloatRange(min=1.0), default=120.0, show_default=True,
+              help="IPOPT time limit of the centralized baseline, s.")
+@click.option("--compare/--no-compare", default=True, show_default=True,
+              help="Also fly the same seed without correction and without replanning (Fig. 11, 14).")
+@click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
+              help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart).")
+def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool, estimate_wind: bool,
+            no_replan: bool, method: str, compare_centralized: bool, centralized_max_time: float, compare: bool,
+            verify_pricing: bool) -> None:
+    """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
+    replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
+    import dataclasses
+
     from .control.correction import CorrectionSettings
-    from .loop.single import LoopSettings, fly_single
-    from .report.figures import trajectories_3d
-    from .report.outputs import trajectory_rows, write_json, write_trajectories_csv
+    from .coordination.agent import AgentSettings
+    from .loop.coordinated import RunSettings, fly
+    from .report.run import write_run
 
     sc = _load(scenario)
-    if only is None:
-        _fail("the coordinated loop of all parafoils is not built yet; fly one with --only ID (1.."
-              f"{sc.n})")
-    if only > sc.n:
+    if only is not None and only > sc.n:
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
     seed = sc.seed if seed is None else seed
-    settings = LoopSettings(correction=not no_correction,
-                            moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
+    agent = AgentSettings(correction=not no_correction, moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
+    settings = RunSettings(agent=agent, replanning=not no_replan, method=method,
+                           compare_centralized=compare_centralized, centralized_max_time_s=centralized_max_time,
+                           verify_pricing=verify_pricing, jobs=jobs, only=None if only is None else (only - 1,))
     out.mkdir(parents=True, exist_ok=True)
-    wall0 = time.perf_counter()
     progress = _Progress()
-    res = fly_single(sc, only - 1, seed, settings, progress=lambda t, h, dt: progress(
-        f"run {sc.name} --only {only}: t = {t:6.1f} s, h = {h:7.1f} m, last NMPC {dt * 1e3:5.1f} ms", t))
+
+    def show(label):
+        def cb(t, airborne, info):
+            g = info.get("guidance_max_s")
+            progress(f"{label}: t = {t:6.1f} s, airborne {airborne:3d}, NMPC {info.get('nmpc_max_s', 0) * 1e3:5.1f} ms"
+                     + (f", guidance {g * 1e3:6.1f} ms" if g is not None else ""), t)
+        return cb
+
+    interrupted = False
+    res = fly(sc, seed, settings, progress=show(f"run {sc.name}"), events_path=out / "events.jsonl")
     progress.done()
-    sim = res.sim
-    t, x, u, _ = sim.log.arrays()
-    rows = trajectory_rows(t, x, u, sim.touchdown_time, sim.touchdown_state, sim.u)
-    rows[:, 1] = only
-    write_trajectories_csv(out / "trajectories.csv", rows)
-    nm = np.array(res.nmpc_times_s) if res.nmpc_times_s else np.array([np.nan])
-    summary = {
-        "scenario": sc.name, "seed": seed, "complete": res.complete, "parafoil": only,
-        "correction": not no_correction, "estimate_wind": estimate_wind,
-        "landing_points": [res.landing_point.tolist()],
-        "touchdown": [res.touchdown.tolist()], "touchdown_time_s": [res.touchdown_time_s],
-        "landing_error_m": [res.landing_error_m], "max_landing_error_m": res.landing_error_m,
-        "timing_s": {"nmpc_median": float(np.median(nm)), "nmpc_max": float(np.max(nm)),
-                     "correction_max": max(res.correction_times_s, default=0.0),
-                     "guidance_max": max(res.guidance_times_s, default=0.0)},
-        "nmpc_failures": res.nmpc_failures, "late_solves": res.late_solves,
-        "guidance_failures": res.guidance_failures,
-        "corrections": [{"t": c[0], "lambda_h": c[1], "lambda_d": c[2]} for c in res.corrections],
-        "wall_time_s": time.perf_counter() - wall0,
-    }
-    write_json(out / "summary.json", summary)
-    trajectories_3d(out / "trajectories_3d.png", rows, sc.landing.points_array(), sc.landing.center,
-                    sc.landing.area_radius, f"{sc.name}: parafoil {only}, closed loop")
-    click.echo(f"parafoil {only}: landing error {res.landing_error_m:.2f} m, NMPC median "
-               f"{summary['timing_s']['nmpc_median'] * 1e3:.1f} ms, max {summary['timing_s']['nmpc_max'] * 1e3:.1f} ms")
-    click.echo(f"wrote {out / 'trajectories.csv'}, {out / 'summary.json'}, {out / 'trajectories_3d.png'}")
-    if not res.complete:
+    interrupted = not res.complete
+    companions = {}
+    if compare and not interrupted:
+        variants = []
+        if not no_correction:
+            variants.append(("no_correction", dataclasses.replace(settings, agent=dataclasses.replace(
+                agent, correction=False), verify_pricing=False, compare_centralized=False)))
+        if not no_replan and (only is None and sc.n > 1):
+            variants.append(("no_replan", dataclasses.replace(settings, replanning=False, verify_pricing=False,
+                                                              compare_centralized=False)))
+        for name, st in variants:
+            c = fly(sc, seed, st, progress=show(f"comparison {name.replace('_', ' ')}"))
+            progress.done()
+            if not c.complete:
+                interrupted = True
+                break
+            companions[name] = c
+    summary = write_run(out, res, sc, companions, extra={
+        "settings": {"correction": not no_correction, "estimate_wind": estimate_wind, "replanning": not no_replan,
+                     "method": method, "jobs": jobs, "only": only}})
+    err = summary["max_landing_error_m"]
+    click.echo(f"{sc.name}, seed {seed}: {len(res.flown)} parafoils, max landing error "
+               f"{err:.2f} m, mean {summary['mean_landing_error_m']:.2f} m; min separation "
+               f"{summary['min_separation_m'] if summary['min_separation_m'] is not None else float('nan'):.2f} m, "
+               f"{len(summary['separation_violations'])} pairs within d_s; "
+               f"{summary['solver_failures']} solver failures; real-time factor {summary['real_time_factor']:.1f}"
+               if err is not None else f"{sc.name}: no parafoil landed")
+    click.echo(f"wrote {out}/: " + ", ".join(summary["files"]))
+    if interrupted:
         click.echo("interrupted: the files hold the flight so far (summary complete = false)", err=True)
         sys.exit(130)
 

@@ -24,6 +24,7 @@ through the steady-turn trim relation of the nominal vehicle (``turn_rate_curve`
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -315,6 +316,13 @@ class NMPCTracker:
     def reset(self) -> None:
         """Forget the warm start."""
         self._U = None
+
+    def fresh(self) -> "NMPCTracker":
+        """A tracker for another vehicle sharing this one's compiled functions (its own
+        warm start; building a tracker costs ~0.7 s, a fresh one nothing)."""
+        other = copy.copy(self)
+        other._U = None
+        return other
 
 
 def _dense_qp(n: int, m: int) -> ca.Function:

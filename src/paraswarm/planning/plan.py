@@ -22,12 +22,13 @@ from .landing import LandingOCP, LandingProblem, LandingSettings, LandingSolutio
 from .pricing import PointPricing, price_points
 from .replanning import ReplanRecord, ReplanSettings, SequentialReplanner
 
-__all__ = ["METHODS", "LandingPlan", "make_collision_free", "plan_landing"]
+__all__ = ["METHODS", "FAILED_COST", "LandingPlan", "make_collision_free", "plan_landing", "price_row",
+           "solve_assigned"]
 
 #: Ways of making the assigned trajectories collision-free.
 METHODS = ("sequential", "centralized", "centralized-aligned", "none")
 
-_FAILED_COST = 1e6  # cost of a point a parafoil could not be priced for (keeps the matrix finite)
+FAILED_COST = 1e6  # cost of a point a parafoil could not be priced for (keeps the matrix finite)
 
 
 @dataclass
@@ -145,17 +146,13 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     t_s = time.perf_counter()
     ocp.kkt_sensitivity  # noqa: B018
     t_setup = time.perf_counter() - t_s
-    R2 = np.full((n, m), _FAILED_COST)
-    R1 = np.full((n, m), _FAILED_COST)
+    R2 = np.full((n, m), FAILED_COST)
+    R1 = np.full((n, m), FAILED_COST)
     pricing: list[PointPricing | None] = []
     t_price = 0.0
     for i, ref in enumerate(refs):
-        if not ref.success:
-            pricing.append(None)
-            continue
-        pp = price_points(ocp, ref, pts)
-        t_price += pp.time_s
-        R2[i], R1[i] = pp.second_order, pp.first_order
+        pp, R2[i], R1[i] = price_row(ocp, ref, pts)
+        t_price += pp.time_s if pp is not None else 0.0
         pricing.append(pp)
 
     R_res = None
@@ -177,12 +174,7 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     t_d = time.perf_counter()
     sols = []
     for i, k in enumerate(assignment):
-        pr = problem(i, pts[k])
-        pp = pricing[i]
-        warm = pp.predicted_primal(k) if pp is not None else None
-        sol = ocp.solve(pr, warm=warm, psi_target=refs[i].psi_target)
-        if not sol.success and refs[i].success:  # a bad prediction must not cost the plan
-            sol = ocp.solve(pr, warm=refs[i])
+        sol = solve_assigned(ocp, problem(i, pts[k]), refs[i], pricing[i], k)
         record("assigned", i, sol, k)
         sols.append(sol)
     t_traj = time.perf_counter() - t_d
@@ -194,6 +186,32 @@ def plan_landing(starts, models: list[KinematicModel], points, *, center=(0.0, 0
     return LandingPlan(landing_points=pts, models=list(models), references=refs, pricing=pricing, cost_matrix=R2,
                        cost_matrix_first_order=R1, cost_matrix_resolved=R_res, assignment=assignment,
                        solutions=sols, timing_s=timing, solves=solves)
+
+
+def price_row(ocp: LandingOCP, reference: LandingSolution, points) -> tuple[PointPricing | None, np.ndarray,
+                                                                            np.ndarray]:
+    """One parafoil's row of the cost matrix (eq. 19) from its reference solve.
+
+    Returns the pricing (``None`` if the reference failed) and the second- and
+    first-order cost estimates; a parafoil whose reference failed prices every point
+    at :data:`FAILED_COST`, so the matrix stays finite and the allocation goes on.
+    """
+    m = len(points)
+    if not reference.success:
+        return None, np.full(m, FAILED_COST), np.full(m, FAILED_COST)
+    pp = price_points(ocp, reference, points)
+    return pp, pp.second_order, pp.first_order
+
+
+def solve_assigned(ocp: LandingOCP, problem: LandingProblem, reference: LandingSolution,
+                   pricing: PointPricing | None, k: int) -> LandingSolution:
+    """Solve eq. 11 to the assigned point ``k``, warm-started from eq. 17's prediction
+    (eq. 21); a bad prediction falls back to the reference as the warm start."""
+    warm = pricing.predicted_primal(k) if pricing is not None else None
+    sol = ocp.solve(problem, warm=warm, psi_target=reference.psi_target)
+    if not sol.success and reference.success:
+        sol = ocp.solve(problem, warm=reference)
+    return sol
 
 
 def _finite(v: float):

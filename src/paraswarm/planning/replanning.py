@@ -23,13 +23,16 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from .conflicts import ConflictReport, detect_conflicts, min_distances_to
 from .landing import LandingOCP, LandingSettings, LandingSolution
+from .trajectory import KinematicTrajectory
 
-__all__ = ["ORDERS", "ReplanSettings", "ReplanRecord", "ReplanResult", "SequentialReplanner", "replan_order"]
+__all__ = ["ORDERS", "AvoidanceSolver", "PassResult", "ReplanRecord", "ReplanResult", "ReplanSettings",
+           "SequentialReplanner", "replan_order", "replan_passes"]
 
 #: Replanning orders: the paper's ascending control energy, and alternatives.
 ORDERS = ("ascending", "descending", "id", "random")
@@ -147,21 +150,21 @@ def replan_order(members: list[int], costs, order: str, rng: np.random.Generator
     raise ValueError(f"order must be one of {', '.join(ORDERS)}; got {order!r}")
 
 
-class SequentialReplanner:
-    """The sequential replanning of eq. 22-25, with its collision-avoidance problems cached.
+class AvoidanceSolver:
+    """Solve one parafoil's eq. 25 problem, with the problems cached per obstacle count.
 
-    One eq. 25 problem is built per obstacle count, on first use, and kept (building
-    costs 0.1-1 s; dummy slots would cost every solve their inactive rows instead).
+    One eq. 25 problem is built per (obstacle count, constraint form), on first use, and
+    kept (building costs 0.1-1 s; dummy slots would cost every solve their inactive rows
+    instead). This is the agent's side of the replanning: the coordinator only sends
+    the frozen trajectories (Algorithm 2, line 6).
 
     Parameters
     ----------
     landing : LandingSettings, optional
-    settings : ReplanSettings, optional
     """
 
-    def __init__(self, landing: LandingSettings | None = None, settings: ReplanSettings | None = None):
+    def __init__(self, landing: LandingSettings | None = None):
         self.landing = landing or LandingSettings()
-        self.settings = settings or ReplanSettings()
         self._ocps: dict[tuple[int, str], LandingOCP] = {}
         self.setup_time_s = 0.0
 
@@ -181,6 +184,121 @@ class SequentialReplanner:
             self.setup_time_s += time.perf_counter() - t0
         return self._ocps[key]
 
+    def solve(self, prev: LandingSolution, frozen: list[KinematicTrajectory], d_s: float
+              ) -> tuple[LandingSolution, float, int]:
+        """Re-solve ``prev``'s problem with ``frozen`` as moving obstacles (eq. 25).
+
+        Returns the solution (``success`` False if both forms failed), the total solve
+        time (s) and the total IPOPT iterations.
+        """
+        sol = self.ocp(len(frozen)).solve(prev.problem, warm=prev, psi_target=prev.psi_target, frozen=frozen,
+                                          d_s=d_s)
+        time_s, iters = sol.solve_time, sol.iterations
+        if not sol.success:
+            # The half-space form can be infeasible where the ball is not (a parafoil
+            # between two obstacles closer than 2 d_s); retry with eq. 24 as written, from
+            # the primal point with IPOPT's default barrier start.
+            other = "ball" if self.landing.avoidance_form == "halfspace" else self.landing.avoidance_form
+            retry = self.ocp(len(frozen), other).solve(prev.problem, warm=prev.w, psi_target=prev.psi_target,
+                                                       frozen=frozen, d_s=d_s)
+            time_s += retry.solve_time
+            iters += retry.iterations
+            if retry.success:
+                sol = retry
+        return sol, time_s, iters
+
+
+#: ``solve_one(b, obstacles, pass_index)`` of :func:`replan_passes`: re-solve parafoil
+#: ``b`` against the frozen ``obstacles``; returns its record and, on success, the new
+#: trajectory and control energy (``None`` keeps the previous one).
+SolveOne = Callable[[int, list, int], "tuple[ReplanRecord, KinematicTrajectory | None, float]"]
+
+
+@dataclass
+class PassResult:
+    """Result of :func:`replan_passes` (ids 0-based)."""
+
+    conflicts_before: ConflictReport
+    conflicts_after: ConflictReport
+    replanned: list[int]
+    records: list[ReplanRecord]
+    passes: int
+
+
+def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings: ReplanSettings,
+                  solve_one: SolveOne, t_start: float | None = None, replannable=None) -> PassResult:
+    """The coordinator's side of eq. 22-25 (Algorithm 1, lines 4-10).
+
+    Detect conflicts on the absolute clock, order the parafoils involved (eq. 23), and
+    have each in turn re-solve against the others' current trajectories frozen
+    (``solve_one``); repeat passes until clean or ``settings.max_passes``. ``trajs`` and
+    ``costs`` are updated in place.
+
+    Parameters
+    ----------
+    trajs, costs : each parafoil's current trajectory and control energy.
+    settings : ReplanSettings
+    solve_one : SolveOne
+        Runs one sub-problem (locally, or through an agent's transport).
+    t_start : float, optional
+        Ignore conflicts before this absolute time (the present, in the closed loop).
+    replannable : set of int, optional
+        Only these may re-solve (in the closed loop: those whose start state is the
+        present); the others stay frozen. Default: all.
+    """
+    s = settings
+    rng = np.random.default_rng(s.seed)
+    before = detect_conflicts(trajs, s.d_s, s.clock_dt, costs, t_start)
+    report = before
+    records: list[ReplanRecord] = []
+    replanned: list[int] = []
+    passes = 0
+    while not report.clean and passes < s.max_passes:
+        members = [b for b in report.involved if replannable is None or b in replannable]
+        if not members:
+            break
+        for b in replan_order(members, costs, s.order, rng):
+            dmin = min_distances_to(trajs, b, s.clock_dt)
+            if s.skip_resolved and np.all(dmin >= s.d_s):
+                records.append(ReplanRecord(b, passes, [], True, "skipped: no conflict left", 0, 0.0,
+                                            costs[b], costs[b], True, True))
+                continue
+            obstacles = [int(j) for j in np.flatnonzero(dmin < s.relevance_radius_m)]
+            rec, traj, cost = solve_one(b, obstacles, passes)
+            if traj is not None:
+                trajs[b], costs[b] = traj, cost
+            records.append(rec)
+            replanned.append(b)
+        passes += 1
+        report = detect_conflicts(trajs, s.d_s, s.clock_dt, costs, t_start)
+    return PassResult(before, report, replanned, records, passes)
+
+
+class SequentialReplanner:
+    """The sequential replanning of eq. 22-25, run in one process.
+
+    :func:`replan_passes` (the coordinator) with an :class:`AvoidanceSolver` (the
+    agents' side) called directly.
+
+    Parameters
+    ----------
+    landing : LandingSettings, optional
+    settings : ReplanSettings, optional
+    """
+
+    def __init__(self, landing: LandingSettings | None = None, settings: ReplanSettings | None = None):
+        self.avoidance = AvoidanceSolver(landing)
+        self.landing = self.avoidance.landing
+        self.settings = settings or ReplanSettings()
+
+    @property
+    def setup_time_s(self) -> float:
+        return self.avoidance.setup_time_s
+
+    def ocp(self, n_obstacles: int, form: str | None = None) -> LandingOCP:
+        """See :meth:`AvoidanceSolver.ocp`."""
+        return self.avoidance.ocp(n_obstacles, form)
+
     def replan(self, solutions: list[LandingSolution], t_start: float | None = None) -> ReplanResult:
         """Detect conflicts among ``solutions`` and replan until clean or ``max_passes``.
 
@@ -191,58 +309,25 @@ class SequentialReplanner:
         t_start : float, optional
             Ignore conflicts before this absolute time (the present, in the closed loop).
         """
-        s = self.settings
         t_begin = time.perf_counter()
         setup0 = self.setup_time_s
         current = list(solutions)
         trajs = [sol.trajectory for sol in current]
-        rng = np.random.default_rng(s.seed)
-        before = detect_conflicts(trajs, s.d_s, s.clock_dt, [c.control_energy for c in current], t_start)
-        report = before
-        records: list[ReplanRecord] = []
-        replanned: list[int] = []
-        passes = 0
-        while not report.clean and passes < s.max_passes:
-            order = replan_order(report.involved, [c.control_energy for c in current], s.order, rng)
-            for b in order:
-                dmin = min_distances_to(trajs, b, s.clock_dt)
-                if s.skip_resolved and np.all(dmin >= s.d_s):
-                    records.append(ReplanRecord(b, passes, [], True, "skipped: no conflict left", 0, 0.0,
-                                                current[b].control_energy, current[b].control_energy, True, True))
-                    continue
-                obstacles = [int(j) for j in np.flatnonzero(dmin < s.relevance_radius_m)]
-                rec = self._solve_one(b, passes, current, trajs, obstacles)
-                records.append(rec)
-                replanned.append(b)
-            passes += 1
-            report = detect_conflicts(trajs, s.d_s, s.clock_dt, [c.control_energy for c in current], t_start)
-        elapsed = time.perf_counter() - t_begin - (self.setup_time_s - setup0)
-        return ReplanResult(solutions=current, conflicts_before=before, conflicts_after=report, replanned=replanned,
-                            records=records, passes=passes, time_s=elapsed,
-                            setup_time_s=self.setup_time_s - setup0)
+        costs = [sol.control_energy for sol in current]
 
-    def _solve_one(self, b, pass_index, current, trajs, obstacles) -> ReplanRecord:
-        ocp = self.ocp(len(obstacles))
-        prev = current[b]
-        frozen = [trajs[j] for j in obstacles]
-        sol = ocp.solve(prev.problem, warm=prev, psi_target=prev.psi_target, frozen=frozen, d_s=self.settings.d_s)
-        time_s, iters = sol.solve_time, sol.iterations
-        if not sol.success:
-            # The half-space form can be infeasible where the ball is not (a parafoil
-            # between two obstacles closer than 2 d_s); retry with eq. 24 as written, from
-            # the primal point with IPOPT's default barrier start.
-            other = "ball" if self.landing.avoidance_form == "halfspace" else self.landing.avoidance_form
-            retry = self.ocp(len(obstacles), other).solve(prev.problem, warm=prev.w, psi_target=prev.psi_target,
-                                                          frozen=frozen, d_s=self.settings.d_s)
-            time_s += retry.solve_time
-            iters += retry.iterations
-            if retry.success:
-                sol = retry
-        kept = not sol.success
-        if not kept:
-            current[b] = sol
-            trajs[b] = sol.trajectory
-        return ReplanRecord(parafoil=b, pass_index=pass_index, obstacles=obstacles, success=sol.success,
-                            status=sol.status, iterations=iters, solve_time_s=time_s,
-                            control_energy_before=prev.control_energy,
-                            control_energy_after=current[b].control_energy, kept_previous=kept)
+        def solve_one(b, obstacles, pass_index):
+            prev = current[b]
+            sol, time_s, iters = self.avoidance.solve(prev, [trajs[j] for j in obstacles], self.settings.d_s)
+            if sol.success:
+                current[b] = sol
+            rec = ReplanRecord(parafoil=b, pass_index=pass_index, obstacles=obstacles, success=sol.success,
+                               status=sol.status, iterations=iters, solve_time_s=time_s,
+                               control_energy_before=prev.control_energy,
+                               control_energy_after=current[b].control_energy, kept_previous=not sol.success)
+            return rec, (sol.trajectory if sol.success else None), current[b].control_energy
+
+        res = replan_passes(trajs, costs, self.settings, solve_one, t_start)
+        elapsed = time.perf_counter() - t_begin - (self.setup_time_s - setup0)
+        return ReplanResult(solutions=current, conflicts_before=res.conflicts_before,
+                            conflicts_after=res.conflicts_after, replanned=res.replanned, records=res.records,
+                            passes=res.passes, time_s=elapsed, setup_time_s=self.setup_time_s - setup0)

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TRAJECTORY_COLUMNS", "trajectory_rows", "write_trajectories_csv", "write_json"]
+from ..jsonutil import clean_json
+
+__all__ = ["TRAJECTORY_COLUMNS", "clean_json", "trajectory_rows", "write_json", "write_trajectories_csv"]
 
 TRAJECTORY_COLUMNS = (
     "t", "id", "x", "y", "h", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r", "delta_l", "delta_r",
@@ -53,28 +54,11 @@ def write_trajectories_csv(path: "str | Path", rows: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
 def write_json(path: "str | Path", data: dict) -> None:
     """Write JSON atomically; NaN and infinities become ``null``."""
     path = Path(path)
     tmp = path.with_suffix(path.suffix + ".part")
     with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(_clean(data), fh, indent=2)
+        json.dump(clean_json(data), fh, indent=2)
         fh.write("\n")
     os.replace(tmp, path)

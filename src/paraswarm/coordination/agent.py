@@ -1,0 +1,354 @@
+"""One parafoil's agent: its planner, pricing, correction and NMPC (Algorithm 2 of the seed).
+
+The agent talks only through :mod:`~paraswarm.coordination.messages`: it prices the
+landing points from one solve (eq. 11-17) and sends its cost row; it plans to the point
+it is given (eq. 21); every guidance period it corrects its kinematic model from its
+own measurements (eq. 26) and re-plans from its measured state (eq. 11); when asked it
+re-plans around frozen trajectories (eq. 25); at every control period it predicts its
+state one period ahead and solves the NMPC (eq. 27-31) for the command applied then.
+
+The controller uses the NOMINAL 6-DOF model and the known constant wind only; it never
+sees the flown vehicle's coefficients or the turbulence.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control.correction import CorrectionSettings, correct_model
+from ..control.nmpc import NMPCSettings, NMPCTracker
+from ..models.kinematic import KinematicModel
+from ..models.params import ParafoilParams
+from ..models.sixdof import controls_sa_to_lr
+from ..planning.landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
+from ..planning.plan import price_row, solve_assigned
+from ..planning.replanning import AvoidanceSolver
+from .messages import (AgentReport, Command, ControlRequest, CostRow, GuidanceRequest, LandingPointMsg,
+                       PriceRequest, ReplanRequest, TrajectoryMsg)
+
+__all__ = ["Agent", "AgentSettings", "AgentSpec", "reference_states"]
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    """Settings of an agent's guidance and control.
+
+    Attributes
+    ----------
+    guidance_period_s : float
+        Re-planning period (1 / f_guide), s; ``None`` takes the scenario's.
+    terminal_altitude_m, terminal_period_s : float
+        Below this altitude the guidance re-plans every ``terminal_period_s`` instead
+        (beyond the paper: the last seconds decide the landing error, and a 10 s old
+        plan has absorbed up to 10 s of gusts).
+    altitude_sync : bool
+        Sample the reference for the NMPC at the times where its altitude equals the
+        vehicle's (the kinematic altitude is linear in time, so the reference is as
+        much a function of altitude): a gust that changes the sink rate then shifts
+        the vehicle along its path instead of making it chase a clock (beyond the
+        paper, which samples at ``t_n + l T``).
+    range_reserve : float
+        Fraction by which the guidance re-plans shorten the horizontal speed of the
+        (corrected) kinematic model (beyond the paper). A plan that reaches the point
+        exactly has no reserve, and a gust that costs range makes the point unreachable
+        for good; a plan with a reserve turns it into path (S-turns) as the re-plans
+        come, and the reserve shrinks with the remaining range. It tapers linearly from
+        ``reserve_full_altitude_m`` to zero at ``terminal_altitude_m`` (a surplus left
+        for the last seconds cannot be turned away at the planner's turn radius).
+    correction : bool
+        Apply eq. 26 before each re-plan.
+    correction_start_s : float
+        Measurements before this time (the release transient, where the vehicle settles
+        into its glide in the wind) are not used by eq. 26.
+    correction_gain : float
+        Each window's estimate moves the correction in use by this fraction (1: the
+        paper, each window alone; the default 0.1 is an exponential filter across
+        windows with a ~100 s memory, against gusts correlated over ~30 s).
+    correction_floor_m : float
+        Below this altitude the last correction is kept: the final manoeuvres (turns
+        flown partly with less brake, which sinks faster) are not the steady glide
+        eq. 26 fits, and their windows mislead it.
+    nmpc, moving_horizon, landing : settings of the layers.
+    """
+
+    guidance_period_s: float | None = None
+    terminal_altitude_m: float = 150.0
+    terminal_period_s: float = 2.0
+    altitude_sync: bool = True
+    range_reserve: float = 0.08
+    reserve_full_altitude_m: float = 400.0
+    correction: bool = True
+    correction_start_s: float = 15.0
+    correction_floor_m: float = 400.0
+    correction_gain: float = 0.1
+    nmpc: NMPCSettings = field(default_factory=NMPCSettings)
+    moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
+    landing: LandingSettings = field(default_factory=LandingSettings)
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """Everything an agent is built from (picklable: a worker process builds its agents
+    from these).
+
+    Attributes
+    ----------
+    agent : int
+        0-based id.
+    settings : AgentSettings
+    wind_speed : float
+        The known constant wind along +x, m/s.
+    trim_brake, turn_fraction : float
+        The planning trim of the kinematic model (eq. 10).
+    center : (float, float)
+        Landing-area centre theta_0, m (the reference solve's target).
+    z_f, psi_f : float
+        Landing altitude (m) and heading (rad).
+    control_period_s, guidance_period_s : float
+        T_track and the guidance period, s.
+    """
+
+    agent: int
+    settings: AgentSettings
+    wind_speed: float
+    trim_brake: float
+    turn_fraction: float
+    center: tuple[float, float]
+    z_f: float
+    psi_f: float
+    control_period_s: float
+    guidance_period_s: float
+
+
+def reference_states(sol: LandingSolution, times) -> np.ndarray:
+    """The reference at ``times``, continued past its touchdown along its final heading
+    (eq. 10 with zero turn rate): a reference that stopped at the landing point would
+    make the controller brake in the last seconds and float past the point."""
+    tr = sol.trajectory
+    times = np.atleast_1d(np.asarray(times, dtype=float))
+    out = tr.state(times)
+    late = times > tr.t_final
+    if np.any(late):
+        end = tr.state(tr.t_final)[0]
+        model = sol.problem.model
+        out[late] = [model.propagate(end, 0.0, dt) for dt in times[late] - tr.t_final]
+    return out
+
+
+def _kin_state(x) -> np.ndarray:
+    return np.array([x[0], x[1], x[2], x[5]], dtype=float)
+
+
+_TOOLKITS: dict = {}
+
+
+def _toolkit(spec: AgentSpec):
+    """The solvers an agent needs, built once per process and shared by the agents of
+    the same settings (they are stateless between solves; each agent keeps its own
+    NMPC warm start)."""
+    s = spec.settings
+    key = (s.landing, s.nmpc, spec.trim_brake, spec.control_period_s, spec.wind_speed)
+    if key not in _TOOLKITS:
+        ocp = LandingOCP(s.landing)
+        ocp.solver, ocp.warm_solver, ocp.kkt_sensitivity  # noqa: B018 - set-up, not solve time
+        nmpc_settings = dataclasses.replace(s.nmpc, trim_brake=spec.trim_brake, period_s=spec.control_period_s)
+        nmpc = NMPCTracker(nmpc_settings, ParafoilParams(), wind=(spec.wind_speed, 0.0, 0.0))
+        _TOOLKITS[key] = (ocp, AvoidanceSolver(s.landing), nmpc)
+    return _TOOLKITS[key]
+
+
+class Agent:
+    """One parafoil's side of Algorithm 2.
+
+    Parameters
+    ----------
+    spec : AgentSpec
+    """
+
+    def __init__(self, spec: AgentSpec):
+        self.spec = spec
+        self.id = spec.agent
+        s = spec.settings
+        self.settings = s
+        self.km0 = KinematicModel.from_trim(None, spec.wind_speed, spec.trim_brake, spec.turn_fraction)
+        self.model = self.km0
+        self.ocp, self.avoidance, proto = _toolkit(spec)
+        self.nmpc = proto.fresh()
+        self.T = spec.control_period_s
+        self.Tg = s.guidance_period_s or spec.guidance_period_s
+        self.ref: LandingSolution | None = None
+        self.center_ref: LandingSolution | None = None
+        self.pricing = None
+        self.point: tuple[float, float] | None = None
+        self.u_sa: np.ndarray | None = None
+        self.meas: list[tuple[float, np.ndarray]] = []
+        self.next_guidance = self.Tg
+        self.report_data = AgentReport(agent=self.id)
+
+    # ------------------------------------------------------------------ helpers
+    def _observe(self, t: float, x) -> np.ndarray:
+        z = _kin_state(x)
+        if not self.meas or t > self.meas[-1][0] + 1e-9:
+            self.meas.append((float(t), z))
+        return z
+
+    def _problem(self, z, t: float, target, model: KinematicModel | None = None) -> LandingProblem:
+        sp = self.spec
+        return LandingProblem(x0=tuple(z), model=model or self.model, target=tuple(target), z_f=sp.z_f,
+                              psi_f=sp.psi_f, t0=float(t))
+
+    def _msg(self, t, kind, sol, success, status, solve_time, iterations=0) -> TrajectoryMsg:
+        return TrajectoryMsg(agent=self.id, t=float(t), kind=kind, solution=sol, success=bool(success),
+                             status=status, solve_time_s=float(solve_time), iterations=int(iterations),
+                             next_guidance_s=self.next_guidance)
+
+    def _adopt(self, t: float, kind: str, sol: LandingSolution) -> None:
+        self.ref = sol
+        self.report_data.references.append((float(t), kind, sol.trajectory))
+
+    # ------------------------------------------------------------------ Algorithm 2, line 1
+    def price(self, req: PriceRequest) -> CostRow:
+        """Solve eq. 11 to the area centre and price every landing point (eq. 12-17)."""
+        z = self._observe(req.t, req.x)
+        pts = np.asarray(req.points, dtype=float).reshape(-1, 2)
+        t0 = time.perf_counter()
+        ref = self.ocp.solve_best_branch(self._problem(z, req.t, self.spec.center))
+        t_ref = time.perf_counter() - t0
+        self.center_ref = ref
+        pp, r2, r1 = price_row(self.ocp, ref, pts)
+        self.pricing = pp
+        resolved, trajs, t_res = None, None, 0.0
+        if req.verify and ref.success:
+            t1 = time.perf_counter()
+            resolved, trajs = np.full(len(pts), np.nan), []
+            for k, p in enumerate(pts):
+                sol = self.ocp.solve(self._problem(z, req.t, p), warm=ref, psi_target=ref.psi_target)
+                resolved[k] = sol.control_energy if sol.success else np.nan
+                trajs.append(sol.trajectory)
+            t_res = time.perf_counter() - t1
+        return CostRow(agent=self.id, second_order=np.asarray(r2), first_order=np.asarray(r1), resolved=resolved,
+                       reference_ok=ref.success, reference_time_s=t_ref,
+                       pricing_time_s=pp.time_s if pp is not None else 0.0, resolve_time_s=t_res,
+                       reference=ref.trajectory if ref.success else None, resolved_trajectories=trajs)
+
+    # ------------------------------------------------------------------ line 2
+    def assign(self, msg: LandingPointMsg) -> TrajectoryMsg:
+        """Plan to the assigned point, warm-started from eq. 17's prediction (eq. 21)."""
+        self.point = tuple(float(v) for v in msg.point)
+        t, z = self.meas[-1]
+        t0 = time.perf_counter()
+        sol = solve_assigned(self.ocp, self._problem(z, t, self.point), self.center_ref, self.pricing, msg.k)
+        elapsed = time.perf_counter() - t0
+        self._adopt(t, "assigned", sol)  # even a failed solve is the best reference there is
+        self.u_sa = self.nmpc.control_reference([sol.trajectory.control(t)[0]])[0]
+        return self._msg(t, "assigned", sol, sol.success, sol.status, elapsed, sol.iterations)
+
+    def impose(self, msg: TrajectoryMsg) -> TrajectoryMsg:
+        """Take a reference computed elsewhere (the centralized baseline, eq. 8)."""
+        self._adopt(msg.t, "imposed", msg.solution)
+        return self._msg(msg.t, "imposed", msg.solution, True, "imposed", 0.0)
+
+    # ------------------------------------------------------------------ lines 4 and 8
+    def guidance(self, req: GuidanceRequest) -> TrajectoryMsg:
+        """Correct the kinematic model (eq. 26) and re-plan from the measured state (eq. 11).
+
+        A failed solve keeps the previous reference (``success`` False in the reply).
+        """
+        s, sp = self.settings, self.spec
+        t = float(req.t)
+        z = self._observe(t, req.x)
+        low = z[2] - sp.z_f < s.terminal_altitude_m
+        self.next_guidance = t + (s.terminal_period_s if low else self.Tg)
+        self._correct(z)
+        t0 = time.perf_counter()
+        above = z[2] - sp.z_f - s.terminal_altitude_m
+        taper = float(np.clip(above / max(s.reserve_full_altitude_m - s.terminal_altitude_m, 1e-9), 0.0, 1.0))
+        plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - s.range_reserve * taper))
+        rs = self.ref.trajectory.state(t)[0]
+        branch = self.ref.psi_target + 2 * math.pi * round((z[3] - rs[3]) / (2 * math.pi))
+        new = self.ocp.solve(self._problem(z, t, self.point, plan_model), psi_target=branch)
+        elapsed = time.perf_counter() - t0
+        self.report_data.guidance_times_s.append(elapsed)
+        self.report_data.guidance_t.append(t)
+        if new.success:
+            self._adopt(t, "guidance", new)
+        else:
+            self.report_data.guidance_failures += 1
+        return self._msg(t, "guidance", self.ref, new.success, new.status, elapsed, new.iterations)
+
+    def _correct(self, z) -> None:
+        """Eq. 26 on the last N_real + 1 usable measurements, filtered across windows."""
+        s, sp = self.settings, self.spec
+        if not s.correction or z[2] - sp.z_f < s.correction_floor_m:
+            return
+        usable = [m for (tm, m) in self.meas if tm >= s.correction_start_s - 1e-9]
+        if len(usable) < 3:
+            return
+        window = np.array(usable[-(s.moving_horizon.horizon + 1):])
+        corr = correct_model(self.km0, window, self.T, s.moving_horizon)
+        self.report_data.correction_times_s.append(corr.solve_time_s)
+        self.report_data.correction_t.append(self.meas[-1][0])
+        g = s.correction_gain  # filter across windows (1 = each window alone)
+        lam_h = self.model.lambda_h + g * (corr.lambda_h - self.model.lambda_h)
+        lam_d = self.model.lambda_d + g * (corr.lambda_d - self.model.lambda_d)
+        self.model = dataclasses.replace(corr.model, lambda_h=lam_h, lambda_d=lam_d)
+        self.report_data.corrections.append((self.meas[-1][0], lam_h, lam_d))
+
+    # ------------------------------------------------------------------ line 6
+    def replan(self, req: ReplanRequest) -> TrajectoryMsg:
+        """Re-solve the current problem with the others frozen (eq. 25); a failure keeps
+        the current reference."""
+        sol, elapsed, iters = self.avoidance.solve(self.ref, list(req.frozen), req.d_s)
+        self.report_data.replan_times_s.append(elapsed)
+        self.report_data.replan_t.append(float(req.t))
+        if sol.success:
+            self._adopt(req.t, "replan", sol)
+        else:
+            self.report_data.replan_failures += 1
+        return self._msg(req.t, "replan", self.ref, sol.success, sol.status, elapsed, iters)
+
+    # ------------------------------------------------------------------ lines 10-11
+    def control(self, req: ControlRequest) -> Command:
+        """Record the measurement, predict ``x(t + T)`` under the command in force and
+        solve the NMPC (eq. 31) for the command applied at ``t + T``.
+
+        The command in force over ``[t, t + T]`` is the one returned at the previous
+        period (the paper's timing); a failed or late solve applies the shifted previous
+        solution (the tracker's own fallback) and is counted.
+        """
+        s, T, N = self.settings, self.T, self.settings.nmpc.horizon
+        t = float(req.t)
+        x = np.asarray(req.x, dtype=float)
+        z = self._observe(t, x)
+        ref = self.ref
+        rs = ref.trajectory.state(t)[0]
+        cross = -(z[0] - rs[0]) * math.sin(rs[3]) + (z[1] - rs[1]) * math.cos(rs[3])
+        self.report_data.tracking.append((t, float(cross), float(z[2] - rs[2])))
+        u_now = self.u_sa
+        x_pred = self.nmpc.predict(x, u_now)
+        t_ref = t + T
+        if s.altitude_sync:  # the reference time whose altitude is the predicted one
+            h_ref = reference_states(ref, t_ref)[0, 2]
+            sink = ref.problem.model.v_d + ref.problem.model.lambda_d
+            t_ref = float(max(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0))
+        times = t_ref + T * np.arange(1, N + 1)
+        res = self.nmpc.solve(x_pred, reference_states(ref, times),
+                              ref.trajectory.control(t_ref + T * np.arange(N)))
+        late = res.solve_time_s > T
+        rep = self.report_data
+        rep.nmpc_times_s.append(res.solve_time_s)
+        rep.nmpc_t.append(t)
+        rep.late_solves += int(late)
+        rep.nmpc_failures += int(not res.success)
+        self.u_sa = res.u[0]
+        return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
+                       success=res.success, late=late, next_guidance_s=self.next_guidance)
+
+    def report(self, _msg=None) -> AgentReport:
+        """Everything this agent measured."""
+        return self.report_data

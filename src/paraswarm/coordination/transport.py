@@ -1,0 +1,203 @@
+"""How the coordinator reaches its agents: in one process, or one long-lived worker each.
+
+A transport delivers a batch of requests (``(agent, method, message)``) and returns the
+replies in the same order. :class:`InProcessTransport` calls the agents one after the
+other; :class:`MultiProcessTransport` hosts the agents in long-lived worker processes
+(one per agent by default, ``workers`` to share fewer among them), so the requests of
+one batch (the pricing of every agent, their guidance re-plans, their NMPC solves) are
+really solved in parallel. Only :mod:`~paraswarm.coordination.messages` cross it.
+
+A solver failure is an ordinary reply (the agents report it in the message); an
+exception raised inside an agent is a bug and comes back as :class:`AgentError` with the
+agent's traceback.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import time
+import traceback
+from abc import ABC, abstractmethod
+
+from .agent import Agent, AgentSpec
+
+__all__ = ["METHODS", "AgentError", "InProcessTransport", "MultiProcessTransport", "Transport", "make_transport"]
+
+#: The agent methods a transport may call (one per message type).
+METHODS = ("price", "assign", "impose", "guidance", "replan", "control", "report")
+
+
+class AgentError(RuntimeError):
+    """An exception raised inside an agent (with the agent's own traceback)."""
+
+    def __init__(self, agent: int, method: str, message: str, remote_traceback: str = ""):
+        super().__init__(f"agent {agent + 1} failed in {method}: {message}\n{remote_traceback}")
+        self.agent, self.method, self.remote_traceback = agent, method, remote_traceback
+
+
+def _dispatch(agents: dict, agent: int, method: str, msg):
+    if method not in METHODS:
+        raise ValueError(f"unknown agent method {method!r}; one of {', '.join(METHODS)}")
+    return getattr(agents[agent], method)(msg)
+
+
+class Transport(ABC):
+    """The coordinator's view of its agents."""
+
+    n: int
+    setup_time_s: float = 0.0
+
+    @abstractmethod
+    def map(self, calls: list[tuple[int, str, object]]) -> list:
+        """Deliver every ``(agent, method, message)`` and return the replies in order."""
+
+    def call(self, agent: int, method: str, msg=None):
+        """One request, one reply."""
+        return self.map([(agent, method, msg)])[0]
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release the agents (workers)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class InProcessTransport(Transport):
+    """All agents in this process, called one after the other."""
+
+    name = "in-process"
+
+    def __init__(self, specs: list[AgentSpec]):
+        t0 = time.perf_counter()
+        self.agents = {s.agent: Agent(s) for s in specs}
+        self.n = len(self.agents)
+        self.workers = 1
+        self.setup_time_s = time.perf_counter() - t0
+
+    def map(self, calls):
+        out = []
+        for agent, method, msg in calls:
+            try:
+                out.append(_dispatch(self.agents, agent, method, msg))
+            except Exception as exc:  # an agent's bug: report it with its traceback
+                raise AgentError(agent, method, f"{type(exc).__name__}: {exc}", traceback.format_exc()) from exc
+        return out
+
+
+def _worker_main(conn, specs: list[AgentSpec]) -> None:  # pragma: no cover - runs in the worker
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the coordinator's to handle
+    try:
+        agents = {s.agent: Agent(s) for s in specs}
+        conn.send(("ready", None))
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+        return
+    while True:
+        try:
+            batch = conn.recv()
+        except EOFError:
+            return
+        if batch is None:
+            return
+        replies = []
+        for agent, method, msg in batch:
+            try:
+                replies.append(("ok", _dispatch(agents, agent, method, msg)))
+            except Exception as exc:
+                replies.append(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+        conn.send(replies)
+
+
+class MultiProcessTransport(Transport):
+    """Agents hosted by long-lived worker processes (``spawn``ed: CasADi and IPOPT are
+    not fork-safe), agent ``i`` on worker ``i mod workers``.
+
+    Parameters
+    ----------
+    specs : list of AgentSpec
+    workers : int, optional
+        Number of worker processes (default: one per agent).
+    """
+
+    name = "multi-process"
+
+    def __init__(self, specs: list[AgentSpec], workers: int | None = None):
+        if workers is not None and workers < 1:
+            raise ValueError(f"workers must be at least 1, got {workers}")
+        self.n = len(specs)
+        self.workers = min(self.n, workers or self.n)
+        t0 = time.perf_counter()
+        ctx = mp.get_context("spawn")
+        self._home = {s.agent: k % self.workers for k, s in enumerate(specs)}
+        self._conns, self._procs = [], []
+        for w in range(self.workers):
+            parent, child = ctx.Pipe()
+            mine = [s for s in specs if self._home[s.agent] == w]
+            p = ctx.Process(target=_worker_main, args=(child, mine), name=f"paraswarm-agent-{w}", daemon=True)
+            p.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(p)
+        for w in range(self.workers):
+            reply = self._recv(w, "start-up")
+            if reply[0] != "ready":
+                self.close()
+                raise AgentError(w, "start-up", reply[1], reply[2])
+        self.setup_time_s = time.perf_counter() - t0
+
+    def _recv(self, w: int, what: str):
+        try:
+            return self._conns[w].recv()
+        except (EOFError, ConnectionResetError) as exc:
+            code = self._procs[w].exitcode
+            raise RuntimeError(f"agent worker {w} exited during {what} (exit code {code})") from exc
+
+    def map(self, calls):
+        batches: dict[int, list] = {}
+        slots: dict[int, list[int]] = {}
+        for k, (agent, method, msg) in enumerate(calls):
+            w = self._home[agent]
+            batches.setdefault(w, []).append((agent, method, msg))
+            slots.setdefault(w, []).append(k)
+        for w, batch in batches.items():  # every worker starts before any reply is read
+            self._conns[w].send(batch)
+        out = [None] * len(calls)
+        errors = []
+        for w in batches:
+            for k, reply in zip(slots[w], self._recv(w, "a request")):
+                if reply[0] == "ok":
+                    out[k] = reply[1]
+                else:
+                    errors.append(AgentError(calls[k][0], calls[k][1], reply[1], reply[2]))
+        if errors:
+            raise errors[0]
+        return out
+
+    def close(self) -> None:
+        for c in self._conns:
+            try:
+                c.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self._procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
+        for c in self._conns:
+            c.close()
+        self._conns, self._procs = [], []
+
+
+def make_transport(specs: list[AgentSpec], jobs: int = 1) -> Transport:
+    """In-process for ``jobs == 1``; otherwise ``jobs`` worker processes (``jobs == 0``:
+    one per agent)."""
+    if jobs < 0:
+        raise ValueError(f"jobs must be >= 0 (0: one worker per agent), got {jobs}")
+    if jobs == 1:
+        return InProcessTransport(specs)
+    return MultiProcessTransport(specs, workers=None if jobs == 0 else jobs)
+

@@ -1,0 +1,249 @@
+"""The coordinated closed loop at two rates (Algorithms 1-2 and Section IV of the seed).
+
+At ``t_0`` every agent prices the landing points from one solve, the coordinator
+allocates them, collects the trajectories, detects conflicts and runs the sequential
+replanning (or the centralized baseline). Then, on the control clock ``T_track``:
+
+- every guidance period (0.1 Hz; every ``terminal_period_s`` below
+  ``terminal_altitude_m``) the due agents correct their kinematic model and re-plan
+  from their measured state, and the coordinator detects conflicts among the airborne
+  and has those re-planned now re-solve with the others frozen;
+- every control period each airborne agent receives its measured state and returns
+  the command for the period (NMPC, eq. 27-31);
+- the truth simulator flies every vehicle (own dispersed coefficients, own Dryden
+  turbulence) for one period; a landed parafoil leaves the loop;
+
+until all have landed. Ctrl-C ends the loop where it is: the result is marked
+incomplete and holds everything so far.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..coordination.agent import AgentSettings, AgentSpec
+from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
+from ..coordination.events import EventLog
+from ..coordination.messages import AgentReport, ControlRequest
+from ..coordination.transport import make_transport
+from ..planning.replanning import ReplanSettings
+from ..sim.simulator import TruthSimulator
+from ..wind.field import WindField
+
+__all__ = ["INITIAL_METHODS", "RunResult", "RunSettings", "fly", "flight_separation"]
+
+#: Methods of the initial collision-free plan.
+INITIAL_METHODS = ("sequential", "centralized", "centralized-aligned")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Settings of a coordinated run.
+
+    Attributes
+    ----------
+    agent : AgentSettings
+        Every agent's guidance and control.
+    replan : ReplanSettings, optional
+        Sequential replanning (``d_s`` defaults to the scenario's safety distance).
+    replanning : bool
+        False: detect conflicts and report them, never replan (the paper's Fig. 14).
+    method : str
+        The initial collision-free plan, one of :data:`INITIAL_METHODS` (the loop's
+        rounds always replan sequentially).
+    compare_centralized : bool
+        Also solve the centralized baseline at ``t_0`` for the comparison (Table 3).
+    centralized_max_time_s : float
+        IPOPT's time limit for the centralized baseline, s.
+    verify_pricing : bool
+        Agents also re-solve every landing point at ``t_0`` (the pricing figures; timed
+        apart from the pricing).
+    jobs : int
+        1: agents in this process; K > 1: K worker processes; 0: one worker per agent.
+    only : tuple of int, optional
+        Fly only these agents (0-based; all are priced and allocated).
+    """
+
+    agent: AgentSettings = field(default_factory=AgentSettings)
+    replan: ReplanSettings | None = None
+    replanning: bool = True
+    method: str = "sequential"
+    compare_centralized: bool = False
+    centralized_max_time_s: float = 120.0
+    verify_pricing: bool = False
+    jobs: int = 1
+    only: tuple[int, ...] | None = None
+
+    def __post_init__(self):
+        if self.method not in INITIAL_METHODS:
+            raise ValueError(f"RunSettings.method must be one of {', '.join(INITIAL_METHODS)}; got {self.method!r}")
+        if self.jobs < 0:
+            raise ValueError(f"RunSettings.jobs must be >= 0 (0: one worker per agent), got {self.jobs}")
+
+
+@dataclass
+class RunResult:
+    """Result of :func:`fly` (plain data; agent ids 0-based)."""
+
+    scenario: str
+    seed: int
+    n: int
+    flown: list[int]
+    landing_points: np.ndarray
+    plan: InitialPlan | None
+    reports: list[AgentReport]
+    rounds: list[RoundRecord]
+    events: list[dict]
+    sim: TruthSimulator
+    d_s: float
+    transport: str
+    workers: int
+    setup_time_s: float
+    wall_time_s: float
+    complete: bool = True
+
+    @property
+    def assignment(self) -> list[int]:
+        return self.plan.assignment if self.plan is not None else []
+
+    @property
+    def touchdown(self) -> np.ndarray:
+        """(F, 2) touchdown positions of the flown agents (NaN if not landed)."""
+        return self.sim.touchdown_state[:, :2].copy()
+
+    @property
+    def touchdown_time_s(self) -> np.ndarray:
+        return self.sim.touchdown_time.copy()
+
+    @property
+    def assigned_points(self) -> np.ndarray:
+        return np.array([self.landing_points[self.assignment[a]] for a in self.flown]).reshape(-1, 2)
+
+    @property
+    def landing_error_m(self) -> np.ndarray:
+        """Distance of each flown agent's touchdown to its assigned point, m."""
+        return np.hypot(*(self.touchdown - self.assigned_points).T)
+
+
+def flight_separation(sim: TruthSimulator, dt: float = 0.1):
+    """Pairwise 3-D distances of the flown vehicles on the ``dt`` clock, airborne pairs only.
+
+    Returns ``(t (K,), pairs, distance (P, K))`` with NaN where a pair is not both
+    airborne (the simulator samples every wind window; ``dt`` must be a multiple).
+    """
+    t, x, _, _ = sim.log.arrays()
+    if len(t) == 0:
+        return np.zeros(0), [], np.zeros((0, 0))
+    step = max(1, int(round(dt / max(sim.config.wind_dt, 1e-12))))
+    t, pos = t[::step], x[::step, :, :3]
+    n = pos.shape[1]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    d = np.array([np.linalg.norm(pos[:, i] - pos[:, j], axis=1) for i, j in pairs]).reshape(len(pairs), len(t))
+    return t, pairs, d
+
+
+def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progress=None,
+        events_path=None) -> RunResult:
+    """Fly scenario ``sc`` through the coordinated closed loop.
+
+    Parameters
+    ----------
+    sc : Scenario
+    seed : int, optional
+        The run's seed (dispersion and turbulence); default the scenario's.
+    settings : RunSettings, optional
+    progress : callable, optional
+        ``progress(t, airborne, info)`` after each control period (``info``: the last
+        solve times ``nmpc_max_s`` / ``guidance_max_s`` and ``altitude_m`` per airborne
+        agent).
+    events_path : path, optional
+        ``events.jsonl``, written as the run goes.
+    """
+    wall0 = time.perf_counter()
+    settings = settings or RunSettings()
+    seed = sc.seed if seed is None else int(seed)
+    n = sc.n
+    flown = list(range(n)) if settings.only is None else sorted(set(settings.only))
+    for a in flown:
+        if not 0 <= a < n:
+            raise ValueError(f"parafoil {a + 1} is outside 1..{n}")
+    T = 1.0 / sc.rates.control_hz
+    Tg = settings.agent.guidance_period_s or 1.0 / sc.rates.guidance_hz
+    replan = settings.replan or ReplanSettings(d_s=sc.landing.safety_distance)
+    specs = [AgentSpec(agent=i, settings=settings.agent, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
+                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
+                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=T,
+                       guidance_period_s=Tg) for i in range(n)]
+    events = EventLog(events_path)
+    x_all = sc.initial_states()
+    params = sc.vehicle_params(seed)
+    wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown)
+    sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config())
+    transport = make_transport(specs, settings.jobs)
+    setup = time.perf_counter() - wall0
+    coord = Coordinator(transport, sc.landing.points_array(), replan, events, settings.agent.landing)
+    plan, reports, complete = None, [], True
+    try:
+        plan = coord.initial_plan(0.0, {i: x_all[i] for i in range(n)}, settings.method, settings.replanning,
+                                  settings.verify_pricing, settings.compare_centralized,
+                                  settings.centralized_max_time_s)
+        _loop(sc, sim, coord, transport, flown, T, events, settings, progress)
+    except KeyboardInterrupt:
+        complete = False
+        events.emit("interrupted", sim.t)
+    finally:
+        try:  # the agents' records, also of an interrupted run
+            reports = transport.map([(a, "report", None) for a in range(n)])
+        finally:
+            transport.close()
+            events.close()
+    return RunResult(scenario=sc.name, seed=seed, n=n, flown=flown, landing_points=sc.landing.points_array(),
+                     plan=plan, reports=reports, rounds=coord.rounds, events=events.events, sim=sim,
+                     d_s=replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
+                     workers=transport.workers, setup_time_s=setup, wall_time_s=time.perf_counter() - wall0,
+                     complete=complete)
+
+
+def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,
+          progress) -> None:
+    """The two-rate loop until every flown vehicle has landed."""
+    z_f = sc.landing.altitude
+    t = 0.0
+    landed = set()
+    while sim.airborne.any():
+        idx = np.flatnonzero(sim.airborne)
+        airborne = [flown[k] for k in idx]
+        states = {flown[k]: sim.x[k].copy() for k in idx}
+        due = [a for a in coord.due(t, airborne) if states[a][2] > z_f + 1.0] if t > 0 else []
+        info = {}
+        if due:
+            rec = coord.guidance_round(t, states, due, airborne, settings.replanning)
+            info["guidance_max_s"] = rec.guidance_max_s
+        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a])) for a in airborne])
+        U = sim.u.copy()
+        for k, c in zip(idx, cmds):
+            U[k] = c.u_lr
+            if c.late:
+                events.emit("late_solve", t, agent=c.agent + 1, solve="nmpc", solve_time_s=c.solve_time_s,
+                            slot_s=T)
+            if not c.success:
+                events.emit("solver_failure", t, agent=c.agent + 1, solve="nmpc",
+                            fallback="shifted previous solution applied")
+        info["nmpc_max_s"] = max((c.solve_time_s for c in cmds), default=0.0)
+        sim.advance(T, U)
+        for k in np.flatnonzero(~sim.airborne):
+            a = flown[k]
+            if a not in landed:
+                landed.add(a)
+                pt = coord.points[coord.assignment[a]]
+                td = sim.touchdown_state[k]
+                events.emit("touchdown", float(sim.touchdown_time[k]), agent=a + 1, x=float(td[0]), y=float(td[1]),
+                            landing_error_m=float(np.hypot(td[0] - pt[0], td[1] - pt[1])))
+        t += T
+        if progress is not None:
+            info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
+            progress(t, int(sim.airborne.sum()), info)
+
