@@ -137,12 +137,12 @@ def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_pl
 
 
 def test_failed_subproblems_keep_previous_trajectories(paper_plan):
-    rp = SequentialReplanner(LandingSettings(max_iter=1), ReplanSettings(d_s=50.0, max_passes=2))
+    rp = SequentialReplanner(LandingSettings(max_iter=1, avoidance_max_iter=1), ReplanSettings(d_s=50.0, max_passes=2))
     res = rp.replan(paper_plan.solutions)
     assert res.failures and all(r.kept_previous for r in res.failures)
     assert all(f.status != "Solve_Succeeded" for f in res.failures)
     assert [s.trajectory for s in res.solutions] == [s.trajectory for s in paper_plan.solutions]
-    assert not res.clean and res.passes == 2  # reported, bounded, no exception
+    assert not res.clean and res.passes == 1  # reported, bounded (a failed sub-problem is not posed again)
 
 
 def test_centralized_paired_by_index_versus_aligned(paper_plan):

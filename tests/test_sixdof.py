@@ -230,3 +230,17 @@ def test_control_transforms_roundtrip(rng):
     sa = controls_lr_to_sa(lr)
     assert np.all(sa[:, 0] >= 0) and np.all(sa[:, 0] + np.abs(sa[:, 1]) <= 1 + 1e-12)  # eq. 3
     np.testing.assert_allclose(controls_sa_to_lr(sa), lr, atol=1e-15)
+
+
+def test_ground_velocity_is_the_position_rate_of_eq_1():
+    from paraswarm.models.sixdof import dynamics_functions, ground_velocity
+
+    rng = np.random.default_rng(4)
+    f = dynamics_functions().f_lr
+    from paraswarm.models.params import ParafoilParams
+
+    p = ParafoilParams().to_vector()
+    for _ in range(5):
+        x = np.concatenate([[0, 0, 500], rng.uniform(-0.4, 0.4, 3), [15, 1, 8], rng.uniform(-0.1, 0.1, 3)])
+        xdot = np.asarray(f(x, [0.2, 0.3], [3.0, 0.0, 0.0], p)).ravel()
+        np.testing.assert_allclose(ground_velocity(x), xdot[:3], rtol=1e-12, atol=1e-12)

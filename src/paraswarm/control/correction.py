@@ -95,7 +95,7 @@ def _positions(model: KinematicModel, z: np.ndarray, rates: np.ndarray, dt: floa
 
 
 def correct_model(model: KinematicModel, measurements, dt: float,
-                  settings: CorrectionSettings | None = None) -> Correction:
+                  settings: CorrectionSettings | None = None, speed_offsets=None) -> Correction:
     """Solve eq. 26 on ``measurements`` ((N_real + 1, 4): x, y, h, psi at ``dt`` spacing).
 
     The corrections are with respect to the uncorrected speeds of ``model`` (its own
@@ -116,6 +116,14 @@ def correct_model(model: KinematicModel, measurements, dt: float,
         cols.append(_positions(dataclasses.replace(base, w_x=base.w_x + 1.0), z, rates, dt) - p0)
         cols.append(_positions(dataclasses.replace(base, w_y=base.w_y + 1.0), z, rates, dt) - p0)
         reg += [s.r_wind, s.r_wind]
+    if speed_offsets is not None:  # after the columns (differences from the unshifted p0)
+        # Known per-interval changes of the nominal speeds (e.g. the glide at the applied
+        # symmetric brake): the positions are linear in (v_h, v_d), so they enter p0 as
+        # the displacement they cause, and lambda stays the model error at trim.
+        dv = np.asarray(speed_offsets, dtype=float).reshape(len(rates), 2)
+        steps = np.diff(np.vstack([np.zeros(3), cols[0]]), axis=0)  # per-interval displacement per m/s of v_h
+        disp = np.column_stack([steps[:, 0] * dv[:, 0], steps[:, 1] * dv[:, 0], -dt * dv[:, 1]])
+        p0 = p0 + np.cumsum(disp, axis=0)
     w = np.sqrt(np.array([s.q_pos, s.q_pos, s.q_alt]))
     A = np.column_stack([(c * w).ravel() for c in cols])
     b = ((z[1:, :3] - p0) * w).ravel()

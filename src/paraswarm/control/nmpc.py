@@ -68,6 +68,12 @@ class NMPCSettings:
         Wall-time limit of one solve, s.
     trim_brake : float
         Symmetric brake of the control reference in straight flight.
+    q_energy : float
+        Weight (1/m^2) of the glide-path error ``e_along + G e_h``, ``G`` the nominal
+        trim glide ratio over ground along the reference heading in the known wind:
+        where the vehicle would land relative to the reference's landing point. The
+        symmetric brake changes the glide (ground glide ratio into this wind 1.20 at
+        ``delta_s = 0`` to 1.43 at 0.9), which this term lets the controller use.
     """
 
     horizon: int = 10
@@ -82,6 +88,7 @@ class NMPCSettings:
     max_iter: int = 2
     max_time_s: float = 0.5
     trim_brake: float = 0.5
+    q_energy: float = 2.0
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -90,7 +97,7 @@ class NMPCSettings:
             raise ValueError(f"NMPCSettings.period_s must be positive (s), got {self.period_s}")
         if self.substeps < 1:
             raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
-        for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor"):
+        for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy"):
             if getattr(self, name) < 0:
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.trim_brake < 1.0:
@@ -185,11 +192,14 @@ class NMPCTracker:
             Pv.append(xv[sel])
         self._horizon = compiled(ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)]))
         self._horizon_value = compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)]))
-        q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi])
+        from ..models.trim import kinematic_speeds
+        ks = kinematic_speeds(self.params, s.trim_brake)
+        self._vh, self._vd = ks.v_h, ks.v_d
+        q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi, s.q_energy])
         self._sq = np.sqrt(q)
         self._sq_f = np.sqrt(q * s.terminal_factor)
         self._sr = math.sqrt(s.r_delta)
-        self._wdiag = np.vstack([np.tile(self._sq, (N - 1, 1)), self._sq_f])  # (N, 4)
+        self._wdiag = np.vstack([np.tile(self._sq, (N - 1, 1)), self._sq_f])  # (N, 5)
         # Eq. 30 rows on U + dU: -ds <= 0, ds + da <= 1, ds - da <= 1 (per interval).
         A = np.zeros((3 * N, 2 * N))
         for l in range(N):
@@ -286,15 +296,20 @@ class NMPCTracker:
         """Block-diagonal ``Q^(1/2)``: the horizontal error rotated into the reference's
         along/cross-track frame, then weighted."""
         N = self.settings.horizon
-        W = np.zeros((4 * N, 4 * N))
+        W = np.zeros((5 * N, 4 * N))
         c, s_ = np.cos(ref[:, 3]), np.sin(ref[:, 3])
+        # Glide ratio over ground along the reference heading (nominal trim, known wind):
+        # along-track error + G * altitude error is where the vehicle would land relative
+        # to the reference's landing point if it glided on at trim from there.
+        G = (self._vh + self.wind[0] * c + self.wind[1] * s_) / self._vd
         for l in range(N):
             w = self._wdiag[l]
-            b = 4 * l
-            W[b, b:b + 2] = w[0] * c[l], w[0] * s_[l]
-            W[b + 1, b:b + 2] = -w[1] * s_[l], w[1] * c[l]
-            W[b + 2, b + 2] = w[2]
-            W[b + 3, b + 3] = w[3]
+            b, r = 4 * l, 5 * l
+            W[r, b:b + 2] = w[0] * c[l], w[0] * s_[l]
+            W[r + 1, b:b + 2] = -w[1] * s_[l], w[1] * c[l]
+            W[r + 2, b + 2] = w[2]
+            W[r + 3, b + 3] = w[3]
+            W[r + 4, b:b + 3] = w[4] * c[l], w[4] * s_[l], w[4] * G[l]
         return W
 
     def _cost(self, x0, U, ref, uref, W) -> float:

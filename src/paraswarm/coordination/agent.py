@@ -14,6 +14,7 @@ sees the flown vehicle's coefficients or the turbulence.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from ..control.nmpc import NMPCSettings, NMPCTracker
 from ..models.kinematic import KinematicModel
 from ..models.params import ParafoilParams
 from ..models.sixdof import controls_sa_to_lr
+from ..models.trim import kinematic_speeds
 from ..planning.landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
 from ..planning.plan import price_row, solve_assigned
 from ..planning.replanning import AvoidanceSolver
@@ -73,19 +75,38 @@ class AgentSettings:
         Below this altitude the last correction is kept: the final manoeuvres (turns
         flown partly with less brake, which sinks faster) are not the steady glide
         eq. 26 fits, and their windows mislead it.
+    close_altitude : bool
+        Spread a re-plan's terminal altitude miss (the point unreachable at the planned
+        glide) over its remaining span in the NMPC's reference, so that the NMPC's
+        glide-path term (``NMPCSettings.q_energy``) brakes or releases for it.
+    terminal_lookahead : bool
+        Switch to ``terminal_period_s`` as soon as the next regular re-plan would come
+        below ``terminal_altitude_m`` (otherwise up to a guidance period of descent
+        passes without a re-plan there).
+    brake_aware_correction : bool
+        Eq. 26 compares the measurements with the nominal glide at the symmetric brake
+        actually applied on each interval (known commands, nominal model), so that
+        lambda estimates the model error and not the NMPC's glide-path braking.
+    terminal_turn_factor : float
+        Below the terminal altitude the planner's ``psi_dot_max`` is scaled by this
+        (the NMPC turns harder at lower brake than the trim's ``turn_fraction``).
     nmpc, moving_horizon, landing : settings of the layers.
     """
 
     guidance_period_s: float | None = None
     terminal_altitude_m: float = 150.0
-    terminal_period_s: float = 2.0
+    terminal_period_s: float = 1.0
     altitude_sync: bool = True
-    range_reserve: float = 0.08
+    range_reserve: float = 0.0
     reserve_full_altitude_m: float = 400.0
     correction: bool = True
     correction_start_s: float = 15.0
     correction_floor_m: float = 400.0
     correction_gain: float = 0.1
+    close_altitude: bool = True
+    terminal_lookahead: bool = True
+    brake_aware_correction: bool = True
+    terminal_turn_factor: float = 1.25
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
     landing: LandingSettings = field(default_factory=LandingSettings)
@@ -125,10 +146,15 @@ class AgentSpec:
     guidance_period_s: float
 
 
-def reference_states(sol: LandingSolution, times) -> np.ndarray:
+def reference_states(sol: LandingSolution, times, close_altitude: bool = False) -> np.ndarray:
     """The reference at ``times``, continued past its touchdown along its final heading
     (eq. 10 with zero turn rate): a reference that stopped at the landing point would
-    make the controller brake in the last seconds and float past the point."""
+    make the controller brake in the last seconds and float past the point.
+
+    ``close_altitude``: the plan's terminal altitude miss (a point out of reach at the
+    planned glide ends the plan above or below the ground) is spread linearly over the
+    plan's span, so the reference reaches the ground at the plan's end.
+    """
     tr = sol.trajectory
     times = np.atleast_1d(np.asarray(times, dtype=float))
     out = tr.state(times)
@@ -137,7 +163,18 @@ def reference_states(sol: LandingSolution, times) -> np.ndarray:
         end = tr.state(tr.t_final)[0]
         model = sol.problem.model
         out[late] = [model.propagate(end, 0.0, dt) for dt in times[late] - tr.t_final]
+    if close_altitude:
+        frac = np.clip((times - tr.t0) / max(tr.duration, 1e-9), 0.0, 1.0)
+        out[:, 2] -= sol.terminal_miss[2] * frac
     return out
+
+
+@functools.lru_cache(maxsize=8)
+def _glide_table(trim_brake_grid: int = 12):
+    """Nominal straight-glide ``v_h``, ``v_d`` (m/s) versus symmetric brake (for np.interp)."""
+    b = np.linspace(0.0, 0.95, trim_brake_grid)
+    sp = [kinematic_speeds(None, float(x)) for x in b]
+    return b, np.array([q.v_h for q in sp]), np.array([q.v_d for q in sp])
 
 
 def _kin_state(x) -> np.ndarray:
@@ -187,6 +224,7 @@ class Agent:
         self.point: tuple[float, float] | None = None
         self.u_sa: np.ndarray | None = None
         self.meas: list[tuple[float, np.ndarray]] = []
+        self.applied: dict[float, float] = {}  # symmetric brake held from each control time
         self.next_guidance = self.Tg
         self.report_data = AgentReport(agent=self.id)
 
@@ -262,16 +300,24 @@ class Agent:
         s, sp = self.settings, self.spec
         t = float(req.t)
         z = self._observe(t, req.x)
-        low = z[2] - sp.z_f < s.terminal_altitude_m
-        self.next_guidance = t + (s.terminal_period_s if low else self.Tg)
+        sink = self.model.v_d + self.model.lambda_d
+        ahead = sink * self.Tg if s.terminal_lookahead else 0.0  # where the next regular update would come
+        low = z[2] - sp.z_f - ahead < s.terminal_altitude_m
+        if req.scheduled:
+            self.next_guidance = t + (s.terminal_period_s if low else self.Tg)
         self._correct(z)
         t0 = time.perf_counter()
         above = z[2] - sp.z_f - s.terminal_altitude_m
         taper = float(np.clip(above / max(s.reserve_full_altitude_m - s.terminal_altitude_m, 1e-9), 0.0, 1.0))
         plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - s.range_reserve * taper))
+        if low and s.terminal_turn_factor != 1.0:
+            plan_model = dataclasses.replace(plan_model, psi_dot_max=plan_model.psi_dot_max * s.terminal_turn_factor)
         rs = self.ref.trajectory.state(t)[0]
         branch = self.ref.psi_target + 2 * math.pi * round((z[3] - rs[3]) / (2 * math.pi))
-        new = self.ocp.solve(self._problem(z, t, self.point, plan_model), psi_target=branch)
+        problem = self._problem(z, t, self.point, plan_model)
+        new = self.ocp.solve(problem, warm=self.ocp.shifted_guess(self.ref, problem, branch), psi_target=branch)
+        if not new.success:  # the shifted plan can be a poor start after a large deviation
+            new = self.ocp.solve(problem, psi_target=branch)
         elapsed = time.perf_counter() - t0
         self.report_data.guidance_times_s.append(elapsed)
         self.report_data.guidance_t.append(t)
@@ -286,11 +332,17 @@ class Agent:
         s, sp = self.settings, self.spec
         if not s.correction or z[2] - sp.z_f < s.correction_floor_m:
             return
-        usable = [m for (tm, m) in self.meas if tm >= s.correction_start_s - 1e-9]
+        usable = [(tm, m) for (tm, m) in self.meas if tm >= s.correction_start_s - 1e-9]
         if len(usable) < 3:
             return
-        window = np.array(usable[-(s.moving_horizon.horizon + 1):])
-        corr = correct_model(self.km0, window, self.T, s.moving_horizon)
+        recent = usable[-(s.moving_horizon.horizon + 1):]
+        window = np.array([m for _, m in recent])
+        offsets = None
+        if s.brake_aware_correction:  # the nominal glide at the brake held over each interval
+            b, vh, vd = _glide_table()
+            ds = np.array([self.applied.get(round(tm, 6), self.spec.trim_brake) for tm, _ in recent[:-1]])
+            offsets = np.column_stack([np.interp(ds, b, vh) - self.km0.v_h, np.interp(ds, b, vd) - self.km0.v_d])
+        corr = correct_model(self.km0, window, self.T, s.moving_horizon, speed_offsets=offsets)
         self.report_data.correction_times_s.append(corr.solve_time_s)
         self.report_data.correction_t.append(self.meas[-1][0])
         g = s.correction_gain  # filter across windows (1 = each window alone)
@@ -332,13 +384,15 @@ class Agent:
         u_now = self.u_sa
         x_pred = self.nmpc.predict(x, u_now)
         t_ref = t + T
+        ca_ = s.close_altitude
         if s.altitude_sync:  # the reference time whose altitude is the predicted one
-            h_ref = reference_states(ref, t_ref)[0, 2]
+            h_ref = reference_states(ref, t_ref, ca_)[0, 2]
             sink = ref.problem.model.v_d + ref.problem.model.lambda_d
             t_ref = float(max(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0))
         times = t_ref + T * np.arange(1, N + 1)
-        res = self.nmpc.solve(x_pred, reference_states(ref, times),
+        res = self.nmpc.solve(x_pred, reference_states(ref, times, ca_),
                               ref.trajectory.control(t_ref + T * np.arange(N)))
+        self.applied[round(t, 6)] = float(u_now[0])
         late = res.solve_time_s > T
         rep = self.report_data
         rep.nmpc_times_s.append(res.solve_time_s)

@@ -119,7 +119,7 @@ class Coordinator:
             before = costs[b]
             msg = self.transport.call(a, "replan", ReplanRequest(
                 agent=a, t=t, frozen=[trajs[j] for j in obstacles], obstacles=[agents[j] for j in obstacles],
-                d_s=rp.d_s, pass_index=pass_index))
+                d_s=rp.d_request, pass_index=pass_index))
             self.events.emit("replan", t, agent=a + 1, pass_index=pass_index + 1,
                              obstacles=[agents[j] + 1 for j in obstacles], success=msg.success, status=msg.status,
                              solve_time_s=msg.solve_time_s, control_energy_before=before,
@@ -191,7 +191,7 @@ class Coordinator:
                 ev.emit("solver_failure", t, agent=m.agent + 1, solve="assigned", status=m.status)
         assigned = [self.trajs[a] for a in agents]
         assigned_costs = [self.costs[a] for a in agents]
-        before = detect_conflicts(assigned, self.replan.d_s, self.replan.clock_dt, assigned_costs, t)
+        before = detect_conflicts(assigned, self.replan.d_plan, self.replan.clock_dt, assigned_costs, t)
         for c in before.conflicts:
             ev.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1], min_distance_m=c.min_distance_m,
                     at_s=c.time_s, stage="initial plan")
@@ -203,7 +203,7 @@ class Coordinator:
             seq_costs = [self.costs[a] for a in agents]
         cen, cen_info = None, {}
         if replanning and (method.startswith("centralized") or compare_centralized):
-            res = plan_centralized(solutions, self.replan.d_s, aligned=(method == "centralized-aligned"),
+            res = plan_centralized(solutions, self.replan.d_plan, aligned=(method == "centralized-aligned"),
                                    settings=self.landing, max_time_s=centralized_max_time_s,
                                    clock_dt=self.replan.clock_dt)
             cen_info = {"success": res.success, "status": res.status, "time_s": res.time_s,
@@ -224,7 +224,7 @@ class Coordinator:
                         fallback="the sequential replanning's trajectories are flown")
         final = [self.trajs[a] for a in agents]
         final_costs = [self.costs[a] for a in agents]
-        after = detect_conflicts(final, self.replan.d_s, self.replan.clock_dt, final_costs, t)
+        after = detect_conflicts(final, self.replan.d_plan, self.replan.clock_dt, final_costs, t)
         pricing = [r.pricing_time_s for r in rows]
         timing = {"reference_max": max(r.reference_time_s for r in rows), "pricing": max(pricing),
                   "pricing_total": float(sum(pricing)), "cost_rows_wall": t_rows, "allocation": t_alloc,
@@ -243,11 +243,15 @@ class Coordinator:
         return [a for a in airborne if t >= self.next_guidance.get(a, 0.0) - 1e-9]
 
     def guidance_round(self, t: float, states: dict[int, np.ndarray], due: list[int], airborne: list[int],
-                       replanning: bool = True) -> RoundRecord:
+                       replanning: bool = True, extra: list[int] = ()) -> RoundRecord:
         """Collect the due agents' re-plans (Algorithm 2 line 4), then detect and replan
         among the airborne (Algorithm 1 lines 4-10); only agents re-planned now (from the
-        present state) may re-solve, the others stay frozen."""
-        msgs = self.transport.map([(a, "guidance", GuidanceRequest(t=t, x=states[a])) for a in due])
+        present state) may re-solve, the others stay frozen. ``extra`` agents re-plan
+        off their schedule (a pair found closing in between rounds)."""
+        extra = [a for a in extra if a not in due]
+        due = list(due) + extra
+        msgs = self.transport.map([(a, "guidance", GuidanceRequest(t=t, x=states[a], scheduled=a not in extra))
+                                   for a in due])
         failures = []
         for m in msgs:
             self._take(m)

@@ -96,10 +96,15 @@ class TrajectoryMsg:
 
 @dataclass(frozen=True)
 class GuidanceRequest:
-    """Re-plan from the measured state (Algorithm 2 lines 4 and 8: eq. 26, then eq. 11)."""
+    """Re-plan from the measured state (Algorithm 2 lines 4 and 8: eq. 26, then eq. 11).
+
+    ``scheduled`` False: an extra update the coordinator asked for (a pair closing in
+    between rounds); the agent's own schedule stays as it was.
+    """
 
     t: float
     x: np.ndarray
+    scheduled: bool = True
 
 
 @dataclass(frozen=True)

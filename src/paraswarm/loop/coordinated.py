@@ -29,6 +29,7 @@ from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
 from ..coordination.events import EventLog
 from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.transport import make_transport
+from ..models.sixdof import ground_velocity
 from ..planning.replanning import ReplanSettings
 from ..sim.simulator import TruthSimulator
 from ..wind.field import WindField
@@ -61,6 +62,15 @@ class RunSettings:
     verify_pricing : bool
         Agents also re-solve every landing point at ``t_0`` (the pricing figures; timed
         apart from the pricing).
+    separation_buffer_m : float
+        The planning buffer over ``d_s`` when ``replan`` is not given
+        (:attr:`ReplanSettings.buffer_m`), m.
+    proximity_horizon_s : float
+        Every control period the coordinator extrapolates each airborne pair's measured
+        relative motion this far ahead; a pair that would come within ``d_s +
+        buffer`` re-plans at once, off its schedule, with the replanning that follows
+        (at most once per ``terminal_period_s`` per agent; 0 disables; beyond the paper,
+        whose gusts are otherwise met only at the next 0.1 Hz round).
     jobs : int
         1: agents in this process; K > 1: K worker processes; 0: one worker per agent.
     only : tuple of int, optional
@@ -74,6 +84,8 @@ class RunSettings:
     compare_centralized: bool = False
     centralized_max_time_s: float = 120.0
     verify_pricing: bool = False
+    separation_buffer_m: float = 20.0
+    proximity_horizon_s: float = 10.0
     jobs: int = 1
     only: tuple[int, ...] | None = None
 
@@ -172,7 +184,8 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
             raise ValueError(f"parafoil {a + 1} is outside 1..{n}")
     T = 1.0 / sc.rates.control_hz
     Tg = settings.agent.guidance_period_s or 1.0 / sc.rates.guidance_hz
-    replan = settings.replan or ReplanSettings(d_s=sc.landing.safety_distance)
+    replan = settings.replan or ReplanSettings(d_s=sc.landing.safety_distance, buffer_m=settings.separation_buffer_m,
+                                               request_margin_m=2.0)
     specs = [AgentSpec(agent=i, settings=settings.agent, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                        turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                        z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=T,
@@ -213,14 +226,25 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     z_f = sc.landing.altitude
     t = 0.0
     landed = set()
+    last_extra: dict[int, float] = {}
+    cooldown = settings.agent.terminal_period_s
     while sim.airborne.any():
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
         states = {flown[k]: sim.x[k].copy() for k in idx}
-        due = [a for a in coord.due(t, airborne) if states[a][2] > z_f + 1.0] if t > 0 else []
+        above = [a for a in airborne if states[a][2] > z_f + 1.0]
+        due = [a for a in coord.due(t, above)] if t > 0 else []
+        extra = []
+        if t > 0 and settings.replanning and settings.proximity_horizon_s > 0 and len(above) > 1:
+            for a in _closing(sim, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
+                if a in above and a not in due and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
+                    extra.append(a)
+                    last_extra[a] = t
+            if extra:
+                events.emit("proximity", t, agents=[a + 1 for a in extra], horizon_s=settings.proximity_horizon_s)
         info = {}
-        if due:
-            rec = coord.guidance_round(t, states, due, airborne, settings.replanning)
+        if due or extra:
+            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra)
             info["guidance_max_s"] = rec.guidance_max_s
         cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a])) for a in airborne])
         U = sim.u.copy()
@@ -247,3 +271,16 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
             progress(t, int(sim.airborne.sum()), info)
 
+
+def _closing(sim: TruthSimulator, idx, flown, horizon: float, d: float) -> list[int]:
+    """Agents of pairs whose measured relative motion, extrapolated straight for
+    ``horizon`` s, comes within ``d`` (ground-frame velocities from the body velocities)."""
+    pos = sim.x[idx, :3]
+    vel = ground_velocity(sim.x[idx])
+    dp = pos[:, None, :] - pos[None, :, :]
+    dv = vel[:, None, :] - vel[None, :, :]
+    vv = np.maximum(np.sum(dv * dv, axis=2), 1e-12)
+    tau = np.clip(-np.sum(dp * dv, axis=2) / vv, 0.0, horizon)
+    dmin = np.linalg.norm(dp + dv * tau[..., None], axis=2)
+    i, j = np.nonzero(np.triu(dmin < d, 1))
+    return sorted({flown[idx[k]] for k in np.concatenate([i, j])})

@@ -45,6 +45,7 @@ __all__ = [
     "controls_sa_to_lr",
     "check_controls_lr",
     "rk4_steps",
+    "ground_velocity",
 ]
 
 STATE_NAMES: tuple[str, ...] = ("x", "y", "h", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
@@ -71,6 +72,19 @@ def ground_to_body(phi, theta, psi):
         ca.horzcat(sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct),
         ca.horzcat(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct),
     )
+
+
+def ground_velocity(x) -> np.ndarray:
+    """Rates ``(x', y', h')`` of states ``x`` (..., 12), m/s: eq. 1's ``C_R^B^T v_B`` with
+    the altitude rate the negative of the down component (NumPy, vectorised)."""
+    x = np.asarray(x, dtype=float)
+    phi, theta, psi = x[..., 3], x[..., 4], x[..., 5]
+    u, v, w = x[..., 6], x[..., 7], x[..., 8]
+    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    xd = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
+    yd = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
+    zd = -st * u + sf * ct * v + cf * ct * w
+    return np.stack([xd, yd, -zd], axis=-1)
 
 
 class _P:

@@ -60,6 +60,10 @@ class LandingSettings:
         multipliers, see :attr:`LandingSolution.beta_ok`).
     max_iter : int
         IPOPT iteration limit.
+    avoidance_max_iter : int
+        IPOPT iteration limit of the collision-avoidance problem (eq. 25): a replan
+        warm-started from the current plan converges in 10-40 iterations; one that has
+        not in 100 is reported failed and the current plan is kept.
     max_cpu_time : float
         IPOPT time limit per solve, s.
     tol : float
@@ -85,6 +89,14 @@ class LandingSettings:
         current trajectories) with check points ``dt`` apart: then ``d_s`` holds between
         check points for straight relative motion; the margin covers the curvature, and
         the dense 0.1 s check after every pass catches the rest.
+    avoidance_recovery_mps2 : float
+        Where the current trajectories of a pair come too close within the next seconds
+        (the flown vehicles strayed from their plans), eq. 24 as written is infeasible:
+        no turn opens the distance at once. The distance demanded at a check point ``t``
+        after the start is then at most the current distance plus ``a t^2 / 2`` with
+        this ``a``, m/s^2 (half the lateral acceleration of the kinematic model's
+        tightest turn, ``v_h psi_dot_max``, about 1.1 m/s^2), so near-term conflicts are
+        opened as fast as the vehicle can and later ones fully (beyond the paper).
     avoidance_form : {"halfspace", "ball"}
         ``"ball"``: eq. 24 as written, ``||r - r_s||^2 >= d_s^2`` (non-convex).
         ``"halfspace"``: its linearisation about the current trajectory,
@@ -101,6 +113,7 @@ class LandingSettings:
     degree: int = 3
     beta: float = 10.0
     max_iter: int = 300
+    avoidance_max_iter: int = 100
     max_cpu_time: float = 5.0
     tol: float = 1e-8
     avoidance_window_s: float = 1.0
@@ -108,6 +121,7 @@ class LandingSettings:
     avoidance_mu_init: float = 1e-4
     avoidance_checks_per_element: int = 2
     avoidance_margin_m: float = 1.0
+    avoidance_recovery_mps2: float = 0.5
     avoidance_form: str = "halfspace"
 
     def __post_init__(self):
@@ -124,6 +138,9 @@ class LandingSettings:
                              f"got {self.avoidance_checks_per_element}")
         if self.avoidance_margin_m < 0:
             raise ValueError(f"LandingSettings.avoidance_margin_m must be >= 0, got {self.avoidance_margin_m}")
+        if not self.avoidance_recovery_mps2 > 0:
+            raise ValueError("LandingSettings.avoidance_recovery_mps2 must be positive (m/s^2), "
+                             f"got {self.avoidance_recovery_mps2}")
         if self.avoidance_form not in ("ball", "halfspace"):
             raise ValueError(f"LandingSettings.avoidance_form must be 'ball' or 'halfspace', got {self.avoidance_form!r}")
         if self.avoidance_window_samples < 2:
@@ -407,18 +424,28 @@ class LandingOCP:
         ``dt`` apart, the closest approach lies within ``dt / 2`` of a check point, where
         straight relative motion gives ``d_check^2 <= d_min^2 + (v dt / 2)^2``:
         demanding ``sqrt(d_s^2 + (v dt / 2)^2)`` (plus ``avoidance_margin_m``) keeps
-        ``d_min >= d_s`` between check points for crossing traffic too.
+        ``d_min >= d_s`` between check points for crossing traffic too. A pair closer
+        than that on the current trajectories within the next seconds is demanded only
+        ``d_current(t) + a t^2 / 2`` (``a = avoidance_recovery_mps2``) there.
         """
         dt = np.diff(np.concatenate([[0.0], t_rel]))
         if current is None:
-            v = np.zeros_like(t_now)
-        else:
-            e = 0.05
-            rel = lambda t: current.state(t)[:, :3] - tr.state(t)[:, :3]  # noqa: E731
-            v = np.linalg.norm(rel(t_now + e) - rel(t_now - e), axis=1) / (2 * e)
-        return np.sqrt(d_s ** 2 + (v * dt / 2) ** 2) + self.settings.avoidance_margin_m
+            return np.full_like(t_now, d_s + self.settings.avoidance_margin_m)
+        e = 0.05
+        rel = lambda t: current.state(t)[:, :3] - tr.state(t)[:, :3]  # noqa: E731
+        v = np.linalg.norm(rel(t_now + e) - rel(t_now - e), axis=1) / (2 * e)
+        need = np.sqrt(d_s ** 2 + (v * dt / 2) ** 2) + self.settings.avoidance_margin_m
+        # Near-term conflicts of the current trajectories (a pair the flown vehicles
+        # brought too close) can only be opened at a bounded rate: the start is fixed.
+        d_cur = np.linalg.norm(current.state(t_now)[:, :3] - self._obstacle_positions(tr, t_now, d_s), axis=1)
+        return np.minimum(need, d_cur + 0.5 * self.settings.avoidance_recovery_mps2 * t_rel ** 2)
 
     def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s) -> np.ndarray:
+        """Half-space normals: from the obstacle to the current trajectory at each check
+        time; where the current trajectory comes within ``d_s`` of the obstacle (the
+        direction there is ill-defined, arbitrary where the paths cross) the direction
+        of the present relative position instead, i.e. each parafoil keeps the side it
+        is on now."""
         n = np.zeros((len(t_now), 3))
         n[:, 2] = 1.0
         if r_now is not None:
@@ -426,6 +453,9 @@ class LandingOCP:
             norm = np.linalg.norm(diff, axis=1)
             ok = norm > 1e-6
             n[ok] = diff[ok] / norm[ok, None]
+            close = norm < d_s
+            if np.any(close) and norm[0] > 1e-6:
+                n[close] = diff[0] / norm[0]
         return n.ravel()
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -442,7 +472,7 @@ class LandingOCP:
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
-            "ipopt.max_iter": s.max_iter,
+            "ipopt.max_iter": s.avoidance_max_iter if self.n_obstacles else s.max_iter,
             "ipopt.max_cpu_time": s.max_cpu_time,
             "ipopt.tol": s.tol,
             "ipopt.linear_solver": "mumps",
@@ -531,6 +561,31 @@ class LandingOCP:
         w[self._idx_U] = u
         end = X[:, -1]
         miss = end - np.array([*problem.target, problem.z_f, psi_target])
+        w[self._idx_sp] = np.maximum(miss, 0)
+        w[self._idx_sn] = np.maximum(-miss, 0)
+        return w
+
+    def shifted_guess(self, previous: LandingSolution, problem: LandingProblem, psi_target: float) -> np.ndarray:
+        """The rest of a previous plan as the primal start of a re-plan from ``problem``
+        (the receding-horizon warm start of the guidance updates): the remaining
+        duration, the previous states at the new node times with the start replaced
+        by the measured state (the offset fading out along the horizon), the previous
+        heading rates at the new element starts."""
+        tr = previous.trajectory
+        T = float(tr.t_final - problem.t0)
+        if not T > 1.0:
+            return self.initial_guess(problem, psi_target)
+        w = np.zeros(self.n_w)
+        w[self._idx_T] = T
+        times = self.node_times(T)
+        X = tr.state(problem.t0 + times)
+        offset = np.asarray(problem.x0) - X[0]
+        X = X + offset[None, :] * (1.0 - times / T)[:, None]
+        w[self._idx_X] = X.ravel()
+        K = self.settings.elements
+        w[self._idx_U] = np.clip(tr.control(problem.t0 + T * (np.arange(K) + 0.5) / K), -problem.model.psi_dot_max,
+                                 problem.model.psi_dot_max)
+        miss = X[-1] - np.array([*problem.target, problem.z_f, psi_target])
         w[self._idx_sp] = np.maximum(miss, 0)
         w[self._idx_sn] = np.maximum(-miss, 0)
         return w

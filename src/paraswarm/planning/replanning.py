@@ -59,6 +59,15 @@ class ReplanSettings:
         times are not frozen into its problem.
     skip_resolved : bool
         Skip a parafoil whose conflicts were removed by earlier replans in the pass.
+    buffer_m : float
+        Planning buffer: conflicts are detected and removed at ``d_s + buffer_m``
+        (:attr:`d_plan`) so that the flown vehicles, which stray from their plans
+        between guidance updates, keep ``d_s`` (beyond the paper; 0 in the planning
+        comparisons, 20 m in the closed loop).
+    request_margin_m : float
+        Extra distance demanded of each sub-problem over :attr:`d_plan` (eq. 25 holds
+        at discrete check points; without it the dense re-check can find residual
+        conflicts of a few tenths of a metre and start a futile pass).
     """
 
     d_s: float = 50.0
@@ -68,6 +77,18 @@ class ReplanSettings:
     seed: int = 0
     relevance_radius_m: float = 100.0
     skip_resolved: bool = True
+    buffer_m: float = 0.0
+    request_margin_m: float = 0.0
+
+    @property
+    def d_plan(self) -> float:
+        """The separation planned for, ``d_s + buffer_m``, m."""
+        return self.d_s + self.buffer_m
+
+    @property
+    def d_request(self) -> float:
+        """The separation demanded of each sub-problem, ``d_plan + request_margin_m``, m."""
+        return self.d_plan + self.request_margin_m
 
     def __post_init__(self):
         if not self.d_s > 0:
@@ -78,9 +99,13 @@ class ReplanSettings:
             raise ValueError(f"ReplanSettings.max_passes must be at least 1, got {self.max_passes}")
         if self.order not in ORDERS:
             raise ValueError(f"ReplanSettings.order must be one of {', '.join(ORDERS)}; got {self.order!r}")
-        if not self.relevance_radius_m > self.d_s:
+        if self.request_margin_m < 0:
+            raise ValueError(f"ReplanSettings.request_margin_m must be >= 0 (m), got {self.request_margin_m}")
+        if self.buffer_m < 0:
+            raise ValueError(f"ReplanSettings.buffer_m must be >= 0 (m), got {self.buffer_m}")
+        if not self.relevance_radius_m > self.d_plan:
             raise ValueError(f"ReplanSettings.relevance_radius_m ({self.relevance_radius_m} m) must exceed "
-                             f"d_s ({self.d_s} m)")
+                             f"d_s + buffer_m ({self.d_plan} m)")
 
 
 @dataclass
@@ -247,19 +272,21 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
         present); the others stay frozen. Default: all.
     """
     s = settings
+    d = s.d_plan
     rng = np.random.default_rng(s.seed)
-    before = detect_conflicts(trajs, s.d_s, s.clock_dt, costs, t_start)
+    before = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     report = before
     records: list[ReplanRecord] = []
     replanned: list[int] = []
     passes = 0
+    failed: set[int] = set()  # a sub-problem that failed is not posed again in later passes
     while not report.clean and passes < s.max_passes:
-        members = [b for b in report.involved if replannable is None or b in replannable]
+        members = [b for b in report.involved if (replannable is None or b in replannable) and b not in failed]
         if not members:
             break
         for b in replan_order(members, costs, s.order, rng):
             dmin = min_distances_to(trajs, b, s.clock_dt)
-            if s.skip_resolved and np.all(dmin >= s.d_s):
+            if s.skip_resolved and np.all(dmin >= d):
                 records.append(ReplanRecord(b, passes, [], True, "skipped: no conflict left", 0, 0.0,
                                             costs[b], costs[b], True, True))
                 continue
@@ -267,10 +294,12 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
             rec, traj, cost = solve_one(b, obstacles, passes)
             if traj is not None:
                 trajs[b], costs[b] = traj, cost
+            else:
+                failed.add(b)
             records.append(rec)
             replanned.append(b)
         passes += 1
-        report = detect_conflicts(trajs, s.d_s, s.clock_dt, costs, t_start)
+        report = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     return PassResult(before, report, replanned, records, passes)
 
 
@@ -317,7 +346,7 @@ class SequentialReplanner:
 
         def solve_one(b, obstacles, pass_index):
             prev = current[b]
-            sol, time_s, iters = self.avoidance.solve(prev, [trajs[j] for j in obstacles], self.settings.d_s)
+            sol, time_s, iters = self.avoidance.solve(prev, [trajs[j] for j in obstacles], self.settings.d_request)
             if sol.success:
                 current[b] = sol
             rec = ReplanRecord(parafoil=b, pass_index=pass_index, obstacles=obstacles, success=sol.success,

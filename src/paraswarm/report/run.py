@@ -119,11 +119,13 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
 
 
 def _references(res: RunResult, dt: float = 1.0) -> dict:
-    """``references.json``: each agent's reference at each update, sampled every ``dt``."""
+    """``references.json``: each agent's reference at each update (``t_update``, s; its
+    ``kind``: assigned, guidance, replan or imposed), sampled at most ``dt`` apart
+    (lists ``t, x, y, h, psi, u_psi``)."""
     out = {"sample_dt_s": dt, "agents": []}
     for r in res.reports:
         out["agents"].append({"id": r.agent + 1, "updates": [
-            {"t": t, "kind": kind, **tr.sample(dt)} for (t, kind, tr) in r.references]})
+            {"t_update": t, "kind": kind, **tr.sample(dt)} for (t, kind, tr) in r.references]})
     return out
 
 
