@@ -243,11 +243,12 @@ class Coordinator:
         return [a for a in airborne if t >= self.next_guidance.get(a, 0.0) - 1e-9]
 
     def guidance_round(self, t: float, states: dict[int, np.ndarray], due: list[int], airborne: list[int],
-                       replanning: bool = True, extra: list[int] = ()) -> RoundRecord:
+                       replanning: bool = True, extra: list[int] = (), frozen=()) -> RoundRecord:
         """Collect the due agents' re-plans (Algorithm 2 line 4), then detect and replan
         among the airborne (Algorithm 1 lines 4-10); only agents re-planned now (from the
         present state) may re-solve, the others stay frozen. ``extra`` agents re-plan
-        off their schedule (a pair found closing in between rounds)."""
+        off their schedule (a pair found closing in between rounds); ``frozen`` agents
+        never re-solve for separation."""
         extra = [a for a in extra if a not in due]
         due = list(due) + extra
         msgs = self.transport.map([(a, "guidance", GuidanceRequest(t=t, x=states[a], scheduled=a not in extra))
@@ -261,7 +262,7 @@ class Coordinator:
                                  fallback="previous reference kept")
         conflicts, replanned, elapsed, clean = 0, [], 0.0, True
         if replanning and len(airborne) > 1:
-            fresh = set(due) - set(failures)
+            fresh = set(due) - set(failures) - set(frozen)
             res, elapsed = self._replan(sorted(airborne), t, fresh)
             conflicts = len(res.conflicts_before.conflicts)
             replanned = [sorted(airborne)[b] for b in res.replanned]

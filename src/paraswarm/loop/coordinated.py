@@ -71,6 +71,10 @@ class RunSettings:
         buffer`` re-plans at once, off its schedule, with the replanning that follows
         (at most once per ``terminal_period_s`` per agent; 0 disables; beyond the paper,
         whose gusts are otherwise met only at the next 0.1 Hz round).
+    replan_floor_m : float
+        Below this altitude an agent no longer re-solves for separation (it stays a
+        frozen obstacle for the others): its last seconds belong to the landing, and
+        the landing points are spread at least ``d_s`` apart.
     jobs : int
         1: agents in this process; K > 1: K worker processes; 0: one worker per agent.
     only : tuple of int, optional
@@ -86,6 +90,7 @@ class RunSettings:
     verify_pricing: bool = False
     separation_buffer_m: float = 20.0
     proximity_horizon_s: float = 10.0
+    replan_floor_m: float = 150.0
     jobs: int = 1
     only: tuple[int, ...] | None = None
 
@@ -237,14 +242,15 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         extra = []
         if t > 0 and settings.replanning and settings.proximity_horizon_s > 0 and len(above) > 1:
             for a in _closing(sim, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
-                if a in above and a not in due and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
+                if a in above and states[a][2] - z_f >= settings.replan_floor_m and a not in due and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
                     extra.append(a)
                     last_extra[a] = t
             if extra:
                 events.emit("proximity", t, agents=[a + 1 for a in extra], horizon_s=settings.proximity_horizon_s)
         info = {}
         if due or extra:
-            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra)
+            low = {a for a in airborne if states[a][2] - z_f < settings.replan_floor_m}
+            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low)
             info["guidance_max_s"] = rec.guidance_max_s
         cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a])) for a in airborne])
         U = sim.u.copy()

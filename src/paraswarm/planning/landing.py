@@ -408,7 +408,7 @@ class LandingOCP:
         for tr in frozen:
             r = self._obstacle_positions(tr, times, d_s)  # (n, M, 3)
             out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
-            out.append(self._normals(r_now, tr, t_now, d_s))
+            out.append(self._normals(r_now, tr, t_now, d_s, current))
             out.append(self._required_distance(current, tr, t_now, tau * T_center, d_s))
         far = np.zeros((M, len(tau), 3))
         far[..., 2] = -1e3
@@ -440,22 +440,41 @@ class LandingOCP:
         d_cur = np.linalg.norm(current.state(t_now)[:, :3] - self._obstacle_positions(tr, t_now, d_s), axis=1)
         return np.minimum(need, d_cur + 0.5 * self.settings.avoidance_recovery_mps2 * t_rel ** 2)
 
-    def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s) -> np.ndarray:
+    def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s, current=None) -> np.ndarray:
         """Half-space normals: from the obstacle to the current trajectory at each check
-        time; where the current trajectory comes within ``d_s`` of the obstacle (the
-        direction there is ill-defined, arbitrary where the paths cross) the direction
-        of the present relative position instead, i.e. each parafoil keeps the side it
-        is on now."""
+        time. Where the current trajectory comes within ``d_s`` of the obstacle that
+        direction is ill-defined (arbitrary where the paths cross); there the normal is
+        the component of the relative position perpendicular to the relative velocity
+        (the miss direction of the encounter: pass, don't stop), and on a collision
+        course, the horizontal perpendicular to the relative velocity on the side of
+        the present relative position."""
         n = np.zeros((len(t_now), 3))
         n[:, 2] = 1.0
-        if r_now is not None:
-            diff = r_now - self._obstacle_positions(tr, t_now, d_s)
-            norm = np.linalg.norm(diff, axis=1)
-            ok = norm > 1e-6
-            n[ok] = diff[ok] / norm[ok, None]
-            close = norm < d_s
-            if np.any(close) and norm[0] > 1e-6:
-                n[close] = diff[0] / norm[0]
+        if r_now is None:
+            return n.ravel()
+        diff = r_now - self._obstacle_positions(tr, t_now, d_s)
+        norm = np.linalg.norm(diff, axis=1)
+        ok = norm > 1e-6
+        n[ok] = diff[ok] / norm[ok, None]
+        close = np.flatnonzero(norm < d_s)
+        if current is None or close.size == 0:
+            return n.ravel()
+        e = 0.05
+        tc = t_now[close]
+        v = ((current.state(tc + e)[:, :3] - tr.state(tc + e)[:, :3])
+             - (current.state(tc - e)[:, :3] - tr.state(tc - e)[:, :3])) / (2 * e)
+        vv = np.maximum(np.sum(v * v, axis=1), 1e-12)
+        perp = diff[close] - v * (np.sum(diff[close] * v, axis=1) / vv)[:, None]
+        pn = np.linalg.norm(perp, axis=1)
+        side = np.stack([-v[:, 1], v[:, 0], np.zeros(len(close))], axis=1)
+        sn = np.linalg.norm(side, axis=1)
+        present = diff[0] if norm[0] > 1e-6 else np.array([1.0, 0.0, 0.0])
+        for k, c in enumerate(close):
+            if pn[k] > 1.0:
+                n[c] = perp[k] / pn[k]
+            elif sn[k] > 1e-6:
+                s_ = side[k] / sn[k]
+                n[c] = s_ if s_ @ present >= 0 else -s_
         return n.ravel()
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
