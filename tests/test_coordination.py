@@ -180,3 +180,12 @@ def test_run_settings_reject_bad_values():
         RunSettings(method="telepathy")
     with pytest.raises(ValueError, match="jobs must be >= 0"):
         RunSettings(jobs=-2)
+
+
+def test_multiprocess_loop_flies_the_in_process_flight(sc):
+    """Agents in two worker processes fly exactly the flight of agents in this process."""
+    a = fly(sc, 4, RunSettings(only=(0, 3)))
+    b = fly(sc, 4, RunSettings(only=(0, 3), jobs=2))
+    assert b.transport == "multi-process" and b.workers == 2
+    np.testing.assert_allclose(a.touchdown, b.touchdown, rtol=0, atol=1e-9)
+    assert [e["type"] for e in a.events] == [e["type"] for e in b.events]
