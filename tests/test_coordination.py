@@ -189,3 +189,27 @@ def test_multiprocess_loop_flies_the_in_process_flight(sc):
     assert b.transport == "multi-process" and b.workers == 2
     np.testing.assert_allclose(a.touchdown, b.touchdown, rtol=0, atol=1e-9)
     assert [e["type"] for e in a.events] == [e["type"] for e in b.events]
+
+
+def test_off_schedule_guidance_replans_without_correcting(sc):
+    """An extra update the coordinator asks for re-plans but leaves eq. 26 (and the
+    agent's schedule) to the guidance period."""
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.coordination.messages import GuidanceRequest
+
+    agent = Agent(_specs(sc, [0])[0])
+    x = sc.initial_states()[0]
+    pts = sc.landing.points_array()
+    agent.price(PriceRequest(t=0.0, x=x, points=pts))
+    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
+    for k in range(21):  # a straight glide at the nominal trim sink, measured every second
+        xk = x.copy()
+        xk[0] += 15.0 * k
+        xk[2] -= 10.0 * k
+        agent.control(ControlRequest(t=float(k), x=xk))
+    next_before = agent.next_guidance
+    extra = agent.guidance(GuidanceRequest(t=20.0, x=xk, scheduled=False))
+    assert extra.kind == "guidance" and agent.report_data.corrections == []
+    assert agent.next_guidance == next_before
+    agent.guidance(GuidanceRequest(t=20.0, x=xk))
+    assert len(agent.report_data.corrections) == 1 and agent.next_guidance == 30.0

@@ -303,9 +303,9 @@ class Agent:
         sink = self.model.v_d + self.model.lambda_d
         ahead = sink * self.Tg if s.terminal_lookahead else 0.0  # where the next regular update would come
         low = z[2] - sp.z_f - ahead < s.terminal_altitude_m
-        if req.scheduled:
+        if req.scheduled:  # eq. 26 belongs to the guidance period (its filter's memory is in periods)
             self.next_guidance = t + (s.terminal_period_s if low else self.Tg)
-        self._correct(z)
+            self._correct(z)
         t0 = time.perf_counter()
         above = z[2] - sp.z_f - s.terminal_altitude_m
         taper = float(np.clip(above / max(s.reserve_full_altitude_m - s.terminal_altitude_m, 1e-9), 0.0, 1.0))
