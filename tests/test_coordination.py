@@ -170,7 +170,8 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     assert not r.complete and 24.0 <= r.sim.t <= 26.0
     assert r.reports and r.reports[0].nmpc_times_s
     s = write_run(tmp_path, r, sc, figures=False)
-    assert s["complete"] is False and s["touchdown"][0][0] is None or np.isnan(s["touchdown"][0][0])
+    assert s["complete"] is False
+    assert s["touchdown"][0] == [None, None]  # not landed: NaN written as null
     lines = (tmp_path / "events.jsonl").read_text().splitlines()
     assert '"interrupted"' in lines[-1]
 

@@ -170,9 +170,9 @@ def reference_states(sol: LandingSolution, times, close_altitude: bool = False) 
 
 
 @functools.lru_cache(maxsize=8)
-def _glide_table(trim_brake_grid: int = 12):
+def _glide_table(points: int = 12):
     """Nominal straight-glide ``v_h``, ``v_d`` (m/s) versus symmetric brake (for np.interp)."""
-    b = np.linspace(0.0, 0.95, trim_brake_grid)
+    b = np.linspace(0.0, 0.95, points)
     sp = [kinematic_speeds(None, float(x)) for x in b]
     return b, np.array([q.v_h for q in sp]), np.array([q.v_d for q in sp])
 
@@ -401,7 +401,7 @@ class Agent:
         rep.nmpc_failures += int(not res.success)
         self.u_sa = res.u[0]
         return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
-                       success=res.success, late=late, next_guidance_s=self.next_guidance)
+                       success=res.success, late=late)
 
     def report(self, _msg=None) -> AgentReport:
         """Everything this agent measured."""

@@ -211,7 +211,7 @@ class Coordinator:
                         "min_separation_m": res.conflicts.min_separation_m,
                         "total_control_energy": res.total_control_energy,
                         "adopted": bool(method.startswith("centralized") and res.success)}
-            ev.emit("centralized", t, **{k: v for k, v in cen_info.items()})
+            ev.emit("centralized", t, **cen_info)
             if res.success:
                 cen = [s.trajectory for s in res.solutions]
                 if method.startswith("centralized"):

@@ -139,7 +139,6 @@ class Command:
     solve_time_s: float
     success: bool
     late: bool
-    next_guidance_s: float
 
 
 @dataclass

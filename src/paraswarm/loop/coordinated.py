@@ -230,7 +230,6 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     """The two-rate loop until every flown vehicle has landed."""
     z_f = sc.landing.altitude
     t = 0.0
-    landed = set()
     last_extra: dict[int, float] = {}
     cooldown = settings.agent.terminal_period_s
     while sim.airborne.any():
@@ -238,11 +237,12 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         airborne = [flown[k] for k in idx]
         states = {flown[k]: sim.x[k].copy() for k in idx}
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
-        due = [a for a in coord.due(t, above)] if t > 0 else []
+        due = coord.due(t, above) if t > 0 else []
         extra = []
         if t > 0 and settings.replanning and settings.proximity_horizon_s > 0 and len(above) > 1:
             for a in _closing(sim, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
-                if a in above and states[a][2] - z_f >= settings.replan_floor_m and a not in due and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
+                eligible = a in above and a not in due and states[a][2] - z_f >= settings.replan_floor_m
+                if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
                     extra.append(a)
                     last_extra[a] = t
             if extra:
@@ -264,14 +264,12 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                             fallback="shifted previous solution applied")
         info["nmpc_max_s"] = max((c.solve_time_s for c in cmds), default=0.0)
         sim.advance(T, U)
-        for k in np.flatnonzero(~sim.airborne):
+        for k in idx[~sim.airborne[idx]]:  # landed during this period
             a = flown[k]
-            if a not in landed:
-                landed.add(a)
-                pt = coord.points[coord.assignment[a]]
-                td = sim.touchdown_state[k]
-                events.emit("touchdown", float(sim.touchdown_time[k]), agent=a + 1, x=float(td[0]), y=float(td[1]),
-                            landing_error_m=float(np.hypot(td[0] - pt[0], td[1] - pt[1])))
+            pt = coord.points[coord.assignment[a]]
+            td = sim.touchdown_state[k]
+            events.emit("touchdown", float(sim.touchdown_time[k]), agent=a + 1, x=float(td[0]), y=float(td[1]),
+                        landing_error_m=float(np.hypot(td[0] - pt[0], td[1] - pt[1])))
         t += T
         if progress is not None:
             info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}

@@ -260,6 +260,14 @@ class LandingSolution:
                 "terminal_multipliers_inf": float(np.max(np.abs(self.terminal_multipliers)))}
 
 
+def _relative_velocity(current: KinematicTrajectory, other: KinematicTrajectory, times,
+                       e: float = 0.05) -> np.ndarray:
+    """Velocity of ``current`` relative to ``other`` at ``times`` (central differences,
+    ``e`` s), (n, 3) in m/s."""
+    rel = lambda t: current.state(t)[:, :3] - other.state(t)[:, :3]  # noqa: E731
+    return (rel(times + e) - rel(times - e)) / (2 * e)
+
+
 class LandingOCP:
     """The discretised eq. 11, built once and solved many times.
 
@@ -431,9 +439,7 @@ class LandingOCP:
         dt = np.diff(np.concatenate([[0.0], t_rel]))
         if current is None:
             return np.full_like(t_now, d_s + self.settings.avoidance_margin_m)
-        e = 0.05
-        rel = lambda t: current.state(t)[:, :3] - tr.state(t)[:, :3]  # noqa: E731
-        v = np.linalg.norm(rel(t_now + e) - rel(t_now - e), axis=1) / (2 * e)
+        v = np.linalg.norm(_relative_velocity(current, tr, t_now), axis=1)
         need = np.sqrt(d_s ** 2 + (v * dt / 2) ** 2) + self.settings.avoidance_margin_m
         # Near-term conflicts of the current trajectories (a pair the flown vehicles
         # brought too close) can only be opened at a bounded rate: the start is fixed.
@@ -459,10 +465,7 @@ class LandingOCP:
         close = np.flatnonzero(norm < d_s)
         if current is None or close.size == 0:
             return n.ravel()
-        e = 0.05
-        tc = t_now[close]
-        v = ((current.state(tc + e)[:, :3] - tr.state(tc + e)[:, :3])
-             - (current.state(tc - e)[:, :3] - tr.state(tc - e)[:, :3])) / (2 * e)
+        v = _relative_velocity(current, tr, t_now[close])
         vv = np.maximum(np.sum(v * v, axis=1), 1e-12)
         perp = diff[close] - v * (np.sum(diff[close] * v, axis=1) / vv)[:, None]
         pn = np.linalg.norm(perp, axis=1)

@@ -166,11 +166,11 @@ def run_figures(out: "str | Path", res, sc, rows: np.ndarray, companions: dict |
     _save(f, out, "fig04_initial.png", names, "fig4")
 
     # Fig. 5: the disturbance wind on each parafoil.
-    t, _, _, w = res.sim.log.arrays()
+    t, xs, _, w = res.sim.log.arrays()
     f, axs = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     mean = np.array([sc.wind.speed, 0.0, 0.0])
     for k, a in enumerate(ids):
-        ok = np.isfinite(res.sim.log.arrays()[1][:, k, 0])
+        ok = np.isfinite(xs[:, k, 0])
         for c in range(3):
             axs[c].plot(t[ok], w[ok, k, c] - mean[c], lw=0.7, color=cmap(k % 10), label=f"{a + 1}" if c == 0 else None)
     for c, lab in enumerate(("w_dx", "w_dy", "w_dz")):
