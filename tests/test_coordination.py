@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import pickle
 
 import numpy as np
@@ -170,8 +171,9 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     assert not r.complete and 24.0 <= r.sim.t <= 26.0
     assert r.reports and r.reports[0].nmpc_times_s
     s = write_run(tmp_path, r, sc, figures=False)
-    assert s["complete"] is False
-    assert s["touchdown"][0] == [None, None]  # not landed: NaN written as null
+    assert s["complete"] is False and np.all(np.isnan(s["touchdown"][0]))  # not landed
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["complete"] is False and on_disk["touchdown"][0] == [None, None]  # NaN written as null
     lines = (tmp_path / "events.jsonl").read_text().splitlines()
     assert '"interrupted"' in lines[-1]
 
