@@ -115,7 +115,55 @@ def test_nmpc_tracks_a_reference_flown_by_its_own_model(tracker, x_trim):
     assert np.hypot(x[0] - ref[-1][0], x[1] - ref[-1][1]) < 1.0
 
 
-@pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0}])
+def _straight_reference(tracker, x0, u=(0.25, 0.0)):
+    x, ref = x0, []
+    for _ in range(tracker.settings.horizon):
+        x = tracker.predict(x, u)
+        ref.append([x[0], x[1], x[2], x[5]])
+    return np.array(ref)
+
+
+def _rollout(tracker, x0, U):
+    out, x = [], x0
+    for u in U:
+        x = tracker.predict(x, u)
+        out.append(x[:3].copy())
+    return np.array(out)
+
+
+def test_nmpc_separation_term_opens_the_distance_to_a_neighbour(x_trim):
+    """A neighbour parked on the reference path 8 s ahead: without the separation term
+    the NMPC flies through it; with it the rolled-out horizon keeps clear by more, and a
+    neighbour out of range changes nothing (the hinge is inactive)."""
+    sep = NMPCTracker(NMPCSettings(trim_brake=0.25, separation_m=60.0, max_iter=6), wind=(3.0, 0.0, 0.0))
+    ref = _straight_reference(sep, x_trim)
+    N = sep.settings.horizon
+    rates = np.zeros(N)
+    here = np.tile(ref[7, :3] + [0.0, 5.0, 0.0], (1, N, 1))  # (1, N, 3), 5 m beside the path
+    far = here + [0.0, 0.0, 500.0]
+    sep.reset()
+    plain = sep.solve(x_trim, ref, rates)
+    sep.reset()
+    away = sep.solve(x_trim, ref, rates, neighbours=here)
+    sep.reset()
+    inactive = sep.solve(x_trim, ref, rates, neighbours=far)
+    d_plain = np.min(np.linalg.norm(_rollout(sep, x_trim, plain.u) - here[0], axis=1))
+    d_away = np.min(np.linalg.norm(_rollout(sep, x_trim, away.u) - here[0], axis=1))
+    assert away.success and d_plain < 20.0 and d_away > d_plain + 15.0
+    np.testing.assert_allclose(inactive.u, plain.u, atol=1e-12)
+    U = away.u
+    assert np.all(U[:, 0] >= -1e-9) and np.all(U[:, 0] + np.abs(U[:, 1]) <= 1 + 1e-9)  # eq. 30
+
+
+def test_nmpc_separation_needs_its_radius(x_trim):
+    tr = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))
+    ref = _straight_reference(tr, x_trim)
+    with pytest.raises(ValueError, match="separation_m"):
+        tr.solve(x_trim, ref, np.zeros(len(ref)), neighbours=np.zeros((1, len(ref), 3)))
+
+
+@pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0},
+                                {"q_separation": -1.0}, {"separation_m": 0.0}])
 def test_nmpc_settings_reject_bad_values(kw):
     with pytest.raises(ValueError, match="NMPCSettings"):
         NMPCSettings(**kw)

@@ -119,7 +119,7 @@ def test_sequential_replanning_removes_the_paper_conflict(paper_plan, form):
 
 def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_plan):
     """The obstacle samples of eq. 24 at T in the window equal the frozen trajectory
-    evaluated at tau_c T (piecewise-linear interpolation in T is exact at the samples)."""
+    evaluated at tau_c T (the interpolation in T is exact at the samples)."""
     ocp = LandingOCP(n_obstacles=1)
     tr = paper_plan.solutions[1].trajectory
     Tc = tr.duration - 0.5  # the window reaches past the obstacle's touchdown
@@ -216,3 +216,88 @@ def test_cli_plan_sequential_reports_replanning(tmp_path):
     assert plan["conflicts_before"] and not plan["conflicts_after"]
     assert plan["min_separation_m"] >= 50.0 and plan["replanned"]
     assert plan["timing_s"]["replanning"] > 0 and plan["coordination"]["order"] == "descending"
+
+
+# ------------------------------------------------ eq. 24 rows in the closed loop's geometry
+def _straight(ocp, x0, psi, T, v_h=16.0, v_d=10.0, t0=0.0):
+    """A constant-heading glide as a collocation trajectory (exact: linear in time)."""
+    t = ocp.node_times(T)
+    nodes = np.column_stack([x0[0] + v_h * np.cos(psi) * t, x0[1] + v_h * np.sin(psi) * t, x0[2] - v_d * t,
+                             np.full_like(t, psi)])
+    return KinematicTrajectory(t0=t0, duration=T, nodes=nodes, controls=np.zeros(ocp.settings.elements),
+                               basis=ocp.basis)
+
+
+def test_halfspace_rows_are_horizontal_and_take_out_the_vertical_separation():
+    """Both altitudes are fixed by the clock (eq. 10): a pair crossing 30 m apart in
+    altitude needs sqrt(d^2 - 30^2) horizontally, on one side for the whole encounter;
+    a pair more than d apart in altitude has no active row."""
+    ocp = LandingOCP(n_obstacles=1)
+    d, T = 50.0, 60.0
+    own = _straight(ocp, (-480.0, 0.0, 1000.0), 0.0, T)                    # eastbound
+    tau = ocp.check_times(T)
+    for dz, active in ((30.0, True), (60.0, False)):
+        other = _straight(ocp, (0.0, -480.0, 1000.0 - dz), math.pi / 2, T)  # northbound, crossing at t = 30 s
+        n, need = ocp._halfspace_rows(own, other, tau, tau, np.full(tau.size, d), d)
+        n = n.reshape(-1, 3)
+        far = tau > 15.0  # beyond the near-term recovery cap
+        if active:
+            assert np.all(n[:, 2] == 0.0)
+            np.testing.assert_allclose(np.linalg.norm(n[:, :2], axis=1), 1.0)
+            np.testing.assert_allclose(need[far], math.sqrt(d ** 2 - dz ** 2), rtol=1e-9)
+            close = np.abs(tau - 30.0) < 2.0  # the crossing: the current plans pass within d_h
+            assert close.any() and np.allclose(n[close, :2], n[close][0, :2])  # one side for the encounter
+            rel_v = np.array([16.0, -16.0]) / math.hypot(16.0, 16.0)
+            assert abs(n[close][0, :2] @ rel_v) < 1e-6  # across the relative velocity: pass, don't stop
+        else:
+            np.testing.assert_allclose(np.abs(n[:, 2]), 1.0)
+            np.testing.assert_allclose(need, dz / 2.0)
+
+
+def _head_on(ocp, gap, T=40.0):
+    """Two parafoils at one altitude flying at each other, ``gap`` m apart."""
+    own = _straight(ocp, (0.0, 0.0, 500.0), 0.0, T)
+    other = _straight(ocp, (gap, 0.0, 500.0), math.pi, T)
+    model = KinematicModel(v_h=16.0, v_d=10.0, psi_dot_max=0.07)
+    from paraswarm.planning.landing import LandingProblem
+    end = own.state(T)[0]
+    problem = LandingProblem(x0=(0.0, 0.0, 500.0, 0.0), model=model, target=(end[0], end[1]), z_f=100.0, psi_f=0.0)
+    return problem, other
+
+
+def test_elastic_rows_report_an_unavoidable_shortfall_where_hard_rows_fail():
+    """Head-on at 32 m/s closing from 200 m: no turn opens 50 m in time. With eq. 24
+    hard, IPOPT stops at its iteration limit; elastic, it converges to the plan with the
+    least shortfall and says so (and, from 400 m, where 50 m can be opened, converges
+    with none)."""
+    settings = dict(avoidance_recovery_mps2=50.0)  # demand the full d_s at once (no recovery cap)
+    base = LandingOCP()
+    out = {}
+    for gap in (200.0, 400.0):
+        for name, w in (("elastic", 100.0), ("hard", 0.0)):
+            ocp = LandingOCP(LandingSettings(avoidance_elastic_weight=w, **settings), n_obstacles=1)
+            problem, other = _head_on(ocp, gap)
+            out[gap, name] = (ocp.solve(problem, warm=base.solve(problem), frozen=[other], d_s=50.0), other)
+    assert not out[200.0, "hard"][0].success
+    e, other = out[200.0, "elastic"]
+    assert e.success and e.separation_shortfall_m > 10.0
+    t = np.arange(0.1, 40.0, 0.1)
+    dist = np.linalg.norm(e.trajectory.state(t)[:, :3] - other.state(t)[:, :3], axis=1)
+    assert 10.0 < dist.min() < 50.0 - e.separation_shortfall_m + 5.0  # real, within the check spacing
+    e, other = out[400.0, "elastic"]
+    dist = np.linalg.norm(e.trajectory.state(t)[:, :3] - other.state(t)[:, :3], axis=1)
+    assert e.success and e.separation_shortfall_m < 1e-3 and dist.min() > 50.0
+
+
+def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):
+    """Where eq. 24 can be met the exact l1 penalty returns the hard problem's solution."""
+    sols = {}
+    for w in (100.0, 0.0):
+        rp = SequentialReplanner(LandingSettings(avoidance_elastic_weight=w), ReplanSettings(d_s=50.0))
+        sols[w] = rp.replan(paper_plan.solutions)
+    assert sols[100.0].clean and sols[0.0].clean and sols[100.0].replanned == sols[0.0].replanned
+    for i in sols[0.0].replanned:
+        a, b = sols[100.0].solutions[i], sols[0.0].solutions[i]
+        assert a.separation_shortfall_m < 1e-3
+        np.testing.assert_allclose(a.trajectory.nodes, b.trajectory.nodes, atol=0.05)
+        assert a.control_energy == pytest.approx(b.control_energy, rel=1e-4)

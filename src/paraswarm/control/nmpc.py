@@ -68,6 +68,17 @@ class NMPCSettings:
         Wall-time limit of one solve, s.
     trim_brake : float
         Symmetric brake of the control reference in straight flight.
+    q_separation : float
+        Weight (1/m^2) of the intrusion ``max(0, separation_m - ||p_l - q_l||)`` of each
+        predicted position ``p_l`` into the sphere of radius ``separation_m`` about each
+        neighbour's position ``q_l``, extrapolated from its measured position and
+        velocity (beyond the paper: a reactive last line of separation at the control
+        rate, on measured states, for the encounters the 0.1 Hz planning sees too late;
+        inactive while every neighbour is predicted farther than ``separation_m``). 0
+        disables.
+    separation_m : float, optional
+        Radius of that sphere, m (required when neighbours are given; an agent sets it to
+        its scenario's ``d_s`` plus a margin).
     q_energy : float
         Weight (1/m^2) of the glide-path error ``e_along + G e_h``, ``G`` the nominal
         trim glide ratio over ground along the reference heading in the known wind:
@@ -89,6 +100,8 @@ class NMPCSettings:
     max_time_s: float = 0.5
     trim_brake: float = 0.5
     q_energy: float = 2.0
+    q_separation: float = 25.0
+    separation_m: float | None = None
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -97,9 +110,12 @@ class NMPCSettings:
             raise ValueError(f"NMPCSettings.period_s must be positive (s), got {self.period_s}")
         if self.substeps < 1:
             raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
-        for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy"):
+        for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
+                     "q_separation"):
             if getattr(self, name) < 0:
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
+        if self.separation_m is not None and not self.separation_m > 0:
+            raise ValueError(f"NMPCSettings.separation_m must be positive (m), got {self.separation_m}")
         if not 0.0 <= self.trim_brake < 1.0:
             raise ValueError(f"NMPCSettings.trim_brake must lie in [0, 1), got {self.trim_brake}")
 
@@ -221,7 +237,7 @@ class NMPCTracker:
         return np.array([self.turn_map.controls(float(r)) for r in np.atleast_1d(rates)])
 
     # ------------------------------------------------------------------ solve
-    def solve(self, x0, ref_states, ref_rates) -> NMPCResult:
+    def solve(self, x0, ref_states, ref_rates, neighbours=None) -> NMPCResult:
         """Solve eq. 31 from ``x0`` for references at ``t_n + l T``, ``l = 1..N``.
 
         Parameters
@@ -229,10 +245,19 @@ class NMPCTracker:
         x0 : (12,) the (predicted) state at ``t_n``.
         ref_states : (N, 4) reference ``(x, y, h, psi)`` at ``t_n + l T``, l = 1..N.
         ref_rates : (N,) reference heading rate on each interval, rad/s.
+        neighbours : (K, N, 3), optional
+            Other vehicles' predicted positions ``(x, y, h)`` at ``t_n + l T`` (the
+            separation term, ``NMPCSettings.q_separation``).
         """
         s = self.settings
         N = s.horizon
         t0 = time.perf_counter()
+        self._nb = None
+        if neighbours is not None and s.q_separation > 0:
+            if s.separation_m is None:
+                raise ValueError("NMPCTracker.solve: neighbours given but NMPCSettings.separation_m is not set")
+            nb = np.asarray(neighbours, dtype=float).reshape(-1, N, 3)
+            self._nb = nb if nb.shape[0] else None
         ref = np.array(ref_states, dtype=float).reshape(N, 4)
         # Heading branch: move the reference by 2 pi k next to the vehicle's heading.
         ref[:, 3] += 2 * math.pi * np.round((x0[5] - ref[0, 3]) / (2 * math.pi))
@@ -286,11 +311,35 @@ class NMPCTracker:
     def _residuals(self, x0, U, ref, uref, W):
         """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
         P, dP = self._horizon(x0, U, self.wind)
-        J = np.vstack([W @ np.asarray(dP), self._sr * np.eye(2 * self.settings.horizon)])
-        return self._residual_vector(P, U, ref, uref, W), J
+        dP = np.asarray(dP)
+        blocks = [W @ dP, self._sr * np.eye(2 * self.settings.horizon)]
+        if self._nb is not None:
+            blocks.append(self._separation(np.asarray(P).ravel(), dP)[1])
+        return self._residual_vector(P, U, ref, uref, W), np.vstack(blocks)
 
     def _residual_vector(self, P, U, ref, uref, W) -> np.ndarray:
-        return np.concatenate([W @ (np.asarray(P).ravel() - ref.ravel()), self._sr * (U - uref)])
+        P = np.asarray(P).ravel()
+        parts = [W @ (P - ref.ravel()), self._sr * (U - uref)]
+        if self._nb is not None:
+            parts.append(self._separation(P)[0])
+        return np.concatenate(parts)
+
+    def _separation(self, P, dP=None):
+        """Residuals ``sqrt(q_sep) max(0, d - ||p_l - q_kl||)`` (K N) and, with ``dP``,
+        their Jacobian in ``U``."""
+        s = self.settings
+        N = s.horizon
+        pos = P.reshape(N, 4)[:, :3]
+        diff = pos[None, :, :] - self._nb  # (K, N, 3)
+        dist = np.maximum(np.linalg.norm(diff, axis=2), 1e-6)
+        w = math.sqrt(s.q_separation)
+        r = (w * np.maximum(s.separation_m - dist, 0.0)).ravel()
+        if dP is None:
+            return r, None
+        active = (dist < s.separation_m)[..., None]
+        g = np.where(active, -w * diff / dist[..., None], 0.0)  # d r / d p_l, (K, N, 3)
+        dpos = dP.reshape(N, 4, -1)[:, :3, :]  # (N, 3, 2N)
+        return r, np.einsum("knc,ncj->knj", g, dpos).reshape(-1, dP.shape[1])
 
     def _weight_matrix(self, ref) -> np.ndarray:
         """Block-diagonal ``Q^(1/2)``: the horizontal error rotated into the reference's

@@ -62,6 +62,9 @@ class AgentSettings:
         come, and the reserve shrinks with the remaining range. It tapers linearly from
         ``reserve_full_altitude_m`` to zero at ``terminal_altitude_m`` (a surplus left
         for the last seconds cannot be turned away at the planner's turn radius).
+        Undershoot is what a gust makes unrecoverable (the brake extends the glide by
+        at most 13 %); 5 % took the landings more than 10 m short on 10 paper seeds
+        (``bench/paper.py --no-replan``) from 7 to 2, 10 % overshot instead.
     correction : bool
         Apply eq. 26 before each re-plan.
     correction_start_s : float
@@ -90,6 +93,10 @@ class AgentSettings:
     terminal_turn_factor : float
         Below the terminal altitude the planner's ``psi_dot_max`` is scaled by this
         (the NMPC turns harder at lower brake than the trim's ``turn_fraction``).
+    nmpc_separation_margin_m : float
+        The NMPC keeps its predicted positions out of a sphere of ``d_s`` plus this
+        (m) about each neighbour's extrapolated position
+        (:attr:`~paraswarm.control.nmpc.NMPCSettings.q_separation`).
     nmpc, moving_horizon, landing : settings of the layers.
     """
 
@@ -97,7 +104,7 @@ class AgentSettings:
     terminal_altitude_m: float = 150.0
     terminal_period_s: float = 1.0
     altitude_sync: bool = True
-    range_reserve: float = 0.0
+    range_reserve: float = 0.05
     reserve_full_altitude_m: float = 400.0
     correction: bool = True
     correction_start_s: float = 15.0
@@ -107,6 +114,7 @@ class AgentSettings:
     terminal_lookahead: bool = True
     brake_aware_correction: bool = True
     terminal_turn_factor: float = 1.25
+    nmpc_separation_margin_m: float = 20.0
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
     landing: LandingSettings = field(default_factory=LandingSettings)
@@ -132,6 +140,9 @@ class AgentSpec:
         Landing altitude (m) and heading (rad).
     control_period_s, guidance_period_s : float
         T_track and the guidance period, s.
+    safety_distance : float
+        d_s, m (the NMPC's separation sphere is ``d_s + AgentSettings.nmpc_separation_margin_m``
+        unless ``NMPCSettings.separation_m`` is set).
     """
 
     agent: int
@@ -144,6 +155,7 @@ class AgentSpec:
     psi_f: float
     control_period_s: float
     guidance_period_s: float
+    safety_distance: float = 50.0
 
 
 def reference_states(sol: LandingSolution, times, close_altitude: bool = False) -> np.ndarray:
@@ -189,11 +201,15 @@ def _toolkit(spec: AgentSpec):
     the same settings (they are stateless between solves; each agent keeps its own
     NMPC warm start)."""
     s = spec.settings
-    key = (s.landing, s.nmpc, spec.trim_brake, spec.control_period_s, spec.wind_speed)
+    key = (s.landing, s.nmpc, s.nmpc_separation_margin_m, spec.trim_brake, spec.control_period_s, spec.wind_speed,
+           spec.safety_distance)
     if key not in _TOOLKITS:
         ocp = LandingOCP(s.landing)
         ocp.solver, ocp.warm_solver, ocp.kkt_sensitivity  # noqa: B018 - set-up, not solve time
-        nmpc_settings = dataclasses.replace(s.nmpc, trim_brake=spec.trim_brake, period_s=spec.control_period_s)
+        sep = s.nmpc.separation_m if s.nmpc.separation_m is not None else \
+            spec.safety_distance + s.nmpc_separation_margin_m
+        nmpc_settings = dataclasses.replace(s.nmpc, trim_brake=spec.trim_brake, period_s=spec.control_period_s,
+                                            separation_m=sep)
         nmpc = NMPCTracker(nmpc_settings, ParafoilParams(), wind=(spec.wind_speed, 0.0, 0.0))
         _TOOLKITS[key] = (ocp, AvoidanceSolver(s.landing), nmpc)
     return _TOOLKITS[key]
@@ -355,7 +371,7 @@ class Agent:
     def replan(self, req: ReplanRequest) -> TrajectoryMsg:
         """Re-solve the current problem with the others frozen (eq. 25); a failure keeps
         the current reference."""
-        sol, elapsed, iters = self.avoidance.solve(self.ref, list(req.frozen), req.d_s)
+        sol, elapsed, iters = self.avoidance.solve(self.ref, list(req.frozen), req.d_s, req.soft_m)
         self.report_data.replan_times_s.append(elapsed)
         self.report_data.replan_t.append(float(req.t))
         if sol.success:
@@ -390,8 +406,13 @@ class Agent:
             sink = ref.problem.model.v_d + ref.problem.model.lambda_d
             t_ref = float(max(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0))
         times = t_ref + T * np.arange(1, N + 1)
+        nb = None
+        if req.neighbours is not None and len(req.neighbours):
+            q = np.asarray(req.neighbours, dtype=float).reshape(-1, 6)
+            lead = T * np.arange(2, N + 2)  # the horizon's times t + T + l T, from the measurement at t
+            nb = q[:, None, :3] + lead[None, :, None] * q[:, None, 3:]
         res = self.nmpc.solve(x_pred, reference_states(ref, times, ca_),
-                              ref.trajectory.control(t_ref + T * np.arange(N)))
+                              ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb)
         self.applied[round(t, 6)] = float(u_now[0])
         late = res.solve_time_s > T
         rep = self.report_data

@@ -119,18 +119,20 @@ class Coordinator:
             before = costs[b]
             msg = self.transport.call(a, "replan", ReplanRequest(
                 agent=a, t=t, frozen=[trajs[j] for j in obstacles], obstacles=[agents[j] for j in obstacles],
-                d_s=rp.d_request, pass_index=pass_index))
+                d_s=rp.d_request, pass_index=pass_index, soft_m=rp.d_request - rp.d_s))
+            shortfall = msg.solution.separation_shortfall_m if msg.success else float("nan")
             self.events.emit("replan", t, agent=a + 1, pass_index=pass_index + 1,
                              obstacles=[agents[j] + 1 for j in obstacles], success=msg.success, status=msg.status,
                              solve_time_s=msg.solve_time_s, control_energy_before=before,
-                             control_energy_after=msg.control_energy)
+                             control_energy_after=msg.control_energy, separation_shortfall_m=shortfall)
             if not msg.success:
                 self.events.emit("solver_failure", t, agent=a + 1, solve="replan", status=msg.status)
             self._take(msg)
             rec = ReplanRecord(parafoil=a, pass_index=pass_index, obstacles=[agents[j] for j in obstacles],
                                success=msg.success, status=msg.status, iterations=msg.iterations,
                                solve_time_s=msg.solve_time_s, control_energy_before=before,
-                               control_energy_after=msg.control_energy, kept_previous=not msg.success)
+                               control_energy_after=msg.control_energy, kept_previous=not msg.success,
+                               shortfall_m=shortfall)
             return rec, (msg.trajectory if msg.success else None), msg.control_energy
 
         repl = None if replannable is None else {b for b, a in enumerate(agents) if a in replannable}

@@ -109,7 +109,12 @@ class GuidanceRequest:
 
 @dataclass(frozen=True)
 class ReplanRequest:
-    """Re-solve with the others' trajectories frozen (eq. 25; Algorithm 1 lines 7-8)."""
+    """Re-solve with the others' trajectories frozen (eq. 25; Algorithm 1 lines 7-8).
+
+    ``d_s``: the separation demanded, m; its last ``soft_m`` metres are the planning
+    buffer (weighted below the landing accuracy, see
+    :attr:`~paraswarm.planning.landing.LandingSettings.avoidance_buffer_weight`).
+    """
 
     agent: int
     t: float
@@ -117,14 +122,21 @@ class ReplanRequest:
     obstacles: list[int]
     d_s: float
     pass_index: int = 0
+    soft_m: float = 0.0
 
 
 @dataclass(frozen=True)
 class ControlRequest:
-    """The measured state at ``t``: the agent returns the command for ``t + T_track``."""
+    """The measured state at ``t``: the agent returns the command for ``t + T_track``.
+
+    ``neighbours``: the other airborne vehicles' measured positions and ground
+    velocities at ``t``, (K, 6) ``(x, y, h, x', y', h')`` (m, m/s), for the NMPC's
+    separation term; ``None``: none near.
+    """
 
     t: float
     x: np.ndarray
+    neighbours: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,10 @@ class RunSettings:
         Below this altitude an agent no longer re-solves for separation (it stays a
         frozen obstacle for the others): its last seconds belong to the landing, and
         the landing points are spread at least ``d_s`` apart.
+    neighbour_radius_m : float
+        Every control period each agent receives the measured positions and velocities
+        of the others within this distance, m, for its NMPC's separation term
+        (:attr:`~paraswarm.control.nmpc.NMPCSettings.q_separation`; 0: none).
     jobs : int
         1: agents in this process; K > 1: K worker processes; 0: one worker per agent.
     only : tuple of int, optional
@@ -91,6 +95,7 @@ class RunSettings:
     separation_buffer_m: float = 20.0
     proximity_horizon_s: float = 10.0
     replan_floor_m: float = 150.0
+    neighbour_radius_m: float = 400.0
     jobs: int = 1
     only: tuple[int, ...] | None = None
 
@@ -99,6 +104,8 @@ class RunSettings:
             raise ValueError(f"RunSettings.method must be one of {', '.join(INITIAL_METHODS)}; got {self.method!r}")
         if self.jobs < 0:
             raise ValueError(f"RunSettings.jobs must be >= 0 (0: one worker per agent), got {self.jobs}")
+        if self.neighbour_radius_m < 0:
+            raise ValueError(f"RunSettings.neighbour_radius_m must be >= 0 (m; 0: none), got {self.neighbour_radius_m}")
 
 
 @dataclass
@@ -194,7 +201,7 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
     specs = [AgentSpec(agent=i, settings=settings.agent, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                        turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                        z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=T,
-                       guidance_period_s=Tg) for i in range(n)]
+                       guidance_period_s=Tg, safety_distance=sc.landing.safety_distance) for i in range(n)]
     events = EventLog(events_path)
     x_all = sc.initial_states()
     params = sc.vehicle_params(seed)
@@ -252,7 +259,9 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             low = {a for a in airborne if states[a][2] - z_f < settings.replan_floor_m}
             rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low)
             info["guidance_max_s"] = rec.guidance_max_s
-        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a])) for a in airborne])
+        near = _neighbours(sim, idx, flown, settings.neighbour_radius_m)
+        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a)))
+                              for a in airborne])
         U = sim.u.copy()
         for k, c in zip(idx, cmds):
             U[k] = c.u_lr
@@ -274,6 +283,22 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         if progress is not None:
             info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
             progress(t, int(sim.airborne.sum()), info)
+
+
+def _neighbours(sim: TruthSimulator, idx, flown, radius: float) -> dict:
+    """Per airborne agent, the others within ``radius`` (m): (K, 6) measured positions
+    and ground velocities (the NMPC's separation term); agents with none are absent."""
+    if radius <= 0 or len(idx) < 2:
+        return {}
+    pos = sim.x[idx, :3]
+    q = np.hstack([pos, ground_velocity(sim.x[idx])])
+    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
+    out = {}
+    for k in range(len(idx)):
+        near = np.flatnonzero((d[k] < radius) & (np.arange(len(idx)) != k))
+        if near.size:
+            out[flown[idx[k]]] = q[near]
+    return out
 
 
 def _closing(sim: TruthSimulator, idx, flown, horizon: float, d: float) -> list[int]:

@@ -34,6 +34,15 @@ from .collocation import radau_basis
 from .sensitivity import KKTSensitivity
 from .trajectory import KinematicTrajectory
 
+def _lagrange(s, m: int, M: int):
+    """The Lagrange basis polynomial of node ``m`` on the nodes ``0..M-1``, at ``s``."""
+    out = 1.0
+    for k in range(M):
+        if k != m:
+            out = out * (s - k) / (m - k)
+    return out
+
+
 __all__ = ["LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP", "P_THETA", "N_P"]
 
 #: Index slice of the landing point (theta_x, theta_y) in the parameter vector.
@@ -77,8 +86,9 @@ class LandingSettings:
         (5 over +-1 s: at most 0.5 s apart, a chord error under 5 cm at the tightest
         planned turn).
     avoidance_mu_init : float
-        IPOPT's initial barrier parameter for a collision-avoidance solve warm-started
-        from a previous solution (``bench/replanning.py`` compares values).
+        IPOPT's initial barrier parameter, and the bound push, of a collision-avoidance
+        solve warm-started from a previous solution (``bench/replanning.py`` compares
+        values).
     avoidance_checks_per_element : int
         Points per element, uniformly spaced in time, where eq. 24 is enforced (the
         state there is the element's collocation polynomial; the collocation nodes alone
@@ -99,14 +109,36 @@ class LandingSettings:
         opened as fast as the vehicle can and later ones fully (beyond the paper).
     avoidance_form : {"halfspace", "ball"}
         ``"ball"``: eq. 24 as written, ``||r - r_s||^2 >= d_s^2`` (non-convex).
-        ``"halfspace"``: its linearisation about the current trajectory,
-        ``n . (r - r_s) >= d_s`` with ``n`` the unit vector from the obstacle to the
-        current position: a convex inner approximation (every feasible point is at least
-        ``d_s`` away) that keeps each parafoil on its side of the others, and is
-        solved in fewer IPOPT iterations from the warm start (on the paper scenario 11
-        against 13 for the ball, which takes 40-140 for other barrier starts), at a
-        slightly higher control energy (``bench/replanning.py`` prints both). Where the
-        half-space is infeasible (between two obstacles) the replanner retries the ball.
+        ``"halfspace"``: its linearisation about the current trajectory in the
+        horizontal plane (the kinematic model's altitude is fixed by the clock, so only
+        the horizontal separation can be planned), ``n . (r_h - r_s,h) >= sqrt(d^2 -
+        dz^2)``: a convex inner approximation (every feasible point is at least ``d``
+        away) that keeps each parafoil on its side of the others, or, where the current
+        trajectory passes too close, on one side of the encounter (see
+        :meth:`LandingOCP._halfspace_rows`); solved in fewer IPOPT iterations from the
+        warm start than the ball, at a slightly higher control energy
+        (``bench/replanning.py`` prints both). Where the half-space solve fails (between
+        two obstacles) the replanner retries the ball.
+    avoidance_elastic_weight : float
+        Weight per metre of separation shortfall at a check point (beyond the paper):
+        the half-space rows of eq. 24 are made elastic, ``g_j + e_j >= 0``, ``e_j >= 0``, with
+        ``avoidance_elastic_weight * HALFSPACE_SCALE_M * sum(e)`` added to eq. 25's
+        cost (the rows read metres / ``HALFSPACE_SCALE_M``): the exact l1 penalty the
+        paper puts on the terminal conditions. Where eq. 24 can be met the solution is
+        unchanged (the weight exceeds the rows' multipliers); where it cannot (the
+        flown vehicles strayed into a conflict no turn opens in time) the solve still
+        converges, to the plan with the least weighted shortfall, and reports it
+        (:attr:`LandingSolution.separation_shortfall_m`), instead of failing at its
+        iteration limit and leaving the vehicle on the conflicting plan. 0 keeps the
+        rows hard; the ball form's rows (eq. 24 as written, the retry that lets IPOPT
+        choose the side) are always hard. 100 per metre against ``beta`` = 10 per metre of
+        landing miss: a metre of separation is worth ten of landing accuracy.
+    avoidance_buffer_weight : float
+        Weight per metre of shortfall within the planning buffer (the ``soft_m`` of
+        :meth:`LandingOCP.solve`: the part of the demanded distance beyond the true
+        safety distance). Below ``beta``: a detour the remaining altitude cannot pay
+        for is not bought with landing accuracy for the buffer's sake, only for the
+        safety distance's.
     """
 
     elements: int = 30
@@ -118,11 +150,13 @@ class LandingSettings:
     tol: float = 1e-8
     avoidance_window_s: float = 1.0
     avoidance_window_samples: int = 5
-    avoidance_mu_init: float = 1e-4
+    avoidance_mu_init: float = 0.1
     avoidance_checks_per_element: int = 2
     avoidance_margin_m: float = 1.0
     avoidance_recovery_mps2: float = 0.5
     avoidance_form: str = "halfspace"
+    avoidance_elastic_weight: float = 100.0
+    avoidance_buffer_weight: float = 5.0
 
     def __post_init__(self):
         if self.elements < 2:
@@ -141,6 +175,11 @@ class LandingSettings:
         if not self.avoidance_recovery_mps2 > 0:
             raise ValueError("LandingSettings.avoidance_recovery_mps2 must be positive (m/s^2), "
                              f"got {self.avoidance_recovery_mps2}")
+        if self.avoidance_buffer_weight < 0:
+            raise ValueError(f"LandingSettings.avoidance_buffer_weight must be >= 0, got {self.avoidance_buffer_weight}")
+        if self.avoidance_elastic_weight < 0:
+            raise ValueError("LandingSettings.avoidance_elastic_weight must be >= 0 (0: hard separation rows), "
+                             f"got {self.avoidance_elastic_weight}")
         if self.avoidance_form not in ("ball", "halfspace"):
             raise ValueError(f"LandingSettings.avoidance_form must be 'ball' or 'halfspace', got {self.avoidance_form!r}")
         if self.avoidance_window_samples < 2:
@@ -228,6 +267,9 @@ class LandingSolution:
         Primal and dual solution (for warm starts and sensitivities).
     psi_target : float
         The heading branch targeted, rad.
+    separation_shortfall_m : float
+        Eq. 25 with elastic separation rows: the largest shortfall of eq. 24 at a check
+        point, m (0 where eq. 24 holds; always 0 for eq. 11).
     """
 
     success: bool
@@ -246,6 +288,7 @@ class LandingSolution:
     lam_p: np.ndarray
     psi_target: float
     problem: LandingProblem | None = field(default=None, repr=False)
+    separation_shortfall_m: float = 0.0
 
     @property
     def reachable(self) -> bool:
@@ -316,11 +359,25 @@ class LandingOCP:
         target = ca.vertcat(P[P_THETA], P[_P_ZF], P[_P_PSIF])
         g.append(x_end - target - sp + sn)
         n_eq = sum(gi.numel() for gi in g)
-        if self.n_obstacles:
-            g.append(self._avoidance_constraints(X, T, P[N_P:]))
         R = h * ca.sumsqr(U)
         J = R + s.beta * (ca.sum1(sp) + ca.sum1(sn))
-        self._w = ca.vertcat(T, ca.vec(X), U, sp, sn)
+        parts = [T, ca.vec(X), U, sp, sn]
+        self.n_sep = 0
+        self.elastic = bool(self.n_obstacles and s.avoidance_elastic_weight > 0 and s.avoidance_form == "halfspace")
+        sep = None
+        if self.n_obstacles:
+            sep = self._avoidance_constraints(X, T, P[N_P:])
+            self.n_sep = sep.numel()
+            g_sep = sep
+            if self.elastic:  # eq. 24 made elastic: g + b + e >= 0, b, e >= 0, l1 cost on both
+                E = ca.MX.sym("E", self.n_sep)
+                B = ca.MX.sym("B", self.n_sep)
+                parts += [E, B]
+                g_sep = sep + E + B
+                J = J + self.HALFSPACE_SCALE_M * (s.avoidance_elastic_weight * ca.sum1(E)
+                                                  + s.avoidance_buffer_weight * ca.sum1(B))
+            g.append(g_sep)
+        self._w = ca.vertcat(*parts)
         self._g = ca.vertcat(*g)
         self.n_w = self._w.numel()
         self.n_g = self._g.numel()
@@ -329,6 +386,11 @@ class LandingOCP:
         self._idx_U = slice(1 + 4 * self.n_nodes, 1 + 4 * self.n_nodes + K)
         self._idx_sp = slice(self._idx_U.stop, self._idx_U.stop + 4)
         self._idx_sn = slice(self._idx_sp.stop, self._idx_sp.stop + 4)
+        self._idx_E = slice(self._idx_sn.stop, self._idx_sn.stop + (self.n_sep if self.elastic else 0))
+        self._idx_B = slice(self._idx_E.stop, self._idx_E.stop + (self.n_sep if self.elastic else 0))
+        self.n_w_base = self._idx_sn.stop  # T, X, U and the terminal slacks
+        if sep is not None:  # the rows' values without the elastic slacks (start, shortfall)
+            self._sep_fun = ca.Function("separation_rows", [self._w, P], [sep])
         self._g_term = slice(n_eq - 4, n_eq)
         self._n_eq = n_eq
         self.R_fun = ca.Function("R", [self._w], [R])
@@ -340,6 +402,8 @@ class LandingOCP:
     #: How far below its touchdown point a landed obstacle is put (in units of d_s): a
     #: parafoil on the ground is no longer airborne and imposes no constraint (eq. 22).
     LANDED_DROP = 10.0
+    #: Length (m) by which the half-space rows of eq. 24 are divided.
+    HALFSPACE_SCALE_M = 50.0
 
     def _avoidance_constraints(self, X, T, Pobs):
         """Eq. 24: ``||r(t_j) - r_s(t_j)||^2 - d_s^2 >= 0`` at every collocation time.
@@ -348,10 +412,12 @@ class LandingOCP:
         frozen trajectory is needed at a variable time. Within a trust region
         ``|T - T_c| <= W`` about a centre ``T_c`` (the warm start's duration; the
         terminal altitude condition pins ``T`` to the sink time in practice) each node's
-        obstacle position is the exact piecewise-linear interpolant, in ``T``, of the
-        frozen trajectory sampled at ``tau_j T_m`` for ``M`` values ``T_m`` uniformly
-        covering the region: one hat-function vector of ``T`` shared by every node and
-        obstacle, and a matrix-vector product per obstacle. :meth:`solve` re-centres and
+        obstacle position is the polynomial interpolant (Lagrange, degree ``M - 1``), in
+        ``T``, of the frozen trajectory sampled at ``tau_j T_m`` for ``M`` values ``T_m``
+        uniformly covering the region (exact at the samples, smooth in ``T``; a
+        piecewise-linear interpolant has a kink at the start ``T = T_c``, where IPOPT's
+        steps collapse): one weight vector of ``T`` shared by every node and obstacle,
+        and a matrix-vector product per obstacle. :meth:`solve` re-centres and
         solves again when ``T`` ends on the region's edge, so the region never binds.
         The constraint is enforced at :meth:`check_times` (the start is excluded: it is
         fixed, a violation there cannot be planned away) with ``d_s`` raised by
@@ -362,7 +428,7 @@ class LandingOCP:
         n = Xc.size2()
         Tc, W = Pobs[0], Pobs[1]
         s = (T - Tc + W) / (2 * W) * (M - 1)  # position on the window grid, 0..M-1
-        hats = ca.vertcat(*[ca.fmax(0, 1 - ca.fabs(s - m)) for m in range(M)])
+        hats = ca.vertcat(*[_lagrange(s, m, M) for m in range(M)])
         out = []
         size = 3 * n * M + 4 * n
         for o in range(self.n_obstacles):
@@ -371,10 +437,14 @@ class LandingOCP:
             r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
             d_eff = Pobs[base + 3 * n * M + 3 * n:base + size]  # per check point, m
             if self.settings.avoidance_form == "ball":
-                out.append(ca.sum1((Xc - r_s) ** 2).T / d_eff ** 2 - 1.0)  # eq. 24, scaled
+                # eq. 24, scaled (a shortfall of x metres reads about 2 x / d)
+                out.append(ca.sum1((Xc - r_s) ** 2).T / d_eff ** 2 - 1.0)
             else:  # half-space n . (r - r_s) >= d: inside eq. 24's feasible set, linear in r
                 normals = ca.reshape(Pobs[base + 3 * n * M:base + 3 * n * M + 3 * n], 3, n)
-                out.append(ca.sum1(normals * (Xc - r_s)).T / d_eff - 1.0)
+                # Scaled by a fixed length, not by d: a near-term row's demand can be
+                # small or negative (the recovery cap), and dividing by it would make the
+                # row's gradient arbitrarily large.
+                out.append((ca.sum1(normals * (Xc - r_s)).T - d_eff) / self.HALFSPACE_SCALE_M)
         return ca.vertcat(*out)
 
     def check_positions(self, X):
@@ -416,8 +486,13 @@ class LandingOCP:
         for tr in frozen:
             r = self._obstacle_positions(tr, times, d_s)  # (n, M, 3)
             out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
-            out.append(self._normals(r_now, tr, t_now, d_s, current))
-            out.append(self._required_distance(current, tr, t_now, tau * T_center, d_s))
+            d_req = self._required_distance(current, tr, t_now, tau * T_center, d_s)
+            if self.settings.avoidance_form == "halfspace" and current is not None:
+                normals, d_req = self._halfspace_rows(current, tr, t_now, tau * T_center, d_req, d_s)
+            else:
+                normals = self._normals(r_now, tr, t_now, d_s, current)
+            out.append(normals)
+            out.append(d_req)
         far = np.zeros((M, len(tau), 3))
         far[..., 2] = -1e3
         up = np.tile([0.0, 0.0, 1.0], len(tau))
@@ -445,6 +520,55 @@ class LandingOCP:
         # brought too close) can only be opened at a bounded rate: the start is fixed.
         d_cur = np.linalg.norm(current.state(t_now)[:, :3] - self._obstacle_positions(tr, t_now, d_s), axis=1)
         return np.minimum(need, d_cur + 0.5 * self.settings.avoidance_recovery_mps2 * t_rel ** 2)
+
+    def _halfspace_rows(self, current, tr: KinematicTrajectory, t_now, t_rel, d_req, d_s):
+        """Normals and demanded distances of the half-space form, in the horizontal plane.
+
+        The kinematic model sinks at a constant rate (eq. 10), so at each check time the
+        vertical separation ``dz`` of the pair is fixed by the clock, whatever the heading
+        rates: only the horizontal separation can be planned. Eq. 24,
+        ``||r - r_s|| >= d``, is then ``||r_h - r_s,h|| >= d_h = sqrt(d^2 - dz^2)``, and
+        each row is a tangent half-space of that horizontal disk,
+        ``n . (r_h - r_s,h) >= d_h`` (inside eq. 24 for any unit ``n``). A 3-D normal
+        would tilt toward the fixed vertical offset of a stacked pair and demand
+        horizontal distance no manoeuvre gives: the eq. 25 failures of the closed loop
+        were mostly that. Where ``|dz| >= d`` the row is inactive (normal along ``dz``,
+        demand ``|dz| / 2``).
+
+        ``n`` is the horizontal direction from the obstacle to the current trajectory
+        where that passes wide enough (``d_h,current >= d_h``); where it does not, the
+        horizontal perpendicular to the pair's relative velocity (pass, don't stop), on
+        ONE side for all those rows, the side of their summed miss vectors (the miss
+        vector of a near-collision flips sign along the encounter, and normals that
+        follow it demand both sides at once); ties pass on the left of the relative
+        velocity. Near-term rows are capped at what the vehicle can open from the
+        current trajectory, ``n . r_current + a t^2 / 2`` (see :meth:`_required_distance`).
+        """
+        diff = current.state(t_now)[:, :3] - self._obstacle_positions(tr, t_now, d_s)
+        dz = diff[:, 2]
+        dh_vec = diff[:, :2]
+        dh = np.linalg.norm(dh_vec, axis=1)
+        need = np.sqrt(np.maximum(np.asarray(d_req, dtype=float) ** 2 - dz ** 2, 0.0))
+        active = need >= 1.0
+        n = np.zeros((len(t_now), 3))
+        radial = dh > 1e-6
+        n[radial, :2] = dh_vec[radial] / dh[radial, None]
+        n[~radial, 0] = 1.0
+        close = np.flatnonzero(active & (dh < need))
+        if close.size:
+            v = _relative_velocity(current, tr, t_now[close])[:, :2]
+            vn = np.linalg.norm(v, axis=1)
+            left = np.stack([-v[:, 1], v[:, 0]], axis=1) / np.maximum(vn, 1e-12)[:, None]
+            moving = vn > 1e-3
+            side = 1.0 if float(np.sum(dh_vec[close] * left)) >= 0.0 else -1.0
+            n[close[moving], :2] = side * left[moving]
+        proj = np.sum(n[:, :2] * dh_vec, axis=1)
+        need = np.minimum(need, proj + 0.5 * self.settings.avoidance_recovery_mps2 * np.asarray(t_rel) ** 2)
+        inactive = ~active
+        n[inactive] = 0.0
+        n[inactive, 2] = np.where(dz[inactive] >= 0, 1.0, -1.0)
+        need = np.where(inactive, np.maximum(np.abs(dz), 1e-3) / 2.0, need)
+        return n.ravel(), need
 
     def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s, current=None) -> np.ndarray:
         """Half-space normals: from the obstacle to the current trajectory at each check
@@ -509,14 +633,18 @@ class LandingOCP:
         if self.n_obstacles:
             opts["expand"] = True  # scalar graph: ~3x faster evaluations with the separation rows
         if warm:
+            # Near a previous solution of the same problem the barrier can start near
+            # zero, the iterate on its bounds. The collision-avoidance problem starts
+            # from a plan its new separation rows cut (their elastic slacks start at the
+            # shortfall, their multipliers at zero): there a start on the bounds makes
+            # IPOPT's steps collapse, and the barrier starts at avoidance_mu_init with
+            # the iterate pushed as far inside.
+            push = s.avoidance_mu_init if self.n_obstacles else 1e-9
             opts.update({
                 "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-9,
-                "ipopt.warm_start_slack_bound_push": 1e-9,
-                "ipopt.warm_start_mult_bound_push": 1e-9,
-                # Near a previous solution the barrier can start near zero; for the
-                # collision-avoidance problem the value is a setting (its start violates
-                # the new separation rows, whose multipliers start at zero).
+                "ipopt.warm_start_bound_push": push,
+                "ipopt.warm_start_slack_bound_push": push,
+                "ipopt.warm_start_mult_bound_push": push,
                 "ipopt.mu_init": s.avoidance_mu_init if self.n_obstacles else 1e-6,
             })
         return opts
@@ -567,6 +695,8 @@ class LandingOCP:
         umax = problem.model.psi_dot_max
         lbw[self._idx_U], ubw[self._idx_U] = -umax, umax
         lbw[self._idx_sp], lbw[self._idx_sn] = 0.0, 0.0
+        lbw[self._idx_E] = 0.0
+        lbw[self._idx_B], ubw[self._idx_B] = 0.0, 0.0  # the buffer tier: opened by solve(soft_m=...)
         return lbw, ubw
 
     # ------------------------------------------------------------- guesses
@@ -630,15 +760,18 @@ class LandingOCP:
     # --------------------------------------------------------------- solving
     def solve(self, problem: LandingProblem, warm: "LandingSolution | np.ndarray | None" = None,
               psi_target: float | None = None, frozen: list[KinematicTrajectory] | None = None,
-              d_s: float | None = None) -> LandingSolution:
+              d_s: float | None = None, soft_m: float = 0.0) -> LandingSolution:
         """Solve eq. 11 (or eq. 25 with ``frozen``) for ``problem``.
 
         ``warm`` may be a :class:`LandingSolution` (primal and dual start; with
         obstacles, a solution of the problem without them gives the primal start only)
         or a primal vector (e.g. the sensitivity prediction). ``frozen`` are the other
         parafoils' trajectories kept fixed (at most ``n_obstacles``) and ``d_s`` the
-        safety distance (m), both required when the problem has obstacles. IPOPT
-        failures are reported in the result (``success``, ``status``), never raised.
+        safety distance (m), both required when the problem has obstacles. ``soft_m``
+        (m, eq. 25 with elastic rows): the last ``soft_m`` of ``d_s`` is a planning
+        buffer whose shortfall is weighted ``avoidance_buffer_weight`` per metre instead
+        of ``avoidance_elastic_weight``. IPOPT failures are reported in the result
+        (``success``, ``status``), never raised.
         """
         if psi_target is None:
             psi_target = warm.psi_target if isinstance(warm, LandingSolution) else problem.branch_target()
@@ -648,15 +781,17 @@ class LandingOCP:
         if self.n_obstacles and d_s is None:
             raise ValueError("LandingOCP.solve: d_s is required for a problem with obstacles")
         lbw, ubw = self.bounds(problem)
+        soft = max(float(soft_m), 0.0) / self.HALFSPACE_SCALE_M
+        ubw[self._idx_B] = soft
         lbg, ubg = self.constraint_bounds()
         if isinstance(warm, LandingSolution) and warm.lam_g.size not in (self.n_g, self._n_eq):
             warm = warm.w  # a solution of another problem: primal start only
         if isinstance(warm, LandingSolution):
             lam_g0 = np.zeros(self.n_g)  # separation multipliers start at zero
             lam_g0[:warm.lam_g.size] = warm.lam_g
-            args = dict(x0=warm.w, lam_x0=warm.lam_w, lam_g0=lam_g0)
+            args = dict(x0=self._fit(warm.w), lam_x0=self._fit(warm.lam_w), lam_g0=lam_g0)
         elif warm is not None:
-            args = dict(x0=np.asarray(warm, dtype=float))
+            args = dict(x0=self._fit(np.asarray(warm, dtype=float)))
         else:
             args = dict(x0=self.initial_guess(problem, psi_target))
         solver = self.warm_solver if isinstance(warm, LandingSolution) else self.solver
@@ -676,6 +811,13 @@ class LandingOCP:
             hi[self._idx_T] = min(ubw[self._idx_T], Tc + W)
             current = self.trajectory(np.asarray(args["x0"]), problem.t0)
             Pfull = np.concatenate([P, self.obstacle_parameters(frozen or [], problem.t0, d_s, Tc, W, current)])
+            if self.elastic:  # the elastic slacks start at the rows' shortfall: a feasible start
+                x0 = np.array(args["x0"], dtype=float)
+                x0[self._idx_E] = x0[self._idx_B] = 0.0
+                short = np.maximum(-np.asarray(self._sep_fun(x0, Pfull)).ravel(), 0.0)
+                x0[self._idx_B] = np.minimum(short, soft)
+                x0[self._idx_E] = short - x0[self._idx_B]
+                args["x0"] = x0
             t0 = time.perf_counter()
             sol = solver(p=Pfull, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
             elapsed += time.perf_counter() - t0
@@ -691,7 +833,20 @@ class LandingOCP:
                         lam_g0=np.asarray(sol["lam_g"]).ravel())
             solver = self.warm_solver
         st["iter_count"] = iters
-        return self._result(problem, sol, elapsed, psi_target, st)
+        out = self._result(problem, sol, elapsed, psi_target, st)
+        rows = np.asarray(self._sep_fun(out.w, Pfull)).ravel()
+        out.separation_shortfall_m = float(max(0.0, -rows.min(initial=0.0)) * self.HALFSPACE_SCALE_M)
+        return out
+
+    def _fit(self, v: np.ndarray) -> np.ndarray:
+        """A primal (or bound-multiplier) vector of this problem from one of another
+        problem's: the common part (T, X, U, terminal slacks) kept, elastic slacks zero."""
+        v = np.asarray(v, dtype=float).ravel()
+        if v.size == self.n_w:
+            return v.copy()
+        out = np.zeros(self.n_w)
+        out[:self.n_w_base] = v[:self.n_w_base]
+        return out
 
     def _result(self, problem, sol, elapsed, psi_target, st) -> LandingSolution:
         w = np.asarray(sol["x"]).ravel()

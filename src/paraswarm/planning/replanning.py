@@ -68,6 +68,10 @@ class ReplanSettings:
         Extra distance demanded of each sub-problem over :attr:`d_plan` (eq. 25 holds
         at discrete check points; without it the dense re-check can find residual
         conflicts of a few tenths of a metre and start a futile pass).
+    shortfall_tolerance_m : float
+        A sub-problem whose (elastic) solution still falls short of the demanded
+        separation by more than this is adopted (it is the most separation there is)
+        but not posed again in later passes of the round: it would return the same plan.
     """
 
     d_s: float = 50.0
@@ -79,6 +83,7 @@ class ReplanSettings:
     skip_resolved: bool = True
     buffer_m: float = 0.0
     request_margin_m: float = 0.0
+    shortfall_tolerance_m: float = 1.0
 
     @property
     def d_plan(self) -> float:
@@ -123,6 +128,7 @@ class ReplanRecord:
     control_energy_after: float
     kept_previous: bool
     skipped: bool = False
+    shortfall_m: float = 0.0
 
     def to_dict(self) -> dict:
         return {"parafoil": self.parafoil + 1, "pass": self.pass_index + 1,
@@ -130,7 +136,7 @@ class ReplanRecord:
                 "iterations": self.iterations, "solve_time_s": self.solve_time_s,
                 "control_energy_before": self.control_energy_before,
                 "control_energy_after": self.control_energy_after, "kept_previous": self.kept_previous,
-                "skipped": self.skipped}
+                "skipped": self.skipped, "shortfall_m": self.shortfall_m}
 
 
 @dataclass
@@ -209,26 +215,31 @@ class AvoidanceSolver:
             self.setup_time_s += time.perf_counter() - t0
         return self._ocps[key]
 
-    def solve(self, prev: LandingSolution, frozen: list[KinematicTrajectory], d_s: float
+    def solve(self, prev: LandingSolution, frozen: list[KinematicTrajectory], d_s: float, soft_m: float = 0.0
               ) -> tuple[LandingSolution, float, int]:
         """Re-solve ``prev``'s problem with ``frozen`` as moving obstacles (eq. 25).
+
+        ``d_s`` is the distance demanded (m), its last ``soft_m`` metres a planning
+        buffer (see :meth:`LandingOCP.solve`).
 
         Returns the solution (``success`` False if both forms failed), the total solve
         time (s) and the total IPOPT iterations.
         """
         sol = self.ocp(len(frozen)).solve(prev.problem, warm=prev, psi_target=prev.psi_target, frozen=frozen,
-                                          d_s=d_s)
+                                          d_s=d_s, soft_m=soft_m)
         time_s, iters = sol.solve_time, sol.iterations
-        if not sol.success:
-            # The half-space form can be infeasible where the ball is not (a parafoil
-            # between two obstacles closer than 2 d_s); retry with eq. 24 as written, from
-            # the primal point with IPOPT's default barrier start.
-            other = "ball" if self.landing.avoidance_form == "halfspace" else self.landing.avoidance_form
+        other = "ball" if self.landing.avoidance_form == "halfspace" else None
+        if other and (not sol.success or sol.separation_shortfall_m > soft_m + 1.0):
+            # The half-space form fixes each encounter's side from the current plan; where
+            # it fails, or falls short of the safety distance itself (between two
+            # obstacles, or on the wrong side of one), retry eq. 24 as written, which
+            # chooses the side itself, from the primal point; keep the better plan.
             retry = self.ocp(len(frozen), other).solve(prev.problem, warm=prev.w, psi_target=prev.psi_target,
-                                                       frozen=frozen, d_s=d_s)
+                                                       frozen=frozen, d_s=d_s, soft_m=soft_m)
             time_s += retry.solve_time
             iters += retry.iterations
-            if retry.success:
+            if retry.success and (not sol.success
+                                  or retry.separation_shortfall_m < sol.separation_shortfall_m - 1.0):
                 sol = retry
         return sol, time_s, iters
 
@@ -279,7 +290,7 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
     records: list[ReplanRecord] = []
     replanned: list[int] = []
     passes = 0
-    failed: set[int] = set()  # a sub-problem that failed is not posed again in later passes
+    failed: set[int] = set()  # a sub-problem that failed (or fell short) is not posed again
     while not report.clean and passes < s.max_passes:
         members = [b for b in report.involved if (replannable is None or b in replannable) and b not in failed]
         if not members:
@@ -294,7 +305,7 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
             rec, traj, cost = solve_one(b, obstacles, passes)
             if traj is not None:
                 trajs[b], costs[b] = traj, cost
-            else:
+            if traj is None or rec.shortfall_m > s.shortfall_tolerance_m:
                 failed.add(b)
             records.append(rec)
             replanned.append(b)
@@ -346,13 +357,15 @@ class SequentialReplanner:
 
         def solve_one(b, obstacles, pass_index):
             prev = current[b]
-            sol, time_s, iters = self.avoidance.solve(prev, [trajs[j] for j in obstacles], self.settings.d_request)
+            sol, time_s, iters = self.avoidance.solve(prev, [trajs[j] for j in obstacles], self.settings.d_request,
+                                                      self.settings.d_request - self.settings.d_s)
             if sol.success:
                 current[b] = sol
             rec = ReplanRecord(parafoil=b, pass_index=pass_index, obstacles=obstacles, success=sol.success,
                                status=sol.status, iterations=iters, solve_time_s=time_s,
                                control_energy_before=prev.control_energy,
-                               control_energy_after=current[b].control_energy, kept_previous=not sol.success)
+                               control_energy_after=current[b].control_energy, kept_previous=not sol.success,
+                               shortfall_m=sol.separation_shortfall_m if sol.success else float("nan"))
             return rec, (sol.trajectory if sol.success else None), current[b].control_energy
 
         res = replan_passes(trajs, costs, self.settings, solve_one, t_start)
