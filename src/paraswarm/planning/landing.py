@@ -630,8 +630,10 @@ class LandingOCP:
             "clip_inactive_lam": True,
             "sens_linsol": "mumps",
         }
-        if self.n_obstacles:
-            opts["expand"] = True  # scalar graph: ~3x faster evaluations with the separation rows
+        # Scalar (SX) graph: the Jacobian and Hessian evaluations dominate an iteration
+        # of the MX graph; expanded, a guidance re-plan takes 14 ms instead of 36 (same
+        # iterates to 1e-12 m) and the separation rows evaluate ~3x faster.
+        opts["expand"] = True
         if warm:
             # Near a previous solution of the same problem the barrier can start near
             # zero, the iterate on its bounds. The collision-avoidance problem starts
