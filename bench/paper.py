@@ -1,6 +1,6 @@
 """The paper's closed-loop experiment over several seeds (Section IV; docs/reproduction.md).
 
-Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction]
+Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -30,19 +30,22 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--no-replan", action="store_true")
     ap.add_argument("--no-correction", action="store_true")
+    ap.add_argument("--no-nmpc-separation", action="store_true", help="the NMPC ignores the neighbours")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     st = RunSettings(agent=AgentSettings(correction=not args.no_correction), replanning=not args.no_replan,
                      jobs=args.jobs)
+    if args.no_nmpc_separation:
+        st = dataclasses.replace(st, neighbour_radius_m=0.0)
     if args.buffer is not None:
         st = dataclasses.replace(st, separation_buffer_m=args.buffer)
     if args.proximity is not None:
         st = dataclasses.replace(st, proximity_horizon_s=args.proximity)
     print(f"{sc.name}: {sc.n} parafoils, turbulence {sc.wind.turbulence}, dispersion {sc.vehicle.aero_dispersion}, "
           f"replanning {st.replanning}, correction {st.agent.correction}, buffer {st.separation_buffer_m} m, "
-          f"proximity {st.proximity_horizon_s} s, "
+          f"proximity {st.proximity_horizon_s} s, NMPC separation {st.neighbour_radius_m > 0}, "
           f"jobs {st.jobs}")
     print(f"{'seed':>4} {'max err':>8} {'mean err':>8} {'max ctr':>8} {'min sep':>8} {'viol':>4} {'fail':>4} "
           f"{'late':>4} {'guid max':>8} {'repl max':>8} {'nmpc med':>8} {'nmpc max':>8} {'corr max':>8} {'RTF':>6}")

@@ -350,6 +350,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--no-correction", is_flag=True, help="Do not correct the kinematic model (eq. 26).")
 @click.option("--estimate-wind", is_flag=True, help="Estimate the constant wind jointly with eq. 26's lambda.")
 @click.option("--no-replan", is_flag=True, help="Detect conflicts but never replan (the paper's Fig. 14).")
+@click.option("--no-nmpc-separation", is_flag=True,
+              help="The NMPC ignores the neighbours (no reactive separation term; the paper's NMPC).")
 @click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]),
               default="sequential", show_default=True, help="The initial collision-free plan.")
 @click.option("--compare-centralized", is_flag=True,
@@ -361,8 +363,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
               help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart).")
 def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool, estimate_wind: bool,
-            no_replan: bool, method: str, compare_centralized: bool, centralized_max_time: float, compare: bool,
-            verify_pricing: bool) -> None:
+            no_replan: bool, no_nmpc_separation: bool, method: str, compare_centralized: bool,
+            centralized_max_time: float, compare: bool, verify_pricing: bool) -> None:
     """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
     import dataclasses
@@ -379,7 +381,8 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
     agent = AgentSettings(correction=not no_correction, moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
     settings = RunSettings(agent=agent, replanning=not no_replan, method=method,
                            compare_centralized=compare_centralized, centralized_max_time_s=centralized_max_time,
-                           verify_pricing=verify_pricing, jobs=jobs, only=None if only is None else (only - 1,))
+                           verify_pricing=verify_pricing, jobs=jobs, only=None if only is None else (only - 1,),
+                           neighbour_radius_m=0.0 if no_nmpc_separation else RunSettings.neighbour_radius_m)
     out.mkdir(parents=True, exist_ok=True)
     progress = _Progress()
 
@@ -400,9 +403,9 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
         if not no_correction:
             variants.append(("no_correction", dataclasses.replace(settings, agent=dataclasses.replace(
                 agent, correction=False), verify_pricing=False, compare_centralized=False)))
-        if not no_replan and (only is None and sc.n > 1):
+        if not no_replan and (only is None and sc.n > 1):  # Fig. 14: no collision avoidance in flight at all
             variants.append(("no_replan", dataclasses.replace(settings, replanning=False, verify_pricing=False,
-                                                              compare_centralized=False)))
+                                                              compare_centralized=False, neighbour_radius_m=0.0)))
         for name, st in variants:
             c = fly(sc, seed, st, progress=show(f"comparison {name.replace('_', ' ')}"))
             progress.done()
@@ -412,6 +415,7 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
             companions[name] = c
     summary = write_run(out, res, sc, companions, extra={
         "settings": {"correction": not no_correction, "estimate_wind": estimate_wind, "replanning": not no_replan,
+                     "nmpc_separation": not no_nmpc_separation,
                      "method": method, "jobs": jobs, "only": only}})
     err = summary["max_landing_error_m"]
     click.echo(f"{sc.name}, seed {seed}: {len(res.flown)} parafoils, max landing error "

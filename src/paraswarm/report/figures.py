@@ -329,7 +329,7 @@ def run_figures(out: "str | Path", res, sc, rows: np.ndarray, companions: dict |
     f, ax = plt.subplots(figsize=(8, 4.5))
     runs = [("with replanning", res, "-")]
     if companions.get("no_replan") is not None:
-        runs.append(("without replanning", companions["no_replan"], "--"))
+        runs.append(("without replanning (nor NMPC separation)", companions["no_replan"], "--"))
     for lab, run, style in runs:
         tt, pairs, d = flight_separation(run.sim)
         if pairs:
