@@ -470,9 +470,10 @@ class LandingOCP:
         ``frozen`` may hold fewer trajectories than ``n_obstacles``; the rest are
         placed far below the ground (no constraint). A frozen parafoil is held at its
         first state before its trajectory starts and is dropped ``LANDED_DROP * d_s``
-        below the ground after its touchdown. The half-space normals point from each
-        obstacle to ``current`` (the parafoil's present trajectory) at the check times
-        for duration ``T_center`` (straight up where the two coincide).
+        below the ground after its touchdown. The half-space normals and demands are
+        linearised about ``current`` (the parafoil's present trajectory) at the check
+        times for duration ``T_center`` (:meth:`_halfspace_rows`; without ``current``
+        the normals are vertical placeholders and the demand ``d_s`` plus the margin).
         """
         if len(frozen) > self.n_obstacles:
             raise ValueError(f"{len(frozen)} frozen trajectories for a problem built for {self.n_obstacles}")
@@ -482,20 +483,18 @@ class LandingOCP:
         times = t0 + np.outer(tau, Tm)  # (n, M) absolute
         out = [np.array([T_center, window])]
         t_now = t0 + tau * T_center
-        r_now = current.state(t_now)[:, :3] if current is not None else None
+        up = np.tile([0.0, 0.0, 1.0], len(tau))
         for tr in frozen:
             r = self._obstacle_positions(tr, times, d_s)  # (n, M, 3)
             out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
             d_req = self._required_distance(current, tr, t_now, tau * T_center, d_s)
+            normals = up  # the ball form does not read them
             if self.settings.avoidance_form == "halfspace" and current is not None:
                 normals, d_req = self._halfspace_rows(current, tr, t_now, tau * T_center, d_req, d_s)
-            else:
-                normals = self._normals(r_now, tr, t_now, d_s, current)
             out.append(normals)
             out.append(d_req)
         far = np.zeros((M, len(tau), 3))
         far[..., 2] = -1e3
-        up = np.tile([0.0, 0.0, 1.0], len(tau))
         for _ in range(self.n_obstacles - len(frozen)):
             out.extend([far.ravel(), up, np.full(len(tau), d_s + self.settings.avoidance_margin_m)])
         return np.concatenate(out)
@@ -569,40 +568,6 @@ class LandingOCP:
         n[inactive, 2] = np.where(dz[inactive] >= 0, 1.0, -1.0)
         need = np.where(inactive, np.maximum(np.abs(dz), 1e-3) / 2.0, need)
         return n.ravel(), need
-
-    def _normals(self, r_now, tr: KinematicTrajectory, t_now, d_s, current=None) -> np.ndarray:
-        """Half-space normals: from the obstacle to the current trajectory at each check
-        time. Where the current trajectory comes within ``d_s`` of the obstacle that
-        direction is ill-defined (arbitrary where the paths cross); there the normal is
-        the component of the relative position perpendicular to the relative velocity
-        (the miss direction of the encounter: pass, don't stop), and on a collision
-        course, the horizontal perpendicular to the relative velocity on the side of
-        the present relative position."""
-        n = np.zeros((len(t_now), 3))
-        n[:, 2] = 1.0
-        if r_now is None:
-            return n.ravel()
-        diff = r_now - self._obstacle_positions(tr, t_now, d_s)
-        norm = np.linalg.norm(diff, axis=1)
-        ok = norm > 1e-6
-        n[ok] = diff[ok] / norm[ok, None]
-        close = np.flatnonzero(norm < d_s)
-        if current is None or close.size == 0:
-            return n.ravel()
-        v = _relative_velocity(current, tr, t_now[close])
-        vv = np.maximum(np.sum(v * v, axis=1), 1e-12)
-        perp = diff[close] - v * (np.sum(diff[close] * v, axis=1) / vv)[:, None]
-        pn = np.linalg.norm(perp, axis=1)
-        side = np.stack([-v[:, 1], v[:, 0], np.zeros(len(close))], axis=1)
-        sn = np.linalg.norm(side, axis=1)
-        present = diff[0] if norm[0] > 1e-6 else np.array([1.0, 0.0, 0.0])
-        for k, c in enumerate(close):
-            if pn[k] > 1.0:
-                n[c] = perp[k] / pn[k]
-            elif sn[k] > 1e-6:
-                s_ = side[k] / sn[k]
-                n[c] = s_ if s_ @ present >= 0 else -s_
-        return n.ravel()
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)``: equalities, then the separation inequalities (>= 0)."""
