@@ -33,6 +33,7 @@ def main() -> None:
     ap.add_argument("--no-nmpc-separation", action="store_true", help="the NMPC ignores the neighbours")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
+    ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     st = RunSettings(agent=AgentSettings(correction=not args.no_correction), replanning=not args.no_replan,
@@ -41,6 +42,8 @@ def main() -> None:
         st = dataclasses.replace(st, neighbour_radius_m=0.0)
     if args.buffer is not None:
         st = dataclasses.replace(st, separation_buffer_m=args.buffer)
+    if args.cooldown is not None:
+        st = dataclasses.replace(st, proximity_cooldown_s=args.cooldown)
     if args.proximity is not None:
         st = dataclasses.replace(st, proximity_horizon_s=args.proximity)
     print(f"{sc.name}: {sc.n} parafoils, turbulence {sc.wind.turbulence}, dispersion {sc.vehicle.aero_dispersion}, "

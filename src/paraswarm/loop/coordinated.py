@@ -69,8 +69,10 @@ class RunSettings:
         Every control period the coordinator extrapolates each airborne pair's measured
         relative motion this far ahead; a pair that would come within ``d_s +
         buffer`` re-plans at once, off its schedule, with the replanning that follows
-        (at most once per ``terminal_period_s`` per agent; 0 disables; beyond the paper,
-        whose gusts are otherwise met only at the next 0.1 Hz round).
+        (at most once per ``proximity_cooldown_s`` per agent; 0 disables; beyond the
+        paper, whose gusts are otherwise met only at the next 0.1 Hz round).
+    proximity_cooldown_s : float
+        Least time between two proximity-triggered re-plans of one agent, s.
     replan_floor_m : float
         Below this altitude an agent no longer re-solves for separation (it stays a
         frozen obstacle for the others): its last seconds belong to the landing, and
@@ -94,6 +96,7 @@ class RunSettings:
     verify_pricing: bool = False
     separation_buffer_m: float = 20.0
     proximity_horizon_s: float = 10.0
+    proximity_cooldown_s: float = 1.0
     replan_floor_m: float = 150.0
     neighbour_radius_m: float = 400.0
     jobs: int = 1
@@ -238,7 +241,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     z_f = sc.landing.altitude
     t = 0.0
     last_extra: dict[int, float] = {}
-    cooldown = settings.agent.terminal_period_s
+    cooldown = settings.proximity_cooldown_s
     while sim.airborne.any():
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
