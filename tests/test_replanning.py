@@ -301,3 +301,27 @@ def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):
         assert a.separation_shortfall_m < 1e-3
         np.testing.assert_allclose(a.trajectory.nodes, b.trajectory.nodes, atol=0.05)
         assert a.control_energy == pytest.approx(b.control_energy, rel=1e-4)
+
+
+@pytest.mark.parametrize("form", ["ball", "halfspace"])
+def test_separation_shortfall_is_in_metres_for_both_forms(form):
+    """The reported shortfall of a plan, computed directly from the trajectories: for the
+    ball, the largest (demanded - actual) distance at the check points; for the
+    half-space, an inner approximation, at least that and at most the demand (a
+    head-on pair at one altitude)."""
+    ocp = LandingOCP(LandingSettings(avoidance_form=form, avoidance_recovery_mps2=50.0), n_obstacles=1)
+    problem, other = _head_on(ocp, 400.0)
+    plan = LandingOCP().solve(problem)
+    T = plan.trajectory.duration
+    P = np.concatenate([problem.parameters(plan.psi_target),
+                        ocp.obstacle_parameters([other], 0.0, 50.0, T, 1.0, plan.trajectory)])
+    tau = ocp.check_times(T)
+    demand = ocp._required_distance(plan.trajectory, other, tau, tau, 50.0)
+    dist = np.linalg.norm(plan.trajectory.state(tau)[:, :3] - other.state(tau)[:, :3], axis=1)
+    expected = max(0.0, float(np.max(demand - dist)))
+    assert expected > 40.0  # the straight plans collide
+    got = ocp._shortfall_m(ocp._fit(plan.w), P)
+    if form == "ball":
+        assert got == pytest.approx(expected, rel=1e-6)
+    else:
+        assert expected - 1e-6 <= got <= float(np.max(demand)) + 1e-6

@@ -34,15 +34,6 @@ from .collocation import radau_basis
 from .sensitivity import KKTSensitivity
 from .trajectory import KinematicTrajectory
 
-def _lagrange(s, m: int, M: int):
-    """The Lagrange basis polynomial of node ``m`` on the nodes ``0..M-1``, at ``s``."""
-    out = 1.0
-    for k in range(M):
-        if k != m:
-            out = out * (s - k) / (m - k)
-    return out
-
-
 __all__ = ["LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP", "P_THETA", "N_P"]
 
 #: Index slice of the landing point (theta_x, theta_y) in the parameter vector.
@@ -301,6 +292,15 @@ class LandingSolution:
         return {"success": self.success, "status": self.status, "iterations": self.iterations,
                 "solve_time_s": self.solve_time, "beta_ok": self.beta_ok,
                 "terminal_multipliers_inf": float(np.max(np.abs(self.terminal_multipliers)))}
+
+
+def _lagrange(s, m: int, M: int):
+    """The Lagrange basis polynomial of node ``m`` on the nodes ``0..M-1``, at ``s``."""
+    out = 1.0
+    for k in range(M):
+        if k != m:
+            out = out * (s - k) / (m - k)
+    return out
 
 
 def _relative_velocity(current: KinematicTrajectory, other: KinematicTrajectory, times,
@@ -801,9 +801,21 @@ class LandingOCP:
             solver = self.warm_solver
         st["iter_count"] = iters
         out = self._result(problem, sol, elapsed, psi_target, st)
-        rows = np.asarray(self._sep_fun(out.w, Pfull)).ravel()
-        out.separation_shortfall_m = float(max(0.0, -rows.min(initial=0.0)) * self.HALFSPACE_SCALE_M)
+        out.separation_shortfall_m = self._shortfall_m(out.w, Pfull)
         return out
+
+    def _shortfall_m(self, w: np.ndarray, Pfull: np.ndarray) -> float:
+        """The largest shortfall (m) of the separation rows at ``w`` (0 if all hold)."""
+        rows = np.asarray(self._sep_fun(w, Pfull)).ravel()
+        if self.settings.avoidance_form == "halfspace":
+            return float(max(0.0, -rows.min(initial=0.0)) * self.HALFSPACE_SCALE_M)
+        # ball rows ||r - r_s||^2 / d^2 - 1: the distance is d sqrt(1 + row)
+        n = len(self.check_times(1.0))
+        M = self.settings.avoidance_window_samples
+        size = 3 * n * M + 4 * n
+        d = np.concatenate([Pfull[N_P + 2 + o * size + 3 * n * M + 3 * n:N_P + 2 + (o + 1) * size]
+                            for o in range(self.n_obstacles)])
+        return float(max(0.0, np.max(d * (1.0 - np.sqrt(np.maximum(1.0 + rows, 0.0))))))
 
     def _fit(self, v: np.ndarray) -> np.ndarray:
         """A primal (or bound-multiplier) vector of this problem from one of another
