@@ -31,6 +31,7 @@ def main() -> None:
     ap.add_argument("--no-replan", action="store_true")
     ap.add_argument("--no-correction", action="store_true")
     ap.add_argument("--no-nmpc-separation", action="store_true", help="the NMPC ignores the neighbours")
+    ap.add_argument("--range-reserve", type=float, default=None, help="AgentSettings.range_reserve")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
@@ -38,6 +39,8 @@ def main() -> None:
     sc = load_scenario(args.scenario)
     st = RunSettings(agent=AgentSettings(correction=not args.no_correction), replanning=not args.no_replan,
                      jobs=args.jobs)
+    if args.range_reserve is not None:
+        st = dataclasses.replace(st, agent=dataclasses.replace(st.agent, range_reserve=args.range_reserve))
     if args.no_nmpc_separation:
         st = dataclasses.replace(st, neighbour_radius_m=0.0)
     if args.buffer is not None:
