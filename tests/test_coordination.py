@@ -183,6 +183,14 @@ def test_run_settings_reject_bad_values():
         RunSettings(method="telepathy")
     with pytest.raises(ValueError, match="jobs must be >= 0"):
         RunSettings(jobs=-2)
+    with pytest.raises(ValueError, match="RunSettings.neighbour_radius_m"):
+        RunSettings(neighbour_radius_m=-1.0)
+    with pytest.raises(ValueError, match="RunSettings.proximity_cooldown_s"):
+        RunSettings(proximity_cooldown_s=-1.0)
+    with pytest.raises(ValueError, match="AgentSettings.range_reserve"):
+        AgentSettings(range_reserve=1.0)
+    with pytest.raises(ValueError, match="AgentSettings.nmpc_separation_margin_m"):
+        AgentSettings(nmpc_separation_margin_m=-5.0)
 
 
 def test_multiprocess_loop_flies_the_in_process_flight(sc):

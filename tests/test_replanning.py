@@ -89,6 +89,13 @@ def test_replan_settings_reject_bad_values(kw, msg):
         ReplanSettings(**kw)
 
 
+@pytest.mark.parametrize("kw", [{"avoidance_elastic_weight": -1.0}, {"avoidance_buffer_weight": -1.0},
+                                {"avoidance_form": "cube"}])
+def test_landing_settings_reject_bad_avoidance_values(kw):
+    with pytest.raises(ValueError, match=f"LandingSettings.{next(iter(kw))}"):
+        LandingSettings(**kw)
+
+
 # ------------------------------------------------------------------ replanning
 @pytest.fixture(scope="module")
 def paper_plan():

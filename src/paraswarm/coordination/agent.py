@@ -63,8 +63,10 @@ class AgentSettings:
         ``reserve_full_altitude_m`` to zero at ``terminal_altitude_m`` (a surplus left
         for the last seconds cannot be turned away at the planner's turn radius).
         Undershoot is what a gust makes unrecoverable (the brake extends the glide by
-        at most 13 %); 5 % took the landings more than 10 m short on 10 paper seeds
-        (``bench/paper.py --no-replan``) from 7 to 2, 10 % overshot instead.
+        at most 13 %), and avoidance detours spend range: on 10 paper seeds
+        (``bench/paper.py``) 5 % gives a mean landing error of 8.40 m against 12.05 m
+        without (10 % overshoots instead); for one parafoil flown alone it does not
+        help (docs/reproduction.md).
     correction : bool
         Apply eq. 26 before each re-plan.
     correction_start_s : float
@@ -118,6 +120,13 @@ class AgentSettings:
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
     landing: LandingSettings = field(default_factory=LandingSettings)
+
+    def __post_init__(self):
+        if not 0.0 <= self.range_reserve < 1.0:
+            raise ValueError(f"AgentSettings.range_reserve must lie in [0, 1), got {self.range_reserve}")
+        if self.nmpc_separation_margin_m < 0:
+            raise ValueError("AgentSettings.nmpc_separation_margin_m must be >= 0 (m), "
+                             f"got {self.nmpc_separation_margin_m}")
 
 
 @dataclass(frozen=True)

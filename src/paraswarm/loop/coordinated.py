@@ -107,6 +107,8 @@ class RunSettings:
             raise ValueError(f"RunSettings.method must be one of {', '.join(INITIAL_METHODS)}; got {self.method!r}")
         if self.jobs < 0:
             raise ValueError(f"RunSettings.jobs must be >= 0 (0: one worker per agent), got {self.jobs}")
+        if self.proximity_cooldown_s < 0:
+            raise ValueError(f"RunSettings.proximity_cooldown_s must be >= 0 (s), got {self.proximity_cooldown_s}")
         if self.neighbour_radius_m < 0:
             raise ValueError(f"RunSettings.neighbour_radius_m must be >= 0 (m; 0: none), got {self.neighbour_radius_m}")
 
