@@ -96,6 +96,13 @@ def test_landing_settings_reject_bad_avoidance_values(kw):
         LandingSettings(**kw)
 
 
+def test_avoidance_solve_rejects_a_negative_soft_tier():
+    ocp = LandingOCP(n_obstacles=1)
+    problem, other = _head_on(ocp, 400.0)
+    with pytest.raises(ValueError, match="soft_m"):
+        ocp.solve(problem, frozen=[other], d_s=50.0, soft_m=-1.0)
+
+
 # ------------------------------------------------------------------ replanning
 @pytest.fixture(scope="module")
 def paper_plan():

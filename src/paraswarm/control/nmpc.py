@@ -35,7 +35,7 @@ import numpy as np
 from ..codegen import compiled
 from ..models.params import ParafoilParams
 from ..models.sixdof import dynamics_functions, rk4_steps
-from ..models.trim import turn_rate_curve
+from ..models.trim import kinematic_speeds, turn_rate_curve
 
 __all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "TurnRateMap"]
 
@@ -208,7 +208,6 @@ class NMPCTracker:
             Pv.append(xv[sel])
         self._horizon = compiled(ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)]))
         self._horizon_value = compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)]))
-        from ..models.trim import kinematic_speeds
         ks = kinematic_speeds(self.params, s.trim_brake)
         self._vh, self._vd = ks.v_h, ks.v_d
         q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi, s.q_energy])
@@ -311,11 +310,14 @@ class NMPCTracker:
     def _residuals(self, x0, U, ref, uref, W):
         """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
         P, dP = self._horizon(x0, U, self.wind)
-        dP = np.asarray(dP)
+        P, dP = np.asarray(P).ravel(), np.asarray(dP)
         blocks = [W @ dP, self._sr * np.eye(2 * self.settings.horizon)]
+        parts = [W @ (P - ref.ravel()), self._sr * (U - uref)]
         if self._nb is not None:
-            blocks.append(self._separation(np.asarray(P).ravel(), dP)[1])
-        return self._residual_vector(P, U, ref, uref, W), np.vstack(blocks)
+            r_sep, J_sep = self._separation(P, dP)
+            parts.append(r_sep)
+            blocks.append(J_sep)
+        return np.concatenate(parts), np.vstack(blocks)
 
     def _residual_vector(self, P, U, ref, uref, W) -> np.ndarray:
         P = np.asarray(P).ravel()

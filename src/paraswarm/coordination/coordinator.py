@@ -119,7 +119,7 @@ class Coordinator:
             before = costs[b]
             msg = self.transport.call(a, "replan", ReplanRequest(
                 agent=a, t=t, frozen=[trajs[j] for j in obstacles], obstacles=[agents[j] for j in obstacles],
-                d_s=rp.d_request, pass_index=pass_index, soft_m=rp.d_request - rp.d_s))
+                d_s=rp.d_request, pass_index=pass_index, soft_m=rp.soft_m))
             shortfall = msg.solution.separation_shortfall_m if msg.success else float("nan")
             self.events.emit("replan", t, agent=a + 1, pass_index=pass_index + 1,
                              obstacles=[agents[j] + 1 for j in obstacles], success=msg.success, status=msg.status,

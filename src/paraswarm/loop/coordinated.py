@@ -249,10 +249,11 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         airborne = [flown[k] for k in idx]
         states = {flown[k]: sim.x[k].copy() for k in idx}
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
+        pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
         due = coord.due(t, above) if t > 0 else []
         extra = []
         if t > 0 and settings.replanning and settings.proximity_horizon_s > 0 and len(above) > 1:
-            for a in _closing(sim, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
+            for a in _closing(pos, vel, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
                 eligible = a in above and a not in due and states[a][2] - z_f >= settings.replan_floor_m
                 if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
                     extra.append(a)
@@ -264,7 +265,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             low = {a for a in airborne if states[a][2] - z_f < settings.replan_floor_m}
             rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low)
             info["guidance_max_s"] = rec.guidance_max_s
-        near = _neighbours(sim, idx, flown, settings.neighbour_radius_m)
+        near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
         cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a)))
                               for a in airborne])
         U = sim.u.copy()
@@ -290,13 +291,13 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             progress(t, int(sim.airborne.sum()), info)
 
 
-def _neighbours(sim: TruthSimulator, idx, flown, radius: float) -> dict:
-    """Per airborne agent, the others within ``radius`` (m): (K, 6) measured positions
-    and ground velocities (the NMPC's separation term); agents with none are absent."""
+def _neighbours(pos, vel, idx, flown, radius: float) -> dict:
+    """Per airborne agent (measured positions ``pos`` and ground velocities ``vel`` of the
+    vehicles ``idx``), the others within ``radius`` (m): (K, 6) positions and velocities
+    (the NMPC's separation term); agents with none are absent."""
     if radius <= 0 or len(idx) < 2:
         return {}
-    pos = sim.x[idx, :3]
-    q = np.hstack([pos, ground_velocity(sim.x[idx])])
+    q = np.hstack([pos, vel])
     d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
     out = {}
     for k in range(len(idx)):
@@ -306,11 +307,10 @@ def _neighbours(sim: TruthSimulator, idx, flown, radius: float) -> dict:
     return out
 
 
-def _closing(sim: TruthSimulator, idx, flown, horizon: float, d: float) -> list[int]:
-    """Agents of pairs whose measured relative motion, extrapolated straight for
-    ``horizon`` s, comes within ``d`` (ground-frame velocities from the body velocities)."""
-    pos = sim.x[idx, :3]
-    vel = ground_velocity(sim.x[idx])
+def _closing(pos, vel, idx, flown, horizon: float, d: float) -> list[int]:
+    """Agents of pairs whose measured relative motion (positions ``pos``, ground
+    velocities ``vel`` of the vehicles ``idx``), extrapolated straight for ``horizon`` s,
+    comes within ``d``."""
     dp = pos[:, None, :] - pos[None, :, :]
     dv = vel[:, None, :] - vel[None, :, :]
     vv = np.maximum(np.sum(dv * dv, axis=2), 1e-12)

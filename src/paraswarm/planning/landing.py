@@ -335,9 +335,7 @@ class LandingOCP:
         U = ca.MX.sym("U", K)
         sp = ca.MX.sym("sp", 4)
         sn = ca.MX.sym("sn", 4)
-        n_chk = K * s.avoidance_checks_per_element
-        n_obs_p = 3 * n_chk * s.avoidance_window_samples + 4 * n_chk  # per obstacle: samples, normals, d_eff
-        P = ca.MX.sym("P", N_P + (2 + self.n_obstacles * n_obs_p if self.n_obstacles else 0))
+        P = ca.MX.sym("P", N_P + (2 + self.n_obstacles * self._slot(0)[3] if self.n_obstacles else 0))
         th = P[_P_KIN]
         C = self.basis.C
         h = T / K
@@ -405,6 +403,17 @@ class LandingOCP:
     #: Length (m) by which the half-space rows of eq. 24 are divided.
     HALFSPACE_SCALE_M = 50.0
 
+    def _slot(self, o: int):
+        """Obstacle ``o``'s parameters in the tail after ``(T_c, W)``: the slices of its
+        frozen samples (3 n M), half-space normals (3 n) and demanded distances (n) for
+        ``n`` check points, and the slot's length."""
+        n = self.settings.elements * self.settings.avoidance_checks_per_element
+        M = self.settings.avoidance_window_samples
+        size = 3 * n * M + 4 * n
+        base = 2 + o * size
+        return (slice(base, base + 3 * n * M), slice(base + 3 * n * M, base + 3 * n * M + 3 * n),
+                slice(base + 3 * n * M + 3 * n, base + size), size)
+
     def _avoidance_constraints(self, X, T, Pobs):
         """Eq. 24: ``||r(t_j) - r_s(t_j)||^2 - d_s^2 >= 0`` at every collocation time.
 
@@ -430,17 +439,16 @@ class LandingOCP:
         s = (T - Tc + W) / (2 * W) * (M - 1)  # position on the window grid, 0..M-1
         hats = ca.vertcat(*[_lagrange(s, m, M) for m in range(M)])
         out = []
-        size = 3 * n * M + 4 * n
         for o in range(self.n_obstacles):
-            base = 2 + o * size
-            Q = ca.reshape(Pobs[base:base + 3 * n * M], 3 * n, M)
+            samples, normal_slice, demand, _ = self._slot(o)
+            Q = ca.reshape(Pobs[samples], 3 * n, M)
             r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
-            d_eff = Pobs[base + 3 * n * M + 3 * n:base + size]  # per check point, m
+            d_eff = Pobs[demand]  # per check point, m
             if self.settings.avoidance_form == "ball":
                 # eq. 24, scaled (a shortfall of x metres reads about 2 x / d)
                 out.append(ca.sum1((Xc - r_s) ** 2).T / d_eff ** 2 - 1.0)
             else:  # half-space n . (r - r_s) >= d: inside eq. 24's feasible set, linear in r
-                normals = ca.reshape(Pobs[base + 3 * n * M:base + 3 * n * M + 3 * n], 3, n)
+                normals = ca.reshape(Pobs[normal_slice], 3, n)
                 # Scaled by a fixed length, not by d: a near-term row's demand can be
                 # small or negative (the recovery cap), and dividing by it would make the
                 # row's gradient arbitrarily large.
@@ -747,8 +755,10 @@ class LandingOCP:
             raise ValueError("LandingOCP.solve: frozen trajectories given to a problem built without obstacles")
         if self.n_obstacles and d_s is None:
             raise ValueError("LandingOCP.solve: d_s is required for a problem with obstacles")
+        if soft_m < 0:
+            raise ValueError(f"LandingOCP.solve: soft_m must be >= 0 (m), got {soft_m}")
         lbw, ubw = self.bounds(problem)
-        soft = max(float(soft_m), 0.0) / self.HALFSPACE_SCALE_M
+        soft = float(soft_m) / self.HALFSPACE_SCALE_M
         ubw[self._idx_B] = soft
         lbg, ubg = self.constraint_bounds()
         if isinstance(warm, LandingSolution) and warm.lam_g.size not in (self.n_g, self._n_eq):
@@ -810,11 +820,7 @@ class LandingOCP:
         if self.settings.avoidance_form == "halfspace":
             return float(max(0.0, -rows.min(initial=0.0)) * self.HALFSPACE_SCALE_M)
         # ball rows ||r - r_s||^2 / d^2 - 1: the distance is d sqrt(1 + row)
-        n = len(self.check_times(1.0))
-        M = self.settings.avoidance_window_samples
-        size = 3 * n * M + 4 * n
-        d = np.concatenate([Pfull[N_P + 2 + o * size + 3 * n * M + 3 * n:N_P + 2 + (o + 1) * size]
-                            for o in range(self.n_obstacles)])
+        d = np.concatenate([Pfull[N_P:][self._slot(o)[2]] for o in range(self.n_obstacles)])
         return float(max(0.0, np.max(d * (1.0 - np.sqrt(np.maximum(1.0 + rows, 0.0))))))
 
     def _fit(self, v: np.ndarray) -> np.ndarray:

@@ -95,6 +95,12 @@ class ReplanSettings:
         """The separation demanded of each sub-problem, ``d_plan + request_margin_m``, m."""
         return self.d_plan + self.request_margin_m
 
+    @property
+    def soft_m(self) -> float:
+        """The part of :attr:`d_request` beyond ``d_s`` (buffer and margin), m: the
+        sub-problems' soft tier (:meth:`LandingOCP.solve`)."""
+        return self.d_request - self.d_s
+
     def __post_init__(self):
         if not self.d_s > 0:
             raise ValueError(f"ReplanSettings.d_s must be positive (m), got {self.d_s}")
@@ -358,7 +364,7 @@ class SequentialReplanner:
         def solve_one(b, obstacles, pass_index):
             prev = current[b]
             sol, time_s, iters = self.avoidance.solve(prev, [trajs[j] for j in obstacles], self.settings.d_request,
-                                                      self.settings.d_request - self.settings.d_s)
+                                                      self.settings.soft_m)
             if sol.success:
                 current[b] = sol
             rec = ReplanRecord(parafoil=b, pass_index=pass_index, obstacles=obstacles, success=sol.success,
