@@ -12,7 +12,6 @@ factor (flight time / wall time of the run in this process).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -37,18 +36,15 @@ def main() -> None:
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
-    st = RunSettings(agent=AgentSettings(correction=not args.no_correction), replanning=not args.no_replan,
-                     jobs=args.jobs)
+    agent_kw = {"correction": not args.no_correction}
     if args.range_reserve is not None:
-        st = dataclasses.replace(st, agent=dataclasses.replace(st.agent, range_reserve=args.range_reserve))
+        agent_kw["range_reserve"] = args.range_reserve
+    run_kw = {name: value for name, value in (("separation_buffer_m", args.buffer),
+                                              ("proximity_cooldown_s", args.cooldown),
+                                              ("proximity_horizon_s", args.proximity)) if value is not None}
     if args.no_nmpc_separation:
-        st = dataclasses.replace(st, neighbour_radius_m=0.0)
-    if args.buffer is not None:
-        st = dataclasses.replace(st, separation_buffer_m=args.buffer)
-    if args.cooldown is not None:
-        st = dataclasses.replace(st, proximity_cooldown_s=args.cooldown)
-    if args.proximity is not None:
-        st = dataclasses.replace(st, proximity_horizon_s=args.proximity)
+        run_kw["neighbour_radius_m"] = 0.0
+    st = RunSettings(agent=AgentSettings(**agent_kw), replanning=not args.no_replan, jobs=args.jobs, **run_kw)
     print(f"{sc.name}: {sc.n} parafoils, turbulence {sc.wind.turbulence}, dispersion {sc.vehicle.aero_dispersion}, "
           f"replanning {st.replanning}, correction {st.agent.correction}, buffer {st.separation_buffer_m} m, "
           f"proximity {st.proximity_horizon_s} s, NMPC separation {st.neighbour_radius_m > 0}, "
