@@ -58,6 +58,15 @@ def test_radau_basis_integrates_and_differentiates_polynomials_exactly(d):
         assert b.B @ vals == pytest.approx(1.0 / (p + 1))
 
 
+@pytest.mark.parametrize("d", [1, 2, 3, 5])
+def test_radau_weights_are_the_lagrange_basis(d):
+    b = radau_basis(d)
+    np.testing.assert_allclose(b.weights(b.tau), np.eye(d + 1), atol=1e-12)  # l_r(tau_j) = delta_rj
+    s = np.linspace(-0.2, 1.3, 17)  # also outside [0, 1]: the polynomial itself
+    for p in range(d + 1):
+        np.testing.assert_allclose(b.interpolate((b.tau**p)[:, None], s)[:, 0], s**p, atol=1e-11)
+
+
 # ------------------------------------------------------------------- landing OCP
 def test_solutions_reach_the_centre_and_reintegrate_exactly(paper_refs, km):
     """Re-integrating eq. 10 in closed form with the optimal piecewise-constant control

@@ -90,7 +90,7 @@ def test_replan_settings_reject_bad_values(kw, msg):
 
 
 @pytest.mark.parametrize("kw", [{"avoidance_elastic_weight": -1.0}, {"avoidance_buffer_weight": -1.0},
-                                {"avoidance_form": "cube"}])
+                                {"avoidance_form": "cube"}, {"avoidance_tol": 0.0}, {"tol": -1e-8}])
 def test_landing_settings_reject_bad_avoidance_values(kw):
     with pytest.raises(ValueError, match=f"LandingSettings.{next(iter(kw))}"):
         LandingSettings(**kw)
@@ -252,7 +252,7 @@ def test_halfspace_rows_are_horizontal_and_take_out_the_vertical_separation():
     tau = ocp.check_times(T)
     for dz, active in ((30.0, True), (60.0, False)):
         other = _straight(ocp, (0.0, -480.0, 1000.0 - dz), math.pi / 2, T)  # northbound, crossing at t = 30 s
-        n, need = ocp._halfspace_rows(own, other, tau, tau, np.full(tau.size, d), d)
+        n, need = ocp._halfspace_rows(*ocp._pair(own, other, tau, d), tau, np.full(tau.size, d))
         n = n.reshape(-1, 3)
         far = tau > 15.0  # beyond the near-term recovery cap
         if active:
@@ -330,7 +330,7 @@ def test_separation_shortfall_is_in_metres_for_both_forms(form):
     P = np.concatenate([problem.parameters(plan.psi_target),
                         ocp.obstacle_parameters([other], 0.0, 50.0, T, 1.0, plan.trajectory)])
     tau = ocp.check_times(T)
-    demand = ocp._required_distance(plan.trajectory, other, tau, tau, 50.0)
+    demand = ocp._required_distance(*ocp._pair(plan.trajectory, other, tau, 50.0), tau, 50.0)
     dist = np.linalg.norm(plan.trajectory.state(tau)[:, :3] - other.state(tau)[:, :3], axis=1)
     expected = max(0.0, float(np.max(demand - dist)))
     assert expected > 40.0  # the straight plans collide

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from paraswarm.codegen import compiled
+from paraswarm.codegen import codegen_enabled, compiled
 from paraswarm.models import ParafoilParams, SixDOF, glide
 from paraswarm.scenario import load_scenario
 from paraswarm.sim import SimConfig, TruthSimulator
@@ -128,3 +128,24 @@ def test_compiled_and_interpreted_functions_agree(monkeypatch):
         np.testing.assert_allclose(np.asarray(fc(v)), np.asarray(f(v)), rtol=1e-14)
     monkeypatch.setenv("PARASWARM_NO_CODEGEN", "1")
     assert compiled(f) is f
+
+
+def test_compiled_artifact_is_cached_per_expression(monkeypatch, tmp_path):
+    """Built once per expression graph: an identical function rebuilt in another call (as
+    in a new run) loads the cached artifact, a different one gets its own."""
+    monkeypatch.setenv("PARASWARM_CACHE", str(tmp_path))
+    if not codegen_enabled():
+        pytest.skip("no C compiler")
+
+    def make(scale):
+        x = ca.SX.sym("x", 2)
+        return ca.Function("paraswarm_cache_fn", [x], [scale * x[0] * x[1]])
+
+    compiled(make(2.0))
+    first = sorted(tmp_path.glob("*.so"))
+    stamp = first[0].stat().st_mtime_ns
+    again = compiled(make(2.0))
+    assert sorted(tmp_path.glob("*.so")) == first and first[0].stat().st_mtime_ns == stamp
+    assert float(again([3.0, 4.0])) == 24.0
+    other = compiled(make(5.0))
+    assert len(list(tmp_path.glob("*.so"))) == 2 and float(other([3.0, 4.0])) == 60.0

@@ -47,7 +47,9 @@ class AgentSettings:
     terminal_altitude_m, terminal_period_s : float
         Below this altitude the guidance re-plans every ``terminal_period_s`` instead
         (beyond the paper: the last seconds decide the landing error, and a 10 s old
-        plan has absorbed up to 10 s of gusts).
+        plan has absorbed up to 10 s of gusts). 2 s lands as well as 1 s (10 paper
+        seeds: mean 8.36 m against 8.40, per-seed max mean 22.72 m against 22.66)
+        with a third fewer guidance solves.
     altitude_sync : bool
         Sample the reference for the NMPC at the times where its altitude equals the
         vehicle's (the kinematic altitude is linear in time, so the reference is as
@@ -104,7 +106,7 @@ class AgentSettings:
 
     guidance_period_s: float | None = None
     terminal_altitude_m: float = 150.0
-    terminal_period_s: float = 1.0
+    terminal_period_s: float = 2.0
     altitude_sync: bool = True
     range_reserve: float = 0.05
     reserve_full_altitude_m: float = 400.0
@@ -214,7 +216,10 @@ def _toolkit(spec: AgentSpec):
            spec.safety_distance)
     if key not in _TOOLKITS:
         ocp = LandingOCP(s.landing)
-        ocp.solver, ocp.warm_solver, ocp.kkt_sensitivity  # noqa: B018 - set-up, not solve time
+        # Set-up, not solve time: the solver the guidance and the assignment start from
+        # (a primal guess) and the pricing's KKT solve; the warm-start instance is only
+        # a fallback's and is built if one is ever needed.
+        ocp.solver, ocp.kkt_sensitivity  # noqa: B018
         sep = s.nmpc.separation_m if s.nmpc.separation_m is not None else \
             spec.safety_distance + s.nmpc_separation_margin_m
         nmpc_settings = dataclasses.replace(s.nmpc, trim_brake=spec.trim_brake, period_s=spec.control_period_s,

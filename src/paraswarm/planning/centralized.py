@@ -117,7 +117,8 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                 # Same check points and demanded distance as eq. 25 (relative speeds
                 # from the initial guess).
                 ta = solutions[a].trajectory
-                d_c = ocp._required_distance(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], tau_c * T0[a], d_s)
+                d_c = ocp._required_distance(*ocp._pair(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], d_s),
+                                             tau_c * T0[a], d_s)
                 sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
     g = ca.vertcat(*G, *sep)
     n_sep = g.numel() - n * ocp.n_g

@@ -43,18 +43,24 @@ class RadauBasis:
     B: np.ndarray
 
     def weights(self, s) -> np.ndarray:
-        """Lagrange weights ``(len(s), d + 1)`` of the element nodes at ``s`` in [0, 1]."""
+        """Lagrange weights ``(len(s), d + 1)`` of the element nodes at ``s`` in [0, 1]
+        (exactly 1 and 0 at the nodes)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
-        L = np.ones((s.size, self.degree + 1))
-        for r in range(self.degree + 1):
-            for m in range(self.degree + 1):
-                if m != r:
-                    L[:, r] *= (s - self.tau[m]) / (self.tau[r] - self.tau[m])
-        return L
+        gaps = s[:, None, None] - self.tau[None, None, :]  # s - tau_m, broadcast over r
+        eye = np.eye(self.degree + 1, dtype=bool)[None]
+        return np.where(eye, 1.0, gaps).prod(axis=2) / _denominators(self.tau.tobytes())
 
     def interpolate(self, values: np.ndarray, s) -> np.ndarray:
         """Evaluate the element polynomial through ``values`` ((d + 1, n)) at ``s`` in [0, 1]."""
         return self.weights(s) @ values
+
+
+@lru_cache(maxsize=16)
+def _denominators(tau_bytes: bytes) -> np.ndarray:
+    """``prod_{m != r} (tau_r - tau_m)`` for each node ``r``."""
+    tau = np.frombuffer(tau_bytes, dtype=float)
+    gaps = tau[:, None] - tau[None, :]
+    return np.where(np.eye(tau.size, dtype=bool), 1.0, gaps).prod(axis=1)
 
 
 @lru_cache(maxsize=16)

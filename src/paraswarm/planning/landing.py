@@ -68,6 +68,11 @@ class LandingSettings:
         IPOPT time limit per solve, s.
     tol : float
         IPOPT convergence tolerance.
+    avoidance_tol : float
+        IPOPT convergence tolerance of eq. 25. 1e-5 saves ~15 % of its iterations on
+        the replans of a paper run, but the closed loop is sensitive to where each
+        replan stops: on 10 paper seeds it flew one pair within d_s (33 m) that the
+        default keeps 62 m apart (``bench/paper.py``), so the default is ``tol``'s.
     avoidance_window_s : float
         Half-width ``W`` (s) of the trust region on the final time within which the
         collision-avoidance problem (eq. 25) interpolates the frozen trajectories
@@ -139,6 +144,7 @@ class LandingSettings:
     avoidance_max_iter: int = 100
     max_cpu_time: float = 5.0
     tol: float = 1e-8
+    avoidance_tol: float = 1e-8
     avoidance_window_s: float = 1.0
     avoidance_window_samples: int = 5
     avoidance_mu_init: float = 0.1
@@ -156,6 +162,9 @@ class LandingSettings:
             raise ValueError(f"LandingSettings.degree must lie in 1..9, got {self.degree}")
         if not self.beta > 0:
             raise ValueError(f"LandingSettings.beta must be positive, got {self.beta}")
+        for name in ("tol", "avoidance_tol"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"LandingSettings.{name} must be positive (IPOPT tolerance), got {getattr(self, name)}")
         if not self.avoidance_window_s > 0:
             raise ValueError(f"LandingSettings.avoidance_window_s must be positive, got {self.avoidance_window_s}")
         if self.avoidance_checks_per_element < 1:
@@ -394,7 +403,6 @@ class LandingOCP:
         self.R_fun = ca.Function("R", [self._w], [R])
         self.R_grad = ca.Function("R_grad", [self._w], [ca.gradient(R, self._w)])
         self._nlp = {"x": self._w, "p": P, "f": J, "g": self._g}
-        self.solver = ca.nlpsol("landing", "ipopt", self._nlp, self._options(warm=False))
 
     # ------------------------------------------------------- collision avoidance
     #: How far below its touchdown point a landed obstacle is put (in units of d_s): a
@@ -495,10 +503,14 @@ class LandingOCP:
         for tr in frozen:
             r = self._obstacle_positions(tr, times, d_s)  # (n, M, 3)
             out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
-            d_req = self._required_distance(current, tr, t_now, tau * T_center, d_s)
             normals = up  # the ball form does not read them
-            if self.settings.avoidance_form == "halfspace" and current is not None:
-                normals, d_req = self._halfspace_rows(current, tr, t_now, tau * T_center, d_req, d_s)
+            if current is None:
+                d_req = np.full_like(t_now, d_s + self.settings.avoidance_margin_m)
+            else:
+                diff, v_rel = self._pair(current, tr, t_now, d_s)
+                d_req = self._required_distance(diff, v_rel, tau * T_center, d_s)
+                if self.settings.avoidance_form == "halfspace":
+                    normals, d_req = self._halfspace_rows(diff, v_rel, tau * T_center, d_req)
             out.append(normals)
             out.append(d_req)
         far = np.zeros((M, len(tau), 3))
@@ -507,7 +519,14 @@ class LandingOCP:
             out.extend([far.ravel(), up, np.full(len(tau), d_s + self.settings.avoidance_margin_m)])
         return np.concatenate(out)
 
-    def _required_distance(self, current, tr, t_now, t_rel, d_s) -> np.ndarray:
+    def _pair(self, current: KinematicTrajectory, tr: KinematicTrajectory, times, d_s: float):
+        """The pair on its current trajectories at ``times``: ``current``'s offset from
+        the obstacle ``tr`` (as eq. 24 sees it, :meth:`_obstacle_positions`) and its
+        velocity relative to it, both (n, 3), m and m/s."""
+        diff = current.state(times)[:, :3] - self._obstacle_positions(tr, times, d_s)
+        return diff, _relative_velocity(current, tr, times)
+
+    def _required_distance(self, diff, v_rel, t_rel, d_s) -> np.ndarray:
         """Distance to demand at each check point so that ``d_s`` holds between them.
 
         With relative velocity ``v`` (from the current trajectories) and check points
@@ -517,18 +536,19 @@ class LandingOCP:
         ``d_min >= d_s`` between check points for crossing traffic too. A pair closer
         than that on the current trajectories within the next seconds is demanded only
         ``d_current(t) + a t^2 / 2`` (``a = avoidance_recovery_mps2``) there.
+
+        ``diff`` and ``v_rel``: :meth:`_pair` at the check times, ``t_rel`` s after the
+        problem's start.
         """
         dt = np.diff(np.concatenate([[0.0], t_rel]))
-        if current is None:
-            return np.full_like(t_now, d_s + self.settings.avoidance_margin_m)
-        v = np.linalg.norm(_relative_velocity(current, tr, t_now), axis=1)
+        v = np.linalg.norm(v_rel, axis=1)
         need = np.sqrt(d_s ** 2 + (v * dt / 2) ** 2) + self.settings.avoidance_margin_m
         # Near-term conflicts of the current trajectories (a pair the flown vehicles
         # brought too close) can only be opened at a bounded rate: the start is fixed.
-        d_cur = np.linalg.norm(current.state(t_now)[:, :3] - self._obstacle_positions(tr, t_now, d_s), axis=1)
+        d_cur = np.linalg.norm(diff, axis=1)
         return np.minimum(need, d_cur + 0.5 * self.settings.avoidance_recovery_mps2 * t_rel ** 2)
 
-    def _halfspace_rows(self, current, tr: KinematicTrajectory, t_now, t_rel, d_req, d_s):
+    def _halfspace_rows(self, diff, v_rel, t_rel, d_req):
         """Normals and demanded distances of the half-space form, in the horizontal plane.
 
         The kinematic model sinks at a constant rate (eq. 10), so at each check time the
@@ -549,25 +569,26 @@ class LandingOCP:
         vector of a near-collision flips sign along the encounter, and normals that
         follow it demand both sides at once); ties pass on the left of the relative
         velocity. Near-term rows are capped at what the vehicle can open from the
-        current trajectory, ``n . r_current + a t^2 / 2`` (see :meth:`_required_distance`).
+        current trajectory, ``n . r_current + a t^2 / 2`` (see :meth:`_required_distance`;
+        ``diff``, ``v_rel`` and ``t_rel`` as there).
         """
-        diff = current.state(t_now)[:, :3] - self._obstacle_positions(tr, t_now, d_s)
         dz = diff[:, 2]
         dh_vec = diff[:, :2]
         dh = np.linalg.norm(dh_vec, axis=1)
         need = np.sqrt(np.maximum(np.asarray(d_req, dtype=float) ** 2 - dz ** 2, 0.0))
         active = need >= 1.0
-        n = np.zeros((len(t_now), 3))
+        n = np.zeros((len(dz), 3))
         radial = dh > 1e-6
         n[radial, :2] = dh_vec[radial] / dh[radial, None]
         n[~radial, 0] = 1.0
         close = np.flatnonzero(active & (dh < need))
         if close.size:
-            v = _relative_velocity(current, tr, t_now[close])[:, :2]
+            v = v_rel[close, :2]
             vn = np.linalg.norm(v, axis=1)
             left = np.stack([-v[:, 1], v[:, 0]], axis=1) / np.maximum(vn, 1e-12)[:, None]
             moving = vn > 1e-3
-            side = 1.0 if float(np.sum(dh_vec[close] * left)) >= 0.0 else -1.0
+            # a tie (a head-on pair, miss vectors at round-off level) passes on the left
+            side = -1.0 if float(np.sum(dh_vec[close] * left)) < -1e-6 * close.size else 1.0
             n[close[moving], :2] = side * left[moving]
         proj = np.sum(n[:, :2] * dh_vec, axis=1)
         need = np.minimum(need, proj + 0.5 * self.settings.avoidance_recovery_mps2 * np.asarray(t_rel) ** 2)
@@ -593,7 +614,7 @@ class LandingOCP:
             "print_time": False,
             "ipopt.max_iter": s.avoidance_max_iter if self.n_obstacles else s.max_iter,
             "ipopt.max_cpu_time": s.max_cpu_time,
-            "ipopt.tol": s.tol,
+            "ipopt.tol": s.avoidance_tol if self.n_obstacles else s.tol,
             "ipopt.linear_solver": "mumps",
             "calc_lam_p": True,
             "error_on_fail": False,
@@ -623,6 +644,12 @@ class LandingOCP:
                 "ipopt.mu_init": s.avoidance_mu_init if self.n_obstacles else 1e-6,
             })
         return opts
+
+    @cached_property
+    def solver(self) -> ca.Function:
+        """IPOPT on the NLP from a primal start (built on first use: 0.1-0.3 s each, and
+        an eq. 25 problem may only ever need :attr:`warm_solver`)."""
+        return ca.nlpsol("landing", "ipopt", self._nlp, self._options(warm=False))
 
     @cached_property
     def warm_solver(self) -> ca.Function:

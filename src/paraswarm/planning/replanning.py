@@ -191,7 +191,7 @@ class AvoidanceSolver:
     """Solve one parafoil's eq. 25 problem, with the problems cached per obstacle count.
 
     One eq. 25 problem is built per (obstacle count, constraint form), on first use, and
-    kept (building costs 0.1-1 s; dummy slots would cost every solve their inactive rows
+    kept (building costs 0.1-0.3 s; dummy slots would cost every solve their inactive rows
     instead). This is the agent's side of the replanning: the coordinator only sends
     the frozen trajectories (Algorithm 2, line 6).
 
@@ -216,7 +216,10 @@ class AvoidanceSolver:
             settings = self.landing if form == self.landing.avoidance_form else \
                 dataclasses.replace(self.landing, avoidance_form=form)
             ocp = LandingOCP(settings, n_obstacles=size)
-            ocp.solver, ocp.warm_solver  # noqa: B018 - build both IPOPT instances now
+            # Build now (set-up, not solve time) the IPOPT instance solve() starts with:
+            # the half-space form from the previous solution (primal and dual), the
+            # ball retry from its primal point; the other is built if ever needed.
+            ocp.warm_solver if form == "halfspace" else ocp.solver  # noqa: B018
             self._ocps[key] = ocp
             self.setup_time_s += time.perf_counter() - t0
         return self._ocps[key]
