@@ -124,6 +124,9 @@ def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
     for rep in r.reports:
         assert rep.nmpc_times_s and rep.guidance_times_s and len(rep.nmpc_t) == len(rep.nmpc_times_s)
         assert rep.references[0][1] == "assigned"
+    # proximity re-plans happen, and none in the release transient
+    prox = [e["t"] for e in r.events if e["type"] == "proximity"]
+    assert prox and min(prox) >= RunSettings().proximity_start_s
 
 
 def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
@@ -178,19 +181,18 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     assert '"interrupted"' in lines[-1]
 
 
-def test_run_settings_reject_bad_values():
-    with pytest.raises(ValueError, match="method must be one of"):
-        RunSettings(method="telepathy")
-    with pytest.raises(ValueError, match="jobs must be >= 0"):
-        RunSettings(jobs=-2)
-    with pytest.raises(ValueError, match="RunSettings.neighbour_radius_m"):
-        RunSettings(neighbour_radius_m=-1.0)
-    with pytest.raises(ValueError, match="RunSettings.proximity_cooldown_s"):
-        RunSettings(proximity_cooldown_s=-1.0)
-    with pytest.raises(ValueError, match="AgentSettings.range_reserve"):
-        AgentSettings(range_reserve=1.0)
-    with pytest.raises(ValueError, match="AgentSettings.nmpc_separation_margin_m"):
-        AgentSettings(nmpc_separation_margin_m=-5.0)
+@pytest.mark.parametrize("cls, kw, msg", [
+    (RunSettings, {"method": "telepathy"}, "method must be one of"),
+    (RunSettings, {"jobs": -2}, "jobs must be >= 0"),
+    (RunSettings, {"neighbour_radius_m": -1.0}, "RunSettings.neighbour_radius_m"),
+    (RunSettings, {"proximity_cooldown_s": -1.0}, "RunSettings.proximity_cooldown_s"),
+    (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
+    (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
+    (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
+])
+def test_run_settings_reject_bad_values(cls, kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        cls(**kw)
 
 
 def test_multiprocess_loop_flies_the_in_process_flight(sc):

@@ -73,6 +73,16 @@ class RunSettings:
         paper, whose gusts are otherwise met only at the next 0.1 Hz round).
     proximity_cooldown_s : float
         Least time between two proximity-triggered re-plans of one agent, s.
+    proximity_start_s : float
+        No proximity-triggered re-plans before this time, s: the release transient,
+        where each vehicle settles from its release state into its glide and a
+        straight extrapolation of its measured velocity says little (the t_0 plan has
+        just been made collision-free, and the first regular round comes at one
+        guidance period). On seed 2 of the paper scenario 20 of 69 eq. 25 solves come
+        in the first 5 s, all for pairs 60-70 m apart on their plans (inside the
+        buffer, outside d_s); 10 s would save them (real-time factor mean 13.2 -> 14.0
+        on 10 seeds), but seed 3 then flew a pair within d_s (30 m) and landed one
+        161 m off: the default keeps the trigger from the start.
     replan_floor_m : float
         Below this altitude an agent no longer re-solves for separation (it stays a
         frozen obstacle for the others): its last seconds belong to the landing, and
@@ -97,6 +107,7 @@ class RunSettings:
     separation_buffer_m: float = 20.0
     proximity_horizon_s: float = 10.0
     proximity_cooldown_s: float = 1.0
+    proximity_start_s: float = 0.0
     replan_floor_m: float = 150.0
     neighbour_radius_m: float = 400.0
     jobs: int = 1
@@ -109,6 +120,8 @@ class RunSettings:
             raise ValueError(f"RunSettings.jobs must be >= 0 (0: one worker per agent), got {self.jobs}")
         if self.proximity_cooldown_s < 0:
             raise ValueError(f"RunSettings.proximity_cooldown_s must be >= 0 (s), got {self.proximity_cooldown_s}")
+        if self.proximity_start_s < 0:
+            raise ValueError(f"RunSettings.proximity_start_s must be >= 0 (s), got {self.proximity_start_s}")
         if self.neighbour_radius_m < 0:
             raise ValueError(f"RunSettings.neighbour_radius_m must be >= 0 (m; 0: none), got {self.neighbour_radius_m}")
 
@@ -252,7 +265,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
         due = coord.due(t, above) if t > 0 else []
         extra = []
-        if t > 0 and settings.replanning and settings.proximity_horizon_s > 0 and len(above) > 1:
+        if t >= settings.proximity_start_s - 1e-9 and t > 0 and settings.replanning and \
+                settings.proximity_horizon_s > 0 and len(above) > 1:
             for a in _closing(pos, vel, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
                 eligible = a in above and a not in due and states[a][2] - z_f >= settings.replan_floor_m
                 if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
