@@ -162,8 +162,73 @@ def test_nmpc_separation_needs_its_radius(x_trim):
         tr.solve(x_trim, ref, np.zeros(len(ref)), neighbours=np.zeros((1, len(ref), 3)))
 
 
+@pytest.mark.parametrize("h0", [8.0, 45.0, 95.0])  # the ground crossed in the first, a middle, the last interval
+def test_nmpc_touchdown_term_jacobian_matches_finite_differences(x_trim, h0):
+    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=4.0), wind=(3.0, 0.0, 0.0))
+    x0 = x_trim.copy()
+    x0[2] = h0
+    N = tr.settings.horizon
+    U = np.tile([0.3, 0.15], N)
+    tr._land = (x0[:3].copy(), np.array([150.0, 20.0, 0.0]))
+    P, dP = (np.asarray(v) for v in tr._horizon(x0, U, tr.wind))
+    r, J = tr._touchdown(P.ravel(), dP)
+    assert np.linalg.norm(r) > 10.0  # active
+    eps, Jn = 1e-6, np.zeros_like(J)
+    for j in range(2 * N):
+        e = np.zeros(2 * N)
+        e[j] = eps
+        rp, rm = (tr._touchdown(np.asarray(tr._horizon_value(x0, U + sgn * e, tr.wind)).ravel())[0] for sgn in (1, -1))
+        Jn[:, j] = (rp - rm) / (2 * eps)
+    np.testing.assert_allclose(J, Jn, atol=1e-6 * max(1.0, np.abs(J).max()))
+
+
+def _land_on(tr, x0, point, steps=20):
+    """Fly ``tr``'s own model under its NMPC (receding horizon, the straight trim glide
+    from ``x0`` as reference) to the ground; the touchdown point (x, y)."""
+    N = tr.settings.horizon
+    x, glide = x0, [x0]
+    for _ in range(steps + N):
+        glide.append(tr.predict(glide[-1], (0.25, 0.0)))
+    ref = np.array([[g[0], g[1], g[2], g[5]] for g in glide[1:]])
+    tr.reset()
+    for n in range(steps):
+        res = tr.solve(x, ref[n:n + N], np.zeros(N), landing=(*point, 0.0))
+        xn = tr.predict(x, res.u[0])
+        if xn[2] <= 0.0:
+            a = x[2] / (x[2] - xn[2])
+            return x[:2] + a * (xn[:2] - x[:2])
+        x = xn
+    raise AssertionError("did not land")
+
+
+def test_nmpc_touchdown_term_steers_the_landing_onto_the_point(x_trim):
+    """The last 80 m of a straight glide whose reference lands 30 m beside the point:
+    without the term the NMPC lands on the reference, with it near the point; at
+    altitude (the horizon far above the ground) the term changes nothing."""
+    x0 = x_trim.copy()
+    x0[2] = 80.0
+    plain = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=0.0), wind=(3.0, 0.0, 0.0))
+    homing = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))  # the default weight
+    glide = [x0]
+    while glide[-1][2] > 0.0:
+        glide.append(plain.predict(glide[-1], (0.25, 0.0)))
+    a, b = glide[-2], glide[-1]
+    ref_td = a[:2] + a[2] / (a[2] - b[2]) * (b[:2] - a[:2])
+    heading = np.array([np.cos(x0[5]), np.sin(x0[5])])
+    point = ref_td + 30.0 * np.array([-heading[1], heading[0]])  # 30 m to the left
+    miss_plain = np.linalg.norm(_land_on(plain, x0, point) - point)
+    miss_homing = np.linalg.norm(_land_on(homing, x0, point) - point)
+    assert miss_plain > 25.0 and miss_homing < 0.5 * miss_plain
+    ref = _straight_reference(plain, x_trim)  # 1000 m up: the horizon never reaches z_f
+    plain.reset()
+    homing.reset()
+    u0 = plain.solve(x_trim, ref, np.zeros(len(ref))).u
+    u1 = homing.solve(x_trim, ref, np.zeros(len(ref)), landing=(*point, 0.0)).u
+    np.testing.assert_allclose(u1, u0, atol=1e-12)
+
+
 @pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0},
-                                {"q_separation": -1.0}, {"separation_m": 0.0}])
+                                {"q_separation": -1.0}, {"separation_m": 0.0}, {"q_landing": -1.0}])
 def test_nmpc_settings_reject_bad_values(kw):
     with pytest.raises(ValueError, match="NMPCSettings"):
         NMPCSettings(**kw)

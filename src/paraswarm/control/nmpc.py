@@ -85,6 +85,17 @@ class NMPCSettings:
         where the vehicle would land relative to the reference's landing point. The
         symmetric brake changes the glide (ground glide ratio into this wind 1.20 at
         ``delta_s = 0`` to 1.43 at 0.9), which this term lets the controller use.
+    q_landing : float
+        Weight (1/m^2) of the horizontal miss of the predicted touchdown point, where
+        the predicted altitude crosses the landing altitude inside the horizon
+        (interpolated between the two predicted states about the crossing), from the
+        landing point (beyond the paper: in the last ``N_track`` seconds the 6-DOF
+        prediction sees where the vehicle will land, with the turn rates and brake the
+        kinematic plan does not have, while a plan that cannot reach the point any more
+        only says by how much it misses). 0 disables; inactive while the horizon does
+        not reach the ground. On 10 paper seeds (``bench/paper.py``) 20 lowers the mean
+        landing error from 8.35 to 7.46 m (100: 7.23 m, but it would outweigh the
+        separation term's 25 in the last seconds), flights above 100 m unchanged.
     """
 
     horizon: int = 10
@@ -102,6 +113,7 @@ class NMPCSettings:
     q_energy: float = 2.0
     q_separation: float = 25.0
     separation_m: float | None = None
+    q_landing: float = 20.0
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -111,7 +123,7 @@ class NMPCSettings:
         if self.substeps < 1:
             raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
         for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
-                     "q_separation"):
+                     "q_separation", "q_landing"):
             if getattr(self, name) < 0:
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
         if self.separation_m is not None and not self.separation_m > 0:
@@ -225,6 +237,7 @@ class NMPCTracker:
         self._ub = np.tile([0.0, 1.0, 1.0], N)
         self._qp = _dense_qp(2 * N, 3 * N)
         self._U = None
+        self._nb = self._land = None  # the current solve's neighbours and landing point
 
     # ------------------------------------------------------------------ model
     def predict(self, x, u_sa) -> np.ndarray:
@@ -236,7 +249,7 @@ class NMPCTracker:
         return np.array([self.turn_map.controls(float(r)) for r in np.atleast_1d(rates)])
 
     # ------------------------------------------------------------------ solve
-    def solve(self, x0, ref_states, ref_rates, neighbours=None) -> NMPCResult:
+    def solve(self, x0, ref_states, ref_rates, neighbours=None, landing=None) -> NMPCResult:
         """Solve eq. 31 from ``x0`` for references at ``t_n + l T``, ``l = 1..N``.
 
         Parameters
@@ -247,11 +260,17 @@ class NMPCTracker:
         neighbours : (K, N, 3), optional
             Other vehicles' predicted positions ``(x, y, h)`` at ``t_n + l T`` (the
             separation term, ``NMPCSettings.q_separation``).
+        landing : (x, y, z_f), optional
+            The landing point and altitude, m (the touchdown term,
+            ``NMPCSettings.q_landing``).
         """
         s = self.settings
         N = s.horizon
         t0 = time.perf_counter()
         self._nb = None
+        self._land = None
+        if landing is not None and s.q_landing > 0:
+            self._land = (np.asarray(x0, dtype=float)[:3].copy(), np.asarray(landing, dtype=float).ravel()[:3])
         if neighbours is not None and s.q_separation > 0:
             if s.separation_m is None:
                 raise ValueError("NMPCTracker.solve: neighbours given but NMPCSettings.separation_m is not set")
@@ -317,6 +336,10 @@ class NMPCTracker:
             r_sep, J_sep = self._separation(P, dP)
             parts.append(r_sep)
             blocks.append(J_sep)
+        if self._land is not None:
+            r_land, J_land = self._touchdown(P, dP)
+            parts.append(r_land)
+            blocks.append(J_land)
         return np.concatenate(parts), np.vstack(blocks)
 
     def _residual_vector(self, P, U, ref, uref, W) -> np.ndarray:
@@ -324,7 +347,42 @@ class NMPCTracker:
         parts = [W @ (P - ref.ravel()), self._sr * (U - uref)]
         if self._nb is not None:
             parts.append(self._separation(P)[0])
+        if self._land is not None:
+            parts.append(self._touchdown(P)[0])
         return np.concatenate(parts)
+
+    def _touchdown(self, P, dP=None):
+        """Residuals ``sqrt(q_landing) (p_td - p_land)`` (2) of the predicted touchdown
+        point ``p_td`` and, with ``dP``, their Jacobian in ``U``; zero (and a zero
+        Jacobian) while the predicted altitude stays above the landing altitude.
+
+        ``p_td`` interpolates linearly between the predicted states ``l - 1`` and ``l``
+        about the first crossing of ``z_f`` (state ``-1`` is the start, fixed), so it
+        moves smoothly with the controls while the crossing stays in one interval.
+        """
+        N = self.settings.horizon
+        start, (xt, yt, zf) = self._land
+        w = math.sqrt(self.settings.q_landing)
+        out = P.reshape(N, 4)
+        below = np.flatnonzero(out[:, 2] <= zf)
+        nU = 2 * N
+        if not below.size:
+            return np.zeros(2), (np.zeros((2, nU)) if dP is not None else None)
+        k = int(below[0])
+        p1 = out[k, :3]
+        p0 = out[k - 1, :3] if k > 0 else start
+        dh = max(p0[2] - p1[2], 1e-9)
+        a = (p0[2] - zf) / dh  # fraction of the interval flown above z_f
+        r = w * (p0[:2] + a * (p1[:2] - p0[:2]) - np.array([xt, yt]))
+        if dP is None:
+            return r, None
+        D = np.asarray(dP).reshape(N, 4, nU)
+        d1 = D[k, :3]
+        d0 = D[k - 1, :3] if k > 0 else np.zeros((3, nU))
+        # a = (h0 - zf) / (h0 - h1): da = (dh0 (h0 - h1) - (h0 - zf)(dh0 - dh1)) / (h0 - h1)^2
+        da = (d0[2] * dh - (p0[2] - zf) * (d0[2] - d1[2])) / dh ** 2
+        J = w * (d0[:2] + a * (d1[:2] - d0[:2]) + np.outer(p1[:2] - p0[:2], da))
+        return r, J
 
     def _separation(self, P, dP=None):
         """Residuals ``sqrt(q_sep) max(0, d - ||p_l - q_kl||)`` (K N) and, with ``dP``,

@@ -426,7 +426,8 @@ class Agent:
             lead = T * np.arange(2, N + 2)  # the horizon's times t + T + l T, from the measurement at t
             nb = q[:, None, :3] + lead[None, :, None] * q[:, None, 3:]
         res = self.nmpc.solve(x_pred, reference_states(ref, times, ca_),
-                              ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb)
+                              ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
+                              landing=(*self.point, self.spec.z_f))
         self.applied[round(t, 6)] = float(u_now[0])
         late = res.solve_time_s > T
         rep = self.report_data
