@@ -74,6 +74,25 @@ def test_an_agent_bug_comes_back_with_its_traceback(sc, kind):
             tp.call(0, "solve_everything", None)
 
 
+@pytest.mark.parametrize("alone, reserve, expected", [(False, None, 0.05), (True, None, 0.0), (True, 0.05, 0.05)])
+def test_guidance_plans_with_the_range_reserve_of_its_flight(sc, alone, reserve, expected):
+    """Above ``reserve_full_altitude_m`` the re-plan's model is the agent's own with its
+    horizontal speed shortened by the reserve: 5 % among others, none alone (default)."""
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.coordination.messages import GuidanceRequest
+
+    spec = dataclasses.replace(_specs(sc, [0])[0], alone=alone,
+                               settings=AgentSettings(range_reserve=reserve))
+    agent = Agent(spec)
+    x = sc.initial_states()
+    pts = sc.landing.points_array()
+    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
+    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
+    msg = agent.guidance(GuidanceRequest(t=0.0, x=x[0], scheduled=False))
+    assert msg.success
+    assert msg.solution.problem.model.v_h == pytest.approx(agent.model.v_h * (1.0 - expected), rel=1e-12)
+
+
 def test_make_transport_rejects_negative_jobs(sc):
     with pytest.raises(ValueError, match="jobs must be >= 0"):
         make_transport(_specs(sc, [0]), -1)
@@ -137,7 +156,7 @@ def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
     untouched = [a for a in range(sc.n) if not any(e["type"] == "replan" and e["agent"] == a + 1
                                                    for e in paper_run.events)]
     a = untouched[0]
-    one = fly_single(sc, a, 3)
+    one = fly_single(sc, a, 3, AgentSettings(range_reserve=0.05))  # the coordinated run's reserve
     assert one.landing_error_m == pytest.approx(float(paper_run.landing_error_m[a]), abs=1e-6)
 
 

@@ -56,7 +56,7 @@ class AgentSettings:
         much a function of altitude): a gust that changes the sink rate then shifts
         the vehicle along its path instead of making it chase a clock (beyond the
         paper, which samples at ``t_n + l T``).
-    range_reserve : float
+    range_reserve : float, optional
         Fraction by which the guidance re-plans shorten the horizontal speed of the
         (corrected) kinematic model (beyond the paper). A plan that reaches the point
         exactly has no reserve, and a gust that costs range makes the point unreachable
@@ -67,8 +67,11 @@ class AgentSettings:
         Undershoot is what a gust makes unrecoverable (the brake extends the glide by
         at most 13 %), and avoidance detours spend range: on 10 paper seeds
         (``bench/paper.py``) 5 % gives a mean landing error of 8.40 m against 12.05 m
-        without (10 % overshoots instead); for one parafoil flown alone it does not
-        help (docs/reproduction.md).
+        without (10 % overshoots instead). A parafoil flown alone makes no detours, and
+        there the released reserve is surplus found too late: one parafoil alone, light
+        turbulence, 20 seeds (``bench/closed_loop.py``), mean / max 6.05 / 17.81 m
+        without it against 7.99 / 21.63 m with 5 %. ``None`` (default): 0.05 when the
+        agent flies among others, 0 when it flies alone (``AgentSpec.alone``).
     correction : bool
         Apply eq. 26 before each re-plan.
     correction_start_s : float
@@ -108,7 +111,7 @@ class AgentSettings:
     terminal_altitude_m: float = 150.0
     terminal_period_s: float = 2.0
     altitude_sync: bool = True
-    range_reserve: float = 0.05
+    range_reserve: float | None = None
     reserve_full_altitude_m: float = 400.0
     correction: bool = True
     correction_start_s: float = 15.0
@@ -124,7 +127,7 @@ class AgentSettings:
     landing: LandingSettings = field(default_factory=LandingSettings)
 
     def __post_init__(self):
-        if not 0.0 <= self.range_reserve < 1.0:
+        if self.range_reserve is not None and not 0.0 <= self.range_reserve < 1.0:
             raise ValueError(f"AgentSettings.range_reserve must lie in [0, 1), got {self.range_reserve}")
         if self.nmpc_separation_margin_m < 0:
             raise ValueError("AgentSettings.nmpc_separation_margin_m must be >= 0 (m), "
@@ -154,6 +157,8 @@ class AgentSpec:
     safety_distance : float
         d_s, m (the NMPC's separation sphere is ``d_s + AgentSettings.nmpc_separation_margin_m``
         unless ``NMPCSettings.separation_m`` is set).
+    alone : bool
+        The agent's vehicle is the only one flown (``AgentSettings.range_reserve``).
     """
 
     agent: int
@@ -167,6 +172,7 @@ class AgentSpec:
     control_period_s: float
     guidance_period_s: float
     safety_distance: float = 50.0
+    alone: bool = False
 
 
 def reference_states(sol: LandingSolution, times, close_altitude: bool = False) -> np.ndarray:
@@ -339,7 +345,8 @@ class Agent:
         t0 = time.perf_counter()
         above = z[2] - sp.z_f - s.terminal_altitude_m
         taper = float(np.clip(above / max(s.reserve_full_altitude_m - s.terminal_altitude_m, 1e-9), 0.0, 1.0))
-        plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - s.range_reserve * taper))
+        reserve = s.range_reserve if s.range_reserve is not None else (0.0 if sp.alone else 0.05)
+        plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - reserve * taper))
         if low and s.terminal_turn_factor != 1.0:
             plan_model = dataclasses.replace(plan_model, psi_dot_max=plan_model.psi_dot_max * s.terminal_turn_factor)
         rs = self.ref.trajectory.state(t)[0]
