@@ -162,9 +162,10 @@ def test_nmpc_separation_needs_its_radius(x_trim):
         tr.solve(x_trim, ref, np.zeros(len(ref)), neighbours=np.zeros((1, len(ref), 3)))
 
 
-@pytest.mark.parametrize("h0", [8.0, 45.0, 95.0])  # the ground crossed in the first, a middle, the last interval
+# the ground crossed in the first, a middle, the last interval; beyond the horizon (extrapolated)
+@pytest.mark.parametrize("h0", [8.0, 45.0, 95.0, 150.0])
 def test_nmpc_touchdown_term_jacobian_matches_finite_differences(x_trim, h0):
-    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=4.0), wind=(3.0, 0.0, 0.0))
+    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=4.0, landing_extension_s=10.0), wind=(3.0, 0.0, 0.0))
     x0 = x_trim.copy()
     x0[2] = h0
     N = tr.settings.horizon
@@ -180,6 +181,23 @@ def test_nmpc_touchdown_term_jacobian_matches_finite_differences(x_trim, h0):
         rp, rm = (tr._touchdown(np.asarray(tr._horizon_value(x0, U + sgn * e, tr.wind)).ravel())[0] for sgn in (1, -1))
         Jn[:, j] = (rp - rm) / (2 * eps)
     np.testing.assert_allclose(J, Jn, atol=1e-6 * max(1.0, np.abs(J).max()))
+
+
+def test_nmpc_touchdown_term_is_continuous_where_the_extrapolation_takes_over(x_trim):
+    """Landing altitude just below / just above the horizon's last altitude: the
+    crossing in the last interval and the extrapolation from the last state agree."""
+    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, landing_extension_s=10.0), wind=(3.0, 0.0, 0.0))
+    x0 = x_trim.copy()
+    x0[2] = 120.0
+    U = np.tile([0.3, 0.15], tr.settings.horizon)
+    P = np.asarray(tr._horizon_value(x0, U, tr.wind)).ravel()
+    h_end = P[-2]
+    out = []
+    for zf in (h_end - 1e-7, h_end + 1e-7):
+        tr._land, tr._land_rho = (x0[:3].copy(), np.array([150.0, 20.0, zf])), None
+        out.append(tr._touchdown(P)[0])
+    np.testing.assert_allclose(out[0], out[1], atol=1e-5)
+    assert np.linalg.norm(out[0]) > 10.0
 
 
 def _land_on(tr, x0, point, steps=20):
@@ -228,7 +246,8 @@ def test_nmpc_touchdown_term_steers_the_landing_onto_the_point(x_trim):
 
 
 @pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0},
-                                {"q_separation": -1.0}, {"separation_m": 0.0}, {"q_landing": -1.0}])
+                                {"q_separation": -1.0}, {"separation_m": 0.0}, {"q_landing": -1.0},
+                                {"landing_extension_s": -1.0}])
 def test_nmpc_settings_reject_bad_values(kw):
     with pytest.raises(ValueError, match="NMPCSettings"):
         NMPCSettings(**kw)

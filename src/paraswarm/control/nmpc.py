@@ -93,9 +93,21 @@ class NMPCSettings:
         prediction sees where the vehicle will land, with the turn rates and brake the
         kinematic plan does not have, while a plan that cannot reach the point any more
         only says by how much it misses). 0 disables; inactive while the horizon does
-        not reach the ground. On 10 paper seeds (``bench/paper.py``) 20 lowers the mean
-        landing error from 8.35 to 7.46 m (100: 7.23 m, but it would outweigh the
-        separation term's 25 in the last seconds), flights above 100 m unchanged.
+        not reach the ground (but see ``landing_extension_s``). On 10 paper seeds
+        (``bench/paper.py``) 20 lowers the mean landing error from 8.35 to 7.46 m (100:
+        7.23 m, but it would outweigh the separation term's 25 in the last seconds),
+        flights above 100 m unchanged.
+    landing_extension_s : float
+        Where the horizon ends above the ground, but less than this (s of nominal
+        sink) above it, the touchdown point is extrapolated from the horizon's last
+        state along its heading at the nominal trim glide in the known wind, so the
+        touchdown term acts this much earlier; its weight ramps from 0 (the
+        extrapolation this long) to full (half as long), fixed per solve from the
+        warm start's prediction. 0: the horizon's own crossing only. 10 paper seeds
+        (``bench/paper.py``): 20 s gives a mean landing error of 6.98 m and a per-seed
+        max of 17.87 m on average (worst 58.45 m), against 7.46 / 21.15 / 80.78 m
+        without (10 s: 7.13 / 18.33 / 58.97; 30 s: 7.51 / 19.42 / 49.64 m, and a pair
+        53 m apart).
     """
 
     horizon: int = 10
@@ -114,6 +126,7 @@ class NMPCSettings:
     q_separation: float = 25.0
     separation_m: float | None = None
     q_landing: float = 20.0
+    landing_extension_s: float = 20.0
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -123,7 +136,7 @@ class NMPCSettings:
         if self.substeps < 1:
             raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
         for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
-                     "q_separation", "q_landing"):
+                     "q_separation", "q_landing", "landing_extension_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
         if self.separation_m is not None and not self.separation_m > 0:
@@ -237,7 +250,7 @@ class NMPCTracker:
         self._ub = np.tile([0.0, 1.0, 1.0], N)
         self._qp = _dense_qp(2 * N, 3 * N)
         self._U = None
-        self._nb = self._land = None  # the current solve's neighbours and landing point
+        self._nb = self._land = self._land_rho = None  # the current solve's neighbours, landing point
 
     # ------------------------------------------------------------------ model
     def predict(self, x, u_sa) -> np.ndarray:
@@ -268,7 +281,7 @@ class NMPCTracker:
         N = s.horizon
         t0 = time.perf_counter()
         self._nb = None
-        self._land = None
+        self._land = self._land_rho = None
         if landing is not None and s.q_landing > 0:
             self._land = (np.asarray(x0, dtype=float)[:3].copy(), np.asarray(landing, dtype=float).ravel()[:3])
         if neighbours is not None and s.q_separation > 0:
@@ -367,7 +380,7 @@ class NMPCTracker:
         below = np.flatnonzero(out[:, 2] <= zf)
         nU = 2 * N
         if not below.size:
-            return np.zeros(2), (np.zeros((2, nU)) if dP is not None else None)
+            return self._extended_touchdown(out[-1], dP, w)
         k = int(below[0])
         p1 = out[k, :3]
         p0 = out[k - 1, :3] if k > 0 else start
@@ -382,6 +395,30 @@ class NMPCTracker:
         # a = (h0 - zf) / (h0 - h1): da = (dh0 (h0 - h1) - (h0 - zf)(dh0 - dh1)) / (h0 - h1)^2
         da = (d0[2] * dh - (p0[2] - zf) * (d0[2] - d1[2])) / dh ** 2
         J = w * (d0[:2] + a * (d1[:2] - d0[:2]) + np.outer(p1[:2] - p0[:2], da))
+        return r, J
+
+    def _extended_touchdown(self, last, dP, w):
+        """The touchdown term beyond a horizon that ends above the ground at ``last`` =
+        ``(x, y, h, psi)``: the straight trim glide from there in the known wind
+        (``NMPCSettings.landing_extension_s``); zero when that is too long."""
+        s = self.settings
+        N = s.horizon
+        nU = 2 * N
+        _, (xt, yt, zf) = self._land
+        tau = (last[2] - zf) / self._vd  # s of sink left after the horizon
+        if self._land_rho is None:
+            ext = s.landing_extension_s
+            self._land_rho = float(np.clip(2.0 * (ext - tau) / ext, 0.0, 1.0)) if ext > 0 else 0.0
+        rho = self._land_rho
+        if rho == 0.0 or tau < 0.0:
+            return np.zeros(2), (np.zeros((2, nU)) if dP is not None else None)
+        c, sn = math.cos(last[3]), math.sin(last[3])
+        g = self._vh * np.array([c, sn]) + self.wind[:2]  # ground velocity of the trim glide
+        r = w * rho * (last[:2] + tau * g - np.array([xt, yt]))
+        if dP is None:
+            return r, None
+        dN = np.asarray(dP).reshape(N, 4, nU)[-1]
+        J = w * rho * (dN[:2] + np.outer(g, dN[2] / self._vd) + tau * self._vh * np.outer([-sn, c], dN[3]))
         return r, J
 
     def _separation(self, P, dP=None):
