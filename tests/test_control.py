@@ -200,6 +200,11 @@ def test_nmpc_touchdown_term_is_continuous_where_the_extrapolation_takes_over(x_
     assert np.linalg.norm(out[0]) > 10.0
 
 
+def _ground_crossing(a, b):
+    """(x, y) where the straight segment between states ``a`` and ``b`` meets h = 0."""
+    return a[:2] + a[2] / (a[2] - b[2]) * (b[:2] - a[:2])
+
+
 def _land_on(tr, x0, point, steps=20):
     """Fly ``tr``'s own model under its NMPC (receding horizon, the straight trim glide
     from ``x0`` as reference) to the ground; the touchdown point (x, y)."""
@@ -213,8 +218,7 @@ def _land_on(tr, x0, point, steps=20):
         res = tr.solve(x, ref[n:n + N], np.zeros(N), landing=(*point, 0.0))
         xn = tr.predict(x, res.u[0])
         if xn[2] <= 0.0:
-            a = x[2] / (x[2] - xn[2])
-            return x[:2] + a * (xn[:2] - x[:2])
+            return _ground_crossing(x, xn)
         x = xn
     raise AssertionError("did not land")
 
@@ -230,8 +234,7 @@ def test_nmpc_touchdown_term_steers_the_landing_onto_the_point(x_trim):
     glide = [x0]
     while glide[-1][2] > 0.0:
         glide.append(plain.predict(glide[-1], (0.25, 0.0)))
-    a, b = glide[-2], glide[-1]
-    ref_td = a[:2] + a[2] / (a[2] - b[2]) * (b[:2] - a[:2])
+    ref_td = _ground_crossing(glide[-2], glide[-1])
     heading = np.array([np.cos(x0[5]), np.sin(x0[5])])
     point = ref_td + 30.0 * np.array([-heading[1], heading[0]])  # 30 m to the left
     miss_plain = np.linalg.norm(_land_on(plain, x0, point) - point)
