@@ -49,7 +49,9 @@ class AgentSettings:
         (beyond the paper: the last seconds decide the landing error, and a 10 s old
         plan has absorbed up to 10 s of gusts). 2 s lands as well as 1 s (10 paper
         seeds: mean 8.36 m against 8.40, per-seed max mean 22.72 m against 22.66)
-        with a third fewer guidance solves.
+        with a third fewer guidance solves. From 200 m instead of 150 m (with the
+        NMPC's touchdown term): mean 6.72 m against 6.98, per-seed max mean 16.52 m
+        against 17.87 (250 m: 6.67 / 15.53 m, but a real-time factor below 9 on seed 2).
     altitude_sync : bool
         Sample the reference for the NMPC at the times where its altitude equals the
         vehicle's (the kinematic altitude is linear in time, so the reference is as
@@ -108,7 +110,7 @@ class AgentSettings:
     """
 
     guidance_period_s: float | None = None
-    terminal_altitude_m: float = 150.0
+    terminal_altitude_m: float = 200.0
     terminal_period_s: float = 2.0
     altitude_sync: bool = True
     range_reserve: float | None = None
