@@ -13,7 +13,7 @@ from paraswarm.planning.collocation import radau_basis
 from paraswarm.planning.conflicts import detect_conflicts, min_distances_to, separation_history
 from paraswarm.planning.landing import LandingOCP, LandingSettings
 from paraswarm.planning.plan import plan_landing
-from paraswarm.planning.replanning import ReplanSettings, SequentialReplanner, replan_order
+from paraswarm.planning.replanning import ReplanRecord, ReplanSettings, SequentialReplanner, replan_order, replan_passes
 from paraswarm.planning.trajectory import KinematicTrajectory
 from paraswarm.scenario import ScenarioError, load_scenario
 from paraswarm.scenario.generator import generate_mass_drop, landing_points
@@ -157,6 +157,36 @@ def test_failed_subproblems_keep_previous_trajectories(paper_plan):
     assert all(f.status != "Solve_Succeeded" for f in res.failures)
     assert [s.trajectory for s in res.solutions] == [s.trajectory for s in paper_plan.solutions]
     assert not res.clean and res.passes == 1  # reported, bounded (a failed sub-problem is not posed again)
+
+
+@pytest.mark.parametrize("moves", [False, True])
+def test_an_unchanged_subproblem_is_not_posed_again_in_the_round(moves):
+    """A sub-problem whose answer leaves the conflict (within the tolerance) is posed again
+    in the next pass only if an obstacle's trajectory changed since: the same problem
+    would return the same answer."""
+    ocp = LandingOCP()
+    T = 60.0
+    a = _straight(ocp, (-480.0, 0.0, 1000.0), 0.0, T)
+    b = _straight(ocp, (0.0, -480.0, 1000.0), math.pi / 2, T)  # crossing at t = 30 s
+    trajs, calls = [a, b], []
+
+    def solve_one(k, obstacles, pass_index):
+        calls.append((k, pass_index))
+        # "b" moves (a new, equally conflicting trajectory) in the first pass; every other
+        # answer is an equal copy (a pair at a fixed point returns new objects, same plans)
+        x, y, h, psi = trajs[k].nodes[0]
+        shift = 10.0 if moves and k == 1 and pass_index == 0 else 0.0
+        new = _straight(ocp, (x, y - shift, h), float(psi), T)
+        rec = ReplanRecord(k, pass_index, obstacles, True, "stub", 1, 0.0, 1.0, 1.0, False, shortfall_m=0.0)
+        return rec, new, 1.0
+
+    res = replan_passes(trajs, [1.0, 2.0], ReplanSettings(d_s=50.0, max_passes=3), solve_one)
+    assert not res.conflicts_after.clean and res.passes == 3
+    if moves:  # pass 2: a re-solves (b moved after a's solve), b not (a did not move); pass 3: neither
+        assert calls == [(0, 0), (1, 0), (0, 1)]
+    else:
+        assert calls == [(0, 0), (1, 0)]
+        assert sum(r.status == "skipped: unchanged sub-problem" for r in res.records) == 4
 
 
 def test_centralized_paired_by_index_versus_aligned(paper_plan):

@@ -276,8 +276,9 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
 
     Detect conflicts on the absolute clock, order the parafoils involved (eq. 23), and
     have each in turn re-solve against the others' current trajectories frozen
-    (``solve_one``); repeat passes until clean or ``settings.max_passes``. ``trajs`` and
-    ``costs`` are updated in place.
+    (``solve_one``); repeat passes until clean or ``settings.max_passes``. A parafoil
+    whose obstacles are still the plans it last solved against in this round is not
+    posed the same sub-problem again. ``trajs`` and ``costs`` are updated in place.
 
     Parameters
     ----------
@@ -300,6 +301,7 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
     replanned: list[int] = []
     passes = 0
     failed: set[int] = set()  # a sub-problem that failed (or fell short) is not posed again
+    posed: dict[int, tuple] = {}  # each parafoil's last sub-problem: its obstacles and their trajectories
     while not report.clean and passes < s.max_passes:
         members = [b for b in report.involved if (replannable is None or b in replannable) and b not in failed]
         if not members:
@@ -311,6 +313,16 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
                                             costs[b], costs[b], True, True))
                 continue
             obstacles = [int(j) for j in np.flatnonzero(dmin < s.relevance_radius_m)]
+            last = posed.get(b)
+            if last is not None and last[0] == obstacles and all(_same_trajectory(a, trajs[j])
+                                                                 for a, j in zip(last[1], obstacles)):
+                # Its own problem and every obstacle as when it last solved in this round
+                # (a pair at a fixed point returns equal trajectories each pass): the same
+                # sub-problem, whose answer it already holds.
+                records.append(ReplanRecord(b, passes, obstacles, True, "skipped: unchanged sub-problem", 0, 0.0,
+                                            costs[b], costs[b], True, True))
+                continue
+            posed[b] = (obstacles, [trajs[j] for j in obstacles])
             rec, traj, cost = solve_one(b, obstacles, passes)
             if traj is not None:
                 trajs[b], costs[b] = traj, cost
@@ -321,6 +333,15 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
         passes += 1
         report = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     return PassResult(before, report, replanned, records, passes)
+
+
+def _same_trajectory(a: KinematicTrajectory, b: KinematicTrajectory, tol_m: float = 1e-3) -> bool:
+    """``a`` and ``b`` are the same plan (the same object, or equal start, span and node
+    states within ``tol_m``)."""
+    if a is b:
+        return True
+    return (abs(a.t0 - b.t0) < 1e-9 and abs(a.duration - b.duration) < 1e-6 and a.nodes.shape == b.nodes.shape
+            and float(np.max(np.abs(a.nodes - b.nodes))) < tol_m)
 
 
 class SequentialReplanner:
