@@ -9,7 +9,7 @@ import pickle
 import numpy as np
 import pytest
 
-from paraswarm.coordination.agent import AgentSettings, AgentSpec
+from paraswarm.coordination.agent import COORDINATED_RANGE_RESERVE, AgentSettings, AgentSpec
 from paraswarm.coordination.coordinator import Coordinator
 from paraswarm.coordination.events import EventLog
 from paraswarm.coordination.messages import ControlRequest, LandingPointMsg, PriceRequest
@@ -156,7 +156,7 @@ def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
     untouched = [a for a in range(sc.n) if not any(e["type"] == "replan" and e["agent"] == a + 1
                                                    for e in paper_run.events)]
     a = untouched[0]
-    one = fly_single(sc, a, 3, AgentSettings(range_reserve=0.05))  # the coordinated run's reserve
+    one = fly_single(sc, a, 3, AgentSettings(range_reserve=COORDINATED_RANGE_RESERVE))  # as in the full run
     assert one.landing_error_m == pytest.approx(float(paper_run.landing_error_m[a]), abs=1e-6)
 
 

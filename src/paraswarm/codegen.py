@@ -6,9 +6,9 @@ the system C compiler and loads it back as a ``casadi.external``; the artifact i
 under ``$PARASWARM_CACHE`` (default ``~/.cache/paraswarm``) keyed by a hash of the
 function's serialised expression graph (deterministic, and about three times cheaper
 than generating its C source), the CasADi version and the compiler flags, so it is
-built once per machine, not on every run, and the C source is generated only then. Without a working compiler, or with
-``PARASWARM_NO_CODEGEN=1``, the interpreted function is returned unchanged (same
-results, slower) and a single warning says so.
+built once per machine, not on every run, and the C source is generated only then.
+Without a working compiler, or with ``PARASWARM_NO_CODEGEN=1``, the interpreted
+function is returned unchanged (same results, slower) and a single warning says so.
 """
 
 from __future__ import annotations

@@ -342,27 +342,22 @@ class NMPCTracker:
     def _residuals(self, x0, U, ref, uref, W):
         """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
         P, dP = self._horizon(x0, U, self.wind)
-        P, dP = np.asarray(P).ravel(), np.asarray(dP)
-        blocks = [W @ dP, self._sr * np.eye(2 * self.settings.horizon)]
-        parts = [W @ (P - ref.ravel()), self._sr * (U - uref)]
-        if self._nb is not None:
-            r_sep, J_sep = self._separation(P, dP)
-            parts.append(r_sep)
-            blocks.append(J_sep)
-        if self._land is not None:
-            r_land, J_land = self._touchdown(P, dP)
-            parts.append(r_land)
-            blocks.append(J_land)
-        return np.concatenate(parts), np.vstack(blocks)
+        return self._stack(P, np.asarray(dP), U, ref, uref, W)
 
-    def _residual_vector(self, P, U, ref, uref, W) -> np.ndarray:
+    def _stack(self, P, dP, U, ref, uref, W):
+        """The residual vector of the horizon's outputs ``P`` and, with their
+        sensitivities ``dP``, its Jacobian in ``U`` (else ``None``): tracking and control
+        terms, then the separation and touchdown terms where they are on."""
         P = np.asarray(P).ravel()
         parts = [W @ (P - ref.ravel()), self._sr * (U - uref)]
-        if self._nb is not None:
-            parts.append(self._separation(P)[0])
-        if self._land is not None:
-            parts.append(self._touchdown(P)[0])
-        return np.concatenate(parts)
+        blocks = None if dP is None else [W @ dP, self._sr * np.eye(2 * self.settings.horizon)]
+        for on, term in ((self._nb is not None, self._separation), (self._land is not None, self._touchdown)):
+            if on:
+                r, J = term(P, dP)
+                parts.append(r)
+                if blocks is not None:
+                    blocks.append(J)
+        return np.concatenate(parts), (None if blocks is None else np.vstack(blocks))
 
     def _touchdown(self, P, dP=None):
         """Residuals ``sqrt(q_landing) (p_td - p_land)`` (2) of the predicted touchdown
@@ -460,7 +455,7 @@ class NMPCTracker:
 
     def _cost(self, x0, U, ref, uref, W) -> float:
         """Eq. 27's value (the residuals' squared norm) by a value-only rollout."""
-        r = self._residual_vector(self._horizon_value(x0, U, self.wind), U, ref, uref, W)
+        r = self._stack(self._horizon_value(x0, U, self.wind), None, U, ref, uref, W)[0]
         return float(r @ r)
 
     def _shifted(self, uref) -> np.ndarray:

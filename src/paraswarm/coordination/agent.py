@@ -36,6 +36,10 @@ from .messages import (AgentReport, Command, ControlRequest, CostRow, GuidanceRe
 __all__ = ["Agent", "AgentSettings", "AgentSpec", "reference_states"]
 
 
+#: The range reserve of an agent flying among others (``AgentSettings.range_reserve`` None).
+COORDINATED_RANGE_RESERVE = 0.05
+
+
 @dataclass(frozen=True)
 class AgentSettings:
     """Settings of an agent's guidance and control.
@@ -72,8 +76,9 @@ class AgentSettings:
         without (10 % overshoots instead). A parafoil flown alone makes no detours, and
         there the released reserve is surplus found too late: one parafoil alone, light
         turbulence, 20 seeds (``bench/closed_loop.py``), mean / max 6.05 / 17.81 m
-        without it against 7.99 / 21.63 m with 5 %. ``None`` (default): 0.05 when the
-        agent flies among others, 0 when it flies alone (``AgentSpec.alone``).
+        without it against 7.99 / 21.63 m with 5 %. ``None`` (default):
+        :data:`COORDINATED_RANGE_RESERVE` when the agent flies among others, 0 when it
+        flies alone (``AgentSpec.alone``).
     correction : bool
         Apply eq. 26 before each re-plan.
     correction_start_s : float
@@ -347,7 +352,8 @@ class Agent:
         t0 = time.perf_counter()
         above = z[2] - sp.z_f - s.terminal_altitude_m
         taper = float(np.clip(above / max(s.reserve_full_altitude_m - s.terminal_altitude_m, 1e-9), 0.0, 1.0))
-        reserve = s.range_reserve if s.range_reserve is not None else (0.0 if sp.alone else 0.05)
+        reserve = s.range_reserve if s.range_reserve is not None else \
+            (0.0 if sp.alone else COORDINATED_RANGE_RESERVE)
         plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - reserve * taper))
         if low and s.terminal_turn_factor != 1.0:
             plan_model = dataclasses.replace(plan_model, psi_dot_max=plan_model.psi_dot_max * s.terminal_turn_factor)

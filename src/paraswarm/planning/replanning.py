@@ -309,8 +309,7 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
         for b in replan_order(members, costs, s.order, rng):
             dmin = min_distances_to(trajs, b, s.clock_dt)
             if s.skip_resolved and np.all(dmin >= d):
-                records.append(ReplanRecord(b, passes, [], True, "skipped: no conflict left", 0, 0.0,
-                                            costs[b], costs[b], True, True))
+                records.append(_skipped(b, passes, [], costs[b], "no conflict left"))
                 continue
             obstacles = [int(j) for j in np.flatnonzero(dmin < s.relevance_radius_m)]
             last = posed.get(b)
@@ -319,8 +318,7 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
                 # Its own problem and every obstacle as when it last solved in this round
                 # (a pair at a fixed point returns equal trajectories each pass): the same
                 # sub-problem, whose answer it already holds.
-                records.append(ReplanRecord(b, passes, obstacles, True, "skipped: unchanged sub-problem", 0, 0.0,
-                                            costs[b], costs[b], True, True))
+                records.append(_skipped(b, passes, obstacles, costs[b], "unchanged sub-problem"))
                 continue
             posed[b] = (obstacles, [trajs[j] for j in obstacles])
             rec, traj, cost = solve_one(b, obstacles, passes)
@@ -333,6 +331,11 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
         passes += 1
         report = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     return PassResult(before, report, replanned, records, passes)
+
+
+def _skipped(b: int, pass_index: int, obstacles: list[int], cost: float, why: str) -> ReplanRecord:
+    """The record of a sub-problem not posed (its plan kept as it is)."""
+    return ReplanRecord(b, pass_index, obstacles, True, f"skipped: {why}", 0, 0.0, cost, cost, True, True)
 
 
 def _same_trajectory(a: KinematicTrajectory, b: KinematicTrajectory, tol_m: float = 1e-3) -> bool:
