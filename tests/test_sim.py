@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from paraswarm.codegen import codegen_enabled, compiled
+from paraswarm.codegen import Evaluator, codegen_enabled, compiled
 from paraswarm.models import ParafoilParams, SixDOF, glide
 from paraswarm.scenario import load_scenario
 from paraswarm.sim import SimConfig, TruthSimulator
@@ -128,6 +128,37 @@ def test_compiled_and_interpreted_functions_agree(monkeypatch):
         np.testing.assert_allclose(np.asarray(fc(v)), np.asarray(f(v)), rtol=1e-14)
     monkeypatch.setenv("PARASWARM_NO_CODEGEN", "1")
     assert compiled(f) is f
+
+
+@pytest.mark.parametrize("compile_it", [False, True])
+def test_evaluator_returns_what_the_function_call_returns(compile_it):
+    """The buffer-interface evaluator gives the plain call's values and shapes: matrix
+    inputs read column by column, a sparse (triangular) output scattered into zeros, a
+    mapped function, repeated calls independent of each other."""
+    x = ca.SX.sym("x", 3, 2)
+    u = ca.SX.sym("u", 2)
+    y = ca.vertcat(x[0, 0] * u[0], ca.sin(x[1, 1]) + u[1], x[2, 0] - x[2, 1])
+    f = ca.Function("paraswarm_eval_fn", [x, u], [y, ca.jacobian(y, u), ca.tril(ca.DM.ones(3, 3)) * x[0, 1]])
+    f = compiled(f) if compile_it else f
+    assert not f.sparsity_out(1).is_dense()
+    ev = Evaluator(f)
+    rng = np.random.default_rng(3)
+    first = None
+    for _ in range(3):
+        X, U = rng.normal(size=(3, 2)), rng.normal(size=2)
+        got, want = ev(X, U), [np.asarray(v) for v in f(X, U)]
+        for g, w in zip(got, want):
+            assert g.shape == w.shape
+            np.testing.assert_array_equal(g, w)
+        if first is None:
+            first = (got[0].copy(), got[0])
+    np.testing.assert_array_equal(first[0], first[1])  # an earlier result is not overwritten
+    mapped = f.map(4)
+    X, U = rng.normal(size=(3, 8)), rng.normal(size=(2, 4))
+    for g, w in zip(Evaluator(mapped)(X, U), mapped(X, U)):
+        np.testing.assert_array_equal(g, np.asarray(w))
+    with pytest.raises(TypeError, match="takes 2 inputs"):
+        ev(X)
 
 
 def test_compiled_artifact_is_cached_per_expression(monkeypatch, tmp_path):

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..codegen import compiled
+from ..codegen import Evaluator, compiled
 from ..models.params import ParafoilParams
 from ..models.sixdof import dynamics_functions, rk4_steps
 from ..models.trim import kinematic_speeds, turn_rate_curve
@@ -209,7 +209,7 @@ class NMPCTracker:
         w = ca.SX.sym("w", 3)
         xk = rk4_steps(f, x, u, w, pv, s.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
         step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
-        self._step = compiled(step_sx)
+        self._step = Evaluator(compiled(step_sx))
         # One interval and its Jacobians; the horizon's sensitivities are chained from
         # these (a fully unrolled scalar horizon is too large for the C compiler).
         step_jac_sx = ca.Function("nmpc_step_jac", [x, u, w], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
@@ -231,8 +231,8 @@ class NMPCTracker:
             dP.append(S[sel, :])
             xv = step_sx(xv, Um[2 * l:2 * l + 2], wm)
             Pv.append(xv[sel])
-        self._horizon = compiled(ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)]))
-        self._horizon_value = compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)]))
+        self._horizon = Evaluator(compiled(ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)])))
+        self._horizon_value = Evaluator(compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)])))
         ks = kinematic_speeds(self.params, s.trim_brake)
         self._vh, self._vd = ks.v_h, ks.v_d
         q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi, s.q_energy])

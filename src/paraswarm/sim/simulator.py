@@ -22,7 +22,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ..codegen import compiled
+from ..codegen import Evaluator, compiled
 from ..models.params import PARAM_NAMES, ParafoilParams
 from ..models.sixdof import N_STATE, check_controls_lr, dynamics_functions, rk4_steps, sixdof_terms
 from ..wind.field import WindField
@@ -160,7 +160,7 @@ class TruthSimulator:
         self._step = rk4_window_function(self.config.substeps)
         self._vfun = _airspeed_function()
         self._f = dynamics_functions().f_lr
-        self._maps: dict[tuple[str, int], ca.Function] = {}
+        self._maps: dict[tuple[str, int], Evaluator] = {}
 
     # ------------------------------------------------------------------ API
     @property
@@ -208,11 +208,11 @@ class TruthSimulator:
                 progress(self)
 
     # ------------------------------------------------------------ internals
-    def _mapped(self, kind: str, n: int) -> ca.Function:
+    def _mapped(self, kind: str, n: int) -> Evaluator:
         key = (kind, n)
         if key not in self._maps:
             base = {"step": self._step, "V": self._vfun, "f": self._f}[kind]
-            self._maps[key] = base.map(n)
+            self._maps[key] = Evaluator(base.map(n))
         return self._maps[key]
 
     def _record(self) -> None:
