@@ -5,7 +5,8 @@ Run: python bench/closed_loop.py [--seeds 20] [--levels light,moderate] [--dispe
 constant wind: the loop's own error floor.)
 Seed k flies parafoil (k mod 6) + 1 of the paper scenario with its own dispersion and
 turbulence. Prints, per turbulence level and for the loop with and without the
-moving-horizon correction (eq. 26) and with the joint wind estimate: landing error to
+moving-horizon correction (eq. 26; its windows combined by the fixed filter and by the
+noise-aware one, ``AgentSettings.correction_gain=None``) and with the joint wind estimate: landing error to
 the assigned point (mean, max), cross-track and altitude tracking error (RMS), the
 range of lambda, and the NMPC / correction / guidance solve times (the paper's Fig.
 10-11 as numbers).
@@ -36,6 +37,7 @@ def main() -> None:
         base = dataclasses.replace(base, vehicle=dataclasses.replace(base.vehicle, aero_dispersion=args.dispersion))
     configs = [("no correction", LoopSettings(correction=False)),
                ("correction (eq. 26)", LoopSettings()),
+               ("correction, noise-aware", LoopSettings(correction_gain=None)),
                ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True)))]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))

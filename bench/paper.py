@@ -1,6 +1,7 @@
 """The paper's closed-loop experiment over several seeds (Section IV; docs/reproduction.md).
 
 Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
+     [--noise-aware-correction]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -31,12 +32,16 @@ def main() -> None:
     ap.add_argument("--no-correction", action="store_true")
     ap.add_argument("--no-nmpc-separation", action="store_true", help="the NMPC ignores the neighbours")
     ap.add_argument("--range-reserve", type=float, default=None, help="AgentSettings.range_reserve")
+    ap.add_argument("--noise-aware-correction", action="store_true",
+                    help="combine eq. 26's windows by the noise-aware filter (AgentSettings.correction_gain=None)")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
+    if args.noise_aware_correction:
+        agent_kw["correction_gain"] = None
     if args.range_reserve is not None:
         agent_kw["range_reserve"] = args.range_reserve
     run_kw = {name: value for name, value in (("separation_buffer_m", args.buffer),

@@ -7,10 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from paraswarm.control.correction import CorrectionSettings, correct_model
+from paraswarm.control.correction import (CorrectionSettings, SpeedFilter, correct_model, speed_prior_std,
+                                          window_gust_variance)
 from paraswarm.control.nmpc import NMPCSettings, NMPCTracker, TurnRateMap
 from paraswarm.models import KinematicModel, ParafoilParams, trim
 from paraswarm.models.sixdof import controls_sa_to_lr
+from paraswarm.models.trim import glide
 from paraswarm.sim.simulator import SimConfig, TruthSimulator
 from paraswarm.wind.field import WindField
 
@@ -69,6 +71,51 @@ def test_correction_rejects_bad_measurements():
     km = KinematicModel(v_h=15.0, v_d=9.0, psi_dot_max=0.1)
     with pytest.raises(ValueError, match="measurements"):
         correct_model(km, np.zeros((1, 4)), 1.0)
+
+
+@pytest.mark.parametrize("window_s, tau", [(10.0, 28.0), (10.0, 2.0), (0.5, 30.0), (60.0, 10.0)])
+def test_window_gust_variance_is_the_variance_of_the_window_mean(window_s, tau):
+    """Against the double integral of the exponential autocorrelation over the window."""
+    n = 801
+    t = np.linspace(0.0, window_s, n)
+    w = np.full(n, window_s / (n - 1))
+    w[[0, -1]] /= 2  # trapezoid
+    cov = 1.7 ** 2 * np.exp(-np.abs(t[:, None] - t[None, :]) / tau)
+    assert window_gust_variance(1.7, tau, window_s) == pytest.approx(w @ cov @ w / window_s ** 2, rel=1e-4)
+
+
+def test_speed_prior_matches_sampled_dispersed_vehicles():
+    """The first-order prior against the spread of 200 vehicles dispersed at 15 %
+    (3 sigma), each trimmed: within sampling error (~10 % at 200 draws)."""
+    lin = np.array(speed_prior_std(0.15, 0.25))
+    rng = np.random.default_rng(11)
+    g = [glide(ParafoilParams().dispersed(rng, 0.15), 0.25) for _ in range(200)]
+    mc = np.std([[x.horizontal_speed for x in g], [x.sink_rate for x in g]], axis=1, ddof=1)
+    np.testing.assert_allclose(lin, mc, rtol=0.2)
+    assert speed_prior_std(0.0, 0.25) == (0.0, 0.0)
+
+
+def test_speed_filter_is_the_bayesian_mean_in_still_air_and_shrinks_gusts():
+    prior = (0.1, 0.2)
+    r = 0.05
+    calm = SpeedFilter(prior, "none", 19.0, 10.0, r)
+    ys = [(0.3, -0.1), (0.25, -0.15), (0.35, -0.05), (0.3, -0.12)]
+    for k, (yh, yd) in enumerate(ys):
+        got = calm.update(15.0 + 10 * k, 1200.0 - 100 * k, yh, yd)
+        n = k + 1
+        # prior N(0, p^2), n measurements of noise r^2: (sum y / r^2) / (n / r^2 + 1 / p^2)
+        want = [sum(y[i] for y in ys[:n]) / r ** 2 / (n / r ** 2 + 1 / prior[i] ** 2) for i in range(2)]
+        assert got == pytest.approx(want, rel=1e-12)
+    # light turbulence above 600 m: the same persistent 1 m/s in every window is mostly
+    # gust (2.2 m/s over 28 s); a vehicle stated nominal is never corrected
+    gusty = SpeedFilter(prior, "light", 19.0, 10.0, r)
+    for k in range(8):
+        lam = gusty.update(15.0 + 10 * k, 1200.0 - 50 * k, 1.0, 1.0)
+    assert 0.0 < lam[0] < 0.05 and 0.0 < lam[1] < 0.1
+    nominal = SpeedFilter((0.0, 0.0), "none", 19.0, 10.0, r)
+    assert nominal.update(15.0, 1000.0, 0.4, 0.4) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="misfit_std"):
+        SpeedFilter(prior, "light", 19.0, 10.0, 0.0)
 
 
 # --------------------------------------------------------------------- NMPC

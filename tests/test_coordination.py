@@ -208,6 +208,8 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
     (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
     (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
+    (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),
+    (AgentSettings, {"correction_gain": 1.5}, "AgentSettings.correction_gain"),
 ])
 def test_run_settings_reject_bad_values(cls, kw, msg):
     with pytest.raises(ValueError, match=msg):

@@ -16,11 +16,19 @@ of the parameters; nothing is re-derived here.
 
 Optionally (``estimate_wind``, the paper's future work) the constant wind ``(w_x, w_y)``
 is estimated jointly, as a correction to the known wind.
+
+:class:`SpeedFilter` (beyond the paper) combines the windows' estimates over the flight
+knowing what else moves them: a window of ``N_real T_track`` seconds in turbulence sees
+the persistent model error plus the gust averaged over the window (Dryden, correlated
+over ``L / V``, about 28 s above 600 m), and the filter weighs the two by their
+variances, the model error's prior from the vehicle's stated aerodynamic dispersion.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import time
 from dataclasses import dataclass
 
@@ -28,8 +36,12 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from ..models.kinematic import KinematicModel
+from ..models.params import AERO_COEFFICIENTS, ParafoilParams
+from ..models.trim import glide
+from ..wind.dryden import intensities, scale_lengths
 
-__all__ = ["CorrectionSettings", "Correction", "correct_model"]
+__all__ = ["CorrectionSettings", "Correction", "correct_model", "SpeedFilter", "speed_prior_std",
+           "window_gust_variance"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +60,10 @@ class CorrectionSettings:
         Also estimate the constant wind correction ``(dw_x, dw_y)`` (beyond the paper).
     r_wind : float
         Regularisation of the wind correction, (s/m)^2.
+    misfit_std : float
+        Standard deviation (m/s) of a window's estimate in still air (the kinematic
+        model's own misfit to the 6-DOF flight: turn entries, brake transients), the
+        measurement noise floor of :class:`SpeedFilter`.
     lambda_bound : float or None
         Bound on ``|lambda_h|`` and ``|lambda_d|`` (m/s), making eq. 26 a box-constrained
         least-squares problem (beyond the paper): the persistent model error of a 5 %
@@ -61,6 +77,7 @@ class CorrectionSettings:
     r_lambda: float = 0.01
     estimate_wind: bool = False
     r_wind: float = 0.1
+    misfit_std: float = 0.05
     lambda_bound: float | None = 0.5
 
     def __post_init__(self):
@@ -68,6 +85,8 @@ class CorrectionSettings:
             raise ValueError(f"CorrectionSettings.lambda_bound must be positive or None, got {self.lambda_bound}")
         if self.horizon < 1:
             raise ValueError(f"CorrectionSettings.horizon must be at least 1, got {self.horizon}")
+        if not self.misfit_std > 0:
+            raise ValueError(f"CorrectionSettings.misfit_std must be positive (m/s), got {self.misfit_std}")
         for name in ("q_pos", "q_alt", "r_lambda", "r_wind"):
             if getattr(self, name) < 0:
                 raise ValueError(f"CorrectionSettings.{name} must be >= 0, got {getattr(self, name)}")
@@ -148,3 +167,112 @@ def correct_model(model: KinematicModel, measurements, dt: float,
     resid = A @ theta - b
     return Correction(lambda_h=lam_h, lambda_d=lam_d, wind_correction=dw, model=corrected,
                       residual_rms_m=float(np.sqrt(np.mean(resid ** 2))), solve_time_s=time.perf_counter() - t0)
+
+
+@functools.lru_cache(maxsize=16)
+def speed_prior_std(three_sigma_fraction: float, delta_s: float) -> tuple[float, float]:
+    """Standard deviations (m/s) of ``(v_h, v_d)`` of the straight glide at ``delta_s``
+    over vehicles dispersed as :meth:`~paraswarm.models.params.ParafoilParams.dispersed`
+    draws them: the first-order propagation ``sum_i (dv/dc_i c_i)^2 (f/3)^2`` through one
+    trim per coefficient (relative steps of 1e-3), the prior of :class:`SpeedFilter`. For
+    the paper's 5 % at ``delta_s`` = 0.25: 0.09 and 0.23 m/s."""
+    if not 0.0 <= three_sigma_fraction < 1.0:
+        raise ValueError(f"speed_prior_std: three_sigma_fraction must lie in [0, 1), got {three_sigma_fraction}")
+    p = ParafoilParams()
+    g0 = glide(p, delta_s)
+    var = np.zeros(2)
+    eps = 1e-3
+    for name in AERO_COEFFICIENTS:
+        c = getattr(p, name)
+        if c == 0.0:
+            continue
+        g = glide(dataclasses.replace(p, **{name: c * (1.0 + eps)}), delta_s)
+        var += (np.array([g.horizontal_speed - g0.horizontal_speed, g.sink_rate - g0.sink_rate]) / eps) ** 2
+    s = three_sigma_fraction / 3.0
+    return float(math.sqrt(var[0]) * s), float(math.sqrt(var[1]) * s)
+
+
+def window_gust_variance(sigma: float, tau: float, window_s: float) -> float:
+    """Variance of the mean over ``window_s`` of a first-order Gauss-Markov gust of
+    standard deviation ``sigma`` and correlation time ``tau``:
+    ``sigma^2 2 (x - 1 + e^-x) / x^2`` with ``x = window_s / tau`` (``sigma^2`` for a
+    short window, ``2 sigma^2 tau / window_s`` for a long one)."""
+    if tau <= 0 or sigma == 0:
+        return 0.0
+    x = window_s / tau
+    if x < 1e-6:
+        return sigma ** 2
+    return sigma ** 2 * 2.0 * (x - 1.0 + math.exp(-x)) / x ** 2
+
+
+class SpeedFilter:
+    """The windows' eq. 26 estimates combined over the flight (beyond the paper).
+
+    Per speed (``lambda_h`` along the heading, ``lambda_d`` the sink), a Kalman filter on
+    ``(lambda, g)``: ``lambda`` the constant model error, prior ``N(0, prior_std^2)``;
+    ``g`` the gust averaged over a window, a first-order Gauss-Markov process with the
+    Dryden intensity and scale length at the vehicle's altitude (``sigma_u``, ``L_u`` for
+    the heading, ``sigma_w``, ``L_w`` for the sink; correlation time ``L / V``) and the
+    stationary variance :func:`window_gust_variance`. A window measures ``lambda + g``
+    with the still-air misfit ``misfit_std``. In still air the filter is the running
+    mean of the windows; in light turbulence above 600 m (``sigma`` 2.2 m/s over 28 s) a
+    10 s window's gust has a standard deviation of 2 m/s against a model error of 0.1-0.2
+    m/s, and the filter moves ``lambda`` by a few per cent of what the windows show.
+
+    Parameters
+    ----------
+    prior_std : (float, float)
+        Prior standard deviations of ``(lambda_h, lambda_d)``, m/s.
+    turbulence : str
+        Dryden level (``none``, ``light``, ``moderate``, ``severe``).
+    airspeed : float
+        Airspeed for the correlation times, m/s.
+    window_s : float
+        Length of one window, s.
+    misfit_std : float
+        Still-air standard deviation of a window's estimate, m/s.
+    """
+
+    def __init__(self, prior_std, turbulence: str, airspeed: float, window_s: float, misfit_std: float):
+        for name, v in (("airspeed", airspeed), ("window_s", window_s), ("misfit_std", misfit_std)):
+            if not v > 0:
+                raise ValueError(f"SpeedFilter: {name} must be positive, got {v}")
+        self.prior_std = tuple(float(v) for v in prior_std)
+        if len(self.prior_std) != 2 or min(self.prior_std) < 0:
+            raise ValueError(f"SpeedFilter: prior_std must be two standard deviations >= 0, got {prior_std}")
+        self.turbulence = turbulence
+        self.airspeed = float(airspeed)
+        self.window_s = float(window_s)
+        self.r = float(misfit_std) ** 2
+        self.x = np.zeros((2, 2))  # per speed: (lambda, g)
+        self.P: np.ndarray | None = None
+        self.t: float | None = None
+
+    def gust(self, altitude_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Window-mean gust variances ((m/s)^2) and correlation times (s) of the two speeds."""
+        s_u, _, s_w = (float(v) for v in intensities(altitude_m, self.turbulence))
+        L_u, _, L_w = (float(v) for v in scale_lengths(altitude_m, self.turbulence))
+        tau = np.array([L_u, L_w]) / self.airspeed
+        var = np.array([window_gust_variance(s, t, self.window_s) for s, t in zip((s_u, s_w), tau)])
+        return var, tau
+
+    def update(self, t: float, altitude_m: float, lam_h: float, lam_d: float) -> tuple[float, float]:
+        """Take one window's estimates (ending at time ``t`` s, altitude ``altitude_m``);
+        return the filtered ``(lambda_h, lambda_d)``."""
+        var, tau = self.gust(altitude_m)
+        if self.P is None:
+            self.P = np.array([np.diag([p ** 2, v]) for p, v in zip(self.prior_std, var)])
+        else:
+            for k in range(2):
+                phi = math.exp(-(t - self.t) / tau[k]) if tau[k] > 0 else 0.0
+                F = np.diag([1.0, phi])
+                self.x[k] = F @ self.x[k]
+                self.P[k] = F @ self.P[k] @ F.T + np.diag([0.0, var[k] * (1.0 - phi ** 2)])
+        self.t = float(t)
+        H = np.ones(2)
+        for k, y in enumerate((lam_h, lam_d)):
+            S = float(H @ self.P[k] @ H) + self.r
+            K = self.P[k] @ H / S
+            self.x[k] = self.x[k] + K * (y - float(H @ self.x[k]))
+            self.P[k] = self.P[k] - np.outer(K, H @ self.P[k])
+        return float(self.x[0, 0]), float(self.x[1, 0])

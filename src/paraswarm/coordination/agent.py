@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.correction import CorrectionSettings, correct_model
+from ..control.correction import CorrectionSettings, SpeedFilter, correct_model, speed_prior_std
 from ..control.nmpc import NMPCSettings, NMPCTracker
 from ..models.kinematic import KinematicModel
 from ..models.params import ParafoilParams
@@ -84,10 +84,21 @@ class AgentSettings:
     correction_start_s : float
         Measurements before this time (the release transient, where the vehicle settles
         into its glide in the wind) are not used by eq. 26.
-    correction_gain : float
-        Each window's estimate moves the correction in use by this fraction (1: the
-        paper, each window alone; the default 0.1 is an exponential filter across
-        windows with a ~100 s memory, against gusts correlated over ~30 s).
+    correction_gain : float or None
+        How the windows' estimates are combined. A number: each window's estimate moves
+        the correction in use by this fraction (1: the paper, each window alone; the
+        default 0.1 is an exponential filter with ~100 s of memory). ``None``: the
+        noise-aware filter :class:`~paraswarm.control.correction.SpeedFilter` (beyond
+        the paper), which weighs each window against the gust it averages (Dryden at
+        the vehicle's altitude, the scenario's level) and the model error the vehicle's
+        stated dispersion allows (``AgentSpec.aero_dispersion``). In light turbulence it
+        keeps the correction within +-0.02 m/s (the windows are gust): one parafoil
+        alone, 20 seeds (``bench/closed_loop.py``), mean / max landing error 6.21 /
+        17.74 m against 7.67 / 17.69 m with 0.1 and 6.17 / 17.86 m without correction;
+        but the coordinated loop flew worse with it on the 10 paper seeds
+        (``bench/paper.py``: 9.37 m mean, a pair at 38 m, against 6.88 m and 61 m), as it
+        does without correction (the gust-driven corrections happen to help seeds 3 and
+        5 there), so it is not the default.
     correction_floor_m : float
         Below this altitude the last correction is kept: the final manoeuvres (turns
         flown partly with less brake, which sinks faster) are not the steady glide
@@ -123,7 +134,7 @@ class AgentSettings:
     correction: bool = True
     correction_start_s: float = 15.0
     correction_floor_m: float = 400.0
-    correction_gain: float = 0.1
+    correction_gain: float | None = 0.1
     close_altitude: bool = True
     terminal_lookahead: bool = True
     brake_aware_correction: bool = True
@@ -136,6 +147,9 @@ class AgentSettings:
     def __post_init__(self):
         if self.range_reserve is not None and not 0.0 <= self.range_reserve < 1.0:
             raise ValueError(f"AgentSettings.range_reserve must lie in [0, 1), got {self.range_reserve}")
+        if self.correction_gain is not None and not 0.0 < self.correction_gain <= 1.0:
+            raise ValueError(f"AgentSettings.correction_gain must lie in (0, 1] or be None (the noise-aware "
+                             f"filter), got {self.correction_gain}")
         if self.nmpc_separation_margin_m < 0:
             raise ValueError("AgentSettings.nmpc_separation_margin_m must be >= 0 (m), "
                              f"got {self.nmpc_separation_margin_m}")
@@ -166,6 +180,12 @@ class AgentSpec:
         unless ``NMPCSettings.separation_m`` is set).
     alone : bool
         The agent's vehicle is the only one flown (``AgentSettings.range_reserve``).
+    turbulence : str
+        The turbulence level the flight is forecast to meet (the scenario's), for the
+        noise-aware correction filter.
+    aero_dispersion : float
+        The stated 3-sigma dispersion of the vehicle's aerodynamic coefficients (the
+        scenario's), the correction filter's prior on the model error.
     """
 
     agent: int
@@ -180,6 +200,8 @@ class AgentSpec:
     guidance_period_s: float
     safety_distance: float = 50.0
     alone: bool = False
+    turbulence: str = "none"
+    aero_dispersion: float = 0.0
 
 
 def reference_states(sol: LandingSolution, times, close_altitude: bool = False) -> np.ndarray:
@@ -270,6 +292,12 @@ class Agent:
         self.applied: dict[float, float] = {}  # symmetric brake held from each control time
         self.next_guidance = self.Tg
         self.report_data = AgentReport(agent=self.id)
+        self.speed_filter = None
+        if s.correction and s.correction_gain is None:
+            self.speed_filter = SpeedFilter(speed_prior_std(spec.aero_dispersion, spec.trim_brake), spec.turbulence,
+                                            math.hypot(self.km0.v_h, self.km0.v_d),
+                                            s.moving_horizon.horizon * spec.control_period_s,
+                                            s.moving_horizon.misfit_std)
 
     # ------------------------------------------------------------------ helpers
     def _observe(self, t: float, x) -> np.ndarray:
@@ -390,9 +418,12 @@ class Agent:
         corr = correct_model(self.km0, window, self.T, s.moving_horizon, speed_offsets=offsets)
         self.report_data.correction_times_s.append(corr.solve_time_s)
         self.report_data.correction_t.append(self.meas[-1][0])
-        g = s.correction_gain  # filter across windows (1 = each window alone)
-        lam_h = self.model.lambda_h + g * (corr.lambda_h - self.model.lambda_h)
-        lam_d = self.model.lambda_d + g * (corr.lambda_d - self.model.lambda_d)
+        if self.speed_filter is not None:  # the windows weighed against the gust they average
+            lam_h, lam_d = self.speed_filter.update(self.meas[-1][0], z[2] - sp.z_f, corr.lambda_h, corr.lambda_d)
+        else:
+            g = s.correction_gain  # fixed filter across windows (1 = each window alone)
+            lam_h = self.model.lambda_h + g * (corr.lambda_h - self.model.lambda_h)
+            lam_d = self.model.lambda_d + g * (corr.lambda_d - self.model.lambda_d)
         self.model = dataclasses.replace(corr.model, lambda_h=lam_h, lambda_d=lam_d)
         self.report_data.corrections.append((self.meas[-1][0], lam_h, lam_d))
 

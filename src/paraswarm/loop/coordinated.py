@@ -219,7 +219,8 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
     specs = [AgentSpec(agent=i, settings=settings.agent, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                        turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                        z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=T,
-                       guidance_period_s=Tg, safety_distance=sc.landing.safety_distance, alone=len(flown) == 1)
+                       guidance_period_s=Tg, safety_distance=sc.landing.safety_distance, alone=len(flown) == 1,
+                       turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion)
              for i in range(n)]
     events = EventLog(events_path)
     x_all = sc.initial_states()
