@@ -1,7 +1,7 @@
 """The paper's closed-loop experiment over several seeds (Section IV; docs/reproduction.md).
 
 Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
-     [--noise-aware-correction]
+     [--noise-aware-correction] [--buffer-weight W]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -18,6 +18,7 @@ import numpy as np
 
 from paraswarm.coordination.agent import AgentSettings
 from paraswarm.loop.coordinated import RunSettings, fly
+from paraswarm.planning.landing import LandingSettings
 from paraswarm.report.run import run_summary
 from paraswarm.scenario import load_scenario
 
@@ -35,11 +36,14 @@ def main() -> None:
     ap.add_argument("--noise-aware-correction", action="store_true",
                     help="combine eq. 26's windows by the noise-aware filter (AgentSettings.correction_gain=None)")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
+    ap.add_argument("--buffer-weight", type=float, default=None, help="LandingSettings.avoidance_buffer_weight, 1/m")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
+    if args.buffer_weight is not None:
+        agent_kw["landing"] = LandingSettings(avoidance_buffer_weight=args.buffer_weight)
     if args.noise_aware_correction:
         agent_kw["correction_gain"] = None
     if args.range_reserve is not None:

@@ -333,6 +333,27 @@ def test_elastic_rows_report_an_unavoidable_shortfall_where_hard_rows_fail():
     assert e.success and e.separation_shortfall_m < 1e-3 and dist.min() > 50.0
 
 
+def test_buffer_tier_weighs_an_encounter_by_its_deepest_intrusion():
+    """A neighbour glides beside us 62 m away to a point 62 m from ours, 8 m inside a
+    70 m demand whose last 20 m are the buffer: the intrusion at the end cannot be
+    planned away, so a detour along the rest of the encounter buys little (one buffer
+    slack per obstacle). Summed over the check points, the buffer bought a 20 m detour
+    and 2.2 m of altitude miss here; the landing is not spent on the buffer."""
+    from paraswarm.planning.landing import LandingProblem
+    ocp = LandingOCP(n_obstacles=1)
+    T = 40.0
+    own = _straight(ocp, (0.0, 0.0, 500.0), 0.0, T)
+    other = _straight(ocp, (0.0, 62.0, 500.0), 0.0, T)
+    end = own.state(T)[0]
+    problem = LandingProblem(x0=(0.0, 0.0, 500.0, 0.0), model=KinematicModel(v_h=16.0, v_d=10.0, psi_dot_max=0.07),
+                             target=(end[0], end[1]), z_f=100.0, psi_f=0.0)
+    sol = ocp.solve(problem, warm=LandingOCP().solve(problem), frozen=[other], d_s=70.0, soft_m=20.0)
+    assert sol.success and 0.0 < sol.separation_shortfall_m <= 8.0 + 1e-6
+    y = sol.trajectory.state(np.linspace(0.0, T, 401))[:, 1]
+    assert np.max(np.abs(y)) < 8.0
+    assert np.max(np.abs(sol.terminal_miss[:3])) < 1.0
+
+
 def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):
     """Where eq. 24 can be met the exact l1 penalty returns the hard problem's solution."""
     sols = {}

@@ -132,9 +132,13 @@ class LandingSettings:
     avoidance_buffer_weight : float
         Weight per metre of shortfall within the planning buffer (the ``soft_m`` of
         :meth:`LandingOCP.solve`: the part of the demanded distance beyond the true
-        safety distance). Below ``beta``: a detour the remaining altitude cannot pay
-        for is not bought with landing accuracy for the buffer's sake, only for the
-        safety distance's.
+        safety distance), on ONE slack per obstacle shared by all its rows (the
+        encounter's deepest intrusion into the buffer, not the sum over its check
+        points). Below ``beta``: a detour the remaining altitude cannot pay for is not
+        bought with landing accuracy for the buffer's sake, only for the safety
+        distance's. (Summed over the rows, as the elastic tier is, a 5 m intrusion held
+        over 20 check points weighed as much as 50 m of landing miss: on held-out seed
+        14 a parafoil flying 64-68 m beside another gave up 109 m of its landing for it.)
     """
 
     elements: int = 30
@@ -376,11 +380,12 @@ class LandingOCP:
             sep = self._avoidance_constraints(X, T, P[N_P:])
             self.n_sep = sep.numel()
             g_sep = sep
-            if self.elastic:  # eq. 24 made elastic: g + b + e >= 0, b, e >= 0, l1 cost on both
+            if self.elastic:  # eq. 24 made elastic: g + b_o + e >= 0, b, e >= 0, l1 cost on both
                 E = ca.MX.sym("E", self.n_sep)
-                B = ca.MX.sym("B", self.n_sep)
+                B = ca.MX.sym("B", self.n_obstacles)  # one buffer slack per obstacle: its deepest row
                 parts += [E, B]
-                g_sep = sep + E + B
+                rows = self.n_sep // self.n_obstacles
+                g_sep = sep + E + ca.vertcat(*[ca.repmat(B[o], rows, 1) for o in range(self.n_obstacles)])
                 J = J + self.HALFSPACE_SCALE_M * (s.avoidance_elastic_weight * ca.sum1(E)
                                                   + s.avoidance_buffer_weight * ca.sum1(B))
             g.append(g_sep)
@@ -394,7 +399,7 @@ class LandingOCP:
         self._idx_sp = slice(self._idx_U.stop, self._idx_U.stop + 4)
         self._idx_sn = slice(self._idx_sp.stop, self._idx_sp.stop + 4)
         self._idx_E = slice(self._idx_sn.stop, self._idx_sn.stop + (self.n_sep if self.elastic else 0))
-        self._idx_B = slice(self._idx_E.stop, self._idx_E.stop + (self.n_sep if self.elastic else 0))
+        self._idx_B = slice(self._idx_E.stop, self._idx_E.stop + (self.n_obstacles if self.elastic else 0))
         self.n_w_base = self._idx_sn.stop  # T, X, U and the terminal slacks
         if sep is not None:  # the rows' values without the elastic slacks (start, shortfall)
             self._sep_fun = ca.Function("separation_rows", [self._w, P], [sep])
@@ -819,8 +824,9 @@ class LandingOCP:
                 x0 = np.array(args["x0"], dtype=float)
                 x0[self._idx_E] = x0[self._idx_B] = 0.0
                 short = np.maximum(-np.asarray(self._sep_fun(x0, Pfull)).ravel(), 0.0)
-                x0[self._idx_B] = np.minimum(short, soft)
-                x0[self._idx_E] = short - x0[self._idx_B]
+                b_o = np.minimum(short.reshape(self.n_obstacles, -1).max(axis=1), soft)
+                x0[self._idx_B] = b_o
+                x0[self._idx_E] = np.maximum(short - np.repeat(b_o, short.size // self.n_obstacles), 0.0)
                 args["x0"] = x0
             t0 = time.perf_counter()
             sol = solver(p=Pfull, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
