@@ -1,7 +1,7 @@
 """The paper's closed-loop experiment over several seeds (Section IV; docs/reproduction.md).
 
 Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
-     [--noise-aware-correction] [--buffer-weight W]
+     [--noise-aware-correction] [--buffer-weight W] [--buffer-slack row|obstacle]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -37,13 +37,17 @@ def main() -> None:
                     help="combine eq. 26's windows by the noise-aware filter (AgentSettings.correction_gain=None)")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
     ap.add_argument("--buffer-weight", type=float, default=None, help="LandingSettings.avoidance_buffer_weight, 1/m")
+    ap.add_argument("--buffer-slack", choices=("row", "obstacle"), default=None,
+                    help="LandingSettings.avoidance_buffer_slack")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
-    if args.buffer_weight is not None:
-        agent_kw["landing"] = LandingSettings(avoidance_buffer_weight=args.buffer_weight)
+    landing_kw = {name: value for name, value in (("avoidance_buffer_weight", args.buffer_weight),
+                                                  ("avoidance_buffer_slack", args.buffer_slack)) if value is not None}
+    if landing_kw:
+        agent_kw["landing"] = LandingSettings(**landing_kw)
     if args.noise_aware_correction:
         agent_kw["correction_gain"] = None
     if args.range_reserve is not None:

@@ -90,7 +90,8 @@ def test_replan_settings_reject_bad_values(kw, msg):
 
 
 @pytest.mark.parametrize("kw", [{"avoidance_elastic_weight": -1.0}, {"avoidance_buffer_weight": -1.0},
-                                {"avoidance_form": "cube"}, {"avoidance_tol": 0.0}, {"tol": -1e-8}])
+                                {"avoidance_form": "cube"}, {"avoidance_tol": 0.0}, {"tol": -1e-8},
+                                {"avoidance_buffer_slack": "sum"}])
 def test_landing_settings_reject_bad_avoidance_values(kw):
     with pytest.raises(ValueError, match=f"LandingSettings.{next(iter(kw))}"):
         LandingSettings(**kw)
@@ -333,14 +334,16 @@ def test_elastic_rows_report_an_unavoidable_shortfall_where_hard_rows_fail():
     assert e.success and e.separation_shortfall_m < 1e-3 and dist.min() > 50.0
 
 
-def test_buffer_tier_weighs_an_encounter_by_its_deepest_intrusion():
+@pytest.mark.parametrize("slack", ["row", "obstacle"])
+def test_buffer_tier_per_row_or_per_obstacle(slack):
     """A neighbour glides beside us 62 m away to a point 62 m from ours, 8 m inside a
     70 m demand whose last 20 m are the buffer: the intrusion at the end cannot be
-    planned away, so a detour along the rest of the encounter buys little (one buffer
-    slack per obstacle). Summed over the check points, the buffer bought a 20 m detour
-    and 2.2 m of altitude miss here; the landing is not spent on the buffer."""
+    planned away. With a slack per obstacle (the encounter's deepest intrusion) a
+    detour along the rest of the encounter buys little and the landing is kept; with a
+    slack per row, summed, every check point it clears is worth a detour, and the plan
+    pays for it with landing miss."""
     from paraswarm.planning.landing import LandingProblem
-    ocp = LandingOCP(n_obstacles=1)
+    ocp = LandingOCP(LandingSettings(avoidance_buffer_slack=slack), n_obstacles=1)
     T = 40.0
     own = _straight(ocp, (0.0, 0.0, 500.0), 0.0, T)
     other = _straight(ocp, (0.0, 62.0, 500.0), 0.0, T)
@@ -350,8 +353,11 @@ def test_buffer_tier_weighs_an_encounter_by_its_deepest_intrusion():
     sol = ocp.solve(problem, warm=LandingOCP().solve(problem), frozen=[other], d_s=70.0, soft_m=20.0)
     assert sol.success and 0.0 < sol.separation_shortfall_m <= 8.0 + 1e-6
     y = sol.trajectory.state(np.linspace(0.0, T, 401))[:, 1]
-    assert np.max(np.abs(y)) < 8.0
-    assert np.max(np.abs(sol.terminal_miss[:3])) < 1.0
+    miss = np.max(np.abs(sol.terminal_miss[:3]))
+    if slack == "obstacle":
+        assert np.max(np.abs(y)) < 8.0 and miss < 1.0
+    else:
+        assert np.max(np.abs(y)) > 15.0 and miss > 1.5
 
 
 def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):

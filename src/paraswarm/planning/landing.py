@@ -132,13 +132,20 @@ class LandingSettings:
     avoidance_buffer_weight : float
         Weight per metre of shortfall within the planning buffer (the ``soft_m`` of
         :meth:`LandingOCP.solve`: the part of the demanded distance beyond the true
-        safety distance), on ONE slack per obstacle shared by all its rows (the
-        encounter's deepest intrusion into the buffer, not the sum over its check
-        points). Below ``beta``: a detour the remaining altitude cannot pay for is not
-        bought with landing accuracy for the buffer's sake, only for the safety
-        distance's. (Summed over the rows, as the elastic tier is, a 5 m intrusion held
-        over 20 check points weighed as much as 50 m of landing miss: on held-out seed
-        14 a parafoil flying 64-68 m beside another gave up 109 m of its landing for it.)
+        safety distance), per slack (see ``avoidance_buffer_slack``).
+    avoidance_buffer_slack : str
+        ``"row"`` (default): a buffer slack per separation row, their sum weighted,
+        like the elastic tier: a 5 m intrusion held over 20 check points weighs as much
+        as 50 m of landing miss (on held-out seed 14 a parafoil flying 64-68 m beside
+        another gave up 109 m of its landing for it). ``"obstacle"``: one slack per
+        obstacle shared by its rows, the encounter's deepest intrusion, so that with a
+        weight below ``beta`` the buffer is never bought with landing accuracy. Measured
+        (``bench/paper.py --buffer-slack obstacle``): held-out seeds 11-20 mean / per-
+        seed max mean / worst landing error 10.90 / 26.37 / 44.28 m against 12.14 /
+        37.29 / 117.89 m; but seeds 1-10 8.16 / 19.09 / 33.67 m against 6.88 / 17.16 /
+        53.53 m, the worst separation 50.30 m against 61.41 m, and seed 9 at 8.2x real
+        time (pairs left inside the buffer trigger proximity re-plans every second: 77
+        eq. 25 solves against 43), so it is not the default.
     """
 
     elements: int = 30
@@ -158,6 +165,7 @@ class LandingSettings:
     avoidance_form: str = "halfspace"
     avoidance_elastic_weight: float = 100.0
     avoidance_buffer_weight: float = 5.0
+    avoidance_buffer_slack: str = "row"
 
     def __post_init__(self):
         if self.elements < 2:
@@ -179,6 +187,9 @@ class LandingSettings:
         if not self.avoidance_recovery_mps2 > 0:
             raise ValueError("LandingSettings.avoidance_recovery_mps2 must be positive (m/s^2), "
                              f"got {self.avoidance_recovery_mps2}")
+        if self.avoidance_buffer_slack not in ("row", "obstacle"):
+            raise ValueError("LandingSettings.avoidance_buffer_slack must be 'row' or 'obstacle', "
+                             f"got {self.avoidance_buffer_slack!r}")
         if self.avoidance_buffer_weight < 0:
             raise ValueError(f"LandingSettings.avoidance_buffer_weight must be >= 0, got {self.avoidance_buffer_weight}")
         if self.avoidance_elastic_weight < 0:
@@ -373,19 +384,23 @@ class LandingOCP:
         R = h * ca.sumsqr(U)
         J = R + s.beta * (ca.sum1(sp) + ca.sum1(sn))
         parts = [T, ca.vec(X), U, sp, sn]
-        self.n_sep = 0
+        self.n_sep = self.n_buffer = 0
         self.elastic = bool(self.n_obstacles and s.avoidance_elastic_weight > 0 and s.avoidance_form == "halfspace")
         sep = None
         if self.n_obstacles:
             sep = self._avoidance_constraints(X, T, P[N_P:])
             self.n_sep = sep.numel()
+            self.n_buffer = self.n_obstacles if s.avoidance_buffer_slack == "obstacle" else self.n_sep
             g_sep = sep
-            if self.elastic:  # eq. 24 made elastic: g + b_o + e >= 0, b, e >= 0, l1 cost on both
+            if self.elastic:  # eq. 24 made elastic: g + b + e >= 0, b, e >= 0, l1 cost on both
                 E = ca.MX.sym("E", self.n_sep)
-                B = ca.MX.sym("B", self.n_obstacles)  # one buffer slack per obstacle: its deepest row
+                B = ca.MX.sym("B", self.n_buffer)
                 parts += [E, B]
-                rows = self.n_sep // self.n_obstacles
-                g_sep = sep + E + ca.vertcat(*[ca.repmat(B[o], rows, 1) for o in range(self.n_obstacles)])
+                if self.n_buffer == self.n_sep:  # a buffer slack per row
+                    g_sep = sep + E + B
+                else:  # one per obstacle, shared by its rows: the encounter's deepest intrusion
+                    rows = self.n_sep // self.n_obstacles
+                    g_sep = sep + E + ca.vertcat(*[ca.repmat(B[o], rows, 1) for o in range(self.n_obstacles)])
                 J = J + self.HALFSPACE_SCALE_M * (s.avoidance_elastic_weight * ca.sum1(E)
                                                   + s.avoidance_buffer_weight * ca.sum1(B))
             g.append(g_sep)
@@ -399,7 +414,7 @@ class LandingOCP:
         self._idx_sp = slice(self._idx_U.stop, self._idx_U.stop + 4)
         self._idx_sn = slice(self._idx_sp.stop, self._idx_sp.stop + 4)
         self._idx_E = slice(self._idx_sn.stop, self._idx_sn.stop + (self.n_sep if self.elastic else 0))
-        self._idx_B = slice(self._idx_E.stop, self._idx_E.stop + (self.n_obstacles if self.elastic else 0))
+        self._idx_B = slice(self._idx_E.stop, self._idx_E.stop + (self.n_buffer if self.elastic else 0))
         self.n_w_base = self._idx_sn.stop  # T, X, U and the terminal slacks
         if sep is not None:  # the rows' values without the elastic slacks (start, shortfall)
             self._sep_fun = ca.Function("separation_rows", [self._w, P], [sep])
@@ -824,9 +839,9 @@ class LandingOCP:
                 x0 = np.array(args["x0"], dtype=float)
                 x0[self._idx_E] = x0[self._idx_B] = 0.0
                 short = np.maximum(-np.asarray(self._sep_fun(x0, Pfull)).ravel(), 0.0)
-                b_o = np.minimum(short.reshape(self.n_obstacles, -1).max(axis=1), soft)
-                x0[self._idx_B] = b_o
-                x0[self._idx_E] = np.maximum(short - np.repeat(b_o, short.size // self.n_obstacles), 0.0)
+                b = np.minimum(short.reshape(self.n_buffer, -1).max(axis=1), soft)  # per row or per obstacle
+                x0[self._idx_B] = b
+                x0[self._idx_E] = np.maximum(short - np.repeat(b, short.size // self.n_buffer), 0.0)
                 args["x0"] = x0
             t0 = time.perf_counter()
             sol = solver(p=Pfull, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
