@@ -41,6 +41,8 @@ def main() -> None:
                     help="LandingSettings.avoidance_buffer_slack")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
+    ap.add_argument("--proximity-distance", type=float, default=None,
+                    help="RunSettings.proximity_distance_m (default d_s + buffer)")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
@@ -54,7 +56,8 @@ def main() -> None:
         agent_kw["range_reserve"] = args.range_reserve
     run_kw = {name: value for name, value in (("separation_buffer_m", args.buffer),
                                               ("proximity_cooldown_s", args.cooldown),
-                                              ("proximity_horizon_s", args.proximity)) if value is not None}
+                                              ("proximity_horizon_s", args.proximity),
+                                              ("proximity_distance_m", args.proximity_distance)) if value is not None}
     if args.no_nmpc_separation:
         run_kw["neighbour_radius_m"] = 0.0
     st = RunSettings(agent=AgentSettings(**agent_kw), replanning=not args.no_replan, jobs=args.jobs, **run_kw)

@@ -206,6 +206,7 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"neighbour_radius_m": -1.0}, "RunSettings.neighbour_radius_m"),
     (RunSettings, {"proximity_cooldown_s": -1.0}, "RunSettings.proximity_cooldown_s"),
     (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
+    (RunSettings, {"proximity_distance_m": 0.0}, "RunSettings.proximity_distance_m"),
     (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
     (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
     (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),

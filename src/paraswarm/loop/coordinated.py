@@ -73,6 +73,13 @@ class RunSettings:
         paper, whose gusts are otherwise met only at the next 0.1 Hz round).
     proximity_cooldown_s : float
         Least time between two proximity-triggered re-plans of one agent, s.
+    proximity_distance_m : float, optional
+        The distance (m) whose predicted crossing triggers a proximity re-plan; default
+        ``d_s + buffer`` (the distance the replanning demands). ``d_s + 10`` with the
+        per-obstacle buffer slack (``LandingSettings.avoidance_buffer_slack``) landed
+        the held-out seeds 11-20 better (``bench/paper.py --proximity-distance 60
+        --buffer-slack obstacle``: 9.49 m mean, worst 35.15 m) but flew a pair at 34 m
+        there (seed 12).
     proximity_start_s : float
         No proximity-triggered re-plans before this time, s: the release transient,
         where each vehicle settles from its release state into its glide and a
@@ -108,6 +115,7 @@ class RunSettings:
     proximity_horizon_s: float = 10.0
     proximity_cooldown_s: float = 1.0
     proximity_start_s: float = 0.0
+    proximity_distance_m: float | None = None
     replan_floor_m: float = 150.0
     neighbour_radius_m: float = 400.0
     jobs: int = 1
@@ -122,6 +130,9 @@ class RunSettings:
             raise ValueError(f"RunSettings.proximity_cooldown_s must be >= 0 (s), got {self.proximity_cooldown_s}")
         if self.proximity_start_s < 0:
             raise ValueError(f"RunSettings.proximity_start_s must be >= 0 (s), got {self.proximity_start_s}")
+        if self.proximity_distance_m is not None and not self.proximity_distance_m > 0:
+            raise ValueError("RunSettings.proximity_distance_m must be positive (m) or None (d_s + buffer), "
+                             f"got {self.proximity_distance_m}")
         if self.neighbour_radius_m < 0:
             raise ValueError(f"RunSettings.neighbour_radius_m must be >= 0 (m; 0: none), got {self.neighbour_radius_m}")
 
@@ -269,7 +280,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         extra = []
         if t >= settings.proximity_start_s - 1e-9 and t > 0 and settings.replanning and \
                 settings.proximity_horizon_s > 0 and len(above) > 1:
-            for a in _closing(pos, vel, idx, flown, settings.proximity_horizon_s, coord.replan.d_plan):
+            d_prox = settings.proximity_distance_m or coord.replan.d_plan
+            for a in _closing(pos, vel, idx, flown, settings.proximity_horizon_s, d_prox):
                 eligible = a in above and a not in due and states[a][2] - z_f >= settings.replan_floor_m
                 if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
                     extra.append(a)
