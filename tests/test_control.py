@@ -112,10 +112,29 @@ def test_speed_filter_is_the_bayesian_mean_in_still_air_and_shrinks_gusts():
     for k in range(8):
         lam = gusty.update(15.0 + 10 * k, 1200.0 - 50 * k, 1.0, 1.0)
     assert 0.0 < lam[0] < 0.05 and 0.0 < lam[1] < 0.1
+    # at one altitude the filter is the exact posterior of the linear-Gaussian model
+    # y_k = lambda + g_k + v_k, g a stationary AR(1) of the window-mean variance
+    f = SpeedFilter(prior, "light", 19.0, 10.0, r)
+    var, tau = f.gust(1000.0)
+    rng = np.random.default_rng(5)
+    ys = rng.normal(0.3, 1.5, size=(6, 2))
+    times = 15.0 + 10.0 * np.arange(6)
+    for k, (yh, yd) in enumerate(ys):
+        got = f.update(times[k], 1000.0, yh, yd)
+        n = k + 1
+        for i in range(2):
+            phi = np.exp(-np.abs(times[:n, None] - times[None, :n]) / tau[i])
+            S = var[i] * phi + r ** 2 * np.eye(n)
+            one = np.ones(n)
+            Si = np.linalg.inv(S)
+            want = (one @ Si @ ys[:n, i]) / (one @ Si @ one + 1.0 / prior[i] ** 2)
+            assert got[i] == pytest.approx(want, rel=1e-9, abs=1e-12)
     nominal = SpeedFilter((0.0, 0.0), "none", 19.0, 10.0, r)
     assert nominal.update(15.0, 1000.0, 0.4, 0.4) == (0.0, 0.0)
     with pytest.raises(ValueError, match="misfit_std"):
         SpeedFilter(prior, "light", 19.0, 10.0, 0.0)
+    with pytest.raises(ValueError, match="window_s"):
+        window_gust_variance(1.0, 10.0, -1.0)
 
 
 # --------------------------------------------------------------------- NMPC

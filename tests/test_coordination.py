@@ -15,6 +15,7 @@ from paraswarm.coordination.events import EventLog
 from paraswarm.coordination.messages import ControlRequest, LandingPointMsg, PriceRequest
 from paraswarm.coordination.transport import AgentError, InProcessTransport, MultiProcessTransport, make_transport
 from paraswarm.loop.coordinated import RunSettings, flight_separation, fly
+from paraswarm.loop.single import fly_single
 from paraswarm.models.kinematic import KinematicModel
 from paraswarm.planning.plan import make_collision_free, plan_landing
 from paraswarm.planning.replanning import ReplanSettings
@@ -151,8 +152,6 @@ def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
 def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
     """Flying parafoil 2 alone differs from the full run only through coordination: where
     the full run never replanned it, the flights agree exactly."""
-    from paraswarm.loop.single import fly_single
-
     untouched = [a for a in range(sc.n) if not any(e["type"] == "replan" and e["agent"] == a + 1
                                                    for e in paper_run.events)]
     a = untouched[0]
@@ -215,6 +214,29 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
 def test_run_settings_reject_bad_values(cls, kw, msg):
     with pytest.raises(ValueError, match=msg):
         cls(**kw)
+
+
+@pytest.mark.parametrize("kw, msg", [({"turbulence": "stormy"}, "AgentSpec.turbulence"),
+                                     ({"aero_dispersion": 1.5}, "AgentSpec.aero_dispersion")])
+def test_agent_spec_rejects_bad_values(kw, msg):
+    sc = load_scenario("paper")
+    with pytest.raises(ValueError, match=msg):
+        AgentSpec(agent=0, settings=AgentSettings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
+                  turn_fraction=sc.vehicle.turn_fraction, center=(0.0, 0.0), z_f=0.0, psi_f=np.pi,
+                  control_period_s=1.0, guidance_period_s=10.0, **kw)
+
+
+def test_noise_aware_correction_is_wired_to_the_scenario():
+    """``correction_gain=None``: the agent's filter gets the scenario's turbulence and
+    dispersion, and in light turbulence keeps the correction near zero (the windows
+    are gust) where the fixed filter follows them."""
+    sc = load_scenario("paper")
+    fixed = fly_single(sc, 1, 2, AgentSettings())
+    aware = fly_single(sc, 1, 2, AgentSettings(correction_gain=None))
+    assert aware.corrections and len(aware.corrections) == len(fixed.corrections)
+    lam_aware = np.abs([c[1:] for c in aware.corrections]).max()
+    lam_fixed = np.abs([c[1:] for c in fixed.corrections]).max()
+    assert lam_aware < 0.05 < lam_fixed
 
 
 def test_multiprocess_loop_flies_the_in_process_flight(sc):

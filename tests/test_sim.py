@@ -1,5 +1,7 @@
 """Truth simulator: accuracy against tight-tolerance integration, touchdown, vectorisation."""
 
+import pickle
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -159,6 +161,11 @@ def test_evaluator_returns_what_the_function_call_returns(compile_it):
         np.testing.assert_array_equal(g, np.asarray(w))
     with pytest.raises(TypeError, match="takes 2 inputs"):
         ev(X)
+    X, U = rng.normal(size=(3, 2)), rng.normal(size=2)
+    with pytest.raises(ValueError, match=r"expects shape \(3, 2\)"):
+        ev(X.T, U)  # the plain call refuses it too; a silent reshuffle would be wrong values
+    for g, w in zip(pickle.loads(pickle.dumps(ev))(X, U), f(X, U)):  # pickles as its function
+        np.testing.assert_array_equal(g, np.asarray(w))
 
 
 def test_compiled_artifact_is_cached_per_expression(monkeypatch, tmp_path):

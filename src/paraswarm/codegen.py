@@ -102,13 +102,17 @@ class Evaluator:
     The same generated (or interpreted) code runs as with ``fun(*args)``, so the results
     are identical; the marshalling is what it saves (0.25 ms of a 0.6 ms call of the
     NMPC's horizon, whose sparse Jacobian output a ``DM`` densifies slowly). Inputs are
-    dense (a matrix argument is read column by column, as CasADi stores it); outputs
-    are fresh dense arrays of the function's output shapes (sparse outputs scattered
-    into zeros). One evaluator per caller: its buffers are reused by every call.
+    dense, of the input's shape (a matrix is read column by column, as CasADi stores
+    it; a vector may be 1-D or a row; a scalar fills the whole input); outputs are fresh
+    dense arrays of the function's output shapes (sparse outputs scattered into zeros).
+    The buffers are reused by every call: not thread-safe or re-entrant, but callers
+    that take turns may share one (copies of an NMPC tracker do). Pickles as its
+    function (the buffers are rebuilt).
 
     Parameters
     ----------
     fun : casadi.Function
+        The function to evaluate; its inputs must be dense.
     """
 
     def __init__(self, fun: ca.Function):
@@ -123,19 +127,36 @@ class Evaluator:
             self._buf.set_arg(i, memoryview(a))
         for i, r in enumerate(self._res):
             self._buf.set_res(i, memoryview(r))
+        self._in_shapes = [fun.size_in(i) for i in range(fun.n_in())]
         self._shapes = [fun.size_out(i) for i in range(fun.n_out())]
         self._scatter = []
         for i in range(fun.n_out()):
             sp = fun.sparsity_out(i)
             self._scatter.append(None if sp.is_dense() else tuple(np.array(v, dtype=int) for v in sp.get_triplet()))
 
+    def __reduce__(self):
+        return (Evaluator, (self.fun,))
+
+    def _set(self, i: int, x) -> None:
+        a, shape = self._args[i], self._in_shapes[i]
+        x = np.asarray(x, dtype=float)
+        if x.size == 1:
+            a[:] = float(x.reshape(-1)[0])
+        elif x.size == a.size and (x.ndim < 2 or x.shape == shape or (min(shape) == 1 and min(x.shape) == 1)):
+            a[:] = x.ravel(order="F")
+        else:
+            raise ValueError(f"{self.fun.name()}: input {self.fun.name_in(i)} expects shape {shape}, "
+                             f"got {x.shape}")
+
     def __call__(self, *args):
         """Outputs of ``fun(*args)`` as ndarrays (a tuple when there are several)."""
         if len(args) != len(self._args):
             raise TypeError(f"{self.fun.name()} takes {len(self._args)} inputs, got {len(args)}")
-        for a, x in zip(self._args, args):
-            a[:] = np.asarray(x, dtype=float).ravel(order="F")
+        for i, x in enumerate(args):
+            self._set(i, x)
         self._eval()
+        if self._buf.ret() != 0:
+            raise RuntimeError(f"{self.fun.name()}: evaluation failed (return code {self._buf.ret()})")
         outs = []
         for r, shape, sc in zip(self._res, self._shapes, self._scatter):
             if sc is None:

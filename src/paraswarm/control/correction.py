@@ -171,11 +171,25 @@ def correct_model(model: KinematicModel, measurements, dt: float,
 
 @functools.lru_cache(maxsize=16)
 def speed_prior_std(three_sigma_fraction: float, delta_s: float) -> tuple[float, float]:
-    """Standard deviations (m/s) of ``(v_h, v_d)`` of the straight glide at ``delta_s``
-    over vehicles dispersed as :meth:`~paraswarm.models.params.ParafoilParams.dispersed`
-    draws them: the first-order propagation ``sum_i (dv/dc_i c_i)^2 (f/3)^2`` through one
-    trim per coefficient (relative steps of 1e-3), the prior of :class:`SpeedFilter`. For
-    the paper's 5 % at ``delta_s`` = 0.25: 0.09 and 0.23 m/s."""
+    """Standard deviations of the straight-glide speeds over dispersed vehicles.
+
+    The first-order propagation ``sum_i (dv/dc_i c_i)^2 (f/3)^2`` through one trim per
+    aerodynamic coefficient (relative steps of 1e-3), for vehicles dispersed as
+    :meth:`~paraswarm.models.params.ParafoilParams.dispersed` draws them: the prior of
+    :class:`SpeedFilter`. For the paper's 5 % at ``delta_s`` = 0.25: 0.09 and 0.23 m/s.
+
+    Parameters
+    ----------
+    three_sigma_fraction : float
+        Three standard deviations of every coefficient as a fraction of its value.
+    delta_s : float
+        Symmetric brake of the glide.
+
+    Returns
+    -------
+    (float, float)
+        Standard deviations of ``v_h`` and ``v_d``, m/s.
+    """
     if not 0.0 <= three_sigma_fraction < 1.0:
         raise ValueError(f"speed_prior_std: three_sigma_fraction must lie in [0, 1), got {three_sigma_fraction}")
     p = ParafoilParams()
@@ -193,16 +207,35 @@ def speed_prior_std(three_sigma_fraction: float, delta_s: float) -> tuple[float,
 
 
 def window_gust_variance(sigma: float, tau: float, window_s: float) -> float:
-    """Variance of the mean over ``window_s`` of a first-order Gauss-Markov gust of
-    standard deviation ``sigma`` and correlation time ``tau``:
-    ``sigma^2 2 (x - 1 + e^-x) / x^2`` with ``x = window_s / tau`` (``sigma^2`` for a
-    short window, ``2 sigma^2 tau / window_s`` for a long one)."""
+    """Variance of the time average of a first-order Gauss-Markov gust.
+
+    ``sigma^2 2 (x - 1 + e^-x) / x^2`` with ``x = window_s / tau``: ``sigma^2`` for a
+    short window, ``2 sigma^2 tau / window_s`` for a long one. (The Dryden lateral and
+    vertical gusts are second order; as first order their window variance is
+    overestimated by 6 % at a 28 s correlation time and a 10 s window, 31 % at 5 s.)
+
+    Parameters
+    ----------
+    sigma : float
+        Standard deviation of the gust, m/s.
+    tau : float
+        Correlation time, s (<= 0: no gust).
+    window_s : float
+        Length of the average, s (>= 0).
+
+    Returns
+    -------
+    float
+        The variance, (m/s)^2.
+    """
+    if window_s < 0:
+        raise ValueError(f"window_gust_variance: window_s must be >= 0 (s), got {window_s}")
     if tau <= 0 or sigma == 0:
         return 0.0
     x = window_s / tau
     if x < 1e-6:
         return sigma ** 2
-    return sigma ** 2 * 2.0 * (x - 1.0 + math.exp(-x)) / x ** 2
+    return sigma ** 2 * 2.0 * (x + math.expm1(-x)) / x ** 2
 
 
 class SpeedFilter:
@@ -214,7 +247,9 @@ class SpeedFilter:
     Dryden intensity and scale length at the vehicle's altitude (``sigma_u``, ``L_u`` for
     the heading, ``sigma_w``, ``L_w`` for the sink; correlation time ``L / V``) and the
     stationary variance :func:`window_gust_variance`. A window measures ``lambda + g``
-    with the still-air misfit ``misfit_std``. In still air the filter is the running
+    with the still-air misfit ``misfit_std`` (its eq. 26 estimate is bounded by
+    ``CorrectionSettings.lambda_bound`` and slightly shrunk by ``r_lambda``, which the
+    filter does not model: it then trusts the windows a little less than it could). In still air the filter is the running
     mean of the windows; in light turbulence above 600 m (``sigma`` 2.2 m/s over 28 s) a
     10 s window's gust has a standard deviation of 2 m/s against a model error of 0.1-0.2
     m/s, and the filter moves ``lambda`` by a few per cent of what the windows show.
@@ -228,7 +263,7 @@ class SpeedFilter:
     airspeed : float
         Airspeed for the correlation times, m/s.
     window_s : float
-        Length of one window, s.
+        Length of a full window, s (:meth:`update` may be told a shorter one).
     misfit_std : float
         Still-air standard deviation of a window's estimate, m/s.
     """
@@ -248,18 +283,38 @@ class SpeedFilter:
         self.P: np.ndarray | None = None
         self.t: float | None = None
 
-    def gust(self, altitude_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Window-mean gust variances ((m/s)^2) and correlation times (s) of the two speeds."""
+    def gust(self, altitude_m: float, window_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Window-mean gust variances ((m/s)^2) and correlation times (s) of the two
+        speeds at ``altitude_m`` (m, as the turbulence model takes it) over a window of
+        ``window_s`` (default the full window)."""
+        w = self.window_s if window_s is None else float(window_s)
         s_u, _, s_w = (float(v) for v in intensities(altitude_m, self.turbulence))
         L_u, _, L_w = (float(v) for v in scale_lengths(altitude_m, self.turbulence))
         tau = np.array([L_u, L_w]) / self.airspeed
-        var = np.array([window_gust_variance(s, t, self.window_s) for s, t in zip((s_u, s_w), tau)])
+        var = np.array([window_gust_variance(s, t, w) for s, t in zip((s_u, s_w), tau)])
         return var, tau
 
-    def update(self, t: float, altitude_m: float, lam_h: float, lam_d: float) -> tuple[float, float]:
-        """Take one window's estimates (ending at time ``t`` s, altitude ``altitude_m``);
-        return the filtered ``(lambda_h, lambda_d)``."""
-        var, tau = self.gust(altitude_m)
+    def update(self, t: float, altitude_m: float, lam_h: float, lam_d: float,
+               window_s: float | None = None) -> tuple[float, float]:
+        """Take one window's eq. 26 estimates and return the filtered corrections.
+
+        Parameters
+        ----------
+        t : float
+            End time of the window, s.
+        altitude_m : float
+            Altitude at its end, m (as the turbulence model takes it).
+        lam_h, lam_d : float
+            The window's estimates, m/s.
+        window_s : float, optional
+            The window's length, s (default the full window).
+
+        Returns
+        -------
+        (float, float)
+            The filtered ``(lambda_h, lambda_d)``, m/s.
+        """
+        var, tau = self.gust(altitude_m, window_s)
         if self.P is None:
             self.P = np.array([np.diag([p ** 2, v]) for p, v in zip(self.prior_std, var)])
         else:

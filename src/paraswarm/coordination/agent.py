@@ -30,6 +30,7 @@ from ..models.trim import kinematic_speeds
 from ..planning.landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
 from ..planning.plan import price_row, solve_assigned
 from ..planning.replanning import AvoidanceSolver
+from ..wind.dryden import Intensity
 from .messages import (AgentReport, Command, ControlRequest, CostRow, GuidanceRequest, LandingPointMsg,
                        PriceRequest, ReplanRequest, TrajectoryMsg)
 
@@ -182,10 +183,13 @@ class AgentSpec:
         The agent's vehicle is the only one flown (``AgentSettings.range_reserve``).
     turbulence : str
         The turbulence level the flight is forecast to meet (the scenario's), for the
-        noise-aware correction filter.
+        noise-aware correction filter (``AgentSettings.correction_gain=None``).
     aero_dispersion : float
         The stated 3-sigma dispersion of the vehicle's aerodynamic coefficients (the
-        scenario's), the correction filter's prior on the model error.
+        scenario's), that filter's prior on the model error. The defaults (no
+        turbulence, no dispersion) describe a nominal vehicle in still air, which that
+        filter never corrects: :func:`~paraswarm.loop.coordinated.fly` passes the
+        scenario's.
     """
 
     agent: int
@@ -202,6 +206,15 @@ class AgentSpec:
     alone: bool = False
     turbulence: str = "none"
     aero_dispersion: float = 0.0
+
+    def __post_init__(self):
+        try:
+            Intensity.parse(self.turbulence)
+        except ValueError as exc:
+            raise ValueError(f"AgentSpec.turbulence: {exc}") from None
+        if not 0.0 <= self.aero_dispersion < 1.0:
+            raise ValueError("AgentSpec.aero_dispersion must be a 3-sigma fraction in [0, 1) (0.05 = 5 %), "
+                             f"got {self.aero_dispersion}")
 
 
 def reference_states(sol: LandingSolution, times, close_altitude: bool = False) -> np.ndarray:
@@ -419,7 +432,8 @@ class Agent:
         self.report_data.correction_times_s.append(corr.solve_time_s)
         self.report_data.correction_t.append(self.meas[-1][0])
         if self.speed_filter is not None:  # the windows weighed against the gust they average
-            lam_h, lam_d = self.speed_filter.update(self.meas[-1][0], z[2] - sp.z_f, corr.lambda_h, corr.lambda_d)
+            lam_h, lam_d = self.speed_filter.update(self.meas[-1][0], z[2], corr.lambda_h, corr.lambda_d,
+                                                    window_s=recent[-1][0] - recent[0][0])
         else:
             g = s.correction_gain  # fixed filter across windows (1 = each window alone)
             lam_h = self.model.lambda_h + g * (corr.lambda_h - self.model.lambda_h)

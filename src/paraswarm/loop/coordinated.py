@@ -73,13 +73,6 @@ class RunSettings:
         paper, whose gusts are otherwise met only at the next 0.1 Hz round).
     proximity_cooldown_s : float
         Least time between two proximity-triggered re-plans of one agent, s.
-    proximity_distance_m : float, optional
-        The distance (m) whose predicted crossing triggers a proximity re-plan; default
-        ``d_s + buffer`` (the distance the replanning demands). ``d_s + 10`` with the
-        per-obstacle buffer slack (``LandingSettings.avoidance_buffer_slack``) landed
-        the held-out seeds 11-20 better (``bench/paper.py --proximity-distance 60
-        --buffer-slack obstacle``: 9.49 m mean, worst 35.15 m) but flew a pair at 34 m
-        there (seed 12).
     proximity_start_s : float
         No proximity-triggered re-plans before this time, s: the release transient,
         where each vehicle settles from its release state into its glide and a
@@ -90,6 +83,13 @@ class RunSettings:
         buffer, outside d_s); 10 s would save them (real-time factor mean 13.2 -> 14.0
         on 10 seeds), but seed 3 then flew a pair within d_s (30 m) and landed one
         161 m off: the default keeps the trigger from the start.
+    proximity_distance_m : float, optional
+        The distance (m) whose predicted crossing triggers a proximity re-plan; default
+        ``d_s + buffer`` (the distance the replanning demands). ``d_s + 10`` with the
+        per-obstacle buffer slack (``LandingSettings.avoidance_buffer_slack``) landed
+        the held-out seeds 11-20 better (``bench/paper.py --proximity-distance 60
+        --buffer-slack obstacle``: 9.49 m mean, worst 35.15 m) but flew a pair at 34 m
+        there (seed 12).
     replan_floor_m : float
         Below this altitude an agent no longer re-solves for separation (it stays a
         frozen obstacle for the others): its last seconds belong to the landing, and

@@ -396,7 +396,7 @@ class LandingOCP:
                 E = ca.MX.sym("E", self.n_sep)
                 B = ca.MX.sym("B", self.n_buffer)
                 parts += [E, B]
-                if self.n_buffer == self.n_sep:  # a buffer slack per row
+                if s.avoidance_buffer_slack == "row":  # a buffer slack per row (eq. 24's rows, eq. 25's cost)
                     g_sep = sep + E + B
                 else:  # one per obstacle, shared by its rows: the encounter's deepest intrusion
                     rows = self.n_sep // self.n_obstacles
