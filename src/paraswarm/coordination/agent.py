@@ -95,11 +95,13 @@ class AgentSettings:
         stated dispersion allows (``AgentSpec.aero_dispersion``). In light turbulence it
         keeps the correction within +-0.02 m/s (the windows are gust): one parafoil
         alone, 20 seeds (``bench/closed_loop.py``), mean / max landing error 6.21 /
-        17.74 m against 7.67 / 17.69 m with 0.1 and 6.17 / 17.86 m without correction;
+        17.75 m against 7.67 / 17.69 m with 0.1 and 6.17 / 17.86 m without correction;
         but the coordinated loop flew worse with it on the 10 paper seeds
-        (``bench/paper.py``: 9.37 m mean, a pair at 38 m, against 6.88 m and 61 m), as it
-        does without correction (the gust-driven corrections happen to help seeds 3 and
-        5 there), so it is not the default.
+        (``bench/paper.py --noise-aware-correction``: mean / per-seed max mean / worst
+        7.51 / 18.22 / 55.76 m, worst separation 57.98 m, seed 9 at 8.9x real time,
+        against 6.88 / 17.16 / 53.53 m, 61.41 m and 10.9x; a first version flew a pair
+        at 38 m), as it does without correction (the gust-driven corrections happen to
+        help seeds 3 and 5 there), so it is not the default.
     correction_floor_m : float
         Below this altitude the last correction is kept: the final manoeuvres (turns
         flown partly with less brake, which sinks faster) are not the steady glide
