@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from paraswarm.codegen import Evaluator, codegen_enabled, compiled
+from paraswarm.codegen import Evaluator, build_time_s, codegen_enabled, compiled
 from paraswarm.models import ParafoilParams, SixDOF, glide
 from paraswarm.scenario import load_scenario
 from paraswarm.sim import SimConfig, TruthSimulator
@@ -179,11 +179,14 @@ def test_compiled_artifact_is_cached_per_expression(monkeypatch, tmp_path):
         x = ca.SX.sym("x", 2)
         return ca.Function("paraswarm_cache_fn", [x], [scale * x[0] * x[1]])
 
+    b0 = build_time_s()
     compiled(make(2.0))
+    b1 = build_time_s()
     first = sorted(tmp_path.glob("*.so"))
     stamp = first[0].stat().st_mtime_ns
     again = compiled(make(2.0))
     assert sorted(tmp_path.glob("*.so")) == first and first[0].stat().st_mtime_ns == stamp
+    assert b1 > b0 and build_time_s() == b1  # a miss is timed as a build, a hit is not
     assert float(again([3.0, 4.0])) == 24.0
     other = compiled(make(5.0))
     assert len(list(tmp_path.glob("*.so"))) == 2 and float(other([3.0, 4.0])) == 60.0

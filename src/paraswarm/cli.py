@@ -369,6 +369,7 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
     import dataclasses
 
+    from .codegen import cache_dir
     from .control.correction import CorrectionSettings
     from .coordination.agent import AgentSettings
     from .loop.coordinated import RunSettings, fly
@@ -424,6 +425,10 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
                f"{len(summary['separation_violations'])} pairs within d_s; "
                f"{summary['solver_failures']} solver failures; real-time factor {summary['real_time_factor']:.1f}"
                if err is not None else f"{sc.name}: no parafoil landed")
+    build = summary["timing_s"].get("codegen_build") or 0.0
+    if build > 1.0:
+        click.echo(f"(this run generated and compiled its C code once, {build:.0f} s of its "
+                   f"{summary['wall_time_s']:.0f} s; cached in {cache_dir()} for the next runs)")
     click.echo(f"wrote {out}/: " + ", ".join(summary["files"]))
     if interrupted:
         click.echo("interrupted: the files hold the flight so far (summary complete = false)", err=True)

@@ -18,16 +18,23 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["compiled", "cache_dir", "codegen_enabled", "Evaluator"]
+__all__ = ["compiled", "cache_dir", "codegen_enabled", "build_time_s", "Evaluator"]
 
 _CFLAGS = ["-O2", "-shared", "-fPIC"]
 _warned = False
+_build_s = 0.0  # C generation and compilation in this process, s
+
+
+def build_time_s() -> float:
+    """Seconds this process has spent generating and compiling C (cache misses only)."""
+    return _build_s
 
 
 def cache_dir() -> Path:
@@ -71,6 +78,8 @@ def compiled(fun: ca.Function) -> ca.Function:
     key = hashlib.sha256((fun.serialize() + ca.__version__ + " ".join(_CFLAGS)).encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}_{key}.so"
     if not target.exists():
+        global _build_s
+        t0 = time.perf_counter()
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory() as tmp:
@@ -89,6 +98,8 @@ def compiled(fun: ca.Function) -> ca.Function:
         except (OSError, subprocess.SubprocessError) as exc:
             detail = getattr(exc, "stderr", b"") or b""
             return _fallback(fun, f"compilation failed: {exc} {detail.decode(errors='replace')[:200]}")
+        finally:
+            _build_s += time.perf_counter() - t0
     try:
         return ca.external(name, str(target))
     except RuntimeError as exc:

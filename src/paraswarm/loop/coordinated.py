@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..codegen import build_time_s
 from ..coordination.agent import AgentSettings, AgentSpec
 from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
 from ..coordination.events import EventLog
@@ -157,6 +158,7 @@ class RunResult:
     setup_time_s: float
     wall_time_s: float
     complete: bool = True
+    codegen_build_s: float = 0.0  # C generated and compiled in this process (cache misses), part of wall_time_s
 
     @property
     def assignment(self) -> list[int]:
@@ -216,6 +218,7 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
         ``events.jsonl``, written as the run goes.
     """
     wall0 = time.perf_counter()
+    build0 = build_time_s()
     settings = settings or RunSettings()
     seed = sc.seed if seed is None else int(seed)
     n = sc.n
@@ -260,7 +263,7 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
                      plan=plan, reports=reports, rounds=coord.rounds, events=events.events, sim=sim,
                      d_s=replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
                      workers=transport.workers, setup_time_s=setup, wall_time_s=time.perf_counter() - wall0,
-                     complete=complete)
+                     complete=complete, codegen_build_s=build_time_s() - build0)
 
 
 def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,

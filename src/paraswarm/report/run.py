@@ -81,6 +81,7 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
             "pricing_total": plan.timing_s["pricing_total"] if plan else None,
             "initial_replanning": plan.timing_s["replanning"] if plan else None,
             "setup": res.setup_time_s,
+            "codegen_build": res.codegen_build_s,
         },
         "solver_failures": int(sum(by_kind.values())),
         "wall_time_s": res.wall_time_s,
