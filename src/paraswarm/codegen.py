@@ -69,6 +69,7 @@ def compiled(fun: ca.Function) -> ca.Function:
     fun : casadi.Function
         Function to compile; its name is used for the C symbol.
     """
+    global _build_s
     if os.environ.get("PARASWARM_NO_CODEGEN", "") in ("1", "true", "yes"):
         return _fallback(fun, "PARASWARM_NO_CODEGEN is set")
     cc = _compiler()
@@ -78,7 +79,6 @@ def compiled(fun: ca.Function) -> ca.Function:
     key = hashlib.sha256((fun.serialize() + ca.__version__ + " ".join(_CFLAGS)).encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}_{key}.so"
     if not target.exists():
-        global _build_s
         t0 = time.perf_counter()
         try:
             target.parent.mkdir(parents=True, exist_ok=True)

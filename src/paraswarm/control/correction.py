@@ -249,10 +249,11 @@ class SpeedFilter:
     stationary variance :func:`window_gust_variance`. A window measures ``lambda + g``
     with the still-air misfit ``misfit_std`` (its eq. 26 estimate is bounded by
     ``CorrectionSettings.lambda_bound`` and slightly shrunk by ``r_lambda``, which the
-    filter does not model: it then trusts the windows a little less than it could). In still air the filter is the running
-    mean of the windows; in light turbulence above 600 m (``sigma`` 2.2 m/s over 28 s) a
-    10 s window's gust has a standard deviation of 2 m/s against a model error of 0.1-0.2
-    m/s, and the filter moves ``lambda`` by a few per cent of what the windows show.
+    filter does not model: it then trusts the windows a little less than it could).
+    In still air the filter is the running mean of the windows; in light turbulence
+    above 600 m (``sigma`` 2.2 m/s over 28 s) a 10 s window's gust has a standard
+    deviation of 2 m/s against a model error of 0.1-0.2 m/s, and the filter moves
+    ``lambda`` by a few per cent of what the windows show.
 
     Parameters
     ----------
@@ -315,19 +316,19 @@ class SpeedFilter:
             The filtered ``(lambda_h, lambda_d)``, m/s.
         """
         var, tau = self.gust(altitude_m, window_s)
-        if self.P is None:
+        first = self.P is None
+        if first:
             self.P = np.array([np.diag([p ** 2, v]) for p, v in zip(self.prior_std, var)])
-        else:
-            for k in range(2):
+        H = np.ones(2)
+        for k, y in enumerate((lam_h, lam_d)):
+            if not first:  # predict: lambda constant, the gust Gauss-Markov over t - t_last
                 phi = math.exp(-(t - self.t) / tau[k]) if tau[k] > 0 else 0.0
                 F = np.diag([1.0, phi])
                 self.x[k] = F @ self.x[k]
                 self.P[k] = F @ self.P[k] @ F.T + np.diag([0.0, var[k] * (1.0 - phi ** 2)])
-        self.t = float(t)
-        H = np.ones(2)
-        for k, y in enumerate((lam_h, lam_d)):
             S = float(H @ self.P[k] @ H) + self.r
             K = self.P[k] @ H / S
             self.x[k] = self.x[k] + K * (y - float(H @ self.x[k]))
             self.P[k] = self.P[k] - np.outer(K, H @ self.P[k])
+        self.t = float(t)
         return float(self.x[0, 0]), float(self.x[1, 0])
