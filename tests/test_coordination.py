@@ -206,6 +206,7 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"proximity_cooldown_s": -1.0}, "RunSettings.proximity_cooldown_s"),
     (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
     (RunSettings, {"proximity_distance_m": 0.0}, "RunSettings.proximity_distance_m"),
+    (RunSettings, {"turbulence_band_m": (100.0, 50.0)}, "RunSettings.turbulence_band_m"),
     (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
     (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
     (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),
@@ -240,11 +241,13 @@ def test_noise_aware_correction_is_wired_to_the_scenario():
 
 
 def test_multiprocess_loop_flies_the_in_process_flight(sc):
-    """Agents in two worker processes fly exactly the flight of agents in this process."""
+    """Agents in two worker processes fly exactly the flight of agents in this process
+    (to the bit: no solver state is shared between agents or carried over from the
+    runs this process made before)."""
     a = fly(sc, 4, RunSettings(only=(0, 3)))
     b = fly(sc, 4, RunSettings(only=(0, 3), jobs=2))
     assert b.transport == "multi-process" and b.workers == 2
-    np.testing.assert_allclose(a.touchdown, b.touchdown, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(a.touchdown, b.touchdown)
     assert [e["type"] for e in a.events] == [e["type"] for e in b.events]
 
 
@@ -270,3 +273,26 @@ def test_off_schedule_guidance_replans_without_correcting(sc):
     assert agent.next_guidance == next_before
     agent.guidance(GuidanceRequest(t=20.0, x=xk))
     assert len(agent.report_data.corrections) == 1 and agent.next_guidance == 30.0
+
+
+def test_turbulence_band_reaches_the_truth_simulator(sc):
+    """A band above the release altitude leaves only the constant wind: the flight is the
+    still-air scenario's to the bit; a band reaching the ground changes it."""
+    still = dataclasses.replace(sc, wind=dataclasses.replace(sc.wind, turbulence="none"))
+    calm = fly_single(sc, 2, 4, AgentSettings(), turbulence_band_m=(1.0e4, float("inf")))
+    ref = fly_single(still, 2, 4, AgentSettings())
+    np.testing.assert_array_equal(calm.touchdown, ref.touchdown)
+    gusty = fly_single(sc, 2, 4, AgentSettings(), turbulence_band_m=(0.0, 1.0e4))
+    assert np.linalg.norm(gusty.touchdown - ref.touchdown) > 0.1
+
+
+def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
+    """The loop is chaotic in turbulence (a 1e-14 difference in one command grows into
+    metres at touchdown), so a solver that remembered an earlier run (qpOASES hot-starts
+    from the last QP its instance solved) would make a seed's flight depend on the runs
+    before it in the process."""
+    first = fly_single(sc, 1, 7, AgentSettings())
+    fly_single(sc, 4, 5, AgentSettings())
+    again = fly_single(sc, 1, 7, AgentSettings())
+    np.testing.assert_array_equal(first.touchdown, again.touchdown)
+    assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)

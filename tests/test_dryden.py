@@ -223,3 +223,29 @@ def test_vehicle_stream_is_independent_of_swarm_and_of_others_activity():
 def test_wind_field_adds_the_known_wind():
     wf = WindField(3.0, "none", 2, seed=0)
     np.testing.assert_array_equal(wf.step([100, 200], [17, 17], 0.1), [[3, 0, 0], [3, 0, 0]])
+
+
+def test_turbulence_band_keeps_the_realisation_inside_and_only_the_known_wind_outside():
+    """Two vehicles descend through 400-0 m; with the band (100, 300) each meets exactly
+    the unbanded field's turbulence inside it and the constant wind alone outside."""
+    plain = WindField(3.0, "light", 2, seed=5)
+    band = WindField(3.0, "light", 2, seed=5, turbulence_band_m=(100.0, 300.0))
+    inside = outside = 0
+    for k in range(400):
+        h = np.array([400.0 - k, 350.0 - 0.8 * k])
+        a, b = plain.step(h, [17, 17], 0.1), band.step(h, [17, 17], 0.1)
+        for i in range(2):
+            if 100.0 <= h[i] < 300.0:
+                np.testing.assert_array_equal(b[i], a[i])
+                inside += 1
+            else:
+                np.testing.assert_array_equal(b[i], [3.0, 0.0, 0.0])
+                assert not np.allclose(a[i], [3.0, 0.0, 0.0])
+                outside += 1
+    assert inside > 100 and outside > 100
+
+
+@pytest.mark.parametrize("band", [(-1.0, 100.0), (200.0, 100.0), (50.0,), "low"])
+def test_turbulence_band_rejects_bad_bands(band):
+    with pytest.raises(ValueError, match="turbulence_band_m"):
+        WindField(3.0, "light", 1, turbulence_band_m=band)

@@ -470,14 +470,23 @@ class NMPCTracker:
         return U
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start, and the QP solver's too."""
         self._U = None
+        self._qp = _dense_qp(2 * self.settings.horizon, 3 * self.settings.horizon)
 
     def fresh(self) -> "NMPCTracker":
-        """A tracker for another vehicle sharing this one's compiled functions (its own
-        warm start; building a tracker costs ~0.7 s, a fresh one nothing)."""
+        """A tracker for another vehicle sharing this one's compiled functions, with its
+        own warm start and its own QP solver (building a tracker costs ~0.7 s, a fresh
+        one ~1 ms).
+
+        qpOASES hot-starts each QP from the previous one solved by the same instance;
+        a shared instance would make a vehicle's commands depend, at rounding level,
+        on the other vehicles' QPs and on every run before in the process, which the
+        closed loop amplifies into different flights. With one instance per tracker, a
+        seed flies the same flight whatever ran before it and with any ``--jobs``.
+        """
         other = copy.copy(self)
-        other._U = None
+        other.reset()
         return other
 
 

@@ -33,7 +33,7 @@ from ..coordination.transport import make_transport
 from ..models.sixdof import ground_velocity
 from ..planning.replanning import ReplanSettings
 from ..sim.simulator import TruthSimulator
-from ..wind.field import WindField
+from ..wind.field import WindField, check_band
 
 __all__ = ["INITIAL_METHODS", "RunResult", "RunSettings", "fly", "flight_separation"]
 
@@ -103,6 +103,11 @@ class RunSettings:
         1: agents in this process; K > 1: K worker processes; 0: one worker per agent.
     only : tuple of int, optional
         Fly only these agents (0-based; all are priced and allocated).
+    turbulence_band_m : (float, float)
+        The truth simulator's turbulence blows only between these altitudes (m above
+        the landing area; :class:`~paraswarm.wind.field.WindField`): a diagnostic of
+        where the landing error is made (``bench/error_budget.py``). Default: every
+        altitude.
     """
 
     agent: AgentSettings = field(default_factory=AgentSettings)
@@ -121,6 +126,7 @@ class RunSettings:
     neighbour_radius_m: float = 400.0
     jobs: int = 1
     only: tuple[int, ...] | None = None
+    turbulence_band_m: tuple[float, float] = (0.0, float("inf"))
 
     def __post_init__(self):
         if self.method not in INITIAL_METHODS:
@@ -136,6 +142,7 @@ class RunSettings:
                              f"got {self.proximity_distance_m}")
         if self.neighbour_radius_m < 0:
             raise ValueError(f"RunSettings.neighbour_radius_m must be >= 0 (m; 0: none), got {self.neighbour_radius_m}")
+        check_band(self.turbulence_band_m, "RunSettings.turbulence_band_m")
 
 
 @dataclass
@@ -239,7 +246,8 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
     events = EventLog(events_path)
     x_all = sc.initial_states()
     params = sc.vehicle_params(seed)
-    wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown)
+    wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
+                     turbulence_band_m=settings.turbulence_band_m)
     sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config())
     transport = make_transport(specs, settings.jobs)
     setup = time.perf_counter() - wall0

@@ -48,10 +48,12 @@ class SingleRun:
 
 
 def fly_single(sc, parafoil: int, seed: int | None = None, settings: AgentSettings | None = None,
-               progress=None) -> SingleRun:
+               progress=None, turbulence_band_m: tuple[float, float] = (0.0, float("inf"))) -> SingleRun:
     """Fly parafoil ``parafoil`` (0-based) of scenario ``sc`` alone through the closed loop.
 
-    ``progress(t, h, nmpc_solve_s)`` is called after each control period.
+    ``progress(t, h, nmpc_solve_s)`` is called after each control period;
+    ``turbulence_band_m`` confines the turbulence to an altitude band (a diagnostic:
+    :attr:`~paraswarm.loop.coordinated.RunSettings.turbulence_band_m`).
     """
     if not 0 <= parafoil < sc.n:
         raise ValueError(f"parafoil index {parafoil + 1} is outside 1..{sc.n}")
@@ -59,7 +61,8 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: AgentSettin
     if progress is not None:
         def cb(t, airborne, info):
             progress(t, info["altitude_m"].get(parafoil, sc.landing.altitude), info.get("nmpc_max_s", math.nan))
-    run = fly(sc, seed, RunSettings(agent=settings or AgentSettings(), only=(parafoil,)), progress=cb)
+    run = fly(sc, seed, RunSettings(agent=settings or AgentSettings(), only=(parafoil,),
+                                    turbulence_band_m=turbulence_band_m), progress=cb)
     rep = run.reports[parafoil] if run.reports else None
     err = float(run.landing_error_m[0])
     return SingleRun(parafoil=parafoil, landing_point=run.assigned_points[0], touchdown=run.touchdown[0],

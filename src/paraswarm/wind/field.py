@@ -11,7 +11,7 @@ import numpy as np
 
 from .dryden import DrydenTurbulence, Intensity
 
-__all__ = ["WindField"]
+__all__ = ["WindField", "check_band"]
 
 
 class WindField:
@@ -30,15 +30,26 @@ class WindField:
     ids : sequence of int, optional
         Stream index of each vehicle (default ``0 .. n-1``): a vehicle flown alone with
         ``ids=[i]`` meets the same turbulence as vehicle ``i`` of a swarm.
+    turbulence_band_m : (float, float)
+        The altitudes (m above the landing area, low and high) between which the
+        turbulence blows; outside the band only the constant wind does. A diagnostic
+        (``bench/error_budget.py``: how much of the landing error the gusts of the last
+        metres make): the turbulence filters step at every altitude, so inside the
+        band a vehicle meets exactly the realisation it meets without a band. Default:
+        every altitude.
     """
 
-    def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0, ids=None):
+    def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0, ids=None,
+                 turbulence_band_m: tuple[float, float] = (0.0, np.inf)):
         if not np.isfinite(speed):
             raise ValueError(f"wind speed must be finite, got {speed!r}")
+        lo, hi = check_band(turbulence_band_m, "turbulence_band_m")
         self.speed = float(speed)
         self.level = Intensity.parse(turbulence)
         self.n = int(n)
         self.turbulence = DrydenTurbulence(self.level, self.n, seed, ids)
+        self.band = (lo, hi)
+        self._banded = lo > 0.0 or hi < np.inf
 
     @property
     def mean(self) -> np.ndarray:
@@ -47,4 +58,19 @@ class WindField:
 
     def step(self, altitude_m, airspeed, dt: float, active=None) -> np.ndarray:
         """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds."""
-        return self.mean[None, :] + self.turbulence.step(altitude_m, airspeed, dt, active)
+        gust = self.turbulence.step(altitude_m, airspeed, dt, active)
+        if self._banded:
+            h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
+            gust = np.where(((h >= self.band[0]) & (h < self.band[1]))[:, None], gust, 0.0)
+        return self.mean[None, :] + gust
+
+
+def check_band(band, name: str) -> tuple[float, float]:
+    """Validate an altitude band ``(low, high)`` in m: ``0 <= low < high``."""
+    try:
+        lo, hi = (float(v) for v in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be two altitudes (low, high) in m, got {band!r}") from None
+    if not (lo >= 0.0 and hi > lo):
+        raise ValueError(f"{name} must satisfy 0 <= low < high (m above the landing area), got ({lo:g}, {hi:g})")
+    return lo, hi
