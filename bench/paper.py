@@ -1,7 +1,7 @@
 """The paper's closed-loop experiment over several seeds (Section IV; docs/reproduction.md).
 
 Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
-     [--noise-aware-correction] [--buffer-weight W] [--buffer-slack row|obstacle]
+     [--noise-aware-correction] [--terminal-turn-factor F] [--buffer-weight W] [--buffer-slack row|obstacle]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -35,6 +35,7 @@ def main() -> None:
     ap.add_argument("--range-reserve", type=float, default=None, help="AgentSettings.range_reserve")
     ap.add_argument("--noise-aware-correction", action="store_true",
                     help="combine eq. 26's windows by the noise-aware filter (AgentSettings.correction_gain=None)")
+    ap.add_argument("--terminal-turn-factor", type=float, default=None, help="AgentSettings.terminal_turn_factor")
     ap.add_argument("--buffer", type=float, default=None, help="planning buffer over d_s, m")
     ap.add_argument("--buffer-weight", type=float, default=None, help="LandingSettings.avoidance_buffer_weight, 1/m")
     ap.add_argument("--buffer-slack", choices=("row", "obstacle"), default=None,
@@ -54,6 +55,8 @@ def main() -> None:
         agent_kw["correction_gain"] = None
     if args.range_reserve is not None:
         agent_kw["range_reserve"] = args.range_reserve
+    if args.terminal_turn_factor is not None:
+        agent_kw["terminal_turn_factor"] = args.terminal_turn_factor
     run_kw = {name: value for name, value in (("separation_buffer_m", args.buffer),
                                               ("proximity_cooldown_s", args.cooldown),
                                               ("proximity_horizon_s", args.proximity),

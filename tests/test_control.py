@@ -99,6 +99,7 @@ def test_speed_filter_is_the_bayesian_mean_in_still_air_and_shrinks_gusts():
     prior = (0.1, 0.2)
     r = 0.05
     calm = SpeedFilter(prior, "none", 19.0, 10.0, r)
+    assert calm.posterior_std == prior
     ys = [(0.3, -0.1), (0.25, -0.15), (0.35, -0.05), (0.3, -0.12)]
     for k, (yh, yd) in enumerate(ys):
         got = calm.update(15.0 + 10 * k, 1200.0 - 100 * k, yh, yd)
@@ -106,6 +107,7 @@ def test_speed_filter_is_the_bayesian_mean_in_still_air_and_shrinks_gusts():
         # prior N(0, p^2), n measurements of noise r^2: (sum y / r^2) / (n / r^2 + 1 / p^2)
         want = [sum(y[i] for y in ys[:n]) / r ** 2 / (n / r ** 2 + 1 / prior[i] ** 2) for i in range(2)]
         assert got == pytest.approx(want, rel=1e-12)
+        assert calm.posterior_std == pytest.approx([(n / r ** 2 + 1 / p ** 2) ** -0.5 for p in prior], rel=1e-12)
     # light turbulence above 600 m: the same persistent 1 m/s in every window is mostly
     # gust (2.2 m/s over 28 s); a vehicle stated nominal is never corrected
     gusty = SpeedFilter(prior, "light", 19.0, 10.0, r)
@@ -129,6 +131,7 @@ def test_speed_filter_is_the_bayesian_mean_in_still_air_and_shrinks_gusts():
             Si = np.linalg.inv(S)
             want = (one @ Si @ ys[:n, i]) / (one @ Si @ one + 1.0 / prior[i] ** 2)
             assert got[i] == pytest.approx(want, rel=1e-9, abs=1e-12)
+            assert f.posterior_std[i] == pytest.approx((one @ Si @ one + 1.0 / prior[i] ** 2) ** -0.5, rel=1e-9)
     nominal = SpeedFilter((0.0, 0.0), "none", 19.0, 10.0, r)
     assert nominal.update(15.0, 1000.0, 0.4, 0.4) == (0.0, 0.0)
     with pytest.raises(ValueError, match="misfit_std"):

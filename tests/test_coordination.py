@@ -287,10 +287,10 @@ def test_turbulence_band_reaches_the_truth_simulator(sc):
 
 
 def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
-    """The loop is chaotic in turbulence (a 1e-14 difference in one command grows into
-    metres at touchdown), so a solver that remembered an earlier run (qpOASES hot-starts
-    from the last QP its instance solved) would make a seed's flight depend on the runs
-    before it in the process."""
+    """A solver that remembered an earlier run (qpOASES hot-starts from the last QP its
+    instance solved) makes a seed's flight depend, at rounding level, on the runs before
+    it in the process, and the loop in turbulence can grow a rounding-level difference
+    into a different landing."""
     first = fly_single(sc, 1, 7, AgentSettings())
     fly_single(sc, 4, 5, AgentSettings())
     again = fly_single(sc, 1, 7, AgentSettings())

@@ -284,6 +284,17 @@ class SpeedFilter:
         self.P: np.ndarray | None = None
         self.t: float | None = None
 
+    @property
+    def posterior_std(self) -> tuple[float, float]:
+        """Standard deviations (m/s) of ``(lambda_h, lambda_d)`` given the windows taken
+        so far (the prior's before the first): what the measurements have told about
+        the model error. It depends on the windows' times and altitudes only, not on
+        their values (a linear-Gaussian model), so it says in advance how much a flight
+        can tell (``bench/error_budget.py``)."""
+        if self.P is None:
+            return (float(self.prior_std[0]), float(self.prior_std[1]))
+        return (math.sqrt(max(float(self.P[0][0, 0]), 0.0)), math.sqrt(max(float(self.P[1][0, 0]), 0.0)))
+
     def gust(self, altitude_m: float, window_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Window-mean gust variances ((m/s)^2) and correlation times (s) of the two
         speeds at ``altitude_m`` (m, as the turbulence model takes it) over a window of

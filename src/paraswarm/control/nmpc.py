@@ -482,7 +482,7 @@ class NMPCTracker:
         qpOASES hot-starts each QP from the previous one solved by the same instance;
         a shared instance would make a vehicle's commands depend, at rounding level,
         on the other vehicles' QPs and on every run before in the process, which the
-        closed loop amplifies into different flights. With one instance per tracker, a
+        closed loop can amplify into a different flight. With one instance per tracker, a
         seed flies the same flight whatever ran before it and with any ``--jobs``.
         """
         other = copy.copy(self)
