@@ -3,7 +3,7 @@
 Run: python bench/closed_loop.py [--seeds 20] [--levels light,moderate] [--dispersion F]
 (``--levels none --dispersion 0`` flies the nominal vehicle in still air plus the
 constant wind: the loop's own error floor.)
-Seed k flies parafoil (k mod 6) + 1 of the paper scenario with its own dispersion and
+Seed k flies parafoil ((k - 1) mod 6) + 1 of the paper scenario with its own dispersion and
 turbulence. Prints, per turbulence level and for the loop with and without the
 moving-horizon correction (eq. 26; its windows combined by the fixed filter and by the
 noise-aware one, ``AgentSettings.correction_gain=None``) and with the joint wind estimate: landing error to

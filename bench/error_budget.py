@@ -9,9 +9,10 @@ Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
    speed errors (lambda_h, lambda_d) after a whole flight's windows (one per guidance
    period from ``AgentSettings.correction_start_s`` down to ``correction_floor_m``, the
    vehicle sinking at the trim rate from the scenario's mean release altitude), against
-   the prior the stated dispersion gives. In a linear-Gaussian model this does not
-   depend on the measured values: it is what any estimator can know from eq. 26's
-   windows in that turbulence, whatever the vehicle.
+   the prior the stated dispersion gives. In the filter's linear-Gaussian model (each
+   window's estimate = model error + the window-mean Dryden gust as a Gauss-Markov
+   process + misfit) this does not depend on the measured values: under that model it
+   is what an estimator fed eq. 26's windows can know in that turbulence.
 1. Open loop (the one 6-DOF model, nominal vehicle, the paper scenario's wind): the
    vehicle glides at the planning trim into the wind (the landing heading) and, at
    height H above the landing area, either holds the trim in turbulence that blows only
@@ -25,7 +26,7 @@ Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
    10 m, and the chance that 60 landings, the paper's 10 runs of 6, all stay within
    10 m if nothing answered those gusts).
 2. Closed loop (Algorithm 2, one parafoil alone, default settings, seeds 1..--seeds,
-   seed k flies parafoil (k mod 6) + 1 as ``bench/closed_loop.py``): the same flights
+   seed k flies parafoil ((k - 1) mod 6) + 1 as ``bench/closed_loop.py``): the same flights
    with the turbulence switched off below H (``RunSettings.turbulence_band_m``): the
    landing error that the gusts met below H make in the loop (H = 0: the real flight).
 3. With ``--coordinated N``: the paper's coordinated loop over seeds 1..N, calm below H
@@ -63,8 +64,9 @@ SETTLE_M = 60.0  # the glide from H + SETTLE_M down to H settles the trim in the
 
 def _touchdowns(sc, H: float, controls, level: str, seed: int):
     """Touchdown (x, y) of vehicles gliding at trim into the wind from H + SETTLE_M,
-    switching to ``controls`` (n, 2) at H, turbulence ``level`` below H only; and the
-    time from H to the first vehicle's touchdown, s."""
+    switching to ``controls`` (n, 2) at H (at the first wind window ending at or below
+    it, within 1 m), turbulence ``level`` below H only; and the time from H to vehicle
+    0's touchdown (the first row of ``controls``), s."""
     n = len(controls)
     tr = trim(delta_s=sc.vehicle.trim_brake)
     x0 = np.tile(tr.state, (n, 1))
@@ -96,8 +98,9 @@ def information(sc, level: str) -> None:
                             s.moving_horizon.misfit_std)
             t = Tg
             while h0 - km.v_d * t >= s.correction_floor_m:
-                if t >= s.correction_start_s + 2 * T:
-                    f.update(t, h0 - km.v_d * t, 0.0, 0.0)
+                if t >= s.correction_start_s + 2 * T:  # as the agent: >= 3 usable measurements
+                    f.update(t, h0 - km.v_d * t, 0.0, 0.0,
+                             window_s=min(t - s.correction_start_s, s.moving_horizon.horizon * T))
                 t += Tg
             post = f.posterior_std
             print(f"  {disp:10.2f} {lev:>10} {prior[0]:7.3f},{prior[1]:6.3f} {post[0]:9.3f},{post[1]:6.3f} "
@@ -126,7 +129,8 @@ def open_loop(sc, heights, samples: int, level: str) -> None:
         a, c = d @ e_along, d @ e_cross
         r = np.hypot(a, c)
         p10 = float(np.mean(r > 10.0))
-        print(f"  {H:5.0f} {t_go:7.1f} {reach[0][0]:+7.1f} {reach[1][0]:+7.1f} {reach[2][0]:+10.1f} {reach[2][1]:+11.1f} | "
+        print(f"  {H:5.0f} {t_go:7.1f} {reach[0][0]:+7.1f} {reach[1][0]:+7.1f} {reach[2][0]:+10.1f} "
+              f"{reach[2][1]:+11.1f} | "
               f"{a.std():8.1f} {c.std():9.1f} {r.mean():6.1f} {np.percentile(r, 95):6.1f} {np.mean(r > 5.0):6.3f} "
               f"{p10:6.3f} {(1.0 - p10) ** 60:13.3f}", flush=True)
 

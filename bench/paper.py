@@ -2,6 +2,7 @@
 
 Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
      [--noise-aware-correction] [--terminal-turn-factor F] [--buffer-weight W] [--buffer-slack row|obstacle]
+     [--proximity-rule distance|plan]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -17,7 +18,7 @@ import argparse
 import numpy as np
 
 from paraswarm.coordination.agent import AgentSettings
-from paraswarm.loop.coordinated import RunSettings, fly
+from paraswarm.loop.coordinated import PROXIMITY_RULES, RunSettings, fly
 from paraswarm.planning.landing import LandingSettings
 from paraswarm.report.run import run_summary
 from paraswarm.scenario import load_scenario
@@ -42,6 +43,7 @@ def main() -> None:
                     help="LandingSettings.avoidance_buffer_slack")
     ap.add_argument("--proximity", type=float, default=None, help="proximity look-ahead, s (0: off)")
     ap.add_argument("--cooldown", type=float, default=None, help="least time between proximity re-plans, s")
+    ap.add_argument("--proximity-rule", choices=PROXIMITY_RULES, default=None, help="RunSettings.proximity_rule")
     ap.add_argument("--proximity-distance", type=float, default=None,
                     help="RunSettings.proximity_distance_m (default d_s + buffer)")
     args = ap.parse_args()
@@ -60,7 +62,8 @@ def main() -> None:
     run_kw = {name: value for name, value in (("separation_buffer_m", args.buffer),
                                               ("proximity_cooldown_s", args.cooldown),
                                               ("proximity_horizon_s", args.proximity),
-                                              ("proximity_distance_m", args.proximity_distance)) if value is not None}
+                                              ("proximity_distance_m", args.proximity_distance),
+                                              ("proximity_rule", args.proximity_rule)) if value is not None}
     if args.no_nmpc_separation:
         run_kw["neighbour_radius_m"] = 0.0
     st = RunSettings(agent=AgentSettings(**agent_kw), replanning=not args.no_replan, jobs=args.jobs, **run_kw)

@@ -207,6 +207,8 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
     (RunSettings, {"proximity_distance_m": 0.0}, "RunSettings.proximity_distance_m"),
     (RunSettings, {"turbulence_band_m": (100.0, 50.0)}, "RunSettings.turbulence_band_m"),
+    (RunSettings, {"proximity_rule": "hunch"}, "RunSettings.proximity_rule"),
+    (RunSettings, {"proximity_floor_m": -1.0}, "proximity_floor_m must be >= 0"),
     (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
     (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
     (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),
@@ -277,12 +279,14 @@ def test_off_schedule_guidance_replans_without_correcting(sc):
 
 def test_turbulence_band_reaches_the_truth_simulator(sc):
     """A band above the release altitude leaves only the constant wind: the flight is the
-    still-air scenario's to the bit; a band reaching the ground changes it."""
+    still-air scenario's to the bit; a band holding the whole descent flies the unbanded
+    flight to the bit."""
     still = dataclasses.replace(sc, wind=dataclasses.replace(sc.wind, turbulence="none"))
     calm = fly_single(sc, 2, 4, AgentSettings(), turbulence_band_m=(1.0e4, float("inf")))
     ref = fly_single(still, 2, 4, AgentSettings())
     np.testing.assert_array_equal(calm.touchdown, ref.touchdown)
     gusty = fly_single(sc, 2, 4, AgentSettings(), turbulence_band_m=(0.0, 1.0e4))
+    np.testing.assert_array_equal(gusty.touchdown, fly_single(sc, 2, 4, AgentSettings()).touchdown)
     assert np.linalg.norm(gusty.touchdown - ref.touchdown) > 0.1
 
 
@@ -296,3 +300,31 @@ def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
     again = fly_single(sc, 1, 7, AgentSettings())
     np.testing.assert_array_equal(first.touchdown, again.touchdown)
     assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)
+
+
+class _Line:
+    """A stand-in plan: straight flight ``p0 + v (t - t0)`` (only ``state`` is used)."""
+
+    def __init__(self, p0, v, t0=0.0):
+        self.p0, self.v, self.t0 = np.asarray(p0, float), np.asarray(v, float), t0
+
+    def state(self, ts):
+        ts = np.atleast_1d(ts)
+        xyz = self.p0[None, :] + (ts[:, None] - self.t0) * self.v[None, :]
+        return np.hstack([xyz, np.zeros((len(ts), 1))])
+
+
+def test_closing_pairs_and_planned_distance_against_closed_forms():
+    """Head-on at 10 m/s each, 200 m apart with a 30 m lateral offset: closest at t = 10 s,
+    30 m; the same geometry on straight plans gives the same least distance."""
+    from paraswarm.loop.coordinated import _closing, _planned_min
+
+    pos = np.array([[0.0, 0.0, 500.0], [200.0, 30.0, 500.0], [0.0, 1000.0, 500.0]])
+    vel = np.array([[10.0, 0.0, -5.0], [-10.0, 0.0, -5.0], [0.0, 10.0, -5.0]])
+    pairs = _closing(pos, vel, np.arange(3), [4, 7, 9], horizon=12.0, d=50.0)
+    assert [(a, b) for a, b, _ in pairs] == [(4, 7)]
+    assert pairs[0][2] == pytest.approx(30.0, abs=1e-9)
+    assert _closing(pos, vel, np.arange(3), [4, 7, 9], horizon=8.0, d=60.0)[0][2] == pytest.approx(50.0)  # cut at 8 s
+    plans = {4: _Line(pos[0], vel[0]), 7: _Line(pos[1], vel[1])}
+    assert _planned_min(plans, 4, 7, 0.0, 12.0, samples=25) == pytest.approx(30.0, abs=1e-9)
+    assert _planned_min(plans, 4, 9, 0.0, 12.0) == np.inf  # no plan known

@@ -109,6 +109,21 @@ def test_landing_altitude_and_vehicles_leave_the_integration():
     assert np.all(np.isnan(x[-1, 0]))  # the first one left the integration early
 
 
+def test_turbulence_takes_the_height_above_the_landing_area():
+    """Dryden's profile is a function of the height above the ground: over a landing area
+    at 200 m, a vehicle at 350 m meets the turbulence of 150 m, here the only height where
+    the band (100, 200) lets it blow."""
+    g = glide(None, 0.5)
+    for land, blows in ((200.0, True), (0.0, False)):
+        x0 = g.state.copy()
+        x0[2] = 350.0
+        wind = WindField(3.0, "light", 1, seed=2, turbulence_band_m=(100.0, 200.0))
+        sim = TruthSimulator([ParafoilParams()], x0[None], wind, SimConfig(landing_altitude=land))
+        sim.advance(2.0, np.full((1, 2), 0.5))
+        _, _, _, w = sim.log.arrays()
+        assert np.any(np.abs(w[:, 0] - [3.0, 0.0, 0.0]) > 1e-6) == blows
+
+
 def test_bad_inputs_are_errors():
     g = glide(None, 0.5)
     x0 = g.state[None].copy()

@@ -288,8 +288,8 @@ class SpeedFilter:
     def posterior_std(self) -> tuple[float, float]:
         """Standard deviations (m/s) of ``(lambda_h, lambda_d)`` given the windows taken
         so far (the prior's before the first): what the measurements have told about
-        the model error. It depends on the windows' times and altitudes only, not on
-        their values (a linear-Gaussian model), so it says in advance how much a flight
+        the model error. It depends on the windows' times, lengths and altitudes only, not
+        on their values (a linear-Gaussian model), so it says in advance how much a flight
         can tell (``bench/error_budget.py``)."""
         if self.P is None:
             return (float(self.prior_std[0]), float(self.prior_std[1]))

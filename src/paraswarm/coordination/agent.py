@@ -99,9 +99,11 @@ class AgentSettings:
         but the coordinated loop flew worse with it on the 10 paper seeds
         (``bench/paper.py --noise-aware-correction``: mean / per-seed max mean / worst
         7.51 / 18.22 / 55.76 m, worst separation 57.98 m, seed 9 at 8.9x real time,
-        against 6.88 / 17.16 / 53.53 m, 61.41 m and 10.9x; a first version flew a pair
-        at 38 m), as it does without correction (the gust-driven corrections happen to
-        help seeds 3 and 5 there), so it is not the default.
+        against 6.88 / 17.16 / 53.53 m, 61.41 m and 10.9x, with the distance-triggered
+        proximity re-plans of the time; a first version flew a pair at 38 m; over seeds
+        1-20 10.02 / 29.73 / 102.28 m against 9.60 / 27.77 / 117.89), as it does without
+        correction (the gust-driven corrections happen to help seeds 3 and 5 there), so
+        it is not the default.
     correction_floor_m : float
         Below this altitude the last correction is kept: the final manoeuvres (turns
         flown partly with less brake, which sinks faster) are not the steady glide
@@ -434,7 +436,7 @@ class Agent:
         self.report_data.correction_times_s.append(corr.solve_time_s)
         self.report_data.correction_t.append(self.meas[-1][0])
         if self.speed_filter is not None:  # the windows weighed against the gust they average
-            lam_h, lam_d = self.speed_filter.update(self.meas[-1][0], z[2], corr.lambda_h, corr.lambda_d,
+            lam_h, lam_d = self.speed_filter.update(self.meas[-1][0], z[2] - sp.z_f, corr.lambda_h, corr.lambda_d,
                                                     window_s=recent[-1][0] - recent[0][0])
         else:
             g = s.correction_gain  # fixed filter across windows (1 = each window alone)

@@ -35,7 +35,10 @@ from ..planning.replanning import ReplanSettings
 from ..sim.simulator import TruthSimulator
 from ..wind.field import WindField, check_band
 
-__all__ = ["INITIAL_METHODS", "RunResult", "RunSettings", "fly", "flight_separation"]
+__all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "RunResult", "RunSettings", "fly", "flight_separation"]
+
+#: Rules of the proximity trigger (:attr:`RunSettings.proximity_rule`).
+PROXIMITY_RULES = ("distance", "plan")
 
 #: Methods of the initial collision-free plan.
 INITIAL_METHODS = ("sequential", "centralized", "centralized-aligned")
@@ -91,6 +94,23 @@ class RunSettings:
         the held-out seeds 11-20 better (``bench/paper.py --proximity-distance 60
         --buffer-slack obstacle``: 9.49 m mean, worst 35.15 m) but flew a pair at 34 m
         there (seed 12).
+    proximity_rule : str
+        Which predicted closings trigger a proximity re-plan. ``"distance"``: every pair
+        predicted within ``proximity_distance_m``. ``"plan"`` (default): of those, only a
+        pair predicted closer than its current plans bring it over the same look-ahead
+        by ``proximity_plan_margin_m``, or within ``d_s + proximity_floor_m``: a pair
+        is re-planned when it strays toward the other from what its plans priced, not
+        every second while the straight extrapolation of its measured motion (a curving
+        plan's chord) cuts the buffer, and not while the plans themselves keep it inside
+        the buffer. Each such re-plan re-solves eq. 11 and eq. 25 off schedule, and each
+        costs detours. ``python bench/paper.py --seeds 20 [--proximity-rule distance]``:
+        mean landing error 8.08 m, per-seed max 19.12 m on average, worst 56.15 m, worst
+        separation 52.86 m (0 of 20 within d_s), against 9.60 / 27.77 / 117.89 m and
+        52.86 m with ``"distance"``; new seeds 21-30, never used for a choice: 13.16 /
+        38.02 / 148.53 m against 12.99 / 39.29 / 157.77 m, 2 runs of 10 within d_s with
+        either rule, 2 eq. 25 failures against 10.
+    proximity_plan_margin_m, proximity_floor_m : float
+        The two thresholds of the ``"plan"`` rule, m.
     replan_floor_m : float
         Below this altitude an agent no longer re-solves for separation (it stays a
         frozen obstacle for the others): its last seconds belong to the landing, and
@@ -104,10 +124,10 @@ class RunSettings:
     only : tuple of int, optional
         Fly only these agents (0-based; all are priced and allocated).
     turbulence_band_m : (float, float)
-        The truth simulator's turbulence blows only between these altitudes (m above
-        the landing area; :class:`~paraswarm.wind.field.WindField`): a diagnostic of
-        where the landing error is made (``bench/error_budget.py``). Default: every
-        altitude.
+        The truth simulator's turbulence blows only between these heights (m above
+        the landing area, ``low <= h < high``; :class:`~paraswarm.wind.field.WindField`):
+        a diagnostic of where the landing error is made (``bench/error_budget.py``;
+        the run's events say so, ``turbulence_band``). Default: every height.
     """
 
     agent: AgentSettings = field(default_factory=AgentSettings)
@@ -122,6 +142,9 @@ class RunSettings:
     proximity_cooldown_s: float = 1.0
     proximity_start_s: float = 0.0
     proximity_distance_m: float | None = None
+    proximity_rule: str = "plan"
+    proximity_plan_margin_m: float = 10.0
+    proximity_floor_m: float = 5.0
     replan_floor_m: float = 150.0
     neighbour_radius_m: float = 400.0
     jobs: int = 1
@@ -143,6 +166,12 @@ class RunSettings:
         if self.neighbour_radius_m < 0:
             raise ValueError(f"RunSettings.neighbour_radius_m must be >= 0 (m; 0: none), got {self.neighbour_radius_m}")
         check_band(self.turbulence_band_m, "RunSettings.turbulence_band_m")
+        if self.proximity_rule not in PROXIMITY_RULES:
+            raise ValueError(f"RunSettings.proximity_rule must be one of {', '.join(PROXIMITY_RULES)}; "
+                             f"got {self.proximity_rule!r}")
+        for name in ("proximity_plan_margin_m", "proximity_floor_m"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"RunSettings.{name} must be >= 0 (m), got {getattr(self, name)}")
 
 
 @dataclass
@@ -249,6 +278,9 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
     wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
                      turbulence_band_m=settings.turbulence_band_m)
     sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config())
+    lo, hi = settings.turbulence_band_m
+    if lo > 0.0 or hi < np.inf:  # a diagnostic run: say so in its record
+        events.emit("turbulence_band", 0.0, low_m=float(lo), high_m=float(hi) if np.isfinite(hi) else None)
     transport = make_transport(specs, settings.jobs)
     setup = time.perf_counter() - wall0
     coord = Coordinator(transport, sc.landing.points_array(), replan, events, settings.agent.landing)
@@ -292,7 +324,13 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         if t >= settings.proximity_start_s - 1e-9 and t > 0 and settings.replanning and \
                 settings.proximity_horizon_s > 0 and len(above) > 1:
             d_prox = settings.proximity_distance_m or coord.replan.d_plan
-            for a in _closing(pos, vel, idx, flown, settings.proximity_horizon_s, d_prox):
+            pairs = _closing(pos, vel, idx, flown, settings.proximity_horizon_s, d_prox)
+            if settings.proximity_rule == "plan":
+                pairs = [(a, b, dm) for a, b, dm in pairs
+                         if dm < coord.replan.d_s + settings.proximity_floor_m
+                         or dm < _planned_min(coord.trajs, a, b, t, settings.proximity_horizon_s)
+                         - settings.proximity_plan_margin_m]
+            for a in sorted({a for p in pairs for a in p[:2]}):
                 eligible = a in above and a not in due and states[a][2] - z_f >= settings.replan_floor_m
                 if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
                     extra.append(a)
@@ -346,14 +384,23 @@ def _neighbours(pos, vel, idx, flown, radius: float) -> dict:
     return out
 
 
-def _closing(pos, vel, idx, flown, horizon: float, d: float) -> list[int]:
-    """Agents of pairs whose measured relative motion (positions ``pos``, ground
-    velocities ``vel`` of the vehicles ``idx``), extrapolated straight for ``horizon`` s,
-    comes within ``d``."""
+def _closing(pos, vel, idx, flown, horizon: float, d: float) -> list[tuple[int, int, float]]:
+    """Pairs ``(a, b, d_min)`` (agent ids, ``a < b``) whose measured relative motion
+    (positions ``pos``, ground velocities ``vel`` of the vehicles ``idx``), extrapolated
+    straight for ``horizon`` s, comes within ``d``; ``d_min`` the closest, m."""
     dp = pos[:, None, :] - pos[None, :, :]
     dv = vel[:, None, :] - vel[None, :, :]
     vv = np.maximum(np.sum(dv * dv, axis=2), 1e-12)
     tau = np.clip(-np.sum(dp * dv, axis=2) / vv, 0.0, horizon)
     dmin = np.linalg.norm(dp + dv * tau[..., None], axis=2)
     i, j = np.nonzero(np.triu(dmin < d, 1))
-    return sorted({flown[idx[k]] for k in np.concatenate([i, j])})
+    return [(flown[idx[a]], flown[idx[b]], float(dmin[a, b])) for a, b in zip(i, j)]
+
+
+def _planned_min(trajs, a: int, b: int, t: float, horizon: float, samples: int = 21) -> float:
+    """The least 3-D distance of agents ``a`` and ``b`` on their current plans over
+    ``[t, t + horizon]``, m (each plan held at its end after touchdown)."""
+    if a not in trajs or b not in trajs:
+        return np.inf
+    ts = t + np.linspace(0.0, horizon, samples)
+    return float(np.min(np.linalg.norm(trajs[a].state(ts)[:, :3] - trajs[b].state(ts)[:, :3], axis=1)))

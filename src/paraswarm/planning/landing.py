@@ -145,7 +145,11 @@ class LandingSettings:
         37.29 / 117.89 m; but seeds 1-10 8.16 / 19.09 / 33.67 m against 6.88 / 17.16 /
         53.53 m, the worst separation 50.30 m against 61.41 m, and seed 9 at 8.2x real
         time (pairs left inside the buffer trigger proximity re-plans every second: 77
-        eq. 25 solves against 43), so it is not the default.
+        eq. 25 solves against 43), so it is not the default. (Those figures are with
+        the distance-triggered proximity re-plans; with the default
+        ``RunSettings.proximity_rule = "plan"``, which leaves such pairs alone, seeds
+        1-20 8.65 / 19.74 / 39.21 m, but the new seeds 21-30 15.02 / 45.66 / 169.19 m
+        and 3 of 10 runs within d_s against 13.16 / 38.02 / 148.53 m and 2.)
     """
 
     elements: int = 30

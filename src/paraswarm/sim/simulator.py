@@ -232,7 +232,8 @@ class TruthSimulator:
         V = np.asarray(self._mapped("V", n)(X, self.last_wind[idx].T, P)).ravel()
         Vfull = np.zeros(self.n)
         Vfull[idx] = V
-        w = self.wind.step(self.x[:, 2], Vfull, tau, active=self.airborne)
+        # Dryden's scale lengths and intensities are functions of the height above the ground.
+        w = self.wind.step(self.x[:, 2] - cfg.landing_altitude, Vfull, tau, active=self.airborne)
         self.last_wind[idx] = w[idx]
         self._record()
         U = self.u[idx].T

@@ -31,8 +31,9 @@ class WindField:
         Stream index of each vehicle (default ``0 .. n-1``): a vehicle flown alone with
         ``ids=[i]`` meets the same turbulence as vehicle ``i`` of a swarm.
     turbulence_band_m : (float, float)
-        The altitudes (m above the landing area, low and high) between which the
-        turbulence blows; outside the band only the constant wind does. A diagnostic
+        The heights (m above the landing area, low and high) between which the
+        turbulence blows, ``low <= h < high``; outside the band only the constant wind
+        does. A diagnostic
         (``bench/error_budget.py``: how much of the landing error the gusts of the last
         metres make): the turbulence filters step at every altitude, so inside the
         band a vehicle meets exactly the realisation it meets without a band. Default:
@@ -57,7 +58,8 @@ class WindField:
         return np.array([self.speed, 0.0, 0.0])
 
     def step(self, altitude_m, airspeed, dt: float, active=None) -> np.ndarray:
-        """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds."""
+        """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds
+        (``altitude_m``: each vehicle's height above the landing area, m)."""
         gust = self.turbulence.step(altitude_m, airspeed, dt, active)
         if self._banded:
             h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
@@ -66,11 +68,12 @@ class WindField:
 
 
 def check_band(band, name: str) -> tuple[float, float]:
-    """Validate an altitude band ``(low, high)`` in m: ``0 <= low < high``."""
+    """Validate a height band ``(low, high)`` in m: ``0 <= low < high``."""
     try:
         lo, hi = (float(v) for v in band)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be two altitudes (low, high) in m, got {band!r}") from None
+        raise ValueError(f"{name} must be two heights (low, high) in m above the landing area, e.g. (0, 150); "
+                         f"got {band!r}") from None
     if not (lo >= 0.0 and hi > lo):
         raise ValueError(f"{name} must satisfy 0 <= low < high (m above the landing area), got ({lo:g}, {hi:g})")
     return lo, hi
