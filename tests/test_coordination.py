@@ -209,6 +209,7 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"turbulence_band_m": (100.0, 50.0)}, "RunSettings.turbulence_band_m"),
     (RunSettings, {"proximity_rule": "hunch"}, "RunSettings.proximity_rule"),
     (RunSettings, {"proximity_floor_m": -1.0}, "proximity_floor_m must be >= 0"),
+    (RunSettings, {"proximity_plan_margin_m": float("nan")}, "proximity_plan_margin_m must be >= 0"),
     (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
     (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
     (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),
@@ -328,3 +329,39 @@ def test_closing_pairs_and_planned_distance_against_closed_forms():
     plans = {4: _Line(pos[0], vel[0]), 7: _Line(pos[1], vel[1])}
     assert _planned_min(plans, 4, 7, 0.0, 12.0, samples=25) == pytest.approx(30.0, abs=1e-9)
     assert _planned_min(plans, 4, 9, 0.0, 12.0) == np.inf  # no plan known
+
+
+@pytest.mark.parametrize("planned, measured, kept", [
+    (68.0, 62.0, False),   # inside the buffer as planned: left to its plans
+    (80.0, 62.0, True),    # 18 m closer than planned: strayed
+    (45.0, 62.0, True),    # the plans themselves cut d_s + floor (an eq. 25 shortfall)
+    (68.0, 53.0, True),    # within d_s + floor whatever the plans say
+    (np.nan, 62.0, True),  # no usable plan: the distance alone decides
+])
+def test_plan_rule_keeps_the_pairs_that_strayed(planned, measured, kept):
+    """The "plan" proximity rule with d_s 50 m, margin 10 m, floor 5 m, on two parallel
+    straight plans ``planned`` apart."""
+    from paraswarm.loop.coordinated import _strayed
+
+    plans = {0: _Line([0.0, 0.0, 500.0], [10.0, 0.0, -5.0]), 1: _Line([0.0, planned, 500.0], [10.0, 0.0, -5.0])}
+    got = _strayed([(0, 1, measured)], plans, 0.0, 10.0, d_s=50.0, margin=10.0, floor=5.0)
+    assert (got == [(0, 1, measured)]) is kept
+
+
+def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
+    """Dryden's profile is a function of the height above the ground: an agent landing at
+    z_f = 200 m hands its filter the measured altitude minus 200 m."""
+    from paraswarm.coordination.agent import Agent
+
+    spec = dataclasses.replace(_specs(sc, [0])[0], settings=AgentSettings(correction_gain=None), z_f=200.0,
+                               turbulence="light", aero_dispersion=0.05)
+    agent = Agent(spec)
+    seen = []
+    update = agent.speed_filter.update
+    agent.speed_filter.update = lambda t, h, *a, **k: seen.append(h) or update(t, h, *a, **k)
+    x = sc.initial_states()[0]
+    for k in range(20, 31):  # a straight trim glide sampled at 1 s, 1200 m and below
+        z = np.array([x[0] + 16.0 * k, x[1], 1500.0 - 10.0 * k, 0.0])
+        agent.meas.append((float(k), z))
+    agent._correct(agent.meas[-1][1])
+    assert seen == [pytest.approx(1500.0 - 10.0 * 30 - 200.0)]

@@ -98,17 +98,20 @@ class RunSettings:
         Which predicted closings trigger a proximity re-plan. ``"distance"``: every pair
         predicted within ``proximity_distance_m``. ``"plan"`` (default): of those, only a
         pair predicted closer than its current plans bring it over the same look-ahead
-        by ``proximity_plan_margin_m``, or within ``d_s + proximity_floor_m``: a pair
+        by ``proximity_plan_margin_m``, or within ``d_s + proximity_floor_m``, or whose
+        plans themselves come within ``d_s + proximity_floor_m`` (a shortfall eq. 25
+        left): a pair
         is re-planned when it strays toward the other from what its plans priced, not
         every second while the straight extrapolation of its measured motion (a curving
         plan's chord) cuts the buffer, and not while the plans themselves keep it inside
         the buffer. Each such re-plan re-solves eq. 11 and eq. 25 off schedule, and each
-        costs detours. ``python bench/paper.py --seeds 20 [--proximity-rule distance]``:
-        mean landing error 8.08 m, per-seed max 19.12 m on average, worst 56.15 m, worst
-        separation 52.86 m (0 of 20 within d_s), against 9.60 / 27.77 / 117.89 m and
-        52.86 m with ``"distance"``; new seeds 21-30, never used for a choice: 13.16 /
-        38.02 / 148.53 m against 12.99 / 39.29 / 157.77 m, 2 runs of 10 within d_s with
-        either rule, 2 eq. 25 failures against 10.
+        costs detours. ``python bench/paper.py --seeds 20 [--proximity-rule distance]``
+        (the seeds the rule was chosen on): mean landing error 8.09 m, per-seed max
+        19.20 m on average, worst 57.78 m, worst separation 52.86 m (0 of 20 within
+        d_s), against 9.60 / 27.77 / 117.89 m and 52.86 m with ``"distance"``; new seeds
+        21-30, never used for a choice: 13.13 / 37.01 / 149.72 m against 12.99 / 39.29 /
+        157.77 m (the same within noise), 2 runs of 10 within d_s with either rule, 1
+        eq. 25 failure against 10, real-time factor min 6.8 against 3.0.
     proximity_plan_margin_m, proximity_floor_m : float
         The two thresholds of the ``"plan"`` rule, m.
     replan_floor_m : float
@@ -326,10 +329,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             d_prox = settings.proximity_distance_m or coord.replan.d_plan
             pairs = _closing(pos, vel, idx, flown, settings.proximity_horizon_s, d_prox)
             if settings.proximity_rule == "plan":
-                pairs = [(a, b, dm) for a, b, dm in pairs
-                         if dm < coord.replan.d_s + settings.proximity_floor_m
-                         or dm < _planned_min(coord.trajs, a, b, t, settings.proximity_horizon_s)
-                         - settings.proximity_plan_margin_m]
+                pairs = _strayed(pairs, coord.trajs, t, settings.proximity_horizon_s, coord.replan.d_s,
+                                 settings.proximity_plan_margin_m, settings.proximity_floor_m)
             for a in sorted({a for p in pairs for a in p[:2]}):
                 eligible = a in above and a not in due and states[a][2] - z_f >= settings.replan_floor_m
                 if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
@@ -399,8 +400,23 @@ def _closing(pos, vel, idx, flown, horizon: float, d: float) -> list[tuple[int, 
 
 def _planned_min(trajs, a: int, b: int, t: float, horizon: float, samples: int = 21) -> float:
     """The least 3-D distance of agents ``a`` and ``b`` on their current plans over
-    ``[t, t + horizon]``, m (each plan held at its end after touchdown)."""
+    ``[t, t + horizon]``, m (each plan held at its end after touchdown); ``inf`` when a
+    plan is missing or not finite (the rule then falls back to the distance alone)."""
     if a not in trajs or b not in trajs:
         return np.inf
     ts = t + np.linspace(0.0, horizon, samples)
-    return float(np.min(np.linalg.norm(trajs[a].state(ts)[:, :3] - trajs[b].state(ts)[:, :3], axis=1)))
+    d = float(np.min(np.linalg.norm(trajs[a].state(ts)[:, :3] - trajs[b].state(ts)[:, :3], axis=1)))
+    return d if np.isfinite(d) else np.inf
+
+
+def _strayed(pairs, trajs, t: float, horizon: float, d_s: float, margin: float, floor: float):
+    """The ``"plan"`` proximity rule (:attr:`RunSettings.proximity_rule`): of the closing
+    ``pairs`` ``(a, b, d_min)``, those predicted within ``d_s + floor``, or whose plans
+    themselves come within ``d_s + floor`` over the look-ahead (an eq. 25 shortfall),
+    or predicted closer by ``margin`` than their plans bring them."""
+    out = []
+    for a, b, dm in pairs:
+        planned = _planned_min(trajs, a, b, t, horizon)
+        if dm < d_s + floor or planned < d_s + floor or dm < planned - margin:
+            out.append((a, b, dm))
+    return out

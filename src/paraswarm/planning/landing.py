@@ -147,9 +147,10 @@ class LandingSettings:
         time (pairs left inside the buffer trigger proximity re-plans every second: 77
         eq. 25 solves against 43), so it is not the default. (Those figures are with
         the distance-triggered proximity re-plans; with the default
-        ``RunSettings.proximity_rule = "plan"``, which leaves such pairs alone, seeds
-        1-20 8.65 / 19.74 / 39.21 m, but the new seeds 21-30 15.02 / 45.66 / 169.19 m
-        and 3 of 10 runs within d_s against 13.16 / 38.02 / 148.53 m and 2.)
+        ``RunSettings.proximity_rule = "plan"``, which leaves such pairs alone (its
+        first version, before the plans' own floor), seeds 1-20 8.65 / 19.74 / 39.21
+        m, but the new seeds 21-30 15.02 / 45.66 / 169.19 m and 3 of 10 runs within
+        d_s against 13.13 / 37.01 / 149.72 m and 2.)
     """
 
     elements: int = 30
