@@ -149,3 +149,10 @@ def test_trim_command():
     res = CliRunner().invoke(main, ["trim", "--brake", "0.76"])
     assert res.exit_code == 0
     assert "15.65" in res.output and "8.27" in res.output
+
+
+def test_run_rejects_an_unknown_proximity_rule_naming_the_choices(tmp_path):
+    res = CliRunner().invoke(main, ["run", "--proximity-rule", "hunch", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "--proximity-rule" in res.output and "'plan', 'distance'" in res.output
+    assert not (tmp_path / "o").exists()

@@ -354,6 +354,9 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
               help="The NMPC ignores the neighbours (no reactive separation term; the paper's NMPC).")
 @click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]),
               default="sequential", show_default=True, help="The initial collision-free plan.")
+@click.option("--proximity-rule", type=click.Choice(["plan", "distance"]), default="plan", show_default=True,
+              help="Which predicted closings re-plan off schedule: pairs closer than their plans bring them "
+                   "(plan), or every pair predicted inside d_s + buffer (distance).")
 @click.option("--compare-centralized", is_flag=True,
               help="Also solve the centralized baseline at t0 for Table 3 / Fig. 9 (not flown).")
 @click.option("--centralized-max-time", type=click.FloatRange(min=1.0), default=120.0, show_default=True,
@@ -363,7 +366,7 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
               help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart).")
 def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool, estimate_wind: bool,
-            no_replan: bool, no_nmpc_separation: bool, method: str, compare_centralized: bool,
+            no_replan: bool, no_nmpc_separation: bool, method: str, proximity_rule: str, compare_centralized: bool,
             centralized_max_time: float, compare: bool, verify_pricing: bool) -> None:
     """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
@@ -380,7 +383,7 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
     seed = sc.seed if seed is None else seed
     agent = AgentSettings(correction=not no_correction, moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
-    settings = RunSettings(agent=agent, replanning=not no_replan, method=method,
+    settings = RunSettings(agent=agent, replanning=not no_replan, method=method, proximity_rule=proximity_rule,
                            compare_centralized=compare_centralized, centralized_max_time_s=centralized_max_time,
                            verify_pricing=verify_pricing, jobs=jobs, only=None if only is None else (only - 1,),
                            neighbour_radius_m=0.0 if no_nmpc_separation else RunSettings.neighbour_radius_m)
