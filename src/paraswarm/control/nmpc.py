@@ -231,7 +231,8 @@ class NMPCTracker:
             dP.append(S[sel, :])
             xv = step_sx(xv, Um[2 * l:2 * l + 2], wm)
             Pv.append(xv[sel])
-        self._horizon = Evaluator(compiled(ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)])))
+        horizon = ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)])
+        self._horizon = Evaluator(compiled(horizon))
         self._horizon_value = Evaluator(compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)])))
         ks = kinematic_speeds(self.params, s.trim_brake)
         self._vh, self._vd = ks.v_h, ks.v_d

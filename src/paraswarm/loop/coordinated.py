@@ -100,11 +100,10 @@ class RunSettings:
         pair predicted closer than its current plans bring it over the same look-ahead
         by ``proximity_plan_margin_m``, or within ``d_s + proximity_floor_m``, or whose
         plans themselves come within ``d_s + proximity_floor_m`` (a shortfall eq. 25
-        left): a pair
-        is re-planned when it strays toward the other from what its plans priced, not
-        every second while the straight extrapolation of its measured motion (a curving
-        plan's chord) cuts the buffer, and not while the plans themselves keep it inside
-        the buffer. Each such re-plan re-solves eq. 11 and eq. 25 off schedule, and each
+        left): a pair is re-planned when it strays toward the other from what its plans
+        priced, not every second while the straight extrapolation of its measured motion
+        (a curving plan's chord) cuts the buffer, and not while the plans themselves
+        keep it inside the buffer. Each such re-plan re-solves eq. 11 and eq. 25 off schedule, and each
         costs detours. ``python bench/paper.py --seeds 20 [--proximity-rule distance]``
         (the seeds the rule was chosen on): mean landing error 8.09 m, per-seed max
         19.20 m on average, worst 57.78 m, worst separation 52.86 m (0 of 20 within
@@ -281,9 +280,9 @@ def fly(sc, seed: int | None = None, settings: RunSettings | None = None, progre
     wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
                      turbulence_band_m=settings.turbulence_band_m)
     sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config())
-    lo, hi = settings.turbulence_band_m
-    if lo > 0.0 or hi < np.inf:  # a diagnostic run: say so in its record
-        events.emit("turbulence_band", 0.0, low_m=float(lo), high_m=float(hi) if np.isfinite(hi) else None)
+    if wind.banded:  # a diagnostic run: say so in its record
+        lo, hi = wind.band
+        events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
     transport = make_transport(specs, settings.jobs)
     setup = time.perf_counter() - wall0
     coord = Coordinator(transport, sc.landing.points_array(), replan, events, settings.agent.landing)
@@ -416,7 +415,10 @@ def _strayed(pairs, trajs, t: float, horizon: float, d_s: float, margin: float, 
     or predicted closer by ``margin`` than their plans bring them."""
     out = []
     for a, b, dm in pairs:
+        if dm < d_s + floor:  # the plans need not be looked at
+            out.append((a, b, dm))
+            continue
         planned = _planned_min(trajs, a, b, t, horizon)
-        if dm < d_s + floor or planned < d_s + floor or dm < planned - margin:
+        if planned < d_s + floor or dm < planned - margin:
             out.append((a, b, dm))
     return out

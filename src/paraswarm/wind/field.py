@@ -33,11 +33,10 @@ class WindField:
     turbulence_band_m : (float, float)
         The heights (m above the landing area, low and high) between which the
         turbulence blows, ``low <= h < high``; outside the band only the constant wind
-        does. A diagnostic
-        (``bench/error_budget.py``: how much of the landing error the gusts of the last
-        metres make): the turbulence filters step at every altitude, so inside the
-        band a vehicle meets exactly the realisation it meets without a band. Default:
-        every altitude.
+        does. A diagnostic (``bench/error_budget.py``: how much of the landing error the
+        gusts of the last metres make): the turbulence filters step at every altitude,
+        so inside the band a vehicle meets exactly the realisation it meets without a
+        band. Default: every altitude.
     """
 
     def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0, ids=None,
@@ -50,7 +49,11 @@ class WindField:
         self.n = int(n)
         self.turbulence = DrydenTurbulence(self.level, self.n, seed, ids)
         self.band = (lo, hi)
-        self._banded = lo > 0.0 or hi < np.inf
+
+    @property
+    def banded(self) -> bool:
+        """True when :attr:`band` leaves some height without turbulence."""
+        return self.band[0] > 0.0 or self.band[1] < np.inf
 
     @property
     def mean(self) -> np.ndarray:
@@ -61,7 +64,7 @@ class WindField:
         """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds
         (``altitude_m``: each vehicle's height above the landing area, m)."""
         gust = self.turbulence.step(altitude_m, airspeed, dt, active)
-        if self._banded:
+        if self.banded:
             h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
             gust = np.where(((h >= self.band[0]) & (h < self.band[1]))[:, None], gust, 0.0)
         return self.mean[None, :] + gust
