@@ -17,6 +17,7 @@ import argparse
 
 import numpy as np
 
+from paraswarm.control.nmpc import NMPCSettings
 from paraswarm.coordination.agent import AgentSettings
 from paraswarm.loop.coordinated import PROXIMITY_RULES, RunSettings, fly
 from paraswarm.planning.landing import LandingSettings
@@ -46,6 +47,11 @@ def main() -> None:
     ap.add_argument("--proximity-rule", choices=PROXIMITY_RULES, default=None, help="RunSettings.proximity_rule")
     ap.add_argument("--proximity-distance", type=float, default=None,
                     help="RunSettings.proximity_distance_m (default d_s + buffer)")
+    ap.add_argument("--wind-observer", type=float, default=None,
+                    help="NMPCSettings.wind_observer_s, s (0: off)")
+    ap.add_argument("--wind-observer-ceiling", type=float, default=None,
+                    help="NMPCSettings.wind_observer_ceiling_m, m")
+    ap.add_argument("--wind-observer-axes", type=int, default=None, help="NMPCSettings.wind_observer_axes")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
@@ -53,6 +59,11 @@ def main() -> None:
                                                   ("avoidance_buffer_slack", args.buffer_slack)) if value is not None}
     if landing_kw:
         agent_kw["landing"] = LandingSettings(**landing_kw)
+    nmpc_kw = {name: value for name, value in (("wind_observer_s", args.wind_observer),
+                                               ("wind_observer_ceiling_m", args.wind_observer_ceiling),
+                                               ("wind_observer_axes", args.wind_observer_axes)) if value is not None}
+    if nmpc_kw:
+        agent_kw["nmpc"] = NMPCSettings(**nmpc_kw)
     if args.noise_aware_correction:
         agent_kw["correction_gain"] = None
     if args.range_reserve is not None:

@@ -240,16 +240,24 @@ def test_nmpc_touchdown_term_jacobian_matches_finite_differences(x_trim, h0):
     N = tr.settings.horizon
     U = np.tile([0.3, 0.15], N)
     tr._land = (x0[:3].copy(), np.array([150.0, 20.0, 0.0]))
-    P, dP = (np.asarray(v) for v in tr._horizon(x0, U, tr.wind))
+    _check_touchdown_jacobian(tr, x0, U)
+
+
+def _check_touchdown_jacobian(tr, x0, U):
+    """The touchdown term's residuals at ``U`` (active) and its Jacobian against central
+    differences; returns the horizon's outputs and the residuals."""
+    N = tr.settings.horizon
+    P, dP = (np.asarray(v) for v in tr._horizon(x0, U, tr._W))
     r, J = tr._touchdown(P.ravel(), dP)
     assert np.linalg.norm(r) > 10.0  # active
     eps, Jn = 1e-6, np.zeros_like(J)
     for j in range(2 * N):
         e = np.zeros(2 * N)
         e[j] = eps
-        rp, rm = (tr._touchdown(np.asarray(tr._horizon_value(x0, U + sgn * e, tr.wind)).ravel())[0] for sgn in (1, -1))
+        rp, rm = (tr._touchdown(np.asarray(tr._horizon_value(x0, U + sgn * e, tr._W)).ravel())[0] for sgn in (1, -1))
         Jn[:, j] = (rp - rm) / (2 * eps)
     np.testing.assert_allclose(J, Jn, atol=1e-6 * max(1.0, np.abs(J).max()))
+    return P, r
 
 
 def test_nmpc_touchdown_term_is_continuous_where_the_extrapolation_takes_over(x_trim):
@@ -259,7 +267,7 @@ def test_nmpc_touchdown_term_is_continuous_where_the_extrapolation_takes_over(x_
     x0 = x_trim.copy()
     x0[2] = 120.0
     U = np.tile([0.3, 0.15], tr.settings.horizon)
-    P = np.asarray(tr._horizon_value(x0, U, tr.wind)).ravel()
+    P = np.asarray(tr._horizon_value(x0, U, tr._W)).ravel()
     h_end = P[-2]
     out = []
     for zf in (h_end - 1e-7, h_end + 1e-7):
@@ -317,9 +325,75 @@ def test_nmpc_touchdown_term_steers_the_landing_onto_the_point(x_trim):
     np.testing.assert_allclose(u1, u0, atol=1e-12)
 
 
+def test_explained_wind_recovers_the_flown_wind_from_the_truth_simulator(x_trim):
+    """The observer's interval fit (one Gauss-Newton step per interval, each from the
+    last estimate) against the truth simulator flying the nominal vehicle in a wind
+    2 m/s stronger than the one the tracker knows, turning."""
+    tr = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(1.0, 0.0, 0.0))
+    sim = TruthSimulator([ParafoilParams()], x_trim[None], WindField(3.0, "none", 1), SimConfig(dt=0.01))
+    w, x, u = tr.wind.copy(), x_trim.copy(), np.array([0.25, 0.2])
+    for _ in range(4):
+        sim.advance(1.0, controls_sa_to_lr(u)[None])
+        w = tr.explained_wind(x, u, sim.x[0], w)
+        x = sim.x[0].copy()
+    np.testing.assert_allclose(w, [3.0, 0.0, 0.0], atol=0.02)
+    w2 = tr.explained_wind(x_trim, u, x_trim, (1.0, 0.0, 0.7), axes=2)
+    assert w2[2] == 0.7  # two axes: the vertical component stays
+
+
+def _gust_solve(tr, x0, gust=None, tau=None, ref=None):
+    ref = _straight_reference(tr, x0) if ref is None else ref
+    tr.reset()
+    return tr.solve(x0, ref, np.zeros(len(ref)), landing=(150.0, 20.0, 0.0), gust=gust, gust_tau_s=tau).u
+
+
+def test_a_held_gust_is_the_wind_it_adds(x_trim):
+    """``gust`` with infinite correlation times flies as a tracker that knows the
+    known wind plus the gust (horizon, glide-path weights and the touchdown
+    extension alike)."""
+    x0 = x_trim.copy()
+    x0[2] = 150.0  # the touchdown extension active
+    g = np.array([0.8, -0.5, 0.0])
+    known = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))
+    total = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.8, -0.5, 0.0))
+    ref = _straight_reference(known, x0)
+    u_held = _gust_solve(known, x0, g, np.inf, ref)
+    np.testing.assert_allclose(u_held, _gust_solve(total, x0, ref=ref), atol=1e-9)
+    assert np.abs(u_held - _gust_solve(known, x0)).max() > 1e-3  # the gust changes the commands
+    np.testing.assert_allclose(_gust_solve(known, x0, np.zeros(3), 5.0), _gust_solve(known, x0), atol=1e-12)
+    with pytest.raises(ValueError, match="gust_tau_s"):
+        _gust_solve(known, x0, g)
+
+
+@pytest.mark.parametrize("h0", [45.0, 150.0])
+def test_a_decaying_gust_is_the_gauss_markov_mean(x_trim, h0):
+    """Interval winds ``w + g exp(-(l + 1/2) T / tau)``; the touchdown extension
+    displaced by the gust's integral over the extension (quadrature), and the
+    touchdown term's Jacobian with the gust on against finite differences."""
+    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=4.0), wind=(3.0, 0.0, 0.0))
+    g, tau = np.array([0.9, -0.6, 0.3]), np.array([12.0, 9.0, 4.0])
+    tr._gust(g, tau)
+    N, T = tr.settings.horizon, tr.settings.period_s
+    for l in (0, 3, N - 1):
+        np.testing.assert_allclose(tr._W[:, l], tr.wind + g * np.exp(-(l + 0.5) * T / tau), rtol=1e-14)
+    x0 = x_trim.copy()
+    x0[2] = h0
+    U = np.tile([0.3, 0.15], N)
+    tr._land, tr._land_rho = (x0[:3].copy(), np.array([150.0, 20.0, 0.0])), None
+    P, r = _check_touchdown_jacobian(tr, x0, U)
+    if h0 > 100.0:  # the horizon ends in the air: the extension's gust drift by quadrature
+        tr._drift, drifted = None, r
+        plain = tr._touchdown(P.ravel())[0]
+        tau_ext = float(P.ravel()[-2]) / (tr._vd + tr.wind[2])
+        s = np.linspace(N * T, N * T + tau_ext, 20001)
+        quad = np.trapezoid(g[:2, None] * np.exp(-s[None, :] / tau[:2, None]), s, axis=1)
+        np.testing.assert_allclose((drifted - plain) / (2.0 * tr._land_rho), quad, rtol=1e-6)
+
+
 @pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0},
                                 {"q_separation": -1.0}, {"separation_m": 0.0}, {"q_landing": -1.0},
-                                {"landing_extension_s": -1.0}])
+                                {"landing_extension_s": -1.0}, {"wind_observer_s": -1.0},
+                                {"wind_observer_ceiling_m": -5.0}, {"wind_observer_axes": 1}])
 def test_nmpc_settings_reject_bad_values(kw):
     with pytest.raises(ValueError, match="NMPCSettings"):
         NMPCSettings(**kw)

@@ -365,3 +365,30 @@ def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
         agent.meas.append((float(k), z))
     agent._correct(agent.meas[-1][1])
     assert seen == [pytest.approx(1500.0 - 10.0 * 30 - 200.0)]
+
+
+def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling(sc):
+    """The NMPC's wind observer (``NMPCSettings.wind_observer_s``) against the truth
+    simulator's own wind (turbulence and the constant wind, averaged over each
+    estimate's interval): its horizontal estimates follow the gusts; and the flight is
+    the one without the observer, to the bit, until the vehicle is below the
+    observer's ceiling (the estimate is made all along, used only there)."""
+    from paraswarm.control.nmpc import NMPCSettings
+
+    on = fly_single(sc, 3, 2)  # the default: observer on
+    off = fly_single(sc, 3, 2, AgentSettings(nmpc=NMPCSettings(wind_observer_s=0.0)))
+    assert not off.wind_estimates
+    t, x, _, w = on.sim.log.arrays()
+    est = np.array(on.wind_estimates)
+    truth = np.array([w[(t > te - 1.0 - 1e-9) & (t <= te + 1e-9), 0].mean(axis=0) for te in est[:, 0]])
+    settled = est[:, 0] > 20.0
+    err = est[settled, 1:3] - truth[settled, :2]
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    assert np.all(rms < 0.6 * truth[settled, :2].std(axis=0)), rms  # the known wind: >= 1 x the std
+    t2, x2 = off.sim.log.arrays()[:2]
+    ceiling = NMPCSettings().wind_observer_ceiling_m
+    high = x[:, 0, 2] > ceiling + 30.0  # a period's sink above it: the commands are still the same
+    k = int(np.argmin(high))
+    np.testing.assert_array_equal(x[:k, 0], x2[:k, 0])
+    assert np.all(high[:k]) and k > 100
+    assert np.abs(on.touchdown - off.touchdown).max() > 1e-3

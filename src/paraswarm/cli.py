@@ -352,6 +352,9 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--no-replan", is_flag=True, help="Detect conflicts but never replan (the paper's Fig. 14).")
 @click.option("--no-nmpc-separation", is_flag=True,
               help="The NMPC ignores the neighbours (no reactive separation term; the paper's NMPC).")
+@click.option("--no-wind-observer", is_flag=True,
+              help="The NMPC predicts in the known wind only (the paper's NMPC), not with its observer's "
+                   "gust in the last 200 m.")
 @click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]),
               default="sequential", show_default=True, help="The initial collision-free plan.")
 @click.option("--proximity-rule", type=click.Choice(["plan", "distance"]), default="plan", show_default=True,
@@ -366,7 +369,7 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
               help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart).")
 def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool, estimate_wind: bool,
-            no_replan: bool, no_nmpc_separation: bool, method: str, proximity_rule: str, compare_centralized: bool,
+            no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method: str, proximity_rule: str, compare_centralized: bool,
             centralized_max_time: float, compare: bool, verify_pricing: bool) -> None:
     """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
@@ -383,6 +386,8 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
     seed = sc.seed if seed is None else seed
     agent = AgentSettings(correction=not no_correction, moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
+    if no_wind_observer:
+        agent = dataclasses.replace(agent, nmpc=dataclasses.replace(agent.nmpc, wind_observer_s=0.0))
     settings = RunSettings(agent=agent, replanning=not no_replan, method=method, proximity_rule=proximity_rule,
                            compare_centralized=compare_centralized, centralized_max_time_s=centralized_max_time,
                            verify_pricing=verify_pricing, jobs=jobs, only=None if only is None else (only - 1,),
@@ -419,6 +424,7 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
             companions[name] = c
     summary = write_run(out, res, sc, companions, extra={
         "settings": {"correction": not no_correction, "estimate_wind": estimate_wind, "replanning": not no_replan,
+                     "wind_observer": not no_wind_observer,
                      "nmpc_separation": not no_nmpc_separation,
                      "method": method, "jobs": jobs, "only": only}})
     err = summary["max_landing_error_m"]

@@ -108,6 +108,25 @@ class NMPCSettings:
         max of 17.87 m on average (worst 58.45 m), against 7.46 / 21.15 / 80.78 m
         without (10 s: 7.13 / 18.33 / 58.97; 30 s: 7.51 / 19.42 / 49.64 m, and a pair
         53 m apart).
+    wind_observer_s : float
+        Time constant (s) of the agent's wind observer (beyond the paper, which
+        predicts in the known wind only): every period the wind that best explains the
+        measured state from the previous one on the nominal model
+        (:meth:`NMPCTracker.explained_wind`; gust and model error alike) is filtered
+        with this time constant, and below ``wind_observer_ceiling_m`` the NMPC
+        predicts with it (:meth:`NMPCTracker.solve`'s ``gust``). 0 disables.
+    wind_observer_ceiling_m : float
+        Height above the landing area below which the estimate is used (the default,
+        200 m, is the guidance's terminal phase: higher up the guidance's re-plans, in
+        the known wind, absorb the gusts, and an NMPC predicting with them there
+        flew worse, see ``docs/reproduction.md``).
+    wind_observer_axes : int
+        2: the horizontal components only (default); 3: with the vertical one (flew
+        worse: the vertical gust decorrelates within seconds near the ground, L_w = h).
+    wind_observer_decay : bool
+        Predict the gust decaying to the known wind at Dryden's correlation times at the
+        vehicle's height (``L_u / V``: 8 s at 30 m, 14 s at 100 m), the conditional mean
+        of a Gauss-Markov gust; False holds it over the horizon.
     """
 
     horizon: int = 10
@@ -127,6 +146,10 @@ class NMPCSettings:
     separation_m: float | None = None
     q_landing: float = 20.0
     landing_extension_s: float = 20.0
+    wind_observer_s: float = 3.0
+    wind_observer_ceiling_m: float = 200.0
+    wind_observer_axes: int = 2
+    wind_observer_decay: bool = True
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -136,11 +159,15 @@ class NMPCSettings:
         if self.substeps < 1:
             raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
         for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
-                     "q_separation", "q_landing", "landing_extension_s"):
+                     "q_separation", "q_landing", "landing_extension_s", "wind_observer_s",
+                     "wind_observer_ceiling_m"):
             if getattr(self, name) < 0:
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
         if self.separation_m is not None and not self.separation_m > 0:
             raise ValueError(f"NMPCSettings.separation_m must be positive (m), got {self.separation_m}")
+        if self.wind_observer_axes not in (2, 3):
+            raise ValueError("NMPCSettings.wind_observer_axes must be 2 (horizontal) or 3 (with the vertical), "
+                             f"got {self.wind_observer_axes}")
         if not 0.0 <= self.trim_brake < 1.0:
             raise ValueError(f"NMPCSettings.trim_brake must lie in [0, 1), got {self.trim_brake}")
 
@@ -210,6 +237,7 @@ class NMPCTracker:
         xk = rk4_steps(f, x, u, w, pv, s.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
         step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
         self._step = Evaluator(compiled(step_sx))
+        self._step_w = Evaluator(compiled(ca.Function("nmpc_step_w", [x, u, w], [xk, ca.jacobian(xk, w)])))
         # One interval and its Jacobians; the horizon's sensitivities are chained from
         # these (a fully unrolled scalar horizon is too large for the C compiler).
         step_jac_sx = ca.Function("nmpc_step_jac", [x, u, w], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
@@ -218,18 +246,18 @@ class NMPCTracker:
         # p_l = (x, y, h, psi) and their sensitivities to all controls.
         x0m = ca.MX.sym("x0", 12)
         Um = ca.MX.sym("U", 2 * N)
-        wm = ca.MX.sym("w", 3)
+        wm = ca.MX.sym("w", 3, N)  # the wind on each interval
         xs, S, P, dP, Pv = x0m, ca.MX(12, 2 * N), [], [], []
         xv = x0m
         sel = [0, 1, 2, 5]
         for l in range(N):
-            xn, A, B = step_jac_sx(xs, Um[2 * l:2 * l + 2], wm)
+            xn, A, B = step_jac_sx(xs, Um[2 * l:2 * l + 2], wm[:, l])
             S = ca.mtimes(A, S)
             S = S + ca.horzcat(ca.MX(12, 2 * l), B, ca.MX(12, 2 * (N - l - 1)))
             xs = xn
             P.append(xs[sel])
             dP.append(S[sel, :])
-            xv = step_sx(xv, Um[2 * l:2 * l + 2], wm)
+            xv = step_sx(xv, Um[2 * l:2 * l + 2], wm[:, l])
             Pv.append(xv[sel])
         horizon = ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)])
         self._horizon = Evaluator(compiled(horizon))
@@ -252,18 +280,38 @@ class NMPCTracker:
         self._qp = _dense_qp(2 * N, 3 * N)
         self._U = None
         self._nb = self._land = self._land_rho = None  # the current solve's neighbours, landing point
+        self._W = np.tile(self.wind[:, None], (1, N))  # the current solve's wind on each interval (3, N)
+        self._drift = None  # and the gust's part of the touchdown term's extension
 
     # ------------------------------------------------------------------ model
-    def predict(self, x, u_sa) -> np.ndarray:
-        """The nominal model's state one period after ``x`` under ``u_sa`` (eq. 28)."""
-        return np.asarray(self._step(np.asarray(x, dtype=float), u_sa, self.wind)).ravel()
+    def predict(self, x, u_sa, wind=None) -> np.ndarray:
+        """The nominal model's state one period after ``x`` under ``u_sa`` (eq. 28), in
+        the known wind or in ``wind`` (ground frame, m/s)."""
+        w = self.wind if wind is None else np.asarray(wind, dtype=float)
+        return np.asarray(self._step(np.asarray(x, dtype=float), u_sa, w)).ravel()
+
+    def explained_wind(self, x_prev, u_sa, x_now, wind=None, axes: int = 3) -> np.ndarray:
+        """The constant wind over the last interval that best explains the measured
+        state ``x_now`` one period after ``x_prev`` under ``u_sa`` on the nominal model:
+        one Gauss-Newton step from ``wind`` (default the known wind) on the position and
+        velocity residuals of eq. 28's interval. ``axes`` 2 keeps the vertical component
+        at ``wind``'s. What the model error adds to the residual is attributed to the
+        wind too (an offset-free disturbance model)."""
+        w = self.wind.copy() if wind is None else np.array(wind, dtype=float)
+        xk, Jw = self._step_w(np.asarray(x_prev, dtype=float), u_sa, w)
+        idx = [0, 1, 2, 6, 7, 8]
+        r = np.asarray(x_now, dtype=float)[idx] - np.asarray(xk).ravel()[idx]
+        J = np.asarray(Jw)[idx, :axes]
+        w[:axes] += np.linalg.lstsq(J, r, rcond=None)[0]
+        return w
 
     def control_reference(self, rates) -> np.ndarray:
         """``u_ref`` (N, 2) for reference turn rates (rad/s) via the trim relation."""
         return np.array([self.turn_map.controls(float(r)) for r in np.atleast_1d(rates)])
 
     # ------------------------------------------------------------------ solve
-    def solve(self, x0, ref_states, ref_rates, neighbours=None, landing=None) -> NMPCResult:
+    def solve(self, x0, ref_states, ref_rates, neighbours=None, landing=None, gust=None,
+              gust_tau_s=None) -> NMPCResult:
         """Solve eq. 31 from ``x0`` for references at ``t_n + l T``, ``l = 1..N``.
 
         Parameters
@@ -277,8 +325,17 @@ class NMPCTracker:
         landing : (x, y, z_f), optional
             The landing point and altitude, m (the touchdown term,
             ``NMPCSettings.q_landing``).
+        gust : (3,), optional
+            The wind's deviation from the known wind at ``t_n`` (ground frame, m/s;
+            :meth:`explained_wind`); the prediction's wind on interval ``l`` is the
+            known wind plus ``gust * exp(-(l + 1/2) T / gust_tau_s)``, the conditional
+            mean of a first-order Gauss-Markov gust (Dryden's horizontal components;
+            ``gust_tau_s`` inf holds it). Default: the known wind only (the paper).
+        gust_tau_s : (3,), optional
+            Correlation time of each component, s (required with ``gust``).
         """
         s = self.settings
+        self._gust(gust, gust_tau_s)
         N = s.horizon
         t0 = time.perf_counter()
         self._nb = None
@@ -342,7 +399,7 @@ class NMPCTracker:
 
     def _residuals(self, x0, U, ref, uref, W):
         """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
-        P, dP = self._horizon(x0, U, self.wind)
+        P, dP = self._horizon(x0, U, self._W)
         return self._stack(P, np.asarray(dP), U, ref, uref, W)
 
     def _stack(self, P, dP, U, ref, uref, W):
@@ -401,7 +458,8 @@ class NMPCTracker:
         N = s.horizon
         nU = 2 * N
         _, (xt, yt, zf) = self._land
-        tau = (last[2] - zf) / self._vd  # s of sink left after the horizon
+        sink = self._vd + self.wind[2]  # the wind's third axis is down
+        tau = (last[2] - zf) / sink  # s of sink left after the horizon
         if self._land_rho is None:
             ext = s.landing_extension_s
             self._land_rho = float(np.clip(2.0 * (ext - tau) / ext, 0.0, 1.0)) if ext > 0 else 0.0
@@ -410,11 +468,18 @@ class NMPCTracker:
             return np.zeros(2), (np.zeros((2, nU)) if dP is not None else None)
         c, sn = math.cos(last[3]), math.sin(last[3])
         g = self._vh * np.array([c, sn]) + self.wind[:2]  # ground velocity of the trim glide
-        r = w * rho * (last[:2] + tau * g - np.array([xt, yt]))
+        drift, g_end = np.zeros(2), g
+        if self._drift is not None:  # the gust, decaying over the extension
+            g0, tg, t_end = self._drift
+            held = ~np.isfinite(tg)
+            tf = np.where(held, 1.0, tg)
+            drift = np.where(held, g0 * tau, g0 * tf * (np.exp(-t_end / tf) - np.exp(-(t_end + tau) / tf)))
+            g_end = g + np.where(held, g0, g0 * np.exp(-(t_end + tau) / tf))  # d (tau g + drift) / d tau
+        r = w * rho * (last[:2] + tau * g + drift - np.array([xt, yt]))
         if dP is None:
             return r, None
         dN = np.asarray(dP).reshape(N, 4, nU)[-1]
-        J = w * rho * (dN[:2] + np.outer(g, dN[2] / self._vd) + tau * self._vh * np.outer([-sn, c], dN[3]))
+        J = w * rho * (dN[:2] + np.outer(g_end, dN[2] / sink) + tau * self._vh * np.outer([-sn, c], dN[3]))
         return r, J
 
     def _separation(self, P, dP=None):
@@ -443,7 +508,8 @@ class NMPCTracker:
         # Glide ratio over ground along the reference heading (nominal trim, known wind):
         # along-track error + G * altitude error is where the vehicle would land relative
         # to the reference's landing point if it glided on at trim from there.
-        G = (self._vh + self.wind[0] * c + self.wind[1] * s_) / self._vd
+        Wd = self._W
+        G = (self._vh + Wd[0] * c + Wd[1] * s_) / (self._vd + Wd[2])
         for l in range(N):
             w = self._wdiag[l]
             b, r = 4 * l, 5 * l
@@ -456,8 +522,25 @@ class NMPCTracker:
 
     def _cost(self, x0, U, ref, uref, W) -> float:
         """Eq. 27's value (the residuals' squared norm) by a value-only rollout."""
-        r = self._stack(self._horizon_value(x0, U, self.wind), None, U, ref, uref, W)[0]
+        r = self._stack(self._horizon_value(x0, U, self._W), None, U, ref, uref, W)[0]
         return float(r @ r)
+
+    def _gust(self, gust, tau) -> None:
+        """The current solve's wind on each interval and the extension's gust drift."""
+        N, T = self.settings.horizon, self.settings.period_s
+        self._W = np.tile(self.wind[:, None], (1, N))
+        self._drift = None
+        if gust is None:
+            return
+        if tau is None:
+            raise ValueError("NMPCTracker.solve: gust given without gust_tau_s (s per component)")
+        g = np.asarray(gust, dtype=float).ravel()
+        tg = np.broadcast_to(np.asarray(tau, dtype=float), (3,))
+        if g.shape != (3,) or not np.all(tg > 0):
+            raise ValueError("NMPCTracker.solve: gust must be a 3-vector (m/s) and gust_tau_s positive (s)")
+        mid = (np.arange(N) + 0.5) * T
+        self._W = self._W + g[:, None] * np.exp(-mid[None, :] / tg[:, None])
+        self._drift = (g[:2], tg[:2], N * T)
 
     def _shifted(self, uref) -> np.ndarray:
         return self._U.copy() if self._U is not None else uref.ravel().copy()

@@ -30,7 +30,7 @@ from ..models.trim import kinematic_speeds
 from ..planning.landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
 from ..planning.plan import price_row, solve_assigned
 from ..planning.replanning import AvoidanceSolver
-from ..wind.dryden import Intensity
+from ..wind.dryden import Intensity, scale_lengths
 from .messages import (AgentReport, Command, ControlRequest, CostRow, GuidanceRequest, LandingPointMsg,
                        PriceRequest, ReplanRequest, TrajectoryMsg)
 
@@ -307,6 +307,8 @@ class Agent:
         self.u_sa: np.ndarray | None = None
         self.meas: list[tuple[float, np.ndarray]] = []
         self.applied: dict[float, float] = {}  # symmetric brake held from each control time
+        self.wind_estimate = self.nmpc.wind.copy()  # the NMPC's wind observer (NMPCSettings.wind_observer_s)
+        self._last_control: tuple[float, np.ndarray, np.ndarray] | None = None
         self.next_guidance = self.Tg
         self.report_data = AgentReport(agent=self.id)
         self.speed_filter = None
@@ -476,7 +478,8 @@ class Agent:
         cross = -(z[0] - rs[0]) * math.sin(rs[3]) + (z[1] - rs[1]) * math.cos(rs[3])
         self.report_data.tracking.append((t, float(cross), float(z[2] - rs[2])))
         u_now = self.u_sa
-        x_pred = self.nmpc.predict(x, u_now)
+        obs = self._observe_wind(t, x, u_now, z)
+        x_pred = self.nmpc.predict(x, u_now, None if obs is None else obs[0])
         t_ref = t + T
         ca_ = s.close_altitude
         if s.altitude_sync:  # the reference time whose altitude is the predicted one
@@ -491,7 +494,8 @@ class Agent:
             nb = q[:, None, :3] + lead[None, :, None] * q[:, None, 3:]
         res = self.nmpc.solve(x_pred, reference_states(ref, times, ca_),
                               ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
-                              landing=(*self.point, self.spec.z_f))
+                              landing=(*self.point, self.spec.z_f),
+                              gust=None if obs is None else obs[1], gust_tau_s=None if obs is None else obs[2])
         self.applied[round(t, 6)] = float(u_now[0])
         late = res.solve_time_s > T
         rep = self.report_data
@@ -502,6 +506,35 @@ class Agent:
         self.u_sa = res.u[0]
         return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
                        success=res.success, late=late)
+
+    def _observe_wind(self, t: float, x, u_now, z):
+        """The NMPC's wind observer: the wind that explains the last interval
+        (:meth:`~paraswarm.control.nmpc.NMPCTracker.explained_wind`), filtered with
+        time constant ``NMPCSettings.wind_observer_s``. Returns ``(wind over the next
+        period, gust at the horizon's start, correlation times)``, the gust the
+        estimate's deviation from the known wind decayed at the Dryden correlation
+        times at the vehicle's height (``L / V``, nominal airspeed); ``None`` when the
+        observer is off or the vehicle above ``wind_observer_ceiling_m``."""
+        ns = self.settings.nmpc
+        if not ns.wind_observer_s > 0:
+            return None
+        last = self._last_control
+        if last is not None and abs(t - last[0] - self.T) < 1e-6:
+            w = self.nmpc.explained_wind(last[1], last[2], x, self.wind_estimate, ns.wind_observer_axes)
+            self.wind_estimate = self.wind_estimate + (1.0 - math.exp(-self.T / ns.wind_observer_s)) * (
+                w - self.wind_estimate)
+            self.report_data.wind_estimates.append((t, *map(float, self.wind_estimate)))
+        self._last_control = (t, x.copy(), np.array(u_now, dtype=float))
+        height = z[2] - self.spec.z_f
+        if height >= ns.wind_observer_ceiling_m:
+            return None
+        g = self.wind_estimate - self.nmpc.wind
+        if ns.wind_observer_decay:
+            tau = np.array(scale_lengths(max(height, 0.0), "light")) / math.hypot(self.km0.v_h, self.km0.v_d)
+        else:
+            tau = np.full(3, np.inf)
+        T = self.T
+        return self.nmpc.wind + g * np.exp(-T / tau), g * np.exp(-1.5 * T / tau), tau
 
     def report(self, _msg=None) -> AgentReport:
         """Everything this agent measured."""

@@ -168,6 +168,7 @@ class AgentReport:
     replan_t: list[float] = field(default_factory=list)
     corrections: list[tuple[float, float, float]] = field(default_factory=list)  # (t, lambda_h, lambda_d)
     tracking: list[tuple[float, float, float]] = field(default_factory=list)  # (t, cross-track m, altitude m)
+    wind_estimates: list[tuple[float, float, float, float]] = field(default_factory=list)  # (t, w_x, w_y, w_z) m/s
     references: list[tuple[float, str, KinematicTrajectory]] = field(default_factory=list)  # (t, kind, ref)
     nmpc_failures: int = 0
     late_solves: int = 0

@@ -39,6 +39,7 @@ class SingleRun:
     guidance_times_s: list[float]
     corrections: list[tuple[float, float, float]]  # (t, lambda_h, lambda_d)
     tracking: list[tuple[float, float, float]]     # (t, cross-track m, altitude m) errors to the reference
+    wind_estimates: list[tuple[float, float, float, float]]  # (t, w_x, w_y, w_z) the NMPC's wind observer, m/s
     nmpc_failures: int
     late_solves: int
     guidance_failures: int
@@ -71,6 +72,7 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: AgentSettin
                      correction_times_s=rep.correction_times_s if rep else [],
                      guidance_times_s=rep.guidance_times_s if rep else [],
                      corrections=rep.corrections if rep else [], tracking=rep.tracking if rep else [],
+                     wind_estimates=rep.wind_estimates if rep else [],
                      nmpc_failures=rep.nmpc_failures if rep else 0, late_solves=rep.late_solves if rep else 0,
                      guidance_failures=rep.guidance_failures if rep else 0, sim=run.sim,
                      references=rep.references if rep else [], complete=run.complete)
