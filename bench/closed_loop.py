@@ -1,6 +1,8 @@
 """One parafoil's closed loop (Algorithm 2 without coordination) over many seeds.
 
-Run: python bench/closed_loop.py [--seeds 20] [--levels light,moderate] [--dispersion F]
+Run: python bench/closed_loop.py [--seeds 20] [--first 1] [--levels light,moderate] [--dispersion F]
+[--wind-observer S] [--wind-observer-ceiling M] [--wind-observer-axes 2|3] [--wind-observer-hold]
+[--planning-wind-ceiling M]
 (``--levels none --dispersion 0`` flies the nominal vehicle in still air plus the
 constant wind: the loop's own error floor.)
 Seed k flies parafoil ((k - 1) mod 6) + 1 of the paper scenario with its own dispersion and
@@ -21,6 +23,7 @@ import time
 import numpy as np
 
 from paraswarm.control.correction import CorrectionSettings
+from paraswarm.control.nmpc import NMPCSettings
 from paraswarm.loop.single import LoopSettings, fly_single
 from paraswarm.scenario import load_scenario
 
@@ -28,26 +31,39 @@ from paraswarm.scenario import load_scenario
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first", type=int, default=1, help="first seed")
     ap.add_argument("--levels", default="light,moderate")
     ap.add_argument("--dispersion", type=float, default=None,
                     help="3-sigma aerodynamic dispersion (default: the scenario's 0.05)")
+    ap.add_argument("--wind-observer", type=float, default=None, help="NMPCSettings.wind_observer_s, s (0: off)")
+    ap.add_argument("--wind-observer-ceiling", type=float, default=None, help="NMPCSettings.wind_observer_ceiling_m")
+    ap.add_argument("--wind-observer-axes", type=int, default=None, help="NMPCSettings.wind_observer_axes")
+    ap.add_argument("--wind-observer-hold", action="store_true", help="hold the gust (no Dryden decay)")
+    ap.add_argument("--planning-wind-ceiling", type=float, default=None,
+                    help="AgentSettings.planning_wind_ceiling_m, m (0: plan in the known wind)")
     args = ap.parse_args()
+    agent_kw = {} if args.planning_wind_ceiling is None else {"planning_wind_ceiling_m": args.planning_wind_ceiling}
+    nmpc = NMPCSettings(**{name: value for name, value in (
+        ("wind_observer_s", args.wind_observer), ("wind_observer_ceiling_m", args.wind_observer_ceiling),
+        ("wind_observer_axes", args.wind_observer_axes),
+        ("wind_observer_decay", False if args.wind_observer_hold else None)) if value is not None})
     base = load_scenario("paper")
     if args.dispersion is not None:
         base = dataclasses.replace(base, vehicle=dataclasses.replace(base.vehicle, aero_dispersion=args.dispersion))
-    configs = [("no correction", LoopSettings(correction=False)),
-               ("correction (eq. 26)", LoopSettings()),
-               ("correction, noise-aware", LoopSettings(correction_gain=None)),
-               ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True)))]
+    configs = [("no correction", LoopSettings(correction=False, nmpc=nmpc, **agent_kw)),
+               ("correction (eq. 26)", LoopSettings(nmpc=nmpc, **agent_kw)),
+               ("correction, noise-aware", LoopSettings(correction_gain=None, nmpc=nmpc, **agent_kw)),
+               ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True), nmpc=nmpc,
+                                                  **agent_kw))]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))
-        print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds "
+        print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds from {args.first} "
               "(parafoil = (seed - 1) mod 6 + 1)")
         print(f"  {'loop':<22} {'mean err':>8} {'max err':>8} {'xtrack rms':>10} {'dh rms':>7} "
               f"{'lambda_h':>13} {'lambda_d':>13} {'nmpc med/max ms':>16} {'corr max ms':>11} {'guid max ms':>11}")
         for name, settings in configs:
             errs, xt, dh, lh, ld, nm, cm, gm = [], [], [], [], [], [], [], []
-            for seed in range(1, args.seeds + 1):
+            for seed in range(args.first, args.first + args.seeds):
                 r = fly_single(sc, (seed - 1) % 6, seed, settings)
                 errs.append(r.landing_error_m)
                 tr = np.array(r.tracking)

@@ -52,6 +52,8 @@ def main() -> None:
     ap.add_argument("--wind-observer-ceiling", type=float, default=None,
                     help="NMPCSettings.wind_observer_ceiling_m, m")
     ap.add_argument("--wind-observer-axes", type=int, default=None, help="NMPCSettings.wind_observer_axes")
+    ap.add_argument("--planning-wind-ceiling", type=float, default=None,
+                    help="AgentSettings.planning_wind_ceiling_m, m (0: plan in the known wind)")
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
@@ -64,6 +66,8 @@ def main() -> None:
                                                ("wind_observer_axes", args.wind_observer_axes)) if value is not None}
     if nmpc_kw:
         agent_kw["nmpc"] = NMPCSettings(**nmpc_kw)
+    if args.planning_wind_ceiling is not None:
+        agent_kw["planning_wind_ceiling_m"] = args.planning_wind_ceiling
     if args.noise_aware_correction:
         agent_kw["correction_gain"] = None
     if args.range_reserve is not None:

@@ -406,10 +406,12 @@ def test_run_only_flies_one_parafoil_and_writes_the_summary(tmp_path):
     from paraswarm.cli import main
 
     res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "4", "--seed", "2",
-                                    "--no-compare", "--no-verify-pricing", "--no-nmpc-separation"])
+                                    "--no-compare", "--no-verify-pricing", "--no-nmpc-separation",
+                                    "--no-wind-observer"])
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["settings"]["nmpc_separation"] is False and s["settings"]["replanning"] is True
+    assert s["settings"]["wind_observer"] is False
     for key in ("touchdown", "landing_error_m", "max_landing_error_m"):
         assert key in s
     assert set(s["timing_s"]) >= {"nmpc_median", "nmpc_max", "correction_max", "guidance_max"}

@@ -212,6 +212,7 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"proximity_plan_margin_m": float("nan")}, "proximity_plan_margin_m must be >= 0"),
     (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
     (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
+    (AgentSettings, {"planning_wind_ceiling_m": -1.0}, "AgentSettings.planning_wind_ceiling_m"),
     (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),
     (AgentSettings, {"correction_gain": 1.5}, "AgentSettings.correction_gain"),
 ])
@@ -392,3 +393,40 @@ def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling(sc)
     np.testing.assert_array_equal(x[:k, 0], x2[:k, 0])
     assert np.all(high[:k]) and k > 100
     assert np.abs(on.touchdown - off.touchdown).max() > 1e-3
+
+
+@pytest.mark.parametrize("height, ceiling", [(150.0, 200.0), (60.0, 200.0), (300.0, 200.0), (150.0, 0.0)])
+def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, ceiling):
+    """Below ``planning_wind_ceiling_m`` a guidance re-plan's kinematic model carries the
+    observer's horizontal gust averaged over the time left to the ground, decaying at
+    Dryden's correlation time (quadrature); above it, or with the ceiling at 0, the
+    known wind."""
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.coordination.messages import GuidanceRequest
+    from paraswarm.wind.dryden import scale_lengths
+
+    spec = dataclasses.replace(_specs(sc, [0])[0], settings=AgentSettings(planning_wind_ceiling_m=ceiling))
+    agent = Agent(spec)
+    x = sc.initial_states()
+    pts = sc.landing.points_array()
+    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
+    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
+    gust = np.array([1.2, -0.7, 0.4])
+    agent.wind_estimate = agent.nmpc.wind + gust
+    agent.report_data.wind_estimates.append((0.0, *agent.wind_estimate))
+    posed = []
+    real_solve = agent.ocp.solve
+    monkeypatch.setattr(agent.ocp, "solve", lambda problem, **kw: posed.append(problem) or real_solve(problem, **kw))
+    xs = x[0].copy()
+    xs[2] = sc.landing.altitude + height
+    agent.guidance(GuidanceRequest(t=0.0, x=xs, scheduled=False))
+    model = posed[0].model
+    if height < ceiling:
+        left = height / (agent.model.v_d + agent.model.lambda_d)
+        tau = np.array(scale_lengths(height))[:2] / np.hypot(agent.km0.v_h, agent.km0.v_d)
+        s = np.linspace(0.0, left, 20001)
+        mean = np.trapezoid(gust[:2, None] * np.exp(-s[None, :] / tau[:, None]), s, axis=1) / left
+        np.testing.assert_allclose([model.w_x, model.w_y], agent.nmpc.wind[:2] + mean, rtol=1e-6)
+        assert abs(model.w_y) > 0.1
+    else:
+        assert (model.w_x, model.w_y) == (sc.wind.speed, 0.0)

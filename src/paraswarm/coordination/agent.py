@@ -127,6 +127,16 @@ class AgentSettings:
         The NMPC keeps its predicted positions out of a sphere of ``d_s`` plus this
         (m) about each neighbour's extrapolated position
         (:attr:`~paraswarm.control.nmpc.NMPCSettings.q_separation`).
+    planning_wind_ceiling_m : float
+        Below this height above the landing area (m) the guidance re-plans in the
+        horizontal wind the NMPC's observer expects over the rest of the flight
+        (:attr:`~paraswarm.control.nmpc.NMPCSettings.wind_observer_s`; its gust decaying
+        at Dryden's correlation time, averaged over the time left to the ground) instead
+        of the known wind, so that plan and tracker predict in the same air (beyond the
+        paper). 0 plans in the known wind throughout. One parafoil alone, light, 20
+        seeds (``bench/closed_loop.py``), mean / max without correction: 4.24 / 14.54 m
+        against 5.03 / 18.18 m with the NMPC's observer alone (400 m: 5.47 / 16.55; 800 m:
+        6.56 / 26.14 m); coordinated it is neutral (see ``docs/reproduction.md``).
     nmpc, moving_horizon, landing : settings of the layers.
     """
 
@@ -145,6 +155,7 @@ class AgentSettings:
     brake_aware_correction: bool = True
     terminal_turn_factor: float = 1.25
     nmpc_separation_margin_m: float = 20.0
+    planning_wind_ceiling_m: float = 200.0
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
     landing: LandingSettings = field(default_factory=LandingSettings)
@@ -158,6 +169,9 @@ class AgentSettings:
         if self.nmpc_separation_margin_m < 0:
             raise ValueError("AgentSettings.nmpc_separation_margin_m must be >= 0 (m), "
                              f"got {self.nmpc_separation_margin_m}")
+        if not self.planning_wind_ceiling_m >= 0:
+            raise ValueError("AgentSettings.planning_wind_ceiling_m must be >= 0 (m; 0 plans in the known wind), "
+                             f"got {self.planning_wind_ceiling_m}")
 
 
 @dataclass(frozen=True)
@@ -404,6 +418,9 @@ class Agent:
         plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - reserve * taper))
         if low and s.terminal_turn_factor != 1.0:
             plan_model = dataclasses.replace(plan_model, psi_dot_max=plan_model.psi_dot_max * s.terminal_turn_factor)
+        wind = self._planning_wind(z, sink)
+        if wind is not None:
+            plan_model = dataclasses.replace(plan_model, w_x=wind[0], w_y=wind[1])
         rs = self.ref.trajectory.state(t)[0]
         branch = self.ref.psi_target + 2 * math.pi * round((z[3] - rs[3]) / (2 * math.pi))
         problem = self._problem(z, t, self.point, plan_model)
@@ -418,6 +435,23 @@ class Agent:
         else:
             self.report_data.guidance_failures += 1
         return self._msg(t, "guidance", self.ref, new.success, new.status, elapsed, new.iterations)
+
+    def _planning_wind(self, z, sink: float):
+        """The horizontal wind over the rest of the flight expected from the observer's
+        estimate (its deviation from the known wind decaying at Dryden's correlation
+        time, averaged over the time left to the ground at ``sink``), or ``None`` above
+        the observer's ceiling or with the observer off."""
+        ns = self.settings.nmpc
+        height = z[2] - self.spec.z_f
+        if not ns.wind_observer_s > 0 or height >= self.settings.planning_wind_ceiling_m \
+                or not self.report_data.wind_estimates:
+            return None
+        g = (self.wind_estimate - self.nmpc.wind)[:2]
+        left = max(height, 0.0) / max(sink, 1e-6)
+        tau = np.array(scale_lengths(max(height, 0.0), self.spec.turbulence))[:2] / math.hypot(self.km0.v_h,
+                                                                                          self.km0.v_d)
+        mean = g * tau / max(left, 1e-6) * (1.0 - np.exp(-left / tau)) if left > 0 else g
+        return self.nmpc.wind[:2] + mean
 
     def _correct(self, z) -> None:
         """Eq. 26 on the last N_real + 1 usable measurements, filtered across windows."""
@@ -530,7 +564,8 @@ class Agent:
             return None
         g = self.wind_estimate - self.nmpc.wind
         if ns.wind_observer_decay:
-            tau = np.array(scale_lengths(max(height, 0.0), "light")) / math.hypot(self.km0.v_h, self.km0.v_d)
+            airspeed = math.hypot(self.km0.v_h, self.km0.v_d)
+            tau = np.array(scale_lengths(max(height, 0.0), self.spec.turbulence)) / airspeed
         else:
             tau = np.full(3, np.inf)
         T = self.T
