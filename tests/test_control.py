@@ -337,8 +337,10 @@ def test_explained_wind_recovers_the_flown_wind_from_the_truth_simulator(x_trim)
         w = tr.explained_wind(x, u, sim.x[0], w)
         x = sim.x[0].copy()
     np.testing.assert_allclose(w, [3.0, 0.0, 0.0], atol=0.02)
+    w3 = tr.explained_wind(x_trim, u, x_trim, (1.0, 0.0, 0.7))  # a state that did not move: a large fit
     w2 = tr.explained_wind(x_trim, u, x_trim, (1.0, 0.0, 0.7), axes=2)
-    assert w2[2] == 0.7  # two axes: the vertical component stays
+    assert abs(w3[2] - 0.7) > 0.1 and w2[2] == 0.7  # two axes: the vertical component stays
+    assert np.abs(w2[:2] - (1.0, 0.0)).max() > 1.0
 
 
 def _gust_solve(tr, x0, gust=None, tau=None, ref=None):
@@ -393,7 +395,8 @@ def test_a_decaying_gust_is_the_gauss_markov_mean(x_trim, h0):
 @pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0},
                                 {"q_separation": -1.0}, {"separation_m": 0.0}, {"q_landing": -1.0},
                                 {"landing_extension_s": -1.0}, {"wind_observer_s": -1.0},
-                                {"wind_observer_ceiling_m": -5.0}, {"wind_observer_axes": 1}])
+                                {"wind_observer_ceiling_m": -5.0}, {"wind_observer_axes": 1},
+                                {"wind_observer_s": float("nan")}, {"wind_observer_axes": 2.0}])
 def test_nmpc_settings_reject_bad_values(kw):
     with pytest.raises(ValueError, match="NMPCSettings"):
         NMPCSettings(**kw)

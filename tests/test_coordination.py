@@ -430,3 +430,60 @@ def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, cei
         assert abs(model.w_y) > 0.1
     else:
         assert (model.w_x, model.w_y) == (sc.wind.speed, 0.0)
+
+
+def _assigned_agent(sc, settings):
+    from paraswarm.coordination.agent import Agent
+
+    agent = Agent(dataclasses.replace(_specs(sc, [0])[0], settings=settings))
+    x = sc.initial_states()
+    pts = sc.landing.points_array()
+    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
+    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
+    return agent, x[0].copy()
+
+
+@pytest.mark.parametrize("height", [30.0, 150.0, 250.0])
+def test_the_observer_hands_the_nmpc_its_gust_decayed_from_the_last_interval(sc, height):
+    """``Agent._observe_wind``: the wind over the next period (the gust decayed over
+    ``T``), the gust at the horizon's start (``3T/2``) and Dryden's ``L / V`` at the
+    vehicle's height; nothing above the ceiling (the estimate is still made)."""
+    from paraswarm.control.nmpc import NMPCSettings
+    from paraswarm.wind.dryden import scale_lengths
+
+    agent, x = _assigned_agent(sc, AgentSettings())
+    g = np.array([1.0, -0.6, 0.0])
+    agent.wind_estimate = agent.nmpc.wind + g
+    x[2] = sc.landing.altitude + height
+    z = np.array([x[0], x[1], x[2], x[5]])
+    obs = agent._observe_wind(5.0, x, np.array([0.5, 0.0]), z)  # no previous measurement: no update
+    if height >= NMPCSettings().wind_observer_ceiling_m:
+        assert obs is None
+        return
+    tau = np.array(scale_lengths(height)) / np.hypot(agent.km0.v_h, agent.km0.v_d)
+    T = agent.T
+    np.testing.assert_allclose(obs[0], agent.nmpc.wind + g * np.exp(-T / tau), rtol=1e-12)
+    np.testing.assert_allclose(obs[1], g * np.exp(-1.5 * T / tau), rtol=1e-12)
+    np.testing.assert_allclose(obs[2], tau, rtol=1e-12)
+    # the next period's measurement updates the estimate by the filter's gain, and records it
+    x1 = agent.nmpc.predict(x, np.array([0.5, 0.0]), agent.nmpc.wind + np.array([2.0, 0.0, 0.0]))
+    agent._observe_wind(5.0 + T, x1, np.array([0.5, 0.0]), z)
+    assert len(agent.report_data.wind_estimates) == 1
+    assert agent.wind_estimate[0] == pytest.approx(agent.nmpc.wind[0] + 1.0 + (1.0 - np.exp(-T / 3.0)) * 1.0,
+                                                   abs=0.05)
+
+
+@pytest.mark.parametrize("case", ["observer off", "no estimate yet", "eq. 26 estimates the wind"])
+def test_terminal_replans_keep_the_known_wind_without_an_observed_one(sc, case):
+    from paraswarm.control.correction import CorrectionSettings
+    from paraswarm.control.nmpc import NMPCSettings
+
+    settings = {"observer off": AgentSettings(nmpc=NMPCSettings(wind_observer_s=0.0)),
+                "no estimate yet": AgentSettings(),
+                "eq. 26 estimates the wind": AgentSettings(moving_horizon=CorrectionSettings(estimate_wind=True))}[case]
+    agent, x = _assigned_agent(sc, settings)
+    agent.wind_estimate = agent.nmpc.wind + np.array([1.0, -0.6, 0.0])
+    if case != "no estimate yet":
+        agent.report_data.wind_estimates.append((0.0, *agent.wind_estimate))
+    z = np.array([x[0], x[1], sc.landing.altitude + 100.0, x[5]])
+    assert agent._planning_wind(z, 10.0) is None

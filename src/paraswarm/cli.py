@@ -353,8 +353,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--no-nmpc-separation", is_flag=True,
               help="The NMPC ignores the neighbours (no reactive separation term; the paper's NMPC).")
 @click.option("--no-wind-observer", is_flag=True,
-              help="The NMPC predicts in the known wind only (the paper's NMPC), not with its observer's "
-                   "gust in the last 200 m.")
+              help="The NMPC predicts, and the terminal re-plans plan, in the known wind only (the paper's), "
+                   "not with the observer's gust in the last 200 m.")
 @click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]),
               default="sequential", show_default=True, help="The initial collision-free plan.")
 @click.option("--proximity-rule", type=click.Choice(["plan", "distance"]), default="plan", show_default=True,

@@ -81,7 +81,7 @@ class NMPCSettings:
         its scenario's ``d_s`` plus a margin).
     q_energy : float
         Weight (1/m^2) of the glide-path error ``e_along + G e_h``, ``G`` the nominal
-        trim glide ratio over ground along the reference heading in the known wind:
+        trim glide ratio over ground along the reference heading in the solve's wind:
         where the vehicle would land relative to the reference's landing point. The
         symmetric brake changes the glide (ground glide ratio into this wind 1.20 at
         ``delta_s = 0`` to 1.43 at 0.9), which this term lets the controller use.
@@ -100,7 +100,7 @@ class NMPCSettings:
     landing_extension_s : float
         Where the horizon ends above the ground, but less than this (s of nominal
         sink) above it, the touchdown point is extrapolated from the horizon's last
-        state along its heading at the nominal trim glide in the known wind, so the
+        state along its heading at the nominal trim glide in the solve's wind, so the
         touchdown term acts this much earlier; its weight ramps from 0 (the
         extrapolation this long) to full (half as long), fixed per solve from the
         warm start's prediction. 0: the horizon's own crossing only. 10 paper seeds
@@ -161,11 +161,11 @@ class NMPCSettings:
         for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
                      "q_separation", "q_landing", "landing_extension_s", "wind_observer_s",
                      "wind_observer_ceiling_m"):
-            if getattr(self, name) < 0:
+            if not getattr(self, name) >= 0:  # NaN too
                 raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
         if self.separation_m is not None and not self.separation_m > 0:
             raise ValueError(f"NMPCSettings.separation_m must be positive (m), got {self.separation_m}")
-        if self.wind_observer_axes not in (2, 3):
+        if type(self.wind_observer_axes) is not int or self.wind_observer_axes not in (2, 3):
             raise ValueError("NMPCSettings.wind_observer_axes must be 2 (horizontal) or 3 (with the vertical), "
                              f"got {self.wind_observer_axes}")
         if not 0.0 <= self.trim_brake < 1.0:
@@ -291,12 +291,29 @@ class NMPCTracker:
         return np.asarray(self._step(np.asarray(x, dtype=float), u_sa, w)).ravel()
 
     def explained_wind(self, x_prev, u_sa, x_now, wind=None, axes: int = 3) -> np.ndarray:
-        """The constant wind over the last interval that best explains the measured
-        state ``x_now`` one period after ``x_prev`` under ``u_sa`` on the nominal model:
-        one Gauss-Newton step from ``wind`` (default the known wind) on the position and
-        velocity residuals of eq. 28's interval. ``axes`` 2 keeps the vertical component
-        at ``wind``'s. What the model error adds to the residual is attributed to the
-        wind too (an offset-free disturbance model)."""
+        """The constant wind over the last interval that best explains a measurement.
+
+        One Gauss-Newton step from ``wind`` on the position and velocity residuals of
+        eq. 28's interval (the nominal model): what the model error adds to the
+        residual is attributed to the wind too (a disturbance model; repeated over
+        successive intervals, each from the last estimate, the steps converge on a
+        constant wind).
+
+        Parameters
+        ----------
+        x_prev, x_now : (12,)
+            Measured states one period apart.
+        u_sa : (2,)
+            ``(delta_s, delta_a)`` held over the interval.
+        wind : (3,), optional
+            Where the step starts (ground frame, m/s); default the known wind.
+        axes : int
+            3: all components; 2: the vertical one stays at ``wind``'s.
+
+        Returns
+        -------
+        (3,) the wind, m/s.
+        """
         w = self.wind.copy() if wind is None else np.array(wind, dtype=float)
         xk, Jw = self._step_w(np.asarray(x_prev, dtype=float), u_sa, w)
         idx = [0, 1, 2, 6, 7, 8]
@@ -331,7 +348,7 @@ class NMPCTracker:
             known wind plus ``gust * exp(-(l + 1/2) T / gust_tau_s)``, the conditional
             mean of a first-order Gauss-Markov gust (Dryden's horizontal components;
             ``gust_tau_s`` inf holds it). Default: the known wind only (the paper).
-        gust_tau_s : (3,), optional
+        gust_tau_s : float or (3,), optional
             Correlation time of each component, s (required with ``gust``).
         """
         s = self.settings
@@ -452,8 +469,10 @@ class NMPCTracker:
 
     def _extended_touchdown(self, last, dP, w):
         """The touchdown term beyond a horizon that ends above the ground at ``last`` =
-        ``(x, y, h, psi)``: the straight trim glide from there in the known wind
-        (``NMPCSettings.landing_extension_s``); zero when that is too long."""
+        ``(x, y, h, psi)``: the straight trim glide from there in the known wind plus the
+        solve's horizontal gust, decaying (``NMPCSettings.landing_extension_s``; the sink
+        rate is the known wind's: a vertical gust is not carried into the extension);
+        zero when that is too long."""
         s = self.settings
         N = s.horizon
         nU = 2 * N
@@ -535,9 +554,12 @@ class NMPCTracker:
         if tau is None:
             raise ValueError("NMPCTracker.solve: gust given without gust_tau_s (s per component)")
         g = np.asarray(gust, dtype=float).ravel()
-        tg = np.broadcast_to(np.asarray(tau, dtype=float), (3,))
-        if g.shape != (3,) or not np.all(tg > 0):
-            raise ValueError("NMPCTracker.solve: gust must be a 3-vector (m/s) and gust_tau_s positive (s)")
+        tg = np.asarray(tau, dtype=float).ravel()
+        if tg.size == 1:
+            tg = np.full(3, tg[0])
+        if g.shape != (3,) or not np.all(np.isfinite(g)) or tg.shape != (3,) or not np.all(tg > 0):
+            raise ValueError("NMPCTracker.solve: gust must be a finite 3-vector (m/s) and gust_tau_s positive "
+                             f"(s, a scalar or one per component), got {gust!r} and {tau!r}")
         mid = (np.arange(N) + 0.5) * T
         self._W = self._W + g[:, None] * np.exp(-mid[None, :] / tg[:, None])
         self._drift = (g[:2], tg[:2], N * T)

@@ -440,11 +440,16 @@ class Agent:
         """The horizontal wind over the rest of the flight expected from the observer's
         estimate (its deviation from the known wind decaying at Dryden's correlation
         time, averaged over the time left to the ground at ``sink``), or ``None`` above
-        the observer's ceiling or with the observer off."""
+        the ceiling (``planning_wind_ceiling_m``), with the observer off, before its first
+        estimate, or when eq. 26 estimates the wind itself
+        (``CorrectionSettings.estimate_wind``: its model carries that estimate). The
+        correlation time is the one at the current height (it shortens during the
+        descent, 16 s at 200 m to 8 s at 30 m), and with the correction on its lambda
+        and this wind may both carry part of the same model error."""
         ns = self.settings.nmpc
         height = z[2] - self.spec.z_f
         if not ns.wind_observer_s > 0 or height >= self.settings.planning_wind_ceiling_m \
-                or not self.report_data.wind_estimates:
+                or not self.report_data.wind_estimates or self.settings.moving_horizon.estimate_wind:
             return None
         g = (self.wind_estimate - self.nmpc.wind)[:2]
         left = max(height, 0.0) / max(sink, 1e-6)
@@ -548,7 +553,14 @@ class Agent:
         period, gust at the horizon's start, correlation times)``, the gust the
         estimate's deviation from the known wind decayed at the Dryden correlation
         times at the vehicle's height (``L / V``, nominal airspeed); ``None`` when the
-        observer is off or the vehicle above ``wind_observer_ceiling_m``."""
+        observer is off or the vehicle above ``wind_observer_ceiling_m``.
+
+        The decay is counted from the last interval's middle (``t - T/2``: lags ``T``
+        for the next period, ``3T/2`` to the horizon's start), as if the filtered
+        estimate were that interval's gust; counting the filter's mean delay too
+        (``(1 - a) T / a``, 2.5 s at 3 s) predicts a weaker gust and flew worse (one
+        parafoil alone, 20 seeds, light: 4.44 / 14.57 m without correction against
+        4.24 / 14.54 m, 5.90 / 18.02 m with it against 5.72 / 18.22 m)."""
         ns = self.settings.nmpc
         if not ns.wind_observer_s > 0:
             return None
