@@ -67,7 +67,7 @@ def test_run_writes_events_references_and_every_figure(run_dir):
         assert a["updates"][0]["kind"] == "assigned" and len(a["updates"]) > 5
         assert all(u["t_update"] <= v["t_update"] for u, v in zip(a["updates"], a["updates"][1:]))
         assert all(abs(u["t"][0] - u["t_update"]) < 1e-9 for u in a["updates"])
-    for k in (4, 5, 6, 7, 8, 10, 11, 12, 13, 14):
+    for k in (4, 5, 6, 7, 8, 10, 11, 12, 13, 14, 15):
         assert list(run_dir.glob(f"fig{k:02d}_*.png")), f"Fig. {k} missing"
 
 

@@ -344,4 +344,25 @@ def run_figures(out: "str | Path", res, sc, rows: np.ndarray, companions: dict |
         ax.legend(fontsize=8)
     ax.set_title("Fig. 14: closest airborne pair in the closed loop", fontsize=9)
     _save(f, out, "fig14_distances.png", names, "fig14")
+
+    # Fig. 15 (beyond the paper): the NMPC's wind observer against the simulator's wind.
+    if any(r.wind_estimates for r in res.reports):
+        t_log, x_log, _, w_log = res.sim.log.arrays()
+        f, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for r in res.reports:
+            if not r.wind_estimates or r.agent not in ids:
+                continue
+            k, e = list(ids).index(r.agent), np.array(r.wind_estimates)
+            air = ~np.isnan(x_log[:, k, 0])  # airborne samples
+            for c, ax in enumerate(axs):
+                ax.plot(t_log[air], w_log[air, k, c], lw=0.6, alpha=0.5, color=cmap(r.agent % 10))
+                ax.plot(e[:, 0], e[:, 1 + c], "--", lw=1.1, color=cmap(r.agent % 10),
+                        label=f"{r.agent + 1}" if c == 0 else None)
+        axs[0].set_ylabel("w_x [m/s]")
+        axs[1].set_ylabel("w_y [m/s]")
+        axs[1].set_xlabel("t [s]")
+        axs[0].legend(fontsize=7, ncol=6)
+        axs[0].set_title("Fig. 15: the NMPC's wind observer (dashed) against the flown wind (thin); "
+                         "used below its ceiling", fontsize=9)
+        _save(f, out, "fig15_wind_observer.png", names, "fig15")
     return names
