@@ -57,8 +57,8 @@ def main() -> None:
                                                   **agent_kw))]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))
-        print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds from {args.first} "
-              "(parafoil = (seed - 1) mod 6 + 1)")
+        print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds "
+              f"from {args.first} (parafoil = (seed - 1) mod 6 + 1)")
         print(f"  {'loop':<22} {'mean err':>8} {'max err':>8} {'xtrack rms':>10} {'dh rms':>7} "
               f"{'lambda_h':>13} {'lambda_d':>13} {'nmpc med/max ms':>16} {'corr max ms':>11} {'guid max ms':>11}")
         for name, settings in configs:

@@ -480,7 +480,8 @@ def test_terminal_replans_keep_the_known_wind_without_an_observed_one(sc, case):
 
     settings = {"observer off": AgentSettings(nmpc=NMPCSettings(wind_observer_s=0.0)),
                 "no estimate yet": AgentSettings(),
-                "eq. 26 estimates the wind": AgentSettings(moving_horizon=CorrectionSettings(estimate_wind=True))}[case]
+                "eq. 26 estimates the wind": AgentSettings(
+                    moving_horizon=CorrectionSettings(estimate_wind=True))}[case]
     agent, x = _assigned_agent(sc, settings)
     agent.wind_estimate = agent.nmpc.wind + np.array([1.0, -0.6, 0.0])
     if case != "no estimate yet":

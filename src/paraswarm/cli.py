@@ -369,8 +369,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
               help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart).")
 def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool, estimate_wind: bool,
-            no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method: str, proximity_rule: str, compare_centralized: bool,
-            centralized_max_time: float, compare: bool, verify_pricing: bool) -> None:
+            no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method: str, proximity_rule: str,
+            compare_centralized: bool, centralized_max_time: float, compare: bool, verify_pricing: bool) -> None:
     """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
     import dataclasses
