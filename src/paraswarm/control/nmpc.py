@@ -280,8 +280,7 @@ class NMPCTracker:
         self._qp = _dense_qp(2 * N, 3 * N)
         self._U = None
         self._nb = self._land = self._land_rho = None  # the current solve's neighbours, landing point
-        self._W = np.tile(self.wind[:, None], (1, N))  # the current solve's wind on each interval (3, N)
-        self._drift = None  # and the gust's part of the touchdown term's extension
+        self._gust(None, None)  # the current solve's wind on each interval (3, N) and extension drift
 
     # ------------------------------------------------------------------ model
     def predict(self, x, u_sa, wind=None) -> np.ndarray:
@@ -545,7 +544,8 @@ class NMPCTracker:
         return float(r @ r)
 
     def _gust(self, gust, tau) -> None:
-        """The current solve's wind on each interval and the extension's gust drift."""
+        """The current solve's wind on each interval, ``_W`` (3, N), and the gust's part
+        of the touchdown term's extension, ``_drift`` (``None``: no gust)."""
         N, T = self.settings.horizon, self.settings.period_s
         self._W = np.tile(self.wind[:, None], (1, N))
         self._drift = None

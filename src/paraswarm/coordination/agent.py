@@ -453,10 +453,15 @@ class Agent:
             return None
         g = (self.wind_estimate - self.nmpc.wind)[:2]
         left = max(height, 0.0) / max(sink, 1e-6)
-        tau = np.array(scale_lengths(max(height, 0.0), self.spec.turbulence))[:2] / math.hypot(self.km0.v_h,
-                                                                                          self.km0.v_d)
-        mean = g * tau / max(left, 1e-6) * (1.0 - np.exp(-left / tau)) if left > 0 else g
+        tau = self._gust_times(height)[:2]
+        mean = g * tau / left * (1.0 - np.exp(-left / tau)) if left > 0 else g
         return self.nmpc.wind[:2] + mean
+
+    def _gust_times(self, height: float) -> np.ndarray:
+        """Dryden's correlation times (s) of the three gust components at ``height`` (m
+        above the landing area): the scale lengths over the nominal airspeed."""
+        airspeed = math.hypot(self.km0.v_h, self.km0.v_d)
+        return np.array(scale_lengths(max(height, 0.0), self.spec.turbulence)) / airspeed
 
     def _correct(self, z) -> None:
         """Eq. 26 on the last N_real + 1 usable measurements, filtered across windows."""
@@ -575,11 +580,7 @@ class Agent:
         if height >= ns.wind_observer_ceiling_m:
             return None
         g = self.wind_estimate - self.nmpc.wind
-        if ns.wind_observer_decay:
-            airspeed = math.hypot(self.km0.v_h, self.km0.v_d)
-            tau = np.array(scale_lengths(max(height, 0.0), self.spec.turbulence)) / airspeed
-        else:
-            tau = np.full(3, np.inf)
+        tau = self._gust_times(height) if ns.wind_observer_decay else np.full(3, np.inf)
         T = self.T
         return self.nmpc.wind + g * np.exp(-T / tau), g * np.exp(-1.5 * T / tau), tau
 
