@@ -23,9 +23,10 @@ import time
 import numpy as np
 
 from paraswarm.control.correction import CorrectionSettings
-from paraswarm.control.nmpc import NMPCSettings
 from paraswarm.loop.single import LoopSettings, fly_single
 from paraswarm.scenario import load_scenario
+
+from observer_options import add_wind_observer_args, wind_observer_settings
 
 
 def main() -> None:
@@ -35,26 +36,16 @@ def main() -> None:
     ap.add_argument("--levels", default="light,moderate")
     ap.add_argument("--dispersion", type=float, default=None,
                     help="3-sigma aerodynamic dispersion (default: the scenario's 0.05)")
-    ap.add_argument("--wind-observer", type=float, default=None, help="NMPCSettings.wind_observer_s, s (0: off)")
-    ap.add_argument("--wind-observer-ceiling", type=float, default=None, help="NMPCSettings.wind_observer_ceiling_m")
-    ap.add_argument("--wind-observer-axes", type=int, default=None, help="NMPCSettings.wind_observer_axes")
-    ap.add_argument("--wind-observer-hold", action="store_true", help="hold the gust (no Dryden decay)")
-    ap.add_argument("--planning-wind-ceiling", type=float, default=None,
-                    help="AgentSettings.planning_wind_ceiling_m, m (0: plan in the known wind)")
+    add_wind_observer_args(ap)
     args = ap.parse_args()
-    agent_kw = {} if args.planning_wind_ceiling is None else {"planning_wind_ceiling_m": args.planning_wind_ceiling}
-    nmpc = NMPCSettings(**{name: value for name, value in (
-        ("wind_observer_s", args.wind_observer), ("wind_observer_ceiling_m", args.wind_observer_ceiling),
-        ("wind_observer_axes", args.wind_observer_axes),
-        ("wind_observer_decay", False if args.wind_observer_hold else None)) if value is not None})
+    kw = wind_observer_settings(args)
     base = load_scenario("paper")
     if args.dispersion is not None:
         base = dataclasses.replace(base, vehicle=dataclasses.replace(base.vehicle, aero_dispersion=args.dispersion))
-    configs = [("no correction", LoopSettings(correction=False, nmpc=nmpc, **agent_kw)),
-               ("correction (eq. 26)", LoopSettings(nmpc=nmpc, **agent_kw)),
-               ("correction, noise-aware", LoopSettings(correction_gain=None, nmpc=nmpc, **agent_kw)),
-               ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True), nmpc=nmpc,
-                                                  **agent_kw))]
+    configs = [("no correction", LoopSettings(correction=False, **kw)),
+               ("correction (eq. 26)", LoopSettings(**kw)),
+               ("correction, noise-aware", LoopSettings(correction_gain=None, **kw)),
+               ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True), **kw))]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))
         print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds "

@@ -2,7 +2,8 @@
 
 Run: python bench/paper.py [--seeds 10] [--first 1] [--jobs 1] [--no-replan] [--no-correction] [--no-nmpc-separation]
      [--noise-aware-correction] [--terminal-turn-factor F] [--buffer-weight W] [--buffer-slack row|obstacle]
-     [--proximity-rule distance|plan]
+     [--proximity-rule distance|plan] [--wind-observer S] [--wind-observer-ceiling M]
+     [--wind-observer-axes 2|3] [--wind-observer-hold] [--planning-wind-ceiling M]
      [--scenario paper]
 Flies the coordinated loop (pricing, allocation, sequential replanning, guidance with
 model correction, NMPC) once per seed and prints per seed and over the seeds: max and
@@ -17,12 +18,13 @@ import argparse
 
 import numpy as np
 
-from paraswarm.control.nmpc import NMPCSettings
 from paraswarm.coordination.agent import AgentSettings
 from paraswarm.loop.coordinated import PROXIMITY_RULES, RunSettings, fly
 from paraswarm.planning.landing import LandingSettings
 from paraswarm.report.run import run_summary
 from paraswarm.scenario import load_scenario
+
+from observer_options import add_wind_observer_args, wind_observer_settings
 
 
 def main() -> None:
@@ -47,13 +49,7 @@ def main() -> None:
     ap.add_argument("--proximity-rule", choices=PROXIMITY_RULES, default=None, help="RunSettings.proximity_rule")
     ap.add_argument("--proximity-distance", type=float, default=None,
                     help="RunSettings.proximity_distance_m (default d_s + buffer)")
-    ap.add_argument("--wind-observer", type=float, default=None,
-                    help="NMPCSettings.wind_observer_s, s (0: off)")
-    ap.add_argument("--wind-observer-ceiling", type=float, default=None,
-                    help="NMPCSettings.wind_observer_ceiling_m, m")
-    ap.add_argument("--wind-observer-axes", type=int, default=None, help="NMPCSettings.wind_observer_axes")
-    ap.add_argument("--planning-wind-ceiling", type=float, default=None,
-                    help="AgentSettings.planning_wind_ceiling_m, m (0: plan in the known wind)")
+    add_wind_observer_args(ap)
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     agent_kw = {"correction": not args.no_correction}
@@ -61,13 +57,7 @@ def main() -> None:
                                                   ("avoidance_buffer_slack", args.buffer_slack)) if value is not None}
     if landing_kw:
         agent_kw["landing"] = LandingSettings(**landing_kw)
-    nmpc_kw = {name: value for name, value in (("wind_observer_s", args.wind_observer),
-                                               ("wind_observer_ceiling_m", args.wind_observer_ceiling),
-                                               ("wind_observer_axes", args.wind_observer_axes)) if value is not None}
-    if nmpc_kw:
-        agent_kw["nmpc"] = NMPCSettings(**nmpc_kw)
-    if args.planning_wind_ceiling is not None:
-        agent_kw["planning_wind_ceiling_m"] = args.planning_wind_ceiling
+    agent_kw.update(wind_observer_settings(args))
     if args.noise_aware_correction:
         agent_kw["correction_gain"] = None
     if args.range_reserve is not None:
