@@ -33,6 +33,19 @@ def _specs(sc, ids):
                       psi_f=sc.landing.heading, control_period_s=1.0, guidance_period_s=10.0) for i in ids]
 
 
+def _assigned_agent(sc, settings, **spec_kw):
+    """Agent 0 built with ``settings`` (and ``spec_kw`` on its spec), priced and assigned
+    the first landing point at t0; with its initial state."""
+    from paraswarm.coordination.agent import Agent
+
+    agent = Agent(dataclasses.replace(_specs(sc, [0])[0], settings=settings, **spec_kw))
+    x = sc.initial_states()
+    pts = sc.landing.points_array()
+    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
+    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
+    return agent, x[0].copy()
+
+
 def _exchange(transport, sc, ids):
     """Price, assign and one control step through ``transport``; every reply."""
     x = sc.initial_states()
@@ -79,17 +92,10 @@ def test_an_agent_bug_comes_back_with_its_traceback(sc, kind):
 def test_guidance_plans_with_the_range_reserve_of_its_flight(sc, alone, reserve, expected):
     """Above ``reserve_full_altitude_m`` the re-plan's model is the agent's own with its
     horizontal speed shortened by the reserve: 5 % among others, none alone (default)."""
-    from paraswarm.coordination.agent import Agent
     from paraswarm.coordination.messages import GuidanceRequest
 
-    spec = dataclasses.replace(_specs(sc, [0])[0], alone=alone,
-                               settings=AgentSettings(range_reserve=reserve))
-    agent = Agent(spec)
-    x = sc.initial_states()
-    pts = sc.landing.points_array()
-    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
-    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
-    msg = agent.guidance(GuidanceRequest(t=0.0, x=x[0], scheduled=False))
+    agent, x0 = _assigned_agent(sc, AgentSettings(range_reserve=reserve), alone=alone)
+    msg = agent.guidance(GuidanceRequest(t=0.0, x=x0, scheduled=False))
     assert msg.success
     assert msg.solution.problem.model.v_h == pytest.approx(agent.model.v_h * (1.0 - expected), rel=1e-12)
 
@@ -401,23 +407,16 @@ def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, cei
     observer's horizontal gust averaged over the time left to the ground, decaying at
     Dryden's correlation time (quadrature); above it, or with the ceiling at 0, the
     known wind."""
-    from paraswarm.coordination.agent import Agent
     from paraswarm.coordination.messages import GuidanceRequest
     from paraswarm.wind.dryden import scale_lengths
 
-    spec = dataclasses.replace(_specs(sc, [0])[0], settings=AgentSettings(planning_wind_ceiling_m=ceiling))
-    agent = Agent(spec)
-    x = sc.initial_states()
-    pts = sc.landing.points_array()
-    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
-    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
+    agent, xs = _assigned_agent(sc, AgentSettings(planning_wind_ceiling_m=ceiling))
     gust = np.array([1.2, -0.7, 0.4])
     agent.wind_estimate = agent.nmpc.wind + gust
     agent.report_data.wind_estimates.append((0.0, *agent.wind_estimate))
     posed = []
     real_solve = agent.ocp.solve
     monkeypatch.setattr(agent.ocp, "solve", lambda problem, **kw: posed.append(problem) or real_solve(problem, **kw))
-    xs = x[0].copy()
     xs[2] = sc.landing.altitude + height
     agent.guidance(GuidanceRequest(t=0.0, x=xs, scheduled=False))
     model = posed[0].model
@@ -430,17 +429,6 @@ def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, cei
         assert abs(model.w_y) > 0.1
     else:
         assert (model.w_x, model.w_y) == (sc.wind.speed, 0.0)
-
-
-def _assigned_agent(sc, settings):
-    from paraswarm.coordination.agent import Agent
-
-    agent = Agent(dataclasses.replace(_specs(sc, [0])[0], settings=settings))
-    x = sc.initial_states()
-    pts = sc.landing.points_array()
-    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
-    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
-    return agent, x[0].copy()
 
 
 @pytest.mark.parametrize("height", [30.0, 150.0, 250.0])
