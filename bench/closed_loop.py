@@ -1,14 +1,13 @@
 """One parafoil's closed loop (Algorithm 2 without coordination) over many seeds.
 
 Run: python bench/closed_loop.py [--seeds 20] [--first 1] [--levels light,moderate] [--dispersion F]
-[--wind-observer S] [--wind-observer-ceiling M] [--wind-observer-axes 2|3] [--wind-observer-hold]
-[--planning-wind-ceiling M]
+[--set SECTION.FIELD=VALUE ...]
 (``--levels none --dispersion 0`` flies the nominal vehicle in still air plus the
 constant wind: the loop's own error floor.)
 Seed k flies parafoil ((k - 1) mod 6) + 1 of the paper scenario with its own dispersion and
 turbulence. Prints, per turbulence level and for the loop with and without the
 moving-horizon correction (eq. 26; its windows combined by the fixed filter and by the
-noise-aware one, ``AgentSettings.correction_gain=None``) and with the joint wind estimate: landing error to
+noise-aware one, ``correction.filter``) and with the joint wind estimate: landing error to
 the assigned point (mean, max), cross-track and altitude tracking error (RMS), the
 range of lambda, and the NMPC / correction / guidance solve times (the paper's Fig.
 10-11 as numbers).
@@ -22,11 +21,10 @@ import time
 
 import numpy as np
 
-from paraswarm.control.correction import CorrectionSettings
-from paraswarm.loop.single import LoopSettings, fly_single
+from paraswarm.loop.single import fly_single
 from paraswarm.scenario import load_scenario
 
-from observer_options import add_wind_observer_args, wind_observer_settings
+from settings_args import add_set_argument, settings_from_args
 
 
 def main() -> None:
@@ -36,16 +34,16 @@ def main() -> None:
     ap.add_argument("--levels", default="light,moderate")
     ap.add_argument("--dispersion", type=float, default=None,
                     help="3-sigma aerodynamic dispersion (default: the scenario's 0.05)")
-    add_wind_observer_args(ap)
+    add_set_argument(ap)
     args = ap.parse_args()
-    kw = wind_observer_settings(args)
     base = load_scenario("paper")
+    tree = settings_from_args(args, base.settings)
     if args.dispersion is not None:
         base = dataclasses.replace(base, vehicle=dataclasses.replace(base.vehicle, aero_dispersion=args.dispersion))
-    configs = [("no correction", LoopSettings(correction=False, **kw)),
-               ("correction (eq. 26)", LoopSettings(**kw)),
-               ("correction, noise-aware", LoopSettings(correction_gain=None, **kw)),
-               ("correction + wind", LoopSettings(moving_horizon=CorrectionSettings(estimate_wind=True), **kw))]
+    configs = [("no correction", tree.replace(correction={"enabled": False})),
+               ("correction (eq. 26)", tree),
+               ("correction, noise-aware", tree.replace(correction={"filter": "noise-aware"})),
+               ("correction + wind", tree.replace(correction={"estimate_wind": True}))]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))
         print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds "

@@ -3,11 +3,11 @@
 Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
                                   [--seeds 20] [--calm 0,30,60,100,150,200] [--no-correction]
                                   [--coordinated 0]
-                                  [--level light]
+                                  [--level light] [--set SECTION.FIELD=VALUE ...]
 
 0. What eq. 26 can learn: the noise-aware filter's posterior standard deviation of the
    speed errors (lambda_h, lambda_d) after a whole flight's windows (one per guidance
-   period from ``AgentSettings.correction_start_s`` down to ``correction_floor_m``, the
+   period from ``correction.start_s`` down to ``phases.correction_floor_m``, the
    vehicle sinking at the trim rate from the scenario's mean release altitude), against
    the prior the stated dispersion gives. In the filter's linear-Gaussian model (each
    window's estimate = model error + the window-mean Dryden gust as a Gauss-Markov
@@ -27,7 +27,7 @@ Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
    10 m if nothing answered those gusts).
 2. Closed loop (Algorithm 2, one parafoil alone, default settings, seeds 1..--seeds,
    seed k flies parafoil ((k - 1) mod 6) + 1 as ``bench/closed_loop.py``): the same flights
-   with the turbulence switched off below H (``RunSettings.turbulence_band_m``): the
+   with the turbulence switched off below H (``run.turbulence_band_m``): the
    landing error that the gusts met below H make in the loop (H = 0: the real flight).
 3. With ``--coordinated N``: the paper's coordinated loop over seeds 1..N, calm below H
    likewise (``--calm`` sets the heights of 2 and 3).
@@ -47,15 +47,16 @@ import time
 import numpy as np
 
 from paraswarm.control.correction import SpeedFilter, speed_prior_std
-from paraswarm.coordination.agent import AgentSettings
-from paraswarm.loop.coordinated import RunSettings, fly
-from paraswarm.loop.single import LoopSettings, fly_single
+from paraswarm.loop.coordinated import fly
+from paraswarm.loop.single import fly_single
 from paraswarm.models.kinematic import KinematicModel
 from paraswarm.models.params import ParafoilParams
 from paraswarm.models.trim import trim
 from paraswarm.scenario import load_scenario
 from paraswarm.sim.simulator import TruthSimulator
 from paraswarm.wind.field import WindField
+
+from settings_args import add_set_argument, settings_from_args
 
 #: Extreme commands (delta_l, delta_r) held from H to the ground.
 COMMANDS = (("full brake", (1.0, 1.0)), ("brake off", (0.0, 0.0)), ("full turn", (1.0, 0.0)))
@@ -77,30 +78,28 @@ def _touchdowns(sc, H: float, controls, level: str, seed: int):
     sim = TruthSimulator([ParafoilParams()] * n, x0, wind, sc.sim_config())
     sim.set_controls(np.tile((sc.vehicle.trim_brake, sc.vehicle.trim_brake), (n, 1)))
     while sim.x[0, 2] - sc.landing.altitude > H:  # identical above H: all cross together
-        sim.advance(sc.simulation.wind_dt)
+        sim.advance(sim.config.wind_dt)
     t_h = sim.t
     sim.run_open_loop(np.asarray(controls, dtype=float))
     return sim.touchdown_state[:, :2].copy(), float(sim.touchdown_time[0] - t_h)
 
 
-def information(sc, level: str) -> None:
-    s = AgentSettings()
+def information(sc, level: str, tree) -> None:
+    c, floor = tree.correction, tree.phases.correction_floor_m
     km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
     Tg, T = 1.0 / sc.rates.guidance_hz, 1.0 / sc.rates.control_hz
     h0 = float(np.mean(sc.initial_states()[:, 2])) - sc.landing.altitude
-    print(f"0. What eq. 26's windows can tell (one per {Tg:g} s from {s.correction_start_s:g} s down to "
-          f"{s.correction_floor_m:g} m, from {h0:.0f} m): standard deviation of (lambda_h, lambda_d), m/s")
+    print(f"0. What eq. 26's windows can tell (one per {Tg:g} s from {c.start_s:g} s down to "
+          f"{floor:g} m, from {h0:.0f} m): standard deviation of (lambda_h, lambda_d), m/s")
     print(f"  {'dispersion':>10} {'turbulence':>10} {'prior':>15} {'after the flight':>17} {'left':>15}")
     for disp in sorted({0.05, 0.15, float(sc.vehicle.aero_dispersion)}):
         for lev in ("none", level):
             prior = speed_prior_std(disp, sc.vehicle.trim_brake)
-            f = SpeedFilter(prior, lev, math.hypot(km.v_h, km.v_d), s.moving_horizon.horizon * T,
-                            s.moving_horizon.misfit_std)
+            f = SpeedFilter(prior, lev, math.hypot(km.v_h, km.v_d), c.horizon * T, c.misfit_std)
             t = Tg
-            while h0 - km.v_d * t >= s.correction_floor_m:
-                if t >= s.correction_start_s + 2 * T:  # as the agent: >= 3 usable measurements
-                    f.update(t, h0 - km.v_d * t, 0.0, 0.0,
-                             window_s=min(t - s.correction_start_s, s.moving_horizon.horizon * T))
+            while h0 - km.v_d * t >= floor:
+                if t >= c.start_s + 2 * T:  # as the agent: >= 3 usable measurements
+                    f.update(t, h0 - km.v_d * t, 0.0, 0.0, window_s=min(t - c.start_s, c.horizon * T))
                 t += Tg
             post = f.posterior_std
             print(f"  {disp:10.2f} {lev:>10} {prior[0]:7.3f},{prior[1]:6.3f} {post[0]:9.3f},{post[1]:6.3f} "
@@ -135,28 +134,28 @@ def open_loop(sc, heights, samples: int, level: str) -> None:
               f"{p10:6.3f} {(1.0 - p10) ** 60:13.3f}", flush=True)
 
 
-def closed_loop(sc, calm, seeds: int, correction: bool = True) -> None:
+def closed_loop(sc, calm, seeds: int, tree) -> None:
+    correction = tree.correction.enabled
     print(f"\n2. Closed loop: one parafoil alone, default settings{'' if correction else ' without correction'}, "
           f"{seeds} seeds, {sc.wind.turbulence} turbulence only above H (calm below)")
     print(f"  {'calm below H m':>14} {'mean err':>8} {'max err':>8} {'> 10 m':>6}  errors (m)")
     for H in calm:
         errs = []
         for seed in range(1, seeds + 1):
-            r = fly_single(sc, (seed - 1) % 6, seed, LoopSettings(correction=correction),
-                           turbulence_band_m=(H, float("inf")))
+            r = fly_single(sc, (seed - 1) % 6, seed, tree.replace(run={"turbulence_band_m": (H, float("inf"))}))
             errs.append(r.landing_error_m)
         e = np.array(errs)
         print(f"  {H:14.0f} {e.mean():8.2f} {e.max():8.2f} {int(np.sum(e > 10.0)):6d}  {np.round(e, 1).tolist()}",
               flush=True)
 
 
-def coordinated(sc, calm, seeds: int) -> None:
+def coordinated(sc, calm, seeds: int, tree) -> None:
     print(f"\n3. Coordinated loop: the paper scenario, default settings, seeds 1..{seeds}, {sc.wind.turbulence} "
           "turbulence only above H: per-seed max landing error, m")
     for H in calm:
         worst, errs = [], []
         for seed in range(1, seeds + 1):
-            r = fly(sc, seed, RunSettings(turbulence_band_m=(H, float("inf"))))
+            r = fly(sc, seed, tree.replace(run={"turbulence_band_m": (H, float("inf"))}))
             worst.append(float(r.landing_error_m.max()))
             errs += r.landing_error_m.tolist()
         print(f"  calm below {H:5.0f} m: mean of {len(errs)} landings {np.mean(errs):6.2f}, per-seed max mean "
@@ -174,18 +173,20 @@ def main() -> None:
     ap.add_argument("--coordinated", type=int, default=0,
                     help="also fly the coordinated paper loop over this many seeds with calm air below H (0: skip)")
     ap.add_argument("--level", default=None, help="turbulence level (default: the scenario's)")
+    add_set_argument(ap)
     args = ap.parse_args()
     sc = load_scenario("paper")
+    tree = settings_from_args(args, sc.settings)
     level = args.level or str(sc.wind.turbulence)
     if args.level:
         sc = dataclasses.replace(sc, wind=dataclasses.replace(sc.wind, turbulence=level))
-    information(sc, level)
+    information(sc, level, tree)
     open_loop(sc, [float(h) for h in args.heights.split(",")], args.samples, level)
     calm = [float(h) for h in args.calm.split(",")]
     if args.seeds > 0:
-        closed_loop(sc, calm, args.seeds, not args.no_correction)
+        closed_loop(sc, calm, args.seeds, tree.replace(correction={"enabled": False}) if args.no_correction else tree)
     if args.coordinated > 0:
-        coordinated(sc, calm, args.coordinated)
+        coordinated(sc, calm, args.coordinated, tree)
 
 
 if __name__ == "__main__":

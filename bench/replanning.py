@@ -32,7 +32,7 @@ def _plan(sc):
 
 
 def _sequential(plan, d_s, order="ascending", landing=None):
-    rp = SequentialReplanner(landing, ReplanSettings(d_s=d_s, order=order))
+    rp = SequentialReplanner(landing, ReplanSettings(d_s=d_s, order=order, buffer_m=0.0, request_margin_m=0.0))  # the paper's planning
     rp.replan(plan.solutions)  # builds the problems it needs (setup), then the measured run
     return rp.replan(plan.solutions), rp.setup_time_s
 

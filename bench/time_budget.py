@@ -1,6 +1,6 @@
 """Where a closed-loop run's wall time goes, per seed (the real-time factor's budget).
 
-Run: python bench/time_budget.py [--seeds 10] [--first 1] [--scenario paper]
+Run: python bench/time_budget.py [--seeds 10] [--first 1] [--scenario paper] [--set SECTION.FIELD=VALUE ...]
 
 Flies each seed once in this process (after one warm-up flight, so that the one-time
 builds and C compilation are not counted) and prints, from the agents' own records:
@@ -16,8 +16,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from paraswarm.loop.coordinated import RunSettings, fly
+from paraswarm.loop.coordinated import fly
 from paraswarm.scenario import load_scenario
+
+from settings_args import add_set_argument, settings_from_args
 
 
 def main() -> None:
@@ -25,9 +27,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--first", type=int, default=1)
     ap.add_argument("--scenario", default="paper")
+    add_set_argument(ap)
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
-    settings = RunSettings()
+    settings = settings_from_args(args, sc.settings)
     t0 = time.perf_counter()
     fly(sc, args.first, settings)  # warm-up: builds and compilation
     print(f"{sc.name}: warm-up flight {time.perf_counter() - t0:.1f} s (builds, compilation)")

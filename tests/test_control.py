@@ -19,7 +19,7 @@ from paraswarm.wind.field import WindField
 
 @pytest.fixture(scope="module")
 def tracker():
-    return NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))
+    return NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +40,14 @@ def test_correction_recovers_speeds_and_wind_exactly(estimate_wind):
     for k in range(10):
         x = truth.propagate(x, 0.05 * np.sin(k), 1.0)
         z.append(x)
-    s = CorrectionSettings(r_lambda=0.0, r_wind=0.0, estimate_wind=estimate_wind, lambda_bound=None)
+    s = CorrectionSettings(r_lambda=0.0, r_wind=0.0, estimate_wind=estimate_wind, lambda_bound=float("inf"))
     c = correct_model(km, np.array(z), 1.0, s)
     assert (c.lambda_h, c.lambda_d) == pytest.approx((0.8, -0.4), abs=1e-9)
     if estimate_wind:
         assert c.wind_correction == pytest.approx((0.6, -0.3), abs=1e-9)
     assert c.residual_rms_m < 1e-9
     # regularisation shrinks the estimate toward the uncorrected model
-    shrunk = correct_model(km, np.array(z), 1.0, CorrectionSettings(r_lambda=100.0, lambda_bound=None))
+    shrunk = correct_model(km, np.array(z), 1.0, CorrectionSettings(r_lambda=100.0, lambda_bound=float("inf")))
     assert abs(shrunk.lambda_h) < 0.8 and abs(shrunk.lambda_d) < 0.4
     # the bound of the box-constrained form is active where the estimate exceeds it
     if not estimate_wind:
@@ -204,7 +204,7 @@ def test_nmpc_separation_term_opens_the_distance_to_a_neighbour(x_trim):
     """A neighbour parked on the reference path 8 s ahead: without the separation term
     the NMPC flies through it; with it the rolled-out horizon keeps clear by more, and a
     neighbour out of range changes nothing (the hinge is inactive)."""
-    sep = NMPCTracker(NMPCSettings(trim_brake=0.25, separation_m=60.0, max_iter=6), wind=(3.0, 0.0, 0.0))
+    sep = NMPCTracker(NMPCSettings(max_iter=6), trim_brake=0.25, separation_m=60.0, wind=(3.0, 0.0, 0.0))
     ref = _straight_reference(sep, x_trim)
     N = sep.settings.horizon
     rates = np.zeros(N)
@@ -225,7 +225,7 @@ def test_nmpc_separation_term_opens_the_distance_to_a_neighbour(x_trim):
 
 
 def test_nmpc_separation_needs_its_radius(x_trim):
-    tr = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))
+    tr = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
     ref = _straight_reference(tr, x_trim)
     with pytest.raises(ValueError, match="separation_m"):
         tr.solve(x_trim, ref, np.zeros(len(ref)), neighbours=np.zeros((1, len(ref), 3)))
@@ -234,7 +234,7 @@ def test_nmpc_separation_needs_its_radius(x_trim):
 # the ground crossed in the first, a middle, the last interval; beyond the horizon (extrapolated)
 @pytest.mark.parametrize("h0", [8.0, 45.0, 95.0, 150.0])
 def test_nmpc_touchdown_term_jacobian_matches_finite_differences(x_trim, h0):
-    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=4.0, landing_extension_s=10.0), wind=(3.0, 0.0, 0.0))
+    tr = NMPCTracker(NMPCSettings(q_landing=4.0, landing_extension_s=10.0), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
     x0 = x_trim.copy()
     x0[2] = h0
     N = tr.settings.horizon
@@ -263,7 +263,7 @@ def _check_touchdown_jacobian(tr, x0, U):
 def test_nmpc_touchdown_term_is_continuous_where_the_extrapolation_takes_over(x_trim):
     """Landing altitude just below / just above the horizon's last altitude: the
     crossing in the last interval and the extrapolation from the last state agree."""
-    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, landing_extension_s=10.0), wind=(3.0, 0.0, 0.0))
+    tr = NMPCTracker(NMPCSettings(landing_extension_s=10.0), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
     x0 = x_trim.copy()
     x0[2] = 120.0
     U = np.tile([0.3, 0.15], tr.settings.horizon)
@@ -306,8 +306,8 @@ def test_nmpc_touchdown_term_steers_the_landing_onto_the_point(x_trim):
     altitude (the horizon far above the ground) the term changes nothing."""
     x0 = x_trim.copy()
     x0[2] = 80.0
-    plain = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=0.0), wind=(3.0, 0.0, 0.0))
-    homing = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))  # the default weight
+    plain = NMPCTracker(NMPCSettings(q_landing=0.0), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
+    homing = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(3.0, 0.0, 0.0))  # the default weight
     glide = [x0]
     while glide[-1][2] > 0.0:
         glide.append(plain.predict(glide[-1], (0.25, 0.0)))
@@ -329,7 +329,7 @@ def test_explained_wind_recovers_the_flown_wind_from_the_truth_simulator(x_trim)
     """The observer's interval fit (one Gauss-Newton step per interval, each from the
     last estimate) against the truth simulator flying the nominal vehicle in a wind
     2 m/s stronger than the one the tracker knows, turning."""
-    tr = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(1.0, 0.0, 0.0))
+    tr = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(1.0, 0.0, 0.0))
     sim = TruthSimulator([ParafoilParams()], x_trim[None], WindField(3.0, "none", 1), SimConfig(dt=0.01))
     w, x, u = tr.wind.copy(), x_trim.copy(), np.array([0.25, 0.2])
     for _ in range(4):
@@ -356,8 +356,8 @@ def test_a_held_gust_is_the_wind_it_adds(x_trim):
     x0 = x_trim.copy()
     x0[2] = 150.0  # the touchdown extension active
     g = np.array([0.8, -0.5, 0.0])
-    known = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.0, 0.0, 0.0))
-    total = NMPCTracker(NMPCSettings(trim_brake=0.25), wind=(3.8, -0.5, 0.0))
+    known = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
+    total = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(3.8, -0.5, 0.0))
     ref = _straight_reference(known, x0)
     u_held = _gust_solve(known, x0, g, np.inf, ref)
     np.testing.assert_allclose(u_held, _gust_solve(total, x0, ref=ref), atol=1e-9)
@@ -372,10 +372,10 @@ def test_a_decaying_gust_is_the_gauss_markov_mean(x_trim, h0):
     """Interval winds ``w + g exp(-(l + 1/2) T / tau)``; the touchdown extension
     displaced by the gust's integral over the extension (quadrature), and the
     touchdown term's Jacobian with the gust on against finite differences."""
-    tr = NMPCTracker(NMPCSettings(trim_brake=0.25, q_landing=4.0), wind=(3.0, 0.0, 0.0))
+    tr = NMPCTracker(NMPCSettings(q_landing=4.0), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
     g, tau = np.array([0.9, -0.6, 0.3]), np.array([12.0, 9.0, 4.0])
     tr._gust(g, tau)
-    N, T = tr.settings.horizon, tr.settings.period_s
+    N, T = tr.settings.horizon, tr.period_s
     for l in (0, 3, N - 1):
         np.testing.assert_allclose(tr._W[:, l], tr.wind + g * np.exp(-(l + 0.5) * T / tau), rtol=1e-14)
     x0 = x_trim.copy()
@@ -392,14 +392,21 @@ def test_a_decaying_gust_is_the_gauss_markov_mean(x_trim, h0):
         np.testing.assert_allclose((drifted - plain) / (2.0 * tr._land_rho), quad, rtol=1e-6)
 
 
-@pytest.mark.parametrize("kw", [{"horizon": 0}, {"period_s": 0.0}, {"q_psi": -1.0}, {"trim_brake": 1.0},
-                                {"q_separation": -1.0}, {"separation_m": 0.0}, {"q_landing": -1.0},
+@pytest.mark.parametrize("kw", [{"horizon": 0}, {"q_psi": -1.0}, {"substeps": 0},
+                                {"q_separation": -1.0}, {"separation_margin_m": -1.0}, {"q_landing": -1.0},
                                 {"landing_extension_s": -1.0}, {"wind_observer_s": -1.0},
-                                {"wind_observer_ceiling_m": -5.0}, {"wind_observer_axes": 1},
+                                {"max_time_s": 0.0}, {"wind_observer_axes": 1},
                                 {"wind_observer_s": float("nan")}, {"wind_observer_axes": 2.0}])
 def test_nmpc_settings_reject_bad_values(kw):
-    with pytest.raises(ValueError, match="NMPCSettings"):
+    with pytest.raises(ValueError, match=f"NMPCSettings.{next(iter(kw))}"):
         NMPCSettings(**kw)
+
+
+@pytest.mark.parametrize("kw", [{"period_s": 0.0}, {"trim_brake": 1.0}, {"trim_brake": -0.1},
+                                {"separation_m": 0.0}])
+def test_nmpc_tracker_rejects_bad_scenario_values(kw):
+    with pytest.raises(ValueError, match=f"NMPCTracker: {next(iter(kw))}"):
+        NMPCTracker(NMPCSettings(), **kw)
 
 
 # ----------------------------------------------------------------- closed loop
@@ -413,8 +420,12 @@ def test_run_only_flies_one_parafoil_and_writes_the_summary(tmp_path):
                                     "--no-wind-observer"])
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert s["settings"]["nmpc_separation"] is False and s["settings"]["replanning"] is True
-    assert s["settings"]["wind_observer"] is False
+    from paraswarm.settings import Settings
+
+    # the whole effective tree: the defaults with the options' short forms, nothing else
+    assert Settings.from_dict(s["settings"]) == Settings().replace(
+        run={"neighbour_radius_m": 0.0, "verify_pricing": False}, nmpc={"wind_observer_s": 0.0})
+    assert s["only"] == 4
     for key in ("touchdown", "landing_error_m", "max_landing_error_m"):
         assert key in s
     assert set(s["timing_s"]) >= {"nmpc_median", "nmpc_max", "correction_max", "guidance_max"}

@@ -9,16 +9,18 @@ import pickle
 import numpy as np
 import pytest
 
-from paraswarm.coordination.agent import COORDINATED_RANGE_RESERVE, AgentSettings, AgentSpec
+from paraswarm.coordination.agent import AgentSpec
 from paraswarm.coordination.coordinator import Coordinator
 from paraswarm.coordination.events import EventLog
 from paraswarm.coordination.messages import ControlRequest, LandingPointMsg, PriceRequest
 from paraswarm.coordination.transport import AgentError, InProcessTransport, MultiProcessTransport, make_transport
-from paraswarm.loop.coordinated import RunSettings, flight_separation, fly
+from paraswarm.loop.coordinated import flight_separation, fly
 from paraswarm.loop.single import fly_single
 from paraswarm.models.kinematic import KinematicModel
 from paraswarm.planning.plan import make_collision_free, plan_landing
 from paraswarm.planning.replanning import ReplanSettings
+from paraswarm.settings import (CorrectionSettings, GuidanceSettings, NMPCSettings, PhaseSchedule, RunSettings,
+                                Settings)
 from paraswarm.scenario import load_scenario
 
 
@@ -28,7 +30,7 @@ def sc():
 
 
 def _specs(sc, ids):
-    return [AgentSpec(agent=i, settings=AgentSettings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
+    return [AgentSpec(agent=i, settings=Settings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center), z_f=sc.landing.altitude,
                       psi_f=sc.landing.heading, control_period_s=1.0, guidance_period_s=10.0) for i in ids]
 
@@ -88,13 +90,15 @@ def test_an_agent_bug_comes_back_with_its_traceback(sc, kind):
             tp.call(0, "solve_everything", None)
 
 
-@pytest.mark.parametrize("alone, reserve, expected", [(False, None, 0.05), (True, None, 0.0), (True, 0.05, 0.05)])
-def test_guidance_plans_with_the_range_reserve_of_its_flight(sc, alone, reserve, expected):
-    """Above ``reserve_full_altitude_m`` the re-plan's model is the agent's own with its
+@pytest.mark.parametrize("alone, change, expected", [(False, {}, 0.05), (True, {}, 0.0),
+                                                     (True, {"range_reserve_alone": 0.05}, 0.05),
+                                                     (False, {"range_reserve": 0.1}, 0.1)])
+def test_guidance_plans_with_the_range_reserve_of_its_flight(sc, alone, change, expected):
+    """Above ``phases.reserve_full_m`` the re-plan's model is the agent's own with its
     horizontal speed shortened by the reserve: 5 % among others, none alone (default)."""
     from paraswarm.coordination.messages import GuidanceRequest
 
-    agent, x0 = _assigned_agent(sc, AgentSettings(range_reserve=reserve), alone=alone)
+    agent, x0 = _assigned_agent(sc, Settings().replace(guidance=change), alone=alone)
     msg = agent.guidance(GuidanceRequest(t=0.0, x=x0, scheduled=False))
     assert msg.success
     assert msg.solution.problem.model.v_h == pytest.approx(agent.model.v_h * (1.0 - expected), rel=1e-12)
@@ -112,9 +116,10 @@ def test_coordinator_initial_plan_equals_the_one_process_plan(sc):
     km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
     ref = plan_landing(x[:, [0, 1, 2, 5]], [km] * sc.n, sc.landing.points_array(), center=sc.landing.center,
                        z_f=sc.landing.altitude, psi_f=sc.landing.heading)
-    ref = make_collision_free(ref, "sequential", ReplanSettings(d_s=sc.landing.safety_distance))
+    rp = ReplanSettings(d_s=sc.landing.safety_distance, buffer_m=0.0, request_margin_m=0.0)  # the paper's planning
+    ref = make_collision_free(ref, "sequential", rp)
     with InProcessTransport(_specs(sc, ids)) as tp:
-        co = Coordinator(tp, sc.landing.points_array(), ReplanSettings(d_s=sc.landing.safety_distance), EventLog())
+        co = Coordinator(tp, sc.landing.points_array(), rp, EventLog())
         plan = co.initial_plan(0.0, {i: x[i] for i in ids})
     np.testing.assert_allclose(plan.cost_matrix, ref.cost_matrix, rtol=1e-9)
     assert plan.assignment == list(ref.assignment)
@@ -128,7 +133,7 @@ def test_coordinator_initial_plan_equals_the_one_process_plan(sc):
 
 @pytest.fixture(scope="module")
 def paper_run(sc):
-    return fly(sc, 3, RunSettings())
+    return fly(sc, 3, Settings())
 
 
 def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
@@ -161,7 +166,7 @@ def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
     untouched = [a for a in range(sc.n) if not any(e["type"] == "replan" and e["agent"] == a + 1
                                                    for e in paper_run.events)]
     a = untouched[0]
-    one = fly_single(sc, a, 3, AgentSettings(range_reserve=COORDINATED_RANGE_RESERVE))  # as in the full run
+    one = fly_single(sc, a, 3, Settings().replace(guidance={"range_reserve_alone": 0.05}))  # as in the full run
     assert one.landing_error_m == pytest.approx(float(paper_run.landing_error_m[a]), abs=1e-6)
 
 
@@ -177,7 +182,7 @@ def test_a_failed_guidance_solve_keeps_the_reference_and_is_reported(sc, monkeyp
         return sol
 
     monkeypatch.setattr(landing.LandingOCP, "solve", flaky)
-    r = fly(sc, 3, RunSettings(only=(1,)))
+    r = fly(sc, 3, only=(1,))
     fails = [e for e in r.events if e["type"] == "solver_failure" and e["solve"] == "guidance"]
     assert len(fails) == 1 and fails[0]["t"] == 30.0 and fails[0]["agent"] == 2
     rep = r.reports[1]
@@ -194,7 +199,7 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
         if t >= 25.0:
             raise KeyboardInterrupt
 
-    r = fly(sc, 1, RunSettings(only=(0,)), progress=stop, events_path=tmp_path / "events.jsonl")
+    r = fly(sc, 1, only=(0,), progress=stop, events_path=tmp_path / "events.jsonl")
     assert not r.complete and 24.0 <= r.sim.t <= 26.0
     assert r.reports and r.reports[0].nmpc_times_s
     s = write_run(tmp_path, r, sc, figures=False)
@@ -211,16 +216,19 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     (RunSettings, {"neighbour_radius_m": -1.0}, "RunSettings.neighbour_radius_m"),
     (RunSettings, {"proximity_cooldown_s": -1.0}, "RunSettings.proximity_cooldown_s"),
     (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
-    (RunSettings, {"proximity_distance_m": 0.0}, "RunSettings.proximity_distance_m"),
+    (RunSettings, {"proximity_distance_m": -1.0}, "RunSettings.proximity_distance_m"),
     (RunSettings, {"turbulence_band_m": (100.0, 50.0)}, "RunSettings.turbulence_band_m"),
     (RunSettings, {"proximity_rule": "hunch"}, "RunSettings.proximity_rule"),
     (RunSettings, {"proximity_floor_m": -1.0}, "proximity_floor_m must be >= 0"),
     (RunSettings, {"proximity_plan_margin_m": float("nan")}, "proximity_plan_margin_m must be >= 0"),
-    (AgentSettings, {"range_reserve": 1.0}, "AgentSettings.range_reserve"),
-    (AgentSettings, {"nmpc_separation_margin_m": -5.0}, "AgentSettings.nmpc_separation_margin_m"),
-    (AgentSettings, {"planning_wind_ceiling_m": -1.0}, "AgentSettings.planning_wind_ceiling_m"),
-    (AgentSettings, {"correction_gain": 0.0}, "AgentSettings.correction_gain"),
-    (AgentSettings, {"correction_gain": 1.5}, "AgentSettings.correction_gain"),
+    (GuidanceSettings, {"range_reserve": 1.0}, "GuidanceSettings.range_reserve"),
+    (GuidanceSettings, {"range_reserve_alone": -0.1}, "GuidanceSettings.range_reserve_alone"),
+    (NMPCSettings, {"separation_margin_m": -5.0}, "NMPCSettings.separation_margin_m"),
+    (PhaseSchedule, {"planning_wind_ceiling_m": -1.0}, "PhaseSchedule.planning_wind_ceiling_m"),
+    (PhaseSchedule, {"replan_floor_m": float("nan")}, "PhaseSchedule.replan_floor_m"),
+    (CorrectionSettings, {"gain": 0.0}, "CorrectionSettings.gain"),
+    (CorrectionSettings, {"gain": 1.5}, "CorrectionSettings.gain"),
+    (CorrectionSettings, {"filter": "kalman"}, "CorrectionSettings.filter"),
 ])
 def test_run_settings_reject_bad_values(cls, kw, msg):
     with pytest.raises(ValueError, match=msg):
@@ -232,18 +240,18 @@ def test_run_settings_reject_bad_values(cls, kw, msg):
 def test_agent_spec_rejects_bad_values(kw, msg):
     sc = load_scenario("paper")
     with pytest.raises(ValueError, match=msg):
-        AgentSpec(agent=0, settings=AgentSettings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
+        AgentSpec(agent=0, settings=Settings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                   turn_fraction=sc.vehicle.turn_fraction, center=(0.0, 0.0), z_f=0.0, psi_f=np.pi,
                   control_period_s=1.0, guidance_period_s=10.0, **kw)
 
 
 def test_noise_aware_correction_is_wired_to_the_scenario():
-    """``correction_gain=None``: the agent's filter gets the scenario's turbulence and
+    """``correction.filter = "noise-aware"``: the agent's filter gets the scenario's turbulence and
     dispersion, and in light turbulence keeps the correction near zero (the windows
     are gust) where the fixed filter follows them."""
     sc = load_scenario("paper")
-    fixed = fly_single(sc, 1, 2, AgentSettings())
-    aware = fly_single(sc, 1, 2, AgentSettings(correction_gain=None))
+    fixed = fly_single(sc, 1, 2, Settings())
+    aware = fly_single(sc, 1, 2, Settings().replace(correction={"filter": "noise-aware"}))
     assert aware.corrections and len(aware.corrections) == len(fixed.corrections)
     lam_aware = np.abs([c[1:] for c in aware.corrections]).max()
     lam_fixed = np.abs([c[1:] for c in fixed.corrections]).max()
@@ -254,8 +262,8 @@ def test_multiprocess_loop_flies_the_in_process_flight(sc):
     """Agents in two worker processes fly exactly the flight of agents in this process
     (to the bit: no solver state is shared between agents or carried over from the
     runs this process made before)."""
-    a = fly(sc, 4, RunSettings(only=(0, 3)))
-    b = fly(sc, 4, RunSettings(only=(0, 3), jobs=2))
+    a = fly(sc, 4, only=(0, 3))
+    b = fly(sc, 4, Settings().replace(run={"jobs": 2}), only=(0, 3))
     assert b.transport == "multi-process" and b.workers == 2
     np.testing.assert_array_equal(a.touchdown, b.touchdown)
     assert [e["type"] for e in a.events] == [e["type"] for e in b.events]
@@ -290,11 +298,11 @@ def test_turbulence_band_reaches_the_truth_simulator(sc):
     still-air scenario's to the bit; a band holding the whole descent flies the unbanded
     flight to the bit."""
     still = dataclasses.replace(sc, wind=dataclasses.replace(sc.wind, turbulence="none"))
-    calm = fly_single(sc, 2, 4, AgentSettings(), turbulence_band_m=(1.0e4, float("inf")))
-    ref = fly_single(still, 2, 4, AgentSettings())
+    calm = fly_single(sc, 2, 4, Settings().replace(run={"turbulence_band_m": (1.0e4, float("inf"))}))
+    ref = fly_single(still, 2, 4, Settings())
     np.testing.assert_array_equal(calm.touchdown, ref.touchdown)
-    gusty = fly_single(sc, 2, 4, AgentSettings(), turbulence_band_m=(0.0, 1.0e4))
-    np.testing.assert_array_equal(gusty.touchdown, fly_single(sc, 2, 4, AgentSettings()).touchdown)
+    gusty = fly_single(sc, 2, 4, Settings().replace(run={"turbulence_band_m": (0.0, 1.0e4)}))
+    np.testing.assert_array_equal(gusty.touchdown, fly_single(sc, 2, 4, Settings()).touchdown)
     assert np.linalg.norm(gusty.touchdown - ref.touchdown) > 0.1
 
 
@@ -303,9 +311,9 @@ def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
     instance solved) makes a seed's flight depend, at rounding level, on the runs before
     it in the process, and the loop in turbulence can grow a rounding-level difference
     into a different landing."""
-    first = fly_single(sc, 1, 7, AgentSettings())
-    fly_single(sc, 4, 5, AgentSettings())
-    again = fly_single(sc, 1, 7, AgentSettings())
+    first = fly_single(sc, 1, 7, Settings())
+    fly_single(sc, 4, 5, Settings())
+    again = fly_single(sc, 1, 7, Settings())
     np.testing.assert_array_equal(first.touchdown, again.touchdown)
     assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)
 
@@ -360,7 +368,7 @@ def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
     z_f = 200 m hands its filter the measured altitude minus 200 m."""
     from paraswarm.coordination.agent import Agent
 
-    spec = dataclasses.replace(_specs(sc, [0])[0], settings=AgentSettings(correction_gain=None), z_f=200.0,
+    spec = dataclasses.replace(_specs(sc, [0])[0], settings=Settings().replace(correction={"filter": "noise-aware"}), z_f=200.0,
                                turbulence="light", aero_dispersion=0.05)
     agent = Agent(spec)
     seen = []
@@ -380,10 +388,9 @@ def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling(sc)
     estimate's interval): its horizontal estimates follow the gusts; and the flight is
     the one without the observer, to the bit, until the vehicle is below the
     observer's ceiling (the estimate is made all along, used only there)."""
-    from paraswarm.control.nmpc import NMPCSettings
 
     on = fly_single(sc, 3, 2)  # the default: observer on
-    off = fly_single(sc, 3, 2, AgentSettings(nmpc=NMPCSettings(wind_observer_s=0.0)))
+    off = fly_single(sc, 3, 2, Settings().replace(nmpc={"wind_observer_s": 0.0}))
     assert not off.wind_estimates
     t, x, _, w = on.sim.log.arrays()
     est = np.array(on.wind_estimates)
@@ -393,7 +400,7 @@ def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling(sc)
     rms = np.sqrt(np.mean(err ** 2, axis=0))
     assert np.all(rms < 0.6 * truth[settled, :2].std(axis=0)), rms  # the known wind: >= 1 x the std
     t2, x2 = off.sim.log.arrays()[:2]
-    ceiling = NMPCSettings().wind_observer_ceiling_m
+    ceiling = PhaseSchedule().observer_ceiling_m
     high = x[:, 0, 2] > ceiling + 30.0  # a period's sink above it: the commands are still the same
     k = int(np.argmin(high))
     np.testing.assert_array_equal(x[:k, 0], x2[:k, 0])
@@ -403,14 +410,14 @@ def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling(sc)
 
 @pytest.mark.parametrize("height, ceiling", [(150.0, 200.0), (60.0, 200.0), (300.0, 200.0), (150.0, 0.0)])
 def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, ceiling):
-    """Below ``planning_wind_ceiling_m`` a guidance re-plan's kinematic model carries the
+    """Below ``phases.planning_wind_ceiling_m`` a guidance re-plan's kinematic model carries the
     observer's horizontal gust averaged over the time left to the ground, decaying at
     Dryden's correlation time (quadrature); above it, or with the ceiling at 0, the
     known wind."""
     from paraswarm.coordination.messages import GuidanceRequest
     from paraswarm.wind.dryden import scale_lengths
 
-    agent, xs = _assigned_agent(sc, AgentSettings(planning_wind_ceiling_m=ceiling))
+    agent, xs = _assigned_agent(sc, Settings().replace(phases={"planning_wind_ceiling_m": ceiling}))
     gust = np.array([1.2, -0.7, 0.4])
     agent.wind_estimate = agent.nmpc.wind + gust
     agent.report_data.wind_estimates.append((0.0, *agent.wind_estimate))
@@ -436,16 +443,15 @@ def test_the_observer_hands_the_nmpc_its_gust_decayed_from_the_last_interval(sc,
     """``Agent._observe_wind``: the wind over the next period (the gust decayed over
     ``T``), the gust at the horizon's start (``3T/2``) and Dryden's ``L / V`` at the
     vehicle's height; nothing above the ceiling (the estimate is still made)."""
-    from paraswarm.control.nmpc import NMPCSettings
     from paraswarm.wind.dryden import scale_lengths
 
-    agent, x = _assigned_agent(sc, AgentSettings())
+    agent, x = _assigned_agent(sc, Settings())
     g = np.array([1.0, -0.6, 0.0])
     agent.wind_estimate = agent.nmpc.wind + g
     x[2] = sc.landing.altitude + height
     z = np.array([x[0], x[1], x[2], x[5]])
     obs = agent._observe_wind(5.0, x, np.array([0.5, 0.0]), z)  # no previous measurement: no update
-    if height >= NMPCSettings().wind_observer_ceiling_m:
+    if height >= PhaseSchedule().observer_ceiling_m:
         assert obs is None
         return
     tau = np.array(scale_lengths(height)) / np.hypot(agent.km0.v_h, agent.km0.v_d)
@@ -463,13 +469,10 @@ def test_the_observer_hands_the_nmpc_its_gust_decayed_from_the_last_interval(sc,
 
 @pytest.mark.parametrize("case", ["observer off", "no estimate yet", "eq. 26 estimates the wind"])
 def test_terminal_replans_keep_the_known_wind_without_an_observed_one(sc, case):
-    from paraswarm.control.correction import CorrectionSettings
-    from paraswarm.control.nmpc import NMPCSettings
 
-    settings = {"observer off": AgentSettings(nmpc=NMPCSettings(wind_observer_s=0.0)),
-                "no estimate yet": AgentSettings(),
-                "eq. 26 estimates the wind": AgentSettings(
-                    moving_horizon=CorrectionSettings(estimate_wind=True))}[case]
+    settings = {"observer off": Settings().replace(nmpc={"wind_observer_s": 0.0}),
+                "no estimate yet": Settings(),
+                "eq. 26 estimates the wind": Settings().replace(correction={"estimate_wind": True})}[case]
     agent, x = _assigned_agent(sc, settings)
     agent.wind_estimate = agent.nmpc.wind + np.array([1.0, -0.6, 0.0])
     if case != "no estimate yet":

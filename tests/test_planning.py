@@ -15,6 +15,9 @@ from paraswarm.planning.landing import LandingOCP, LandingProblem, LandingSettin
 from paraswarm.planning.pricing import price_points
 from paraswarm.scenario import load_scenario
 
+#: ``paraswarm plan`` options of the paper's planning comparison: no planning buffer over d_s.
+PAPER_PLANNING = ("--set", "replan.buffer_m=0", "--set", "replan.request_margin_m=0")
+
 TABLE2 = np.array([
     [11.70, 12.74, 12.66, 11.55, 10.52, 10.59],
     [11.47, 12.59, 12.54, 11.36, 10.24, 10.29],
@@ -214,7 +217,8 @@ def test_plan_command_writes_a_consistent_plan(tmp_path):
 
     from paraswarm.cli import main
 
-    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path), "--verify-sensitivity"])
+    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path), "--verify-sensitivity",
+                                    *PAPER_PLANNING])
     assert res.exit_code == 0, res.output + res.stderr
     plan = json.loads((tmp_path / "plan.json").read_text())
     for key in ("landing_points", "cost_matrix", "cost_matrix_resolved", "assignment", "kinematic", "trajectories",

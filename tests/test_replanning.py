@@ -18,6 +18,9 @@ from paraswarm.planning.trajectory import KinematicTrajectory
 from paraswarm.scenario import ScenarioError, load_scenario
 from paraswarm.scenario.generator import generate_mass_drop, landing_points
 
+#: ``paraswarm plan`` options of the paper's planning comparison: no planning buffer over d_s.
+PAPER_PLANNING = ("--set", "replan.buffer_m=0", "--set", "replan.request_margin_m=0")
+
 
 def straight(p0, v, duration, t0=0.0, elements=5):
     """A straight constant-velocity trajectory (the collocation polynomial is exact)."""
@@ -117,7 +120,7 @@ def paper_plan():
 def test_sequential_replanning_removes_the_paper_conflict(paper_plan, form):
     before = detect_conflicts([s.trajectory for s in paper_plan.solutions], 50.0)
     assert not before.clean and before.min_separation_m < 50.0  # the paper: one pair, 32.89 m
-    rp = SequentialReplanner(LandingSettings(avoidance_form=form), ReplanSettings(d_s=50.0))
+    rp = SequentialReplanner(LandingSettings(avoidance_form=form), ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0))
     res = rp.replan(paper_plan.solutions)
     assert res.clean and not res.failures
     # Independent check on a finer clock than the one the replanner used.
@@ -152,7 +155,7 @@ def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_pl
 
 
 def test_failed_subproblems_keep_previous_trajectories(paper_plan):
-    rp = SequentialReplanner(LandingSettings(max_iter=1, avoidance_max_iter=1), ReplanSettings(d_s=50.0, max_passes=2))
+    rp = SequentialReplanner(LandingSettings(max_iter=1, avoidance_max_iter=1), ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0, max_passes=2))
     res = rp.replan(paper_plan.solutions)
     assert res.failures and all(r.kept_previous for r in res.failures)
     assert all(f.status != "Solve_Succeeded" for f in res.failures)
@@ -181,7 +184,7 @@ def test_an_unchanged_subproblem_is_not_posed_again_in_the_round(moves):
         rec = ReplanRecord(k, pass_index, obstacles, True, "stub", 1, 0.0, 1.0, 1.0, False, shortfall_m=0.0)
         return rec, new, 1.0
 
-    res = replan_passes(trajs, [1.0, 2.0], ReplanSettings(d_s=50.0, max_passes=3), solve_one)
+    res = replan_passes(trajs, [1.0, 2.0], ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0, max_passes=3), solve_one)
     assert not res.conflicts_after.clean and res.passes == 3
     if moves:  # pass 2: a re-solves (b moved after a's solve), b not (a did not move); pass 3: neither
         assert calls == [(0, 0), (1, 0), (0, 1)]
@@ -255,7 +258,8 @@ def test_cli_plan_sequential_reports_replanning(tmp_path):
 
     from paraswarm.cli import main
 
-    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path), "--order", "descending"])
+    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path), "--order", "descending",
+                                    *PAPER_PLANNING])
     assert res.exit_code == 0, res.output
     plan = json.loads((tmp_path / "plan.json").read_text())
     assert plan["conflicts_before"] and not plan["conflicts_after"]
@@ -364,7 +368,7 @@ def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):
     """Where eq. 24 can be met the exact l1 penalty returns the hard problem's solution."""
     sols = {}
     for w in (100.0, 0.0):
-        rp = SequentialReplanner(LandingSettings(avoidance_elastic_weight=w), ReplanSettings(d_s=50.0))
+        rp = SequentialReplanner(LandingSettings(avoidance_elastic_weight=w), ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0))
         sols[w] = rp.replan(paper_plan.solutions)
     assert sols[100.0].clean and sols[0.0].clean and sols[100.0].replanned == sols[0.0].replanned
     for i in sols[0.0].replanned:

@@ -87,7 +87,7 @@ def _table1():
 def test_toml_roundtrip():
     sc = load_scenario("paper")
     back = loads_scenario(dumps_scenario(sc))
-    for f in ("name", "seed", "wind", "landing", "vehicle", "rates", "simulation", "parafoils"):
+    for f in ("name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoils"):
         assert getattr(back, f) == getattr(sc, f)
 
 

@@ -50,6 +50,60 @@ def _load(name: str):
         _fail(str(exc))
 
 
+def _settings_options(fn):
+    """``--set`` and ``--settings-from``: the settings tree's command-line boundary."""
+    fn = click.option("--settings-from", "settings_from", type=click.Path(dir_okay=False, path_type=Path),
+                      default=None, help="Start from the settings tree in this file (a run's summary.json, or "
+                                         "TOML as paraswarm settings prints it) instead of the scenario's.")(fn)
+    fn = click.option("--set", "assignments", multiple=True, metavar="SECTION.FIELD=VALUE",
+                      help="Set one setting (repeatable; later wins; paraswarm settings lists them all), "
+                           "e.g. --set nmpc.q_landing=40.")(fn)
+    return fn
+
+
+def _read_settings_file(path: Path):
+    """The settings tree stored in ``path``: a summary's ``settings`` (JSON) or TOML sections."""
+    import json
+    import tomllib
+
+    from .settings import Settings, SettingsError
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        _fail(f"--settings-from {path}: cannot read the file: {exc}")
+    try:
+        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except (ValueError, tomllib.TOMLDecodeError) as exc:
+        _fail(f"--settings-from {path}: not {'JSON' if path.suffix == '.json' else 'TOML'}: {exc}")
+    if path.suffix == ".json":
+        if not isinstance(data, dict) or not isinstance(data.get("settings"), dict):
+            _fail(f"--settings-from {path}: no 'settings' table (give a summary.json that paraswarm run wrote)")
+        data = data["settings"]
+    try:
+        return Settings.from_dict(data, str(path))
+    except SettingsError as exc:
+        _fail(str(exc))
+
+
+def _effective_settings(sc, assignments=(), settings_from: Path | None = None, flags=()):
+    """The settings tree of a command: the scenario's (or ``--settings-from``'s), then the
+    short-form options ``flags`` (``(key, value, option)``), then ``--set``, later winning."""
+    from .settings import SettingsError, parse_assignment
+
+    base = sc.settings if settings_from is None else _read_settings_file(settings_from)
+    try:
+        pairs = [(key, value, option) for key, value, option in flags]
+        pairs += [(*parse_assignment(a), "--set") for a in assignments]
+        tree = base
+        for key, value, source in pairs:
+            tree = tree.merged({key: value}, source)
+        sc.sim_config(tree.sim)  # the simulator's settings against the scenario's rates
+    except (SettingsError, ValueError) as exc:
+        _fail(str(exc))
+    return tree
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="paraswarm")
 def main() -> None:
@@ -111,6 +165,22 @@ def scenario_generate_cmd(n, seed, spacing, altitude, per_stick, points, point_s
         click.echo(f"wrote {out} ({n} parafoils)", err=True)
 
 
+@main.command("settings")
+@click.argument("scenario", required=False)
+@_settings_options
+@click.option("--no-docs", is_flag=True, help="Values only, without the one-line docs.")
+def settings_cmd(scenario, assignments, settings_from, no_docs) -> None:
+    """Print the settings tree as TOML: every section and field with its value and one-line
+    doc; with SCENARIO, --set or --settings-from, the tree those give."""
+    from .settings import Settings
+
+    if scenario is None and not assignments and settings_from is None:
+        tree = Settings()
+    else:
+        tree = _effective_settings(_load(scenario or "paper"), assignments, settings_from)
+    click.echo(tree.to_toml(docs=not no_docs), nl=False)
+
+
 @main.command("trim")
 @click.option("--brake", "delta_s", type=click.FloatRange(0.0, 1.0, max_open=True), default=None,
               help="Symmetric deflection of the glide (default: a table of several).")
@@ -143,8 +213,8 @@ def trim_cmd(delta_s: float | None) -> None:
 @click.option("--dt", type=click.FloatRange(min=0.0, min_open=True), default=0.1, show_default=True,
               help="Sample period, s.")
 @click.option("--intensity", type=click.Choice(["light", "moderate", "severe"], case_sensitive=False),
-              default="light", show_default=True)
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+              default="light", show_default=True, help="Turbulence level (MIL-F-8785C intensity).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the realisation.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="CSV file.")
 def wind_cmd(altitude, airspeed, duration, dt, intensity, seed, out) -> None:
     """Write one Dryden realisation at constant altitude: columns t,u,v,w (m/s, mean-wind axes)."""
@@ -170,18 +240,20 @@ def wind_cmd(altitude, airspeed, duration, dt, intensity, seed, out) -> None:
 @click.option("--brake", type=click.FloatRange(0.0, 1.0), default=None,
               help="Constant symmetric deflection (default: the scenario's vehicle.trim_brake).")
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed.")
-def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None) -> None:
+@_settings_options
+def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None, assignments, settings_from) -> None:
     """Fly SCENARIO open loop at a constant symmetric brake; write trajectories, summary, figure."""
     from .report.figures import trajectories_3d
     from .report.outputs import trajectory_rows, write_json, write_trajectories_csv
     from .sim.simulator import TruthSimulator
 
     sc = _load(scenario)
+    tree = _effective_settings(sc, assignments, settings_from)
     seed = sc.seed if seed is None else seed
     brake = sc.vehicle.trim_brake if brake is None else brake
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    sim = TruthSimulator(sc.vehicle_params(seed), sc.initial_states(), sc.wind_field(seed), sc.sim_config())
+    sim = TruthSimulator(sc.vehicle_params(seed), sc.initial_states(), sc.wind_field(seed), sc.sim_config(tree.sim))
     progress = _Progress()
     complete = True
     try:
@@ -204,6 +276,7 @@ def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None
         "complete": complete,
         "n_parafoils": sc.n,
         "brake": brake,
+        "settings": {"sim": tree.to_dict()["sim"]},
         "touchdown": [[float(s[0]), float(s[1])] for s in sim.touchdown_state],
         "touchdown_time_s": sim.touchdown_time,
         "parafoils": [
@@ -240,42 +313,43 @@ def _cost_table(R, assignment) -> str:
 @click.argument("scenario", default="paper")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
 @click.option("--verify-sensitivity", is_flag=True, help="Also re-solve every (parafoil, point) pair.")
-@click.option("--elements", type=click.IntRange(min=2), default=None, help="Collocation elements (default 30).")
-@click.option("--degree", type=click.IntRange(1, 9), default=None, help="Radau degree (default 3).")
+@click.option("--elements", type=click.IntRange(min=2), default=None, help="Short for --set landing.elements=K.")
+@click.option("--degree", type=click.IntRange(1, 9), default=None, help="Short for --set landing.degree=D.")
 @click.option("--beta", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="l1 penalty weight of the terminal conditions (default 10).")
+              help="Short for --set landing.beta=B (the terminal conditions' l1 weight).")
 @click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned", "none"]),
               default="sequential", show_default=True,
               help="How conflicts are removed: sequential replanning (eq. 22-25), the centralized NLP "
                    "(eq. 8) paired by collocation index as in the paper or on the common clock, or none.")
-@click.option("--order", type=click.Choice(["ascending", "descending", "id", "random"]), default="ascending",
-              show_default=True, help="Replanning order (ascending control energy = the paper).")
-@click.option("--max-passes", type=click.IntRange(min=1), default=3, show_default=True,
-              help="Bound on the replanning passes.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random order.")
-@click.option("--centralized-max-time", type=click.FloatRange(min=0.0, min_open=True), default=120.0,
-              show_default=True, help="IPOPT time limit of the centralized solve, s.")
+@click.option("--order", type=click.Choice(["ascending", "descending", "id", "random"]), default=None,
+              help="Short for --set replan.order=ORDER (ascending control energy = the paper).")
+@click.option("--max-passes", type=click.IntRange(min=1), default=None, help="Short for --set replan.max_passes=P.")
+@click.option("--seed", type=int, default=None, help="Short for --set replan.seed=S (the random order's seed).")
+@click.option("--centralized-max-time", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Short for --set run.centralized_max_time_s=S (IPOPT's limit of the centralized solve).")
+@_settings_options
 def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree, beta, method, order,
-             max_passes, seed, centralized_max_time) -> None:
+             max_passes, seed, centralized_max_time, assignments, settings_from) -> None:
     """Price every landing point by NLP sensitivity, allocate, plan each parafoil (eq. 11-21)
-    and remove conflicts (eq. 22-25, or eq. 8 centralized)."""
+    and remove conflicts (eq. 22-25, or eq. 8 centralized), with the closed loop's settings."""
+    import dataclasses
+
     from .models.kinematic import KinematicModel
     from .planning.conflicts import separation_history
-    from .planning.landing import LandingSettings
     from .planning.plan import make_collision_free, plan_landing
-    from .planning.replanning import ReplanSettings
     from .report.figures import relative_distances, trajectories_3d
     from .report.outputs import write_json
 
     sc = _load(scenario)
-    kw = {}
-    if elements is not None:
-        kw["elements"] = elements
-    if degree is not None:
-        kw["degree"] = degree
-    if beta is not None:
-        kw["beta"] = beta
-    settings = LandingSettings(**kw)
+    flags = [(k, v, o) for k, v, o in (("landing.elements", elements, "--elements"),
+                                       ("landing.degree", degree, "--degree"), ("landing.beta", beta, "--beta"),
+                                       ("replan.order", order, "--order"),
+                                       ("replan.max_passes", max_passes, "--max-passes"),
+                                       ("replan.seed", seed, "--seed"),
+                                       ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time"))
+             if v is not None]
+    tree = _effective_settings(sc, assignments, settings_from, flags)
+    settings = tree.landing
     out.mkdir(parents=True, exist_ok=True)
     x0 = sc.initial_states()
     starts = x0[:, [0, 1, 2, 5]]
@@ -285,13 +359,12 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
     plan = plan_landing(starts, [km] * sc.n, sc.landing.points_array(), center=sc.landing.center,
                         z_f=sc.landing.altitude, psi_f=sc.landing.heading, settings=settings,
                         verify=verify_sensitivity)
-    replan = ReplanSettings(d_s=sc.landing.safety_distance, order=order, max_passes=max_passes, seed=seed)
+    replan = dataclasses.replace(tree.replan, d_s=sc.landing.safety_distance)
+    centralized_max_time = tree.run.centralized_max_time_s
     if method.startswith("centralized"):
         click.echo(f"centralized solve ({method}), time limit {centralized_max_time:g} s ...", err=True)
     make_collision_free(plan, method, replan, settings, centralized_max_time_s=centralized_max_time)
-    data = {"scenario": sc.name, "settings": {"elements": settings.elements, "degree": settings.degree,
-                                              "beta": settings.beta, "d_s": replan.d_s, "order": order,
-                                              "max_passes": max_passes}, **plan.to_dict()}
+    data = {"scenario": sc.name, "method": method, "d_s": replan.d_s, "settings": tree.to_dict(), **plan.to_dict()}
     write_json(out / "plan.json", data)
     rows = []
     for i, tr in enumerate(data["trajectories"]):
@@ -342,56 +415,66 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
 @click.argument("scenario", default="paper")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
               help="Output directory.")
-@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed.")
-@click.option("--jobs", type=click.IntRange(min=0), default=1, show_default=True,
-              help="1: agents in this process; K: K worker processes; 0: one worker per agent.")
+@click.option("--seed", type=click.IntRange(min=0), default=None,
+              help="Override the scenario's seed (with --settings-from, default: the summary's).")
+@click.option("--jobs", type=click.IntRange(min=0), default=None,
+              help="Short for --set run.jobs=K (1: agents in this process; K: K worker processes; 0: one per agent).")
 @click.option("--only", "only", type=click.IntRange(min=1), default=None,
               help="Fly parafoil ID alone (all are priced and allocated).")
-@click.option("--no-correction", is_flag=True, help="Do not correct the kinematic model (eq. 26).")
-@click.option("--estimate-wind", is_flag=True, help="Estimate the constant wind jointly with eq. 26's lambda.")
-@click.option("--no-replan", is_flag=True, help="Detect conflicts but never replan (the paper's Fig. 14).")
+@click.option("--no-correction", is_flag=True, help="Short for --set correction.enabled=false (no eq. 26).")
+@click.option("--estimate-wind", is_flag=True,
+              help="Short for --set correction.estimate_wind=true (eq. 26 also estimates the wind).")
+@click.option("--no-replan", is_flag=True,
+              help="Short for --set run.replanning=false (detect, never replan; the paper's Fig. 14).")
 @click.option("--no-nmpc-separation", is_flag=True,
-              help="The NMPC ignores the neighbours (no reactive separation term; the paper's NMPC).")
+              help="Short for --set run.neighbour_radius_m=0 (the NMPC ignores the neighbours, as the paper's).")
 @click.option("--no-wind-observer", is_flag=True,
-              help="The NMPC predicts, and the terminal re-plans plan, in the known wind only (the paper's), "
-                   "not with the observer's gust in the last 200 m.")
-@click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]),
-              default="sequential", show_default=True, help="The initial collision-free plan.")
-@click.option("--proximity-rule", type=click.Choice(["plan", "distance"]), default="plan", show_default=True,
-              help="Which predicted closings re-plan off schedule: pairs closer than their plans bring them "
-                   "(plan), or every pair predicted inside d_s + buffer (distance).")
+              help="Short for --set nmpc.wind_observer_s=0 (predict and re-plan in the known wind, as the paper).")
+@click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]), default=None,
+              help="Short for --set run.method=METHOD (the initial collision-free plan; default sequential).")
+@click.option("--proximity-rule", type=click.Choice(["plan", "distance"]), default=None,
+              help="Short for --set run.proximity_rule=RULE (which predicted closings re-plan off schedule).")
 @click.option("--compare-centralized", is_flag=True,
-              help="Also solve the centralized baseline at t0 for Table 3 / Fig. 9 (not flown).")
-@click.option("--centralized-max-time", type=click.FloatRange(min=1.0), default=120.0, show_default=True,
-              help="IPOPT time limit of the centralized baseline, s.")
+              help="Short for --set run.compare_centralized=true (solve eq. 8 at t0 for Table 3; not flown).")
+@click.option("--centralized-max-time", type=click.FloatRange(min=1.0), default=None,
+              help="Short for --set run.centralized_max_time_s=S.")
 @click.option("--compare/--no-compare", default=True, show_default=True,
               help="Also fly the same seed without correction and without replanning (Fig. 11, 14).")
 @click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
-              help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart).")
-def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool, estimate_wind: bool,
-            no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method: str, proximity_rule: str,
-            compare_centralized: bool, centralized_max_time: float, compare: bool, verify_pricing: bool) -> None:
+              help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart; "
+                   "run.verify_pricing).")
+@_settings_options
+def run_cmd(scenario: str, out: Path, seed, jobs, only, no_correction: bool, estimate_wind: bool,
+            no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method, proximity_rule,
+            compare_centralized: bool, centralized_max_time, compare: bool, verify_pricing: bool,
+            assignments, settings_from) -> None:
     """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
-    import dataclasses
-
     from .codegen import cache_dir
-    from .control.correction import CorrectionSettings
-    from .coordination.agent import AgentSettings
-    from .loop.coordinated import RunSettings, fly
+    from .loop.comparisons import fly_comparisons
+    from .loop.coordinated import fly
     from .report.run import write_run
 
     sc = _load(scenario)
     if only is not None and only > sc.n:
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
-    seed = sc.seed if seed is None else seed
-    agent = AgentSettings(correction=not no_correction, moving_horizon=CorrectionSettings(estimate_wind=estimate_wind))
-    if no_wind_observer:
-        agent = dataclasses.replace(agent, nmpc=dataclasses.replace(agent.nmpc, wind_observer_s=0.0))
-    settings = RunSettings(agent=agent, replanning=not no_replan, method=method, proximity_rule=proximity_rule,
-                           compare_centralized=compare_centralized, centralized_max_time_s=centralized_max_time,
-                           verify_pricing=verify_pricing, jobs=jobs, only=None if only is None else (only - 1,),
-                           neighbour_radius_m=0.0 if no_nmpc_separation else RunSettings.neighbour_radius_m)
+    flags = [(k, v, o) for k, v, o, given in (
+        ("correction.enabled", False, "--no-correction", no_correction),
+        ("correction.estimate_wind", True, "--estimate-wind", estimate_wind),
+        ("run.replanning", False, "--no-replan", no_replan),
+        ("run.neighbour_radius_m", 0.0, "--no-nmpc-separation", no_nmpc_separation),
+        ("nmpc.wind_observer_s", 0.0, "--no-wind-observer", no_wind_observer),
+        ("run.compare_centralized", True, "--compare-centralized", compare_centralized),
+        ("run.verify_pricing", verify_pricing, "--verify-pricing", True),
+        ("run.jobs", jobs, "--jobs", jobs is not None),
+        ("run.method", method, "--method", method is not None),
+        ("run.proximity_rule", proximity_rule, "--proximity-rule", proximity_rule is not None),
+        ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time",
+         centralized_max_time is not None)) if given]
+    tree = _effective_settings(sc, assignments, settings_from, flags)
+    if seed is None:
+        seed = _summary_seed(settings_from) if settings_from is not None else sc.seed
+    only_ids = None if only is None else (only - 1,)
     out.mkdir(parents=True, exist_ok=True)
     progress = _Progress()
 
@@ -402,31 +485,14 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
                      + (f", guidance {g * 1e3:6.1f} ms" if g is not None else ""), t)
         return cb
 
-    interrupted = False
-    res = fly(sc, seed, settings, progress=show(f"run {sc.name}"), events_path=out / "events.jsonl")
+    res = fly(sc, seed, tree, only=only_ids, progress=show(f"run {sc.name}"), events_path=out / "events.jsonl")
     progress.done()
     interrupted = not res.complete
     companions = {}
     if compare and not interrupted:
-        variants = []
-        if not no_correction:
-            variants.append(("no_correction", dataclasses.replace(settings, agent=dataclasses.replace(
-                agent, correction=False), verify_pricing=False, compare_centralized=False)))
-        if not no_replan and (only is None and sc.n > 1):  # Fig. 14: no collision avoidance in flight at all
-            variants.append(("no_replan", dataclasses.replace(settings, replanning=False, verify_pricing=False,
-                                                              compare_centralized=False, neighbour_radius_m=0.0)))
-        for name, st in variants:
-            c = fly(sc, seed, st, progress=show(f"comparison {name.replace('_', ' ')}"))
-            progress.done()
-            if not c.complete:
-                interrupted = True
-                break
-            companions[name] = c
-    summary = write_run(out, res, sc, companions, extra={
-        "settings": {"correction": not no_correction, "estimate_wind": estimate_wind, "replanning": not no_replan,
-                     "wind_observer": not no_wind_observer,
-                     "nmpc_separation": not no_nmpc_separation,
-                     "method": method, "jobs": jobs, "only": only}})
+        companions, complete = fly_comparisons(sc, seed, tree, only=only_ids, progress=show, done=progress.done)
+        interrupted = not complete
+    summary = write_run(out, res, sc, companions, extra={"settings": tree.to_dict(), "only": only})
     err = summary["max_landing_error_m"]
     click.echo(f"{sc.name}, seed {seed}: {len(res.flown)} parafoils, max landing error "
                f"{err:.2f} m, mean {summary['mean_landing_error_m']:.2f} m; min separation "
@@ -442,6 +508,19 @@ def run_cmd(scenario: str, out: Path, seed, jobs: int, only, no_correction: bool
     if interrupted:
         click.echo("interrupted: the files hold the flight so far (summary complete = false)", err=True)
         sys.exit(130)
+
+
+def _summary_seed(path: Path) -> int:
+    """The seed a summary.json records (``--settings-from`` without ``--seed``)."""
+    import json
+
+    try:
+        seed = json.loads(path.read_text(encoding="utf-8")).get("seed") if path.suffix == ".json" else None
+    except (OSError, ValueError):
+        seed = None
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        _fail(f"--settings-from {path}: no seed recorded there; give --seed N")
+    return seed
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -38,58 +38,11 @@ from scipy.optimize import lsq_linear
 from ..models.kinematic import KinematicModel
 from ..models.params import AERO_COEFFICIENTS, ParafoilParams
 from ..models.trim import glide
+from ..settings import CorrectionSettings
 from ..wind.dryden import intensities, scale_lengths
 
 __all__ = ["CorrectionSettings", "Correction", "correct_model", "SpeedFilter", "speed_prior_std",
            "window_gust_variance"]
-
-
-@dataclass(frozen=True)
-class CorrectionSettings:
-    """Settings of eq. 26.
-
-    Attributes
-    ----------
-    horizon : int
-        ``N_real``, intervals (``N_real + 1`` measurements).
-    q_pos, q_alt : float
-        ``Q_cor`` weights on horizontal position and altitude, 1/m^2.
-    r_lambda : float
-        ``R_cor`` weight on each correction, (s/m)^2 (applied per interval, as in eq. 26).
-    estimate_wind : bool
-        Also estimate the constant wind correction ``(dw_x, dw_y)`` (beyond the paper).
-    r_wind : float
-        Regularisation of the wind correction, (s/m)^2.
-    misfit_std : float
-        Standard deviation (m/s) of a window's estimate in still air (the kinematic
-        model's own misfit to the 6-DOF flight: turn entries, brake transients), the
-        measurement noise floor of :class:`SpeedFilter`.
-    lambda_bound : float or None
-        Bound on ``|lambda_h|`` and ``|lambda_d|`` (m/s), making eq. 26 a box-constrained
-        least-squares problem (beyond the paper): the persistent model error of a 5 %
-        dispersion is a few tenths of a m/s, while a 10 s window in light turbulence
-        above 600 m (sigma 2.2 m/s, 30 s correlation) can suggest +-6 m/s.
-    """
-
-    horizon: int = 10
-    q_pos: float = 1.0
-    q_alt: float = 1.0
-    r_lambda: float = 0.01
-    estimate_wind: bool = False
-    r_wind: float = 0.1
-    misfit_std: float = 0.05
-    lambda_bound: float | None = 0.5
-
-    def __post_init__(self):
-        if self.lambda_bound is not None and not self.lambda_bound > 0:
-            raise ValueError(f"CorrectionSettings.lambda_bound must be positive or None, got {self.lambda_bound}")
-        if self.horizon < 1:
-            raise ValueError(f"CorrectionSettings.horizon must be at least 1, got {self.horizon}")
-        if not self.misfit_std > 0:
-            raise ValueError(f"CorrectionSettings.misfit_std must be positive (m/s), got {self.misfit_std}")
-        for name in ("q_pos", "q_alt", "r_lambda", "r_wind"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"CorrectionSettings.{name} must be >= 0, got {getattr(self, name)}")
 
 
 @dataclass
@@ -149,7 +102,7 @@ def correct_model(model: KinematicModel, measurements, dt: float,
     n = len(rates)
     A_reg = np.vstack([A, np.diag(np.sqrt(n * np.array(reg)))])
     b_reg = np.concatenate([b, np.zeros(len(reg))])
-    if s.lambda_bound is None:
+    if math.isinf(s.lambda_bound):
         theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
     elif not s.estimate_wind:
         # lambda_h enters only the x, y rows and lambda_d only the h rows: two separate

@@ -36,140 +36,9 @@ from ..codegen import Evaluator, compiled
 from ..models.params import ParafoilParams
 from ..models.sixdof import dynamics_functions, rk4_steps
 from ..models.trim import kinematic_speeds, turn_rate_curve
+from ..settings import NMPCSettings
 
 __all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "TurnRateMap"]
-
-
-@dataclass(frozen=True)
-class NMPCSettings:
-    """Settings of the tracking NMPC (eq. 27-31).
-
-    Attributes
-    ----------
-    horizon : int
-        ``N_track``, intervals.
-    period_s : float
-        ``T_track``, s.
-    substeps : int
-        RK4 steps per interval.
-    q_along, q_cross, q_alt, q_psi : float
-        Weights of the horizontal position error along and across the reference
-        heading (1/m^2), altitude (1/m^2) and heading (1/rad^2): ``Q`` of eq. 27 in the
-        reference's path frame. A small along-track weight keeps the controller from
-        trading altitude for speed (the brake sets both); the guidance re-plans absorb
-        along-track errors every period.
-    terminal_factor : float
-        ``Q_f = terminal_factor * Q``.
-    r_delta : float
-        Weight of ``(delta_s, delta_a) - u_ref``.
-    max_iter : int
-        Gauss-Newton iterations per solve.
-    max_time_s : float
-        Wall-time limit of one solve, s.
-    trim_brake : float
-        Symmetric brake of the control reference in straight flight.
-    q_separation : float
-        Weight (1/m^2) of the intrusion ``max(0, separation_m - ||p_l - q_l||)`` of each
-        predicted position ``p_l`` into the sphere of radius ``separation_m`` about each
-        neighbour's position ``q_l``, extrapolated from its measured position and
-        velocity (beyond the paper: a reactive last line of separation at the control
-        rate, on measured states, for the encounters the 0.1 Hz planning sees too late;
-        inactive while every neighbour is predicted farther than ``separation_m``). 0
-        disables.
-    separation_m : float, optional
-        Radius of that sphere, m (required when neighbours are given; an agent sets it to
-        its scenario's ``d_s`` plus a margin).
-    q_energy : float
-        Weight (1/m^2) of the glide-path error ``e_along + G e_h``, ``G`` the nominal
-        trim glide ratio over ground along the reference heading in the solve's wind:
-        where the vehicle would land relative to the reference's landing point. The
-        symmetric brake changes the glide (ground glide ratio into this wind 1.20 at
-        ``delta_s = 0`` to 1.43 at 0.9), which this term lets the controller use.
-    q_landing : float
-        Weight (1/m^2) of the horizontal miss of the predicted touchdown point, where
-        the predicted altitude crosses the landing altitude inside the horizon
-        (interpolated between the two predicted states about the crossing), from the
-        landing point (beyond the paper: in the last ``N_track`` seconds the 6-DOF
-        prediction sees where the vehicle will land, with the turn rates and brake the
-        kinematic plan does not have, while a plan that cannot reach the point any more
-        only says by how much it misses). 0 disables; inactive while the horizon does
-        not reach the ground (but see ``landing_extension_s``). On 10 paper seeds
-        (``bench/paper.py``) 20 lowers the mean landing error from 8.35 to 7.46 m (100:
-        7.23 m, but it would outweigh the separation term's 25 in the last seconds),
-        flights above 100 m unchanged.
-    landing_extension_s : float
-        Where the horizon ends above the ground, but less than this (s of nominal
-        sink) above it, the touchdown point is extrapolated from the horizon's last
-        state along its heading at the nominal trim glide in the solve's wind, so the
-        touchdown term acts this much earlier; its weight ramps from 0 (the
-        extrapolation this long) to full (half as long), fixed per solve from the
-        warm start's prediction. 0: the horizon's own crossing only. 10 paper seeds
-        (``bench/paper.py``): 20 s gives a mean landing error of 6.98 m and a per-seed
-        max of 17.87 m on average (worst 58.45 m), against 7.46 / 21.15 / 80.78 m
-        without (10 s: 7.13 / 18.33 / 58.97; 30 s: 7.51 / 19.42 / 49.64 m, and a pair
-        53 m apart).
-    wind_observer_s : float
-        Time constant (s) of the agent's wind observer (beyond the paper, which
-        predicts in the known wind only): every period the wind that best explains the
-        measured state from the previous one on the nominal model
-        (:meth:`NMPCTracker.explained_wind`; gust and model error alike) is filtered
-        with this time constant, and below ``wind_observer_ceiling_m`` the NMPC
-        predicts with it (:meth:`NMPCTracker.solve`'s ``gust``). 0 disables.
-    wind_observer_ceiling_m : float
-        Height above the landing area below which the estimate is used (the default,
-        200 m, is the guidance's terminal phase: higher up the guidance's re-plans, in
-        the known wind, absorb the gusts, and an NMPC predicting with them there
-        flew worse, see ``docs/reproduction.md``).
-    wind_observer_axes : int
-        2: the horizontal components only (default); 3: with the vertical one (flew
-        worse: the vertical gust decorrelates within seconds near the ground, L_w = h).
-    wind_observer_decay : bool
-        Predict the gust decaying to the known wind at Dryden's correlation times at the
-        vehicle's height (``L_u / V``: 8 s at 30 m, 14 s at 100 m), the conditional mean
-        of a Gauss-Markov gust; False holds it over the horizon.
-    """
-
-    horizon: int = 10
-    period_s: float = 1.0
-    substeps: int = 4
-    q_along: float = 0.0
-    q_cross: float = 1.0
-    q_alt: float = 0.0
-    q_psi: float = 100.0
-    terminal_factor: float = 5.0
-    r_delta: float = 20.0
-    max_iter: int = 2
-    max_time_s: float = 0.5
-    trim_brake: float = 0.5
-    q_energy: float = 2.0
-    q_separation: float = 25.0
-    separation_m: float | None = None
-    q_landing: float = 20.0
-    landing_extension_s: float = 20.0
-    wind_observer_s: float = 3.0
-    wind_observer_ceiling_m: float = 200.0
-    wind_observer_axes: int = 2
-    wind_observer_decay: bool = True
-
-    def __post_init__(self):
-        if self.horizon < 1:
-            raise ValueError(f"NMPCSettings.horizon must be at least 1, got {self.horizon}")
-        if not self.period_s > 0:
-            raise ValueError(f"NMPCSettings.period_s must be positive (s), got {self.period_s}")
-        if self.substeps < 1:
-            raise ValueError(f"NMPCSettings.substeps must be at least 1, got {self.substeps}")
-        for name in ("q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
-                     "q_separation", "q_landing", "landing_extension_s", "wind_observer_s",
-                     "wind_observer_ceiling_m"):
-            if not getattr(self, name) >= 0:  # NaN too
-                raise ValueError(f"NMPCSettings.{name} must be >= 0, got {getattr(self, name)}")
-        if self.separation_m is not None and not self.separation_m > 0:
-            raise ValueError(f"NMPCSettings.separation_m must be positive (m), got {self.separation_m}")
-        if type(self.wind_observer_axes) is not int or self.wind_observer_axes not in (2, 3):
-            raise ValueError("NMPCSettings.wind_observer_axes must be 2 (horizontal) or 3 (with the vertical), "
-                             f"got {self.wind_observer_axes}")
-        if not 0.0 <= self.trim_brake < 1.0:
-            raise ValueError(f"NMPCSettings.trim_brake must lie in [0, 1), got {self.trim_brake}")
 
 
 class TurnRateMap:
@@ -220,21 +89,38 @@ class NMPCTracker:
         The controller's model (the NOMINAL vehicle, not the flown one).
     wind : tuple
         The known constant wind (ground frame, m/s).
+    period_s : float
+        ``T_track``, s (the scenario's control period).
+    trim_brake : float
+        Symmetric brake of the control reference in straight flight (the scenario's
+        planning trim).
+    separation_m : float, optional
+        Radius of the separation sphere about each neighbour, m (required when
+        :meth:`solve` is given neighbours; an agent takes ``d_s +
+        NMPCSettings.separation_margin_m``).
     """
 
     def __init__(self, settings: NMPCSettings | None = None, params: ParafoilParams | None = None,
-                 wind=(0.0, 0.0, 0.0)):
+                 wind=(0.0, 0.0, 0.0), *, period_s: float = 1.0, trim_brake: float = 0.5,
+                 separation_m: float | None = None):
         self.settings = s = settings or NMPCSettings()
+        if not period_s > 0:
+            raise ValueError(f"NMPCTracker: period_s must be positive (s), got {period_s}")
+        if not 0.0 <= trim_brake < 1.0:
+            raise ValueError(f"NMPCTracker: trim_brake must lie in [0, 1), got {trim_brake}")
+        if separation_m is not None and not separation_m > 0:
+            raise ValueError(f"NMPCTracker: separation_m must be positive (m), got {separation_m}")
+        self.period_s, self.trim_brake, self.separation_m = float(period_s), float(trim_brake), separation_m
         self.params = params or ParafoilParams()
         self.wind = np.asarray(wind, dtype=float)
-        self.turn_map = TurnRateMap(self.params, s.trim_brake)
+        self.turn_map = TurnRateMap(self.params, self.trim_brake)
         N = s.horizon
         f = dynamics_functions().f_sa
         pv = ca.DM(self.params.to_vector())
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 2)
         w = ca.SX.sym("w", 3)
-        xk = rk4_steps(f, x, u, w, pv, s.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
+        xk = rk4_steps(f, x, u, w, pv, self.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
         step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
         self._step = Evaluator(compiled(step_sx))
         self._step_w = Evaluator(compiled(ca.Function("nmpc_step_w", [x, u, w], [xk, ca.jacobian(xk, w)])))
@@ -262,7 +148,7 @@ class NMPCTracker:
         horizon = ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)])
         self._horizon = Evaluator(compiled(horizon))
         self._horizon_value = Evaluator(compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)])))
-        ks = kinematic_speeds(self.params, s.trim_brake)
+        ks = kinematic_speeds(self.params, self.trim_brake)
         self._vh, self._vd = ks.v_h, ks.v_d
         q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi, s.q_energy])
         self._sq = np.sqrt(q)
@@ -359,8 +245,8 @@ class NMPCTracker:
         if landing is not None and s.q_landing > 0:
             self._land = (np.asarray(x0, dtype=float)[:3].copy(), np.asarray(landing, dtype=float).ravel()[:3])
         if neighbours is not None and s.q_separation > 0:
-            if s.separation_m is None:
-                raise ValueError("NMPCTracker.solve: neighbours given but NMPCSettings.separation_m is not set")
+            if self.separation_m is None:
+                raise ValueError("NMPCTracker.solve: neighbours given but the tracker has no separation_m")
             nb = np.asarray(neighbours, dtype=float).reshape(-1, N, 3)
             self._nb = nb if nb.shape[0] else None
         ref = np.array(ref_states, dtype=float).reshape(N, 4)
@@ -509,10 +395,10 @@ class NMPCTracker:
         diff = pos[None, :, :] - self._nb  # (K, N, 3)
         dist = np.maximum(np.linalg.norm(diff, axis=2), 1e-6)
         w = math.sqrt(s.q_separation)
-        r = (w * np.maximum(s.separation_m - dist, 0.0)).ravel()
+        r = (w * np.maximum(self.separation_m - dist, 0.0)).ravel()
         if dP is None:
             return r, None
-        active = (dist < s.separation_m)[..., None]
+        active = (dist < self.separation_m)[..., None]
         g = np.where(active, -w * diff / dist[..., None], 0.0)  # d r / d p_l, (K, N, 3)
         dpos = dP.reshape(N, 4, -1)[:, :3, :]  # (N, 3, 2N)
         return r, np.einsum("knc,ncj->knj", g, dpos).reshape(-1, dP.shape[1])
@@ -546,7 +432,7 @@ class NMPCTracker:
     def _gust(self, gust, tau) -> None:
         """The current solve's wind on each interval, ``_W`` (3, N), and the gust's part
         of the touchdown term's extension, ``_drift`` (``None``: no gust)."""
-        N, T = self.settings.horizon, self.settings.period_s
+        N, T = self.settings.horizon, self.period_s
         self._W = np.tile(self.wind[:, None], (1, N))
         self._drift = None
         if gust is None:

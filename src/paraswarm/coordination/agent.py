@@ -17,161 +17,25 @@ import dataclasses
 import functools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.correction import CorrectionSettings, SpeedFilter, correct_model, speed_prior_std
-from ..control.nmpc import NMPCSettings, NMPCTracker
+from ..control.correction import SpeedFilter, correct_model, speed_prior_std
+from ..control.nmpc import NMPCTracker
 from ..models.kinematic import KinematicModel
 from ..models.params import ParafoilParams
 from ..models.sixdof import controls_sa_to_lr
 from ..models.trim import kinematic_speeds
-from ..planning.landing import LandingOCP, LandingProblem, LandingSettings, LandingSolution
+from ..planning.landing import LandingOCP, LandingProblem, LandingSolution
 from ..planning.plan import price_row, solve_assigned
 from ..planning.replanning import AvoidanceSolver
+from ..settings import Settings
 from ..wind.dryden import Intensity, scale_lengths
 from .messages import (AgentReport, Command, ControlRequest, CostRow, GuidanceRequest, LandingPointMsg,
                        PriceRequest, ReplanRequest, TrajectoryMsg)
 
-__all__ = ["Agent", "AgentSettings", "AgentSpec", "reference_states"]
-
-
-#: The range reserve of an agent flying among others (``AgentSettings.range_reserve`` None).
-COORDINATED_RANGE_RESERVE = 0.05
-
-
-@dataclass(frozen=True)
-class AgentSettings:
-    """Settings of an agent's guidance and control.
-
-    Attributes
-    ----------
-    guidance_period_s : float
-        Re-planning period (1 / f_guide), s; ``None`` takes the scenario's.
-    terminal_altitude_m, terminal_period_s : float
-        Below this altitude the guidance re-plans every ``terminal_period_s`` instead
-        (beyond the paper: the last seconds decide the landing error, and a 10 s old
-        plan has absorbed up to 10 s of gusts). 2 s lands as well as 1 s (10 paper
-        seeds: mean 8.36 m against 8.40, per-seed max mean 22.72 m against 22.66)
-        with a third fewer guidance solves. From 200 m instead of 150 m (with the
-        NMPC's touchdown term): mean 6.72 m against 6.98, per-seed max mean 16.52 m
-        against 17.87 (250 m: 6.67 / 15.53 m, but a real-time factor below 9 on seed 2).
-    altitude_sync : bool
-        Sample the reference for the NMPC at the times where its altitude equals the
-        vehicle's (the kinematic altitude is linear in time, so the reference is as
-        much a function of altitude): a gust that changes the sink rate then shifts
-        the vehicle along its path instead of making it chase a clock (beyond the
-        paper, which samples at ``t_n + l T``).
-    range_reserve : float, optional
-        Fraction by which the guidance re-plans shorten the horizontal speed of the
-        (corrected) kinematic model (beyond the paper). A plan that reaches the point
-        exactly has no reserve, and a gust that costs range makes the point unreachable
-        for good; a plan with a reserve turns it into path (S-turns) as the re-plans
-        come, and the reserve shrinks with the remaining range. It tapers linearly from
-        ``reserve_full_altitude_m`` to zero at ``terminal_altitude_m`` (a surplus left
-        for the last seconds cannot be turned away at the planner's turn radius).
-        Undershoot is what a gust makes unrecoverable (the brake extends the glide by
-        at most 13 %), and avoidance detours spend range: on 10 paper seeds
-        (``bench/paper.py``) 5 % gives a mean landing error of 8.40 m against 12.05 m
-        without (10 % overshoots instead). A parafoil flown alone makes no detours, and
-        there the released reserve is surplus found too late: one parafoil alone, light
-        turbulence, 20 seeds (``bench/closed_loop.py``), mean / max 6.05 / 17.81 m
-        without it against 7.99 / 21.63 m with 5 %. ``None`` (default):
-        :data:`COORDINATED_RANGE_RESERVE` when the agent flies among others, 0 when it
-        flies alone (``AgentSpec.alone``).
-    correction : bool
-        Apply eq. 26 before each re-plan.
-    correction_start_s : float
-        Measurements before this time (the release transient, where the vehicle settles
-        into its glide in the wind) are not used by eq. 26.
-    correction_gain : float or None
-        How the windows' estimates are combined. A number: each window's estimate moves
-        the correction in use by this fraction (1: the paper, each window alone; the
-        default 0.1 is an exponential filter with ~100 s of memory). ``None``: the
-        noise-aware filter :class:`~paraswarm.control.correction.SpeedFilter` (beyond
-        the paper), which weighs each window against the gust it averages (Dryden at
-        the vehicle's altitude, the scenario's level) and the model error the vehicle's
-        stated dispersion allows (``AgentSpec.aero_dispersion``). In light turbulence it
-        keeps the correction within +-0.02 m/s (the windows are gust): one parafoil
-        alone, 20 seeds (``bench/closed_loop.py``), mean / max landing error 6.21 /
-        17.75 m against 7.67 / 17.69 m with 0.1 and 6.17 / 17.86 m without correction;
-        but the coordinated loop flew worse with it on the 10 paper seeds
-        (``bench/paper.py --noise-aware-correction``: mean / per-seed max mean / worst
-        7.51 / 18.22 / 55.76 m, worst separation 57.98 m, seed 9 at 8.9x real time,
-        against 6.88 / 17.16 / 53.53 m, 61.41 m and 10.9x, with the distance-triggered
-        proximity re-plans of the time; a first version flew a pair at 38 m; over seeds
-        1-20 10.02 / 29.73 / 102.28 m against 9.60 / 27.77 / 117.89), as it does without
-        correction (the gust-driven corrections happen to help seeds 3 and 5 there), so
-        it is not the default.
-    correction_floor_m : float
-        Below this altitude the last correction is kept: the final manoeuvres (turns
-        flown partly with less brake, which sinks faster) are not the steady glide
-        eq. 26 fits, and their windows mislead it.
-    close_altitude : bool
-        Spread a re-plan's terminal altitude miss (the point unreachable at the planned
-        glide) over its remaining span in the NMPC's reference, so that the NMPC's
-        glide-path term (``NMPCSettings.q_energy``) brakes or releases for it.
-    terminal_lookahead : bool
-        Switch to ``terminal_period_s`` as soon as the next regular re-plan would come
-        below ``terminal_altitude_m`` (otherwise up to a guidance period of descent
-        passes without a re-plan there).
-    brake_aware_correction : bool
-        Eq. 26 compares the measurements with the nominal glide at the symmetric brake
-        actually applied on each interval (known commands, nominal model), so that
-        lambda estimates the model error and not the NMPC's glide-path braking.
-    terminal_turn_factor : float
-        Below the terminal altitude the planner's ``psi_dot_max`` is scaled by this
-        (the NMPC turns harder at lower brake than the trim's ``turn_fraction``).
-    nmpc_separation_margin_m : float
-        The NMPC keeps its predicted positions out of a sphere of ``d_s`` plus this
-        (m) about each neighbour's extrapolated position
-        (:attr:`~paraswarm.control.nmpc.NMPCSettings.q_separation`).
-    planning_wind_ceiling_m : float
-        Below this height above the landing area (m) the guidance re-plans in the
-        horizontal wind the NMPC's observer expects over the rest of the flight
-        (:attr:`~paraswarm.control.nmpc.NMPCSettings.wind_observer_s`; its gust decaying
-        at Dryden's correlation time, averaged over the time left to the ground) instead
-        of the known wind, so that plan and tracker predict in the same air (beyond the
-        paper). 0 plans in the known wind throughout. One parafoil alone, light, 20
-        seeds (``bench/closed_loop.py``), mean / max without correction: 4.24 / 14.54 m
-        against 5.03 / 18.18 m with the NMPC's observer alone (400 m: 5.47 / 16.55; 800 m:
-        6.56 / 26.14 m); coordinated it is neutral (see ``docs/reproduction.md``).
-    nmpc, moving_horizon, landing : settings of the layers.
-    """
-
-    guidance_period_s: float | None = None
-    terminal_altitude_m: float = 200.0
-    terminal_period_s: float = 2.0
-    altitude_sync: bool = True
-    range_reserve: float | None = None
-    reserve_full_altitude_m: float = 400.0
-    correction: bool = True
-    correction_start_s: float = 15.0
-    correction_floor_m: float = 400.0
-    correction_gain: float | None = 0.1
-    close_altitude: bool = True
-    terminal_lookahead: bool = True
-    brake_aware_correction: bool = True
-    terminal_turn_factor: float = 1.25
-    nmpc_separation_margin_m: float = 20.0
-    planning_wind_ceiling_m: float = 200.0
-    nmpc: NMPCSettings = field(default_factory=NMPCSettings)
-    moving_horizon: CorrectionSettings = field(default_factory=CorrectionSettings)
-    landing: LandingSettings = field(default_factory=LandingSettings)
-
-    def __post_init__(self):
-        if self.range_reserve is not None and not 0.0 <= self.range_reserve < 1.0:
-            raise ValueError(f"AgentSettings.range_reserve must lie in [0, 1), got {self.range_reserve}")
-        if self.correction_gain is not None and not 0.0 < self.correction_gain <= 1.0:
-            raise ValueError(f"AgentSettings.correction_gain must lie in (0, 1] or be None (the noise-aware "
-                             f"filter), got {self.correction_gain}")
-        if self.nmpc_separation_margin_m < 0:
-            raise ValueError("AgentSettings.nmpc_separation_margin_m must be >= 0 (m), "
-                             f"got {self.nmpc_separation_margin_m}")
-        if not self.planning_wind_ceiling_m >= 0:
-            raise ValueError("AgentSettings.planning_wind_ceiling_m must be >= 0 (m; 0 plans in the known wind), "
-                             f"got {self.planning_wind_ceiling_m}")
+__all__ = ["Agent", "AgentSpec", "reference_states"]
 
 
 @dataclass(frozen=True)
@@ -183,7 +47,9 @@ class AgentSpec:
     ----------
     agent : int
         0-based id.
-    settings : AgentSettings
+    settings : Settings
+        The settings tree (the agent reads ``landing``, ``nmpc``, ``correction``,
+        ``guidance`` and ``phases``).
     wind_speed : float
         The known constant wind along +x, m/s.
     trim_brake, turn_fraction : float
@@ -195,13 +61,12 @@ class AgentSpec:
     control_period_s, guidance_period_s : float
         T_track and the guidance period, s.
     safety_distance : float
-        d_s, m (the NMPC's separation sphere is ``d_s + AgentSettings.nmpc_separation_margin_m``
-        unless ``NMPCSettings.separation_m`` is set).
+        d_s, m (the NMPC's separation sphere is ``d_s + NMPCSettings.separation_margin_m``).
     alone : bool
-        The agent's vehicle is the only one flown (``AgentSettings.range_reserve``).
+        The agent's vehicle is the only one flown (``GuidanceSettings.range_reserve_alone``).
     turbulence : str
         The turbulence level the flight is forecast to meet (the scenario's), for the
-        noise-aware correction filter (``AgentSettings.correction_gain=None``).
+        noise-aware correction filter (``CorrectionSettings.filter``).
     aero_dispersion : float
         The stated 3-sigma dispersion of the vehicle's aerodynamic coefficients (the
         scenario's), that filter's prior on the model error. The defaults (no
@@ -211,7 +76,7 @@ class AgentSpec:
     """
 
     agent: int
-    settings: AgentSettings
+    settings: Settings
     wind_speed: float
     trim_brake: float
     turn_fraction: float
@@ -278,19 +143,16 @@ def _toolkit(spec: AgentSpec):
     the same settings (they are stateless between solves; each agent keeps its own
     NMPC warm start)."""
     s = spec.settings
-    key = (s.landing, s.nmpc, s.nmpc_separation_margin_m, spec.trim_brake, spec.control_period_s, spec.wind_speed,
-           spec.safety_distance)
+    key = (s.landing, s.nmpc, spec.trim_brake, spec.control_period_s, spec.wind_speed, spec.safety_distance)
     if key not in _TOOLKITS:
         ocp = LandingOCP(s.landing)
         # Set-up, not solve time: the solver the guidance and the assignment start from
         # (a primal guess) and the pricing's KKT solve; the warm-start instance is only
         # a fallback's and is built if one is ever needed.
         ocp.solver, ocp.kkt_sensitivity  # noqa: B018
-        sep = s.nmpc.separation_m if s.nmpc.separation_m is not None else \
-            spec.safety_distance + s.nmpc_separation_margin_m
-        nmpc_settings = dataclasses.replace(s.nmpc, trim_brake=spec.trim_brake, period_s=spec.control_period_s,
-                                            separation_m=sep)
-        nmpc = NMPCTracker(nmpc_settings, ParafoilParams(), wind=(spec.wind_speed, 0.0, 0.0))
+        nmpc = NMPCTracker(s.nmpc, ParafoilParams(), wind=(spec.wind_speed, 0.0, 0.0),
+                           period_s=spec.control_period_s, trim_brake=spec.trim_brake,
+                           separation_m=spec.safety_distance + s.nmpc.separation_margin_m)
         _TOOLKITS[key] = (ocp, AvoidanceSolver(s.landing), nmpc)
     return _TOOLKITS[key]
 
@@ -313,7 +175,7 @@ class Agent:
         self.ocp, self.avoidance, proto = _toolkit(spec)
         self.nmpc = proto.fresh()
         self.T = spec.control_period_s
-        self.Tg = s.guidance_period_s or spec.guidance_period_s
+        self.Tg = spec.guidance_period_s
         self.ref: LandingSolution | None = None
         self.center_ref: LandingSolution | None = None
         self.pricing = None
@@ -326,11 +188,11 @@ class Agent:
         self.next_guidance = self.Tg
         self.report_data = AgentReport(agent=self.id)
         self.speed_filter = None
-        if s.correction and s.correction_gain is None:
+        c = s.correction
+        if c.enabled and c.filter == "noise-aware":
             self.speed_filter = SpeedFilter(speed_prior_std(spec.aero_dispersion, spec.trim_brake), spec.turbulence,
-                                            math.hypot(self.km0.v_h, self.km0.v_d),
-                                            s.moving_horizon.horizon * spec.control_period_s,
-                                            s.moving_horizon.misfit_std)
+                                            math.hypot(self.km0.v_h, self.km0.v_d), c.horizon * spec.control_period_s,
+                                            c.misfit_std)
 
     # ------------------------------------------------------------------ helpers
     def _observe(self, t: float, x) -> np.ndarray:
@@ -401,23 +263,22 @@ class Agent:
 
         A failed solve keeps the previous reference (``success`` False in the reply).
         """
-        s, sp = self.settings, self.spec
+        g, ph, sp = self.settings.guidance, self.settings.phases, self.spec
         t = float(req.t)
         z = self._observe(t, req.x)
         sink = self.model.v_d + self.model.lambda_d
-        ahead = sink * self.Tg if s.terminal_lookahead else 0.0  # where the next regular update would come
-        low = z[2] - sp.z_f - ahead < s.terminal_altitude_m
+        ahead = sink * self.Tg if g.terminal_lookahead else 0.0  # where the next regular update would come
+        low = z[2] - sp.z_f - ahead < ph.terminal_m
         if req.scheduled:  # eq. 26 belongs to the guidance period (its filter's memory is in periods)
-            self.next_guidance = t + (s.terminal_period_s if low else self.Tg)
+            self.next_guidance = t + (g.terminal_period_s if low else self.Tg)
             self._correct(z)
         t0 = time.perf_counter()
-        above = z[2] - sp.z_f - s.terminal_altitude_m
-        taper = float(np.clip(above / max(s.reserve_full_altitude_m - s.terminal_altitude_m, 1e-9), 0.0, 1.0))
-        reserve = s.range_reserve if s.range_reserve is not None else \
-            (0.0 if sp.alone else COORDINATED_RANGE_RESERVE)
+        above = z[2] - sp.z_f - ph.terminal_m
+        taper = float(np.clip(above / max(ph.reserve_full_m - ph.terminal_m, 1e-9), 0.0, 1.0))
+        reserve = g.range_reserve_alone if sp.alone else g.range_reserve
         plan_model = dataclasses.replace(self.model, v_h=self.model.v_h * (1.0 - reserve * taper))
-        if low and s.terminal_turn_factor != 1.0:
-            plan_model = dataclasses.replace(plan_model, psi_dot_max=plan_model.psi_dot_max * s.terminal_turn_factor)
+        if low and g.terminal_turn_factor != 1.0:
+            plan_model = dataclasses.replace(plan_model, psi_dot_max=plan_model.psi_dot_max * g.terminal_turn_factor)
         wind = self._planning_wind(z, sink)
         if wind is not None:
             plan_model = dataclasses.replace(plan_model, w_x=wind[0], w_y=wind[1])
@@ -440,7 +301,7 @@ class Agent:
         """The horizontal wind over the rest of the flight expected from the observer's
         estimate (its deviation from the known wind decaying at Dryden's correlation
         time, averaged over the time left to the ground at ``sink``), or ``None`` above
-        the ceiling (``planning_wind_ceiling_m``), with the observer off, before its first
+        the ceiling (``PhaseSchedule.planning_wind_ceiling_m``), with the observer off, before its first
         estimate, or when eq. 26 estimates the wind itself
         (``CorrectionSettings.estimate_wind``: its model carries that estimate). The
         correlation time is the one at the current height (it shortens during the
@@ -448,8 +309,8 @@ class Agent:
         and this wind may both carry part of the same model error."""
         ns = self.settings.nmpc
         height = z[2] - self.spec.z_f
-        if not ns.wind_observer_s > 0 or height >= self.settings.planning_wind_ceiling_m \
-                or not self.report_data.wind_estimates or self.settings.moving_horizon.estimate_wind:
+        if not ns.wind_observer_s > 0 or height >= self.settings.phases.planning_wind_ceiling_m \
+                or not self.report_data.wind_estimates or self.settings.correction.estimate_wind:
             return None
         g = (self.wind_estimate - self.nmpc.wind)[:2]
         left = max(height, 0.0) / max(sink, 1e-6)
@@ -465,27 +326,27 @@ class Agent:
 
     def _correct(self, z) -> None:
         """Eq. 26 on the last N_real + 1 usable measurements, filtered across windows."""
-        s, sp = self.settings, self.spec
-        if not s.correction or z[2] - sp.z_f < s.correction_floor_m:
+        c, sp = self.settings.correction, self.spec
+        if not c.enabled or z[2] - sp.z_f < self.settings.phases.correction_floor_m:
             return
-        usable = [(tm, m) for (tm, m) in self.meas if tm >= s.correction_start_s - 1e-9]
+        usable = [(tm, m) for (tm, m) in self.meas if tm >= c.start_s - 1e-9]
         if len(usable) < 3:
             return
-        recent = usable[-(s.moving_horizon.horizon + 1):]
+        recent = usable[-(c.horizon + 1):]
         window = np.array([m for _, m in recent])
         offsets = None
-        if s.brake_aware_correction:  # the nominal glide at the brake held over each interval
+        if c.brake_aware:  # the nominal glide at the brake held over each interval
             b, vh, vd = _glide_table()
             ds = np.array([self.applied.get(round(tm, 6), self.spec.trim_brake) for tm, _ in recent[:-1]])
             offsets = np.column_stack([np.interp(ds, b, vh) - self.km0.v_h, np.interp(ds, b, vd) - self.km0.v_d])
-        corr = correct_model(self.km0, window, self.T, s.moving_horizon, speed_offsets=offsets)
+        corr = correct_model(self.km0, window, self.T, c, speed_offsets=offsets)
         self.report_data.correction_times_s.append(corr.solve_time_s)
         self.report_data.correction_t.append(self.meas[-1][0])
         if self.speed_filter is not None:  # the windows weighed against the gust they average
             lam_h, lam_d = self.speed_filter.update(self.meas[-1][0], z[2] - sp.z_f, corr.lambda_h, corr.lambda_d,
                                                     window_s=recent[-1][0] - recent[0][0])
         else:
-            g = s.correction_gain  # fixed filter across windows (1 = each window alone)
+            g = c.gain  # fixed filter across windows (1 = each window alone)
             lam_h = self.model.lambda_h + g * (corr.lambda_h - self.model.lambda_h)
             lam_d = self.model.lambda_d + g * (corr.lambda_d - self.model.lambda_d)
         self.model = dataclasses.replace(corr.model, lambda_h=lam_h, lambda_d=lam_d)
@@ -513,7 +374,7 @@ class Agent:
         period (the paper's timing); a failed or late solve applies the shifted previous
         solution (the tracker's own fallback) and is counted.
         """
-        s, T, N = self.settings, self.T, self.settings.nmpc.horizon
+        g, T, N = self.settings.guidance, self.T, self.settings.nmpc.horizon
         t = float(req.t)
         x = np.asarray(req.x, dtype=float)
         z = self._observe(t, x)
@@ -525,8 +386,8 @@ class Agent:
         obs = self._observe_wind(t, x, u_now, z)
         x_pred = self.nmpc.predict(x, u_now, None if obs is None else obs[0])
         t_ref = t + T
-        ca_ = s.close_altitude
-        if s.altitude_sync:  # the reference time whose altitude is the predicted one
+        ca_ = g.close_altitude
+        if g.altitude_sync:  # the reference time whose altitude is the predicted one
             h_ref = reference_states(ref, t_ref, ca_)[0, 2]
             sink = ref.problem.model.v_d + ref.problem.model.lambda_d
             t_ref = float(max(t_ref + (h_ref - x_pred[2]) / sink, ref.trajectory.t0))
@@ -558,7 +419,7 @@ class Agent:
         period, gust at the horizon's start, correlation times)``, the gust the
         estimate's deviation from the known wind decayed at the Dryden correlation
         times at the vehicle's height (``L / V``, nominal airspeed); ``None`` when the
-        observer is off or the vehicle above ``wind_observer_ceiling_m``.
+        observer is off or the vehicle above ``PhaseSchedule.observer_ceiling_m``.
 
         The decay is counted from the last interval's middle (``t - T/2``: lags ``T``
         for the next period, ``3T/2`` to the horizon's start), as if the filtered
@@ -577,7 +438,7 @@ class Agent:
             self.report_data.wind_estimates.append((t, *map(float, self.wind_estimate)))
         self._last_control = (t, x.copy(), np.array(u_now, dtype=float))
         height = z[2] - self.spec.z_f
-        if height >= ns.wind_observer_ceiling_m:
+        if height >= self.settings.phases.observer_ceiling_m:
             return None
         g = self.wind_estimate - self.nmpc.wind
         tau = self._gust_times(height) if ns.wind_observer_decay else np.full(3, np.inf)

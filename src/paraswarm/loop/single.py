@@ -14,15 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..coordination.agent import AgentSettings
 from ..planning.trajectory import KinematicTrajectory
 from ..sim.simulator import TruthSimulator
-from .coordinated import RunSettings, fly
+from ..settings import Settings
+from .coordinated import fly
 
-__all__ = ["LoopSettings", "SingleRun", "fly_single"]
-
-#: The settings of one parafoil's loop are its agent's.
-LoopSettings = AgentSettings
+__all__ = ["SingleRun", "fly_single"]
 
 
 @dataclass
@@ -48,13 +45,12 @@ class SingleRun:
     complete: bool = True
 
 
-def fly_single(sc, parafoil: int, seed: int | None = None, settings: AgentSettings | None = None,
-               progress=None, turbulence_band_m: tuple[float, float] = (0.0, float("inf"))) -> SingleRun:
+def fly_single(sc, parafoil: int, seed: int | None = None, settings: Settings | None = None,
+               progress=None) -> SingleRun:
     """Fly parafoil ``parafoil`` (0-based) of scenario ``sc`` alone through the closed loop.
 
-    ``progress(t, h, nmpc_solve_s)`` is called after each control period;
-    ``turbulence_band_m`` confines the turbulence to an altitude band (a diagnostic:
-    :attr:`~paraswarm.loop.coordinated.RunSettings.turbulence_band_m`).
+    ``settings`` is the settings tree (default: the defaults); ``progress(t, h,
+    nmpc_solve_s)`` is called after each control period.
     """
     if not 0 <= parafoil < sc.n:
         raise ValueError(f"parafoil index {parafoil + 1} is outside 1..{sc.n}")
@@ -62,8 +58,7 @@ def fly_single(sc, parafoil: int, seed: int | None = None, settings: AgentSettin
     if progress is not None:
         def cb(t, airborne, info):
             progress(t, info["altitude_m"].get(parafoil, sc.landing.altitude), info.get("nmpc_max_s", math.nan))
-    run = fly(sc, seed, RunSettings(agent=settings or AgentSettings(), only=(parafoil,),
-                                    turbulence_band_m=turbulence_band_m), progress=cb)
+    run = fly(sc, seed, settings, only=(parafoil,), progress=cb)
     rep = run.reports[parafoil] if run.reports else None
     err = float(run.landing_error_m[0])
     return SingleRun(parafoil=parafoil, landing_point=run.assigned_points[0], touchdown=run.touchdown[0],

@@ -235,7 +235,7 @@ def make_collision_free(plan: LandingPlan, method: str = "sequential", replan: R
     costs = [s.control_energy for s in plan.solutions]
     trajs = [s.trajectory for s in plan.solutions]
     t0 = time.perf_counter()
-    before = detect_conflicts(trajs, replan.d_s, replan.clock_dt, costs)
+    before = detect_conflicts(trajs, replan.d_plan, replan.clock_dt, costs)  # d_s + the planning buffer
     t_detect = time.perf_counter() - t0
     plan.method = method
     plan.conflicts_before = before
@@ -255,7 +255,7 @@ def make_collision_free(plan: LandingPlan, method: str = "sequential", replan: R
                              "failures": [r.to_dict() for r in res.failures], "d_s": replan.d_s,
                              "clean": res.clean}
     else:
-        res = plan_centralized(plan.solutions, replan.d_s, aligned=(method == "centralized-aligned"),
+        res = plan_centralized(plan.solutions, replan.d_plan, aligned=(method == "centralized-aligned"),
                                settings=settings, max_time_s=centralized_max_time_s, clock_dt=replan.clock_dt)
         if res.success:
             plan.solutions = res.solutions

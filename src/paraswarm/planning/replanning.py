@@ -27,97 +27,13 @@ from typing import Callable
 
 import numpy as np
 
+from ..settings import ORDERS, ReplanSettings
 from .conflicts import ConflictReport, detect_conflicts, min_distances_to
 from .landing import LandingOCP, LandingSettings, LandingSolution
 from .trajectory import KinematicTrajectory
 
 __all__ = ["ORDERS", "AvoidanceSolver", "PassResult", "ReplanRecord", "ReplanResult", "ReplanSettings",
            "SequentialReplanner", "replan_order", "replan_passes"]
-
-#: Replanning orders: the paper's ascending control energy, and alternatives.
-ORDERS = ("ascending", "descending", "id", "random")
-
-
-@dataclass(frozen=True)
-class ReplanSettings:
-    """Settings of the sequential replanning.
-
-    Attributes
-    ----------
-    d_s : float
-        Safety distance, m.
-    clock_dt : float
-        Period of the dense absolute clock of the conflict checks, s.
-    max_passes : int
-        Bound on the replanning passes.
-    order : str
-        One of :data:`ORDERS`.
-    seed : int
-        Seed of the ``random`` order.
-    relevance_radius_m : float
-        Others farther than this from a parafoil's current trajectory at all common
-        times are not frozen into its problem.
-    skip_resolved : bool
-        Skip a parafoil whose conflicts were removed by earlier replans in the pass.
-    buffer_m : float
-        Planning buffer: conflicts are detected and removed at ``d_s + buffer_m``
-        (:attr:`d_plan`) so that the flown vehicles, which stray from their plans
-        between guidance updates, keep ``d_s`` (beyond the paper; 0 in the planning
-        comparisons, 20 m in the closed loop).
-    request_margin_m : float
-        Extra distance demanded of each sub-problem over :attr:`d_plan` (eq. 25 holds
-        at discrete check points; without it the dense re-check can find residual
-        conflicts of a few tenths of a metre and start a futile pass).
-    shortfall_tolerance_m : float
-        A sub-problem whose (elastic) solution still falls short of the demanded
-        separation by more than this is adopted (it is the most separation there is)
-        but not posed again in later passes of the round: it would return the same plan.
-    """
-
-    d_s: float = 50.0
-    clock_dt: float = 0.1
-    max_passes: int = 3
-    order: str = "ascending"
-    seed: int = 0
-    relevance_radius_m: float = 100.0
-    skip_resolved: bool = True
-    buffer_m: float = 0.0
-    request_margin_m: float = 0.0
-    shortfall_tolerance_m: float = 1.0
-
-    @property
-    def d_plan(self) -> float:
-        """The separation planned for, ``d_s + buffer_m``, m."""
-        return self.d_s + self.buffer_m
-
-    @property
-    def d_request(self) -> float:
-        """The separation demanded of each sub-problem, ``d_plan + request_margin_m``, m."""
-        return self.d_plan + self.request_margin_m
-
-    @property
-    def soft_m(self) -> float:
-        """The part of :attr:`d_request` beyond ``d_s`` (buffer and margin), m: the
-        sub-problems' soft tier (:meth:`LandingOCP.solve`)."""
-        return self.d_request - self.d_s
-
-    def __post_init__(self):
-        if not self.d_s > 0:
-            raise ValueError(f"ReplanSettings.d_s must be positive (m), got {self.d_s}")
-        if not self.clock_dt > 0:
-            raise ValueError(f"ReplanSettings.clock_dt must be positive (s), got {self.clock_dt}")
-        if self.max_passes < 1:
-            raise ValueError(f"ReplanSettings.max_passes must be at least 1, got {self.max_passes}")
-        if self.order not in ORDERS:
-            raise ValueError(f"ReplanSettings.order must be one of {', '.join(ORDERS)}; got {self.order!r}")
-        if self.request_margin_m < 0:
-            raise ValueError(f"ReplanSettings.request_margin_m must be >= 0 (m), got {self.request_margin_m}")
-        if self.buffer_m < 0:
-            raise ValueError(f"ReplanSettings.buffer_m must be >= 0 (m), got {self.buffer_m}")
-        if not self.relevance_radius_m > self.d_plan:
-            raise ValueError(f"ReplanSettings.relevance_radius_m ({self.relevance_radius_m} m) must exceed "
-                             f"d_s + buffer_m ({self.d_plan} m)")
-
 
 @dataclass
 class ReplanRecord:

@@ -46,7 +46,6 @@ def _paper() -> dict:
         },
         "vehicle": {"aero_dispersion": 0.05, "trim_brake": 0.25, "turn_fraction": 0.8},
         "rates": {"guidance_hz": 0.1, "control_hz": 1.0},
-        "simulation": {"dt": 0.05, "wind_dt": 0.1, "max_time": 3600.0},
         "parafoil": parafoils,
     }
 

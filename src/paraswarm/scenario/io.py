@@ -66,7 +66,7 @@ def dumps_scenario(scenario: Scenario) -> str:
         "vehicle": {"aero_dispersion": sc.vehicle.aero_dispersion, "trim_brake": sc.vehicle.trim_brake,
                     "turn_fraction": sc.vehicle.turn_fraction},
         "rates": {"guidance_hz": sc.rates.guidance_hz, "control_hz": sc.rates.control_hz},
-        "simulation": {"dt": sc.simulation.dt, "wind_dt": sc.simulation.wind_dt, "max_time": sc.simulation.max_time},
+        **({"settings": sc.settings_raw} if sc.settings_raw else {}),
         "parafoil": [
             {
                 **({"label": p.label} if p.label else {}),

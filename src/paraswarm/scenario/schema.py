@@ -18,7 +18,8 @@ about the centre
 ``trim_brake`` (operating symmetric deflection of the planning model), ``turn_fraction``
 (share of the largest steady turn rate the planner may use)
 ``[rates]`` ``guidance_hz``, ``control_hz``
-``[simulation]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
+``[settings.SECTION]`` values of the settings tree (:mod:`paraswarm.settings`) for this
+scenario, e.g. ``[settings.sim]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
 ``[[parafoil]]`` ``position`` [[x, y, h] m], ``attitude_deg`` ([phi, theta, psi]),
 ``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``
 """
@@ -33,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..models.params import ParafoilParams
+from ..settings import Settings, SettingsError, SimSettings
 from ..wind.dryden import Intensity
 
 __all__ = [
@@ -42,7 +44,6 @@ __all__ = [
     "LandingSpec",
     "VehicleSpec",
     "RatesSpec",
-    "SimulationSpec",
     "ParafoilSpec",
     "parse_scenario",
     "MAX_BODY_SPEED",
@@ -124,15 +125,6 @@ class RatesSpec:
 
 
 @dataclass(frozen=True)
-class SimulationSpec:
-    """Truth-simulator integration settings (s)."""
-
-    dt: float = 0.05
-    wind_dt: float = 0.1
-    max_time: float = 3600.0
-
-
-@dataclass(frozen=True)
 class ParafoilSpec:
     """Initial condition of one parafoil (the seed's Table 1 row)."""
 
@@ -164,8 +156,9 @@ class Scenario:
     landing: LandingSpec
     vehicle: VehicleSpec
     rates: RatesSpec
-    simulation: SimulationSpec
     parafoils: tuple[ParafoilSpec, ...]
+    settings: Settings = field(default_factory=Settings)
+    settings_raw: dict = field(default_factory=dict, compare=False, repr=False)
     source: str = "<memory>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -194,26 +187,33 @@ class Scenario:
         s = self.seed if seed is None else int(seed)
         return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s)
 
-    def sim_config(self):
-        """The truth simulator's settings for this scenario."""
+    def sim_config(self, sim: SimSettings | None = None):
+        """The truth simulator's configuration: the integration settings ``sim``
+        (default: this scenario's ``settings.sim``) with the landing altitude.
+
+        Raises
+        ------
+        ValueError
+            ``sim.wind_dt`` longer than the scenario's control period.
+        """
         from ..sim.simulator import SimConfig
 
-        return SimConfig(
-            dt=self.simulation.dt,
-            wind_dt=self.simulation.wind_dt,
-            landing_altitude=self.landing.altitude,
-            max_time=self.simulation.max_time,
-        )
+        sim = sim or self.settings.sim
+        period = 1.0 / self.rates.control_hz
+        if sim.wind_dt > period + 1e-12:
+            raise ValueError(f"sim.wind_dt ({sim.wind_dt} s) must not exceed the control period of scenario "
+                             f"{self.name!r} ({period} s)")
+        return SimConfig(dt=sim.dt, wind_dt=sim.wind_dt, landing_altitude=self.landing.altitude,
+                         max_time=sim.max_time)
 
 
 # ---------------------------------------------------------------------------- parsing
-_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "simulation", "parafoil"}
+_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil"}
 _TABLES = {
     "wind": {"speed", "turbulence"},
     "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
     "vehicle": {"aero_dispersion", "trim_brake", "turn_fraction"},
     "rates": {"guidance_hz", "control_hz"},
-    "simulation": {"dt", "wind_dt", "max_time"},
 }
 _PARAFOIL_KEYS = {"position", "attitude_deg", "velocity_body", "rates_deg", "label"}
 _CIRCLE_KEYS = {"circle_radius", "start_deg", "count"}
@@ -288,6 +288,9 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     c = _Ctx(source)
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: expected a TOML table at top level")
+    if "simulation" in raw:
+        raise ScenarioError(f"{source}: field 'simulation': the truth simulator's integration is set in "
+                            "[settings.sim] (dt, wind_dt, max_time); rename the table")
     c.unknown(raw, _TOP, "")
 
     name = raw.get("name", "scenario")
@@ -331,16 +334,17 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         raise c.fail("rates.control_hz", f"must be a whole multiple of guidance_hz ({g_hz} Hz), got {c_hz}")
     rates = RatesSpec(guidance_hz=g_hz, control_hz=c_hz)
 
-    ts = c.table(raw, "simulation")
-    sim = SimulationSpec(
-        dt=c.number(ts, "dt", "simulation.dt", 0.05, positive=True, unit=" (s)"),
-        wind_dt=c.number(ts, "wind_dt", "simulation.wind_dt", 0.1, positive=True, unit=" (s)"),
-        max_time=c.number(ts, "max_time", "simulation.max_time", 3600.0, positive=True, unit=" (s)"),
-    )
-    if sim.dt > sim.wind_dt:
-        raise c.fail("simulation.dt", f"must not exceed simulation.wind_dt ({sim.wind_dt} s), got {sim.dt}")
-    if sim.wind_dt > 1.0 / c_hz:
-        raise c.fail("simulation.wind_dt", f"must not exceed the control period ({1.0 / c_hz} s), got {sim.wind_dt}")
+    settings_raw = raw.get("settings", {})
+    if not isinstance(settings_raw, dict):
+        raise ScenarioError(f"{source}: field 'settings': expected tables [settings.SECTION], got "
+                            f"{type(settings_raw).__name__}")
+    try:
+        settings = Settings().merged(settings_raw, source)
+    except SettingsError as exc:
+        raise ScenarioError(str(exc).replace("setting '", "field 'settings.")) from None
+    if settings.sim.wind_dt > 1.0 / c_hz:
+        raise c.fail("settings.sim.wind_dt", f"must not exceed the control period ({1.0 / c_hz} s), "
+                     f"got {settings.sim.wind_dt}")
 
     # Parafoils.
     plist = raw.get("parafoil")
@@ -391,8 +395,8 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         points=tuple(points), points_spec=spec,
     )
     return Scenario(
-        name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates, simulation=sim,
-        parafoils=tuple(parafoils), source=source, raw=raw,
+        name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
+        parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
     )
 
 
