@@ -239,22 +239,23 @@ def test_nmpc_touchdown_term_jacobian_matches_finite_differences(x_trim, h0):
     x0[2] = h0
     N = tr.settings.horizon
     U = np.tile([0.3, 0.15], N)
-    tr._land = (x0[:3].copy(), np.array([150.0, 20.0, 0.0]))
-    _check_touchdown_jacobian(tr, x0, U)
+    ctx = tr.context(x0, landing=(150.0, 20.0, 0.0))
+    _check_touchdown_jacobian(tr, ctx, x0, U)
 
 
-def _check_touchdown_jacobian(tr, x0, U):
+def _check_touchdown_jacobian(tr, ctx, x0, U):
     """The touchdown term's residuals at ``U`` (active) and its Jacobian against central
     differences; returns the horizon's outputs and the residuals."""
     N = tr.settings.horizon
-    P, dP = (np.asarray(v) for v in tr._horizon(x0, U, tr._W))
-    r, J = tr._touchdown(P.ravel(), dP)
+    P, dP = (np.asarray(v) for v in tr._horizon(x0, U, ctx.wind))
+    r, J = tr._touchdown(ctx, P.ravel(), dP)
     assert np.linalg.norm(r) > 10.0  # active
     eps, Jn = 1e-6, np.zeros_like(J)
     for j in range(2 * N):
         e = np.zeros(2 * N)
         e[j] = eps
-        rp, rm = (tr._touchdown(np.asarray(tr._horizon_value(x0, U + sgn * e, tr._W)).ravel())[0] for sgn in (1, -1))
+        rp, rm = (tr._touchdown(ctx, np.asarray(tr._horizon_value(x0, U + sgn * e, ctx.wind)).ravel())[0]
+                  for sgn in (1, -1))
         Jn[:, j] = (rp - rm) / (2 * eps)
     np.testing.assert_allclose(J, Jn, atol=1e-6 * max(1.0, np.abs(J).max()))
     return P, r
@@ -267,12 +268,11 @@ def test_nmpc_touchdown_term_is_continuous_where_the_extrapolation_takes_over(x_
     x0 = x_trim.copy()
     x0[2] = 120.0
     U = np.tile([0.3, 0.15], tr.settings.horizon)
-    P = np.asarray(tr._horizon_value(x0, U, tr._W)).ravel()
+    P = np.asarray(tr._horizon_value(x0, U, tr.context(x0).wind)).ravel()
     h_end = P[-2]
     out = []
     for zf in (h_end - 1e-7, h_end + 1e-7):
-        tr._land, tr._land_rho = (x0[:3].copy(), np.array([150.0, 20.0, zf])), None
-        out.append(tr._touchdown(P)[0])
+        out.append(tr._touchdown(tr.context(x0, landing=(150.0, 20.0, zf)), P)[0])
     np.testing.assert_allclose(out[0], out[1], atol=1e-5)
     assert np.linalg.norm(out[0]) > 10.0
 
@@ -374,22 +374,21 @@ def test_a_decaying_gust_is_the_gauss_markov_mean(x_trim, h0):
     touchdown term's Jacobian with the gust on against finite differences."""
     tr = NMPCTracker(NMPCSettings(q_landing=4.0), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
     g, tau = np.array([0.9, -0.6, 0.3]), np.array([12.0, 9.0, 4.0])
-    tr._gust(g, tau)
-    N, T = tr.settings.horizon, tr.period_s
-    for l in (0, 3, N - 1):
-        np.testing.assert_allclose(tr._W[:, l], tr.wind + g * np.exp(-(l + 0.5) * T / tau), rtol=1e-14)
     x0 = x_trim.copy()
     x0[2] = h0
+    ctx = tr.context(x0, landing=(150.0, 20.0, 0.0), gust=g, gust_tau_s=tau)
+    N, T = tr.settings.horizon, tr.period_s
+    for l in (0, 3, N - 1):
+        np.testing.assert_allclose(ctx.wind[:, l], tr.wind + g * np.exp(-(l + 0.5) * T / tau), rtol=1e-14)
     U = np.tile([0.3, 0.15], N)
-    tr._land, tr._land_rho = (x0[:3].copy(), np.array([150.0, 20.0, 0.0])), None
-    P, r = _check_touchdown_jacobian(tr, x0, U)
+    P, r = _check_touchdown_jacobian(tr, ctx, x0, U)
     if h0 > 100.0:  # the horizon ends in the air: the extension's gust drift by quadrature
-        tr._drift, drifted = None, r
-        plain = tr._touchdown(P.ravel())[0]
+        drifted = r
+        plain = tr._touchdown(dataclasses.replace(ctx, drift=None), P.ravel())[0]
         tau_ext = float(P.ravel()[-2]) / (tr._vd + tr.wind[2])
         s = np.linspace(N * T, N * T + tau_ext, 20001)
         quad = np.trapezoid(g[:2, None] * np.exp(-s[None, :] / tau[:2, None]), s, axis=1)
-        np.testing.assert_allclose((drifted - plain) / (2.0 * tr._land_rho), quad, rtol=1e-6)
+        np.testing.assert_allclose((drifted - plain) / (2.0 * ctx.landing_rho), quad, rtol=1e-6)
 
 
 @pytest.mark.parametrize("kw", [{"horizon": 0}, {"q_psi": -1.0}, {"substeps": 0},

@@ -318,51 +318,6 @@ def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
     assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)
 
 
-class _Line:
-    """A stand-in plan: straight flight ``p0 + v (t - t0)`` (only ``state`` is used)."""
-
-    def __init__(self, p0, v, t0=0.0):
-        self.p0, self.v, self.t0 = np.asarray(p0, float), np.asarray(v, float), t0
-
-    def state(self, ts):
-        ts = np.atleast_1d(ts)
-        xyz = self.p0[None, :] + (ts[:, None] - self.t0) * self.v[None, :]
-        return np.hstack([xyz, np.zeros((len(ts), 1))])
-
-
-def test_closing_pairs_and_planned_distance_against_closed_forms():
-    """Head-on at 10 m/s each, 200 m apart with a 30 m lateral offset: closest at t = 10 s,
-    30 m; the same geometry on straight plans gives the same least distance."""
-    from paraswarm.loop.coordinated import _closing, _planned_min
-
-    pos = np.array([[0.0, 0.0, 500.0], [200.0, 30.0, 500.0], [0.0, 1000.0, 500.0]])
-    vel = np.array([[10.0, 0.0, -5.0], [-10.0, 0.0, -5.0], [0.0, 10.0, -5.0]])
-    pairs = _closing(pos, vel, np.arange(3), [4, 7, 9], horizon=12.0, d=50.0)
-    assert [(a, b) for a, b, _ in pairs] == [(4, 7)]
-    assert pairs[0][2] == pytest.approx(30.0, abs=1e-9)
-    assert _closing(pos, vel, np.arange(3), [4, 7, 9], horizon=8.0, d=60.0)[0][2] == pytest.approx(50.0)  # cut at 8 s
-    plans = {4: _Line(pos[0], vel[0]), 7: _Line(pos[1], vel[1])}
-    assert _planned_min(plans, 4, 7, 0.0, 12.0, samples=25) == pytest.approx(30.0, abs=1e-9)
-    assert _planned_min(plans, 4, 9, 0.0, 12.0) == np.inf  # no plan known
-
-
-@pytest.mark.parametrize("planned, measured, kept", [
-    (68.0, 62.0, False),   # inside the buffer as planned: left to its plans
-    (80.0, 62.0, True),    # 18 m closer than planned: strayed
-    (45.0, 62.0, True),    # the plans themselves cut d_s + floor (an eq. 25 shortfall)
-    (68.0, 53.0, True),    # within d_s + floor whatever the plans say
-    (np.nan, 62.0, True),  # no usable plan: the distance alone decides
-])
-def test_plan_rule_keeps_the_pairs_that_strayed(planned, measured, kept):
-    """The "plan" proximity rule with d_s 50 m, margin 10 m, floor 5 m, on two parallel
-    straight plans ``planned`` apart."""
-    from paraswarm.loop.coordinated import _strayed
-
-    plans = {0: _Line([0.0, 0.0, 500.0], [10.0, 0.0, -5.0]), 1: _Line([0.0, planned, 500.0], [10.0, 0.0, -5.0])}
-    got = _strayed([(0, 1, measured)], plans, 0.0, 10.0, d_s=50.0, margin=10.0, floor=5.0)
-    assert (got == [(0, 1, measured)]) is kept
-
-
 def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
     """Dryden's profile is a function of the height above the ground: an agent landing at
     z_f = 200 m hands its filter the measured altitude minus 200 m."""

@@ -165,6 +165,73 @@ def scenario_generate_cmd(n, seed, spacing, altitude, per_stick, points, point_s
         click.echo(f"wrote {out} ({n} parafoils)", err=True)
 
 
+@main.group("campaign")
+def campaign_cmd() -> None:
+    """Monte Carlo campaigns on Ray: run a campaign file, rebuild its statistics and page."""
+
+
+@campaign_cmd.command("run")
+@click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Campaign directory (Parquet parts, stats.json, campaign.html).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Runs at once (a local Ray's CPUs; default: every core).")
+@click.option("--address", default=None, help="Join this Ray cluster (ray.init(address=...)) instead of a local Ray.")
+@click.option("--resume/--no-resume", default=True, show_default=True,
+              help="Skip the runs already stored in --out (--no-resume removes them first).")
+def campaign_run_cmd(spec: Path, out: Path, workers, address, resume) -> None:
+    """Fly every (scenario, variant, seed) of the campaign file SPEC on Ray, one task per
+    run, storing each as it ends; then write stats.json and campaign.html."""
+    from .campaign import CampaignError, CampaignInterrupted, build_report, load_campaign, run_campaign
+
+    try:
+        camp = load_campaign(spec)
+    except CampaignError as exc:
+        _fail(str(exc))
+    out.mkdir(parents=True, exist_ok=True)
+    n = len(camp.scenarios) * len(camp.variants) * len(camp.seeds)
+    click.echo(f"campaign {camp.name}: {len(camp.scenarios)} scenarios x {len(camp.variants)} variants x "
+               f"{len(camp.seeds)} seeds = {n} runs into {out}", err=True)
+    try:
+        res = run_campaign(camp, out, workers=workers, address=address, resume=resume,
+                           spec_text=spec.read_text(encoding="utf-8"))
+    except CampaignInterrupted as exc:
+        build_report(out)
+        click.echo(f"{exc}; run the same command again to resume", err=True)
+        sys.exit(130)
+    stats = build_report(out)
+    click.echo(f"{res.flown} runs flown, {res.skipped} already stored, {res.failed} failed; "
+               f"{res.wall_time_s:.0f} s on {res.workers} workers")
+    _echo_stats(stats)
+    click.echo(f"wrote {out}/stats.json, {out}/campaign.html")
+
+
+@campaign_cmd.command("report")
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path))
+def campaign_report_cmd(out: Path) -> None:
+    """Rebuild stats.json and campaign.html of campaign directory OUT from its stored runs."""
+    from .campaign import build_report
+
+    try:
+        stats = build_report(out)
+    except FileNotFoundError as exc:
+        _fail(str(exc))
+    _echo_stats(stats)
+    click.echo(f"wrote {out}/stats.json, {out}/campaign.html")
+
+
+def _echo_stats(stats: dict) -> None:
+    click.echo(f"{'scenario':<16} {'variant':<16} {'runs':>5} {'fail':>4} {'CEP50':>6} {'CEP90':>6} {'P99':>6} "
+               f"{'max':>6} {'<=10m':>6} {'unsafe':>6} {'[95 % CI]':>15} {'minsep':>7} {'RTF med':>7}")
+    for sc, per in stats["groups"].items():
+        for v, g in per.items():
+            lo, hi = g["violation_rate_ci95"]
+            click.echo(f"{sc[:16]:<16} {v[:16]:<16} {g['n_runs']:5d} {g['n_failed']:4d} {g['cep50_m']:6.1f} "
+                       f"{g['cep90_m']:6.1f} {g['p99_m']:6.1f} {g['max_m']:6.1f} {g['within_10m']:6.1%} "
+                       f"{g['violation_rate']:6.3f} [{lo:.3f}, {hi:.3f}] {g['min_separation_min_m']:7.1f} "
+                       f"{g['rtf_median']:7.1f}")
+
+
 @main.command("settings")
 @click.argument("scenario", required=False)
 @_settings_options

@@ -34,11 +34,13 @@ import numpy as np
 
 from ..codegen import Evaluator, compiled
 from ..models.params import ParafoilParams
-from ..models.sixdof import dynamics_functions, rk4_steps
+from ..models.sixdof import BODY_VELOCITY, KINEMATIC_STATE, POSITION, STATE_NAMES, dynamics_functions, rk4_steps
 from ..models.trim import kinematic_speeds, turn_rate_curve
 from ..settings import NMPCSettings
 
-__all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "TurnRateMap"]
+_PSI = STATE_NAMES.index("psi")
+
+__all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "SolveContext", "TurnRateMap"]
 
 
 class TurnRateMap:
@@ -65,6 +67,36 @@ class TurnRateMap:
             if a <= r[-1] or ds == self.brakes[-1]:
                 return float(ds), sign * float(np.interp(a, r, da))
         raise AssertionError("unreachable")
+
+
+@dataclass
+class SolveContext:
+    """The data of one eq. 31 solve, passed explicitly to each term of the cost
+    (:meth:`NMPCTracker.context` builds it).
+
+    Attributes
+    ----------
+    wind : (3, N) array
+        The prediction's wind on each interval (ground frame, m/s): the known wind, plus
+        the decaying gust when one is given.
+    drift : tuple or None
+        The gust's part of the touchdown term's extension: ``(g0 (2,), tau (2,),
+        t_end)``, the horizontal gust at the horizon's start (m/s), its correlation
+        times (s) and the horizon's length (s); ``None`` without a gust.
+    neighbours : (K, N, 3) array or None
+        The other vehicles' predicted positions (the separation term).
+    landing : tuple or None
+        ``(start (3,), target (3,))``: the vehicle's position at the solve's start and the
+        landing point with its altitude, m (the touchdown term).
+    landing_rho : float or None
+        The extension's weight ramp, fixed at its first evaluation in the solve.
+    """
+
+    wind: np.ndarray
+    drift: tuple | None = None
+    neighbours: np.ndarray | None = None
+    landing: tuple | None = None
+    landing_rho: float | None = None
 
 
 @dataclass
@@ -135,7 +167,7 @@ class NMPCTracker:
         wm = ca.MX.sym("w", 3, N)  # the wind on each interval
         xs, S, P, dP, Pv = x0m, ca.MX(12, 2 * N), [], [], []
         xv = x0m
-        sel = [0, 1, 2, 5]
+        sel = KINEMATIC_STATE  # the tracked outputs p = (x, y, h, psi) of eq. 27
         for l in range(N):
             xn, A, B = step_jac_sx(xs, Um[2 * l:2 * l + 2], wm[:, l])
             S = ca.mtimes(A, S)
@@ -165,8 +197,6 @@ class NMPCTracker:
         self._ub = np.tile([0.0, 1.0, 1.0], N)
         self._qp = _dense_qp(2 * N, 3 * N)
         self._U = None
-        self._nb = self._land = self._land_rho = None  # the current solve's neighbours, landing point
-        self._gust(None, None)  # the current solve's wind on each interval (3, N) and extension drift
 
     # ------------------------------------------------------------------ model
     def predict(self, x, u_sa, wind=None) -> np.ndarray:
@@ -201,7 +231,7 @@ class NMPCTracker:
         """
         w = self.wind.copy() if wind is None else np.array(wind, dtype=float)
         xk, Jw = self._step_w(np.asarray(x_prev, dtype=float), u_sa, w)
-        idx = [0, 1, 2, 6, 7, 8]
+        idx = POSITION + BODY_VELOCITY
         r = np.asarray(x_now, dtype=float)[idx] - np.asarray(xk).ravel()[idx]
         J = np.asarray(Jw)[idx, :axes]
         w[:axes] += np.linalg.lstsq(J, r, rcond=None)[0]
@@ -237,28 +267,19 @@ class NMPCTracker:
             Correlation time of each component, s (required with ``gust``).
         """
         s = self.settings
-        self._gust(gust, gust_tau_s)
+        ctx = self.context(x0, neighbours, landing, gust, gust_tau_s)
         N = s.horizon
         t0 = time.perf_counter()
-        self._nb = None
-        self._land = self._land_rho = None
-        if landing is not None and s.q_landing > 0:
-            self._land = (np.asarray(x0, dtype=float)[:3].copy(), np.asarray(landing, dtype=float).ravel()[:3])
-        if neighbours is not None and s.q_separation > 0:
-            if self.separation_m is None:
-                raise ValueError("NMPCTracker.solve: neighbours given but the tracker has no separation_m")
-            nb = np.asarray(neighbours, dtype=float).reshape(-1, N, 3)
-            self._nb = nb if nb.shape[0] else None
         ref = np.array(ref_states, dtype=float).reshape(N, 4)
         # Heading branch: move the reference by 2 pi k next to the vehicle's heading.
-        ref[:, 3] += 2 * math.pi * np.round((x0[5] - ref[0, 3]) / (2 * math.pi))
+        ref[:, 3] += 2 * math.pi * np.round((x0[_PSI] - ref[0, 3]) / (2 * math.pi))
         uref = self.control_reference(ref_rates)
         U = self._U if self._U is not None else uref.ravel().copy()
         U = self._project(U).ravel()
         x0 = np.asarray(x0, dtype=float)
         uref = uref.ravel()
-        W = self._weight_matrix(ref)  # fixed during the solve
-        r, J = self._residuals(x0, U, ref, uref, W)
+        W = self._weight_matrix(ctx, ref)  # fixed during the solve
+        r, J = self._residuals(ctx, x0, U, ref, uref, W)
         cost = float(r @ r)
         status, ok, it = "max_iter", True, 0
         for it in range(1, s.max_iter + 1):
@@ -272,7 +293,7 @@ class NMPCTracker:
             alpha = 1.0
             while True:  # backtracking on the cost, value-only rollouts
                 Un = U + alpha * dU
-                cn = self._cost(x0, Un, ref, uref, W)
+                cn = self._cost(ctx, x0, Un, ref, uref, W)
                 if cn <= cost or alpha < 0.1:
                     break
                 alpha *= 0.5
@@ -291,7 +312,7 @@ class NMPCTracker:
                 status = "time_limit"
                 break
             if it < s.max_iter:
-                r, J = self._residuals(x0, U, ref, uref, W)
+                r, J = self._residuals(ctx, x0, U, ref, uref, W)
         if not ok:
             U = self._shifted(uref)
         Uo = self._project(U)
@@ -299,27 +320,50 @@ class NMPCTracker:
         return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
                           solve_time_s=time.perf_counter() - t0, cost=cost)
 
-    def _residuals(self, x0, U, ref, uref, W):
-        """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
-        P, dP = self._horizon(x0, U, self._W)
-        return self._stack(P, np.asarray(dP), U, ref, uref, W)
+    def context(self, x0, neighbours=None, landing=None, gust=None, gust_tau_s=None) -> SolveContext:
+        """The :class:`SolveContext` of a solve from ``x0`` (arguments as :meth:`solve`):
+        the interval winds with the decaying gust, and the terms that are on.
 
-    def _stack(self, P, dP, U, ref, uref, W):
+        Raises
+        ------
+        ValueError
+            Neighbours without a separation radius, a gust without its correlation
+            times, or a gust or times of the wrong shape.
+        """
+        s = self.settings
+        N = s.horizon
+        wind, drift = self._interval_winds(gust, gust_tau_s)
+        ctx = SolveContext(wind=wind, drift=drift)
+        if landing is not None and s.q_landing > 0:
+            ctx.landing = (np.asarray(x0, dtype=float)[:3].copy(), np.asarray(landing, dtype=float).ravel()[:3])
+        if neighbours is not None and s.q_separation > 0:
+            if self.separation_m is None:
+                raise ValueError("NMPCTracker.solve: neighbours given but the tracker has no separation_m")
+            nb = np.asarray(neighbours, dtype=float).reshape(-1, N, 3)
+            ctx.neighbours = nb if nb.shape[0] else None
+        return ctx
+
+    def _residuals(self, ctx: SolveContext, x0, U, ref, uref, W):
+        """Eq. 27's weighted residuals and their Jacobian in ``U`` (chained sensitivities)."""
+        P, dP = self._horizon(x0, U, ctx.wind)
+        return self._stack(ctx, P, np.asarray(dP), U, ref, uref, W)
+
+    def _stack(self, ctx: SolveContext, P, dP, U, ref, uref, W):
         """The residual vector of the horizon's outputs ``P`` and, with their
         sensitivities ``dP``, its Jacobian in ``U`` (else ``None``): tracking and control
         terms, then the separation and touchdown terms where they are on."""
         P = np.asarray(P).ravel()
         parts = [W @ (P - ref.ravel()), self._sr * (U - uref)]
         blocks = None if dP is None else [W @ dP, self._sr * np.eye(2 * self.settings.horizon)]
-        for on, term in ((self._nb is not None, self._separation), (self._land is not None, self._touchdown)):
+        for on, term in ((ctx.neighbours is not None, self._separation), (ctx.landing is not None, self._touchdown)):
             if on:
-                r, J = term(P, dP)
+                r, J = term(ctx, P, dP)
                 parts.append(r)
                 if blocks is not None:
                     blocks.append(J)
         return np.concatenate(parts), (None if blocks is None else np.vstack(blocks))
 
-    def _touchdown(self, P, dP=None):
+    def _touchdown(self, ctx: SolveContext, P, dP=None):
         """Residuals ``sqrt(q_landing) (p_td - p_land)`` (2) of the predicted touchdown
         point ``p_td`` and, with ``dP``, their Jacobian in ``U``; zero (and a zero
         Jacobian) while the predicted altitude stays above the landing altitude.
@@ -329,13 +373,13 @@ class NMPCTracker:
         moves smoothly with the controls while the crossing stays in one interval.
         """
         N = self.settings.horizon
-        start, (xt, yt, zf) = self._land
+        start, (xt, yt, zf) = ctx.landing
         w = math.sqrt(self.settings.q_landing)
         out = P.reshape(N, 4)
         below = np.flatnonzero(out[:, 2] <= zf)
         nU = 2 * N
         if not below.size:
-            return self._extended_touchdown(out[-1], dP, w)
+            return self._extended_touchdown(ctx, out[-1], dP, w)
         k = int(below[0])
         p1 = out[k, :3]
         p0 = out[k - 1, :3] if k > 0 else start
@@ -352,7 +396,7 @@ class NMPCTracker:
         J = w * (d0[:2] + a * (d1[:2] - d0[:2]) + np.outer(p1[:2] - p0[:2], da))
         return r, J
 
-    def _extended_touchdown(self, last, dP, w):
+    def _extended_touchdown(self, ctx: SolveContext, last, dP, w):
         """The touchdown term beyond a horizon that ends above the ground at ``last`` =
         ``(x, y, h, psi)``: the straight trim glide from there in the known wind plus the
         solve's horizontal gust, decaying (``NMPCSettings.landing_extension_s``; the sink
@@ -361,20 +405,20 @@ class NMPCTracker:
         s = self.settings
         N = s.horizon
         nU = 2 * N
-        _, (xt, yt, zf) = self._land
+        _, (xt, yt, zf) = ctx.landing
         sink = self._vd + self.wind[2]  # the wind's third axis is down
         tau = (last[2] - zf) / sink  # s of sink left after the horizon
-        if self._land_rho is None:
+        if ctx.landing_rho is None:
             ext = s.landing_extension_s
-            self._land_rho = float(np.clip(2.0 * (ext - tau) / ext, 0.0, 1.0)) if ext > 0 else 0.0
-        rho = self._land_rho
+            ctx.landing_rho = float(np.clip(2.0 * (ext - tau) / ext, 0.0, 1.0)) if ext > 0 else 0.0
+        rho = ctx.landing_rho
         if rho == 0.0 or tau < 0.0:
             return np.zeros(2), (np.zeros((2, nU)) if dP is not None else None)
         c, sn = math.cos(last[3]), math.sin(last[3])
         g = self._vh * np.array([c, sn]) + self.wind[:2]  # ground velocity of the trim glide
         drift, g_end = np.zeros(2), g
-        if self._drift is not None:  # the gust, decaying over the extension
-            g0, tg, t_end = self._drift
+        if ctx.drift is not None:  # the gust, decaying over the extension
+            g0, tg, t_end = ctx.drift
             held = ~np.isfinite(tg)
             tf = np.where(held, 1.0, tg)
             drift = np.where(held, g0 * tau, g0 * tf * (np.exp(-t_end / tf) - np.exp(-(t_end + tau) / tf)))
@@ -386,13 +430,13 @@ class NMPCTracker:
         J = w * rho * (dN[:2] + np.outer(g_end, dN[2] / sink) + tau * self._vh * np.outer([-sn, c], dN[3]))
         return r, J
 
-    def _separation(self, P, dP=None):
+    def _separation(self, ctx: SolveContext, P, dP=None):
         """Residuals ``sqrt(q_sep) max(0, d - ||p_l - q_kl||)`` (K N) and, with ``dP``,
         their Jacobian in ``U``."""
         s = self.settings
         N = s.horizon
         pos = P.reshape(N, 4)[:, :3]
-        diff = pos[None, :, :] - self._nb  # (K, N, 3)
+        diff = pos[None, :, :] - ctx.neighbours  # (K, N, 3)
         dist = np.maximum(np.linalg.norm(diff, axis=2), 1e-6)
         w = math.sqrt(s.q_separation)
         r = (w * np.maximum(self.separation_m - dist, 0.0)).ravel()
@@ -403,7 +447,7 @@ class NMPCTracker:
         dpos = dP.reshape(N, 4, -1)[:, :3, :]  # (N, 3, 2N)
         return r, np.einsum("knc,ncj->knj", g, dpos).reshape(-1, dP.shape[1])
 
-    def _weight_matrix(self, ref) -> np.ndarray:
+    def _weight_matrix(self, ctx: SolveContext, ref) -> np.ndarray:
         """Block-diagonal ``Q^(1/2)``: the horizontal error rotated into the reference's
         along/cross-track frame, then weighted."""
         N = self.settings.horizon
@@ -412,7 +456,7 @@ class NMPCTracker:
         # Glide ratio over ground along the reference heading (nominal trim, known wind):
         # along-track error + G * altitude error is where the vehicle would land relative
         # to the reference's landing point if it glided on at trim from there.
-        Wd = self._W
+        Wd = ctx.wind
         G = (self._vh + Wd[0] * c + Wd[1] * s_) / (self._vd + Wd[2])
         for l in range(N):
             w = self._wdiag[l]
@@ -424,19 +468,18 @@ class NMPCTracker:
             W[r + 4, b:b + 3] = w[4] * c[l], w[4] * s_[l], w[4] * G[l]
         return W
 
-    def _cost(self, x0, U, ref, uref, W) -> float:
+    def _cost(self, ctx: SolveContext, x0, U, ref, uref, W) -> float:
         """Eq. 27's value (the residuals' squared norm) by a value-only rollout."""
-        r = self._stack(self._horizon_value(x0, U, self._W), None, U, ref, uref, W)[0]
+        r = self._stack(ctx, self._horizon_value(x0, U, ctx.wind), None, U, ref, uref, W)[0]
         return float(r @ r)
 
-    def _gust(self, gust, tau) -> None:
-        """The current solve's wind on each interval, ``_W`` (3, N), and the gust's part
-        of the touchdown term's extension, ``_drift`` (``None``: no gust)."""
+    def _interval_winds(self, gust, tau):
+        """The wind on each interval, (3, N), and the gust's part of the touchdown
+        term's extension (:attr:`SolveContext.drift`; ``None`` without a gust)."""
         N, T = self.settings.horizon, self.period_s
-        self._W = np.tile(self.wind[:, None], (1, N))
-        self._drift = None
+        W = np.tile(self.wind[:, None], (1, N))
         if gust is None:
-            return
+            return W, None
         if tau is None:
             raise ValueError("NMPCTracker.solve: gust given without gust_tau_s (s per component)")
         g = np.asarray(gust, dtype=float).ravel()
@@ -447,8 +490,7 @@ class NMPCTracker:
             raise ValueError("NMPCTracker.solve: gust must be a finite 3-vector (m/s) and gust_tau_s positive "
                              f"(s, a scalar or one per component), got {gust!r} and {tau!r}")
         mid = (np.arange(N) + 0.5) * T
-        self._W = self._W + g[:, None] * np.exp(-mid[None, :] / tg[:, None])
-        self._drift = (g[:2], tg[:2], N * T)
+        return W + g[:, None] * np.exp(-mid[None, :] / tg[:, None]), (g[:2], tg[:2], N * T)
 
     def _shifted(self, uref) -> np.ndarray:
         return self._U.copy() if self._U is not None else uref.ravel().copy()

@@ -25,7 +25,8 @@ from ..planning.landing import LandingSettings, LandingSolution
 from ..planning.replanning import PassResult, ReplanRecord, ReplanSettings, replan_passes
 from ..planning.trajectory import KinematicTrajectory
 from .events import EventLog
-from .messages import (CostRow, GuidanceRequest, LandingPointMsg, PriceRequest, ReplanRequest, TrajectoryMsg)
+from .messages import CostRow, GuidanceRequest, LandingPointMsg, PriceRequest, ReplanRequest, TrajectoryMsg
+from .proximity import ProximityPolicy
 from .transport import Transport
 
 __all__ = ["Coordinator", "InitialPlan", "RoundRecord"]
@@ -87,20 +88,36 @@ class Coordinator:
     events : EventLog
     landing : LandingSettings
         The agents' landing settings (the centralized baseline builds its NLP from them).
+    proximity : ProximityPolicy, optional
+        Which agents re-plan off schedule when pairs close in flight
+        (:meth:`proximity_replans`); none without it.
     """
 
     def __init__(self, transport: Transport, points, replan: ReplanSettings, events: EventLog,
-                 landing: LandingSettings | None = None):
+                 landing: LandingSettings | None = None, proximity: ProximityPolicy | None = None):
         self.transport = transport
         self.points = np.asarray(points, dtype=float).reshape(-1, 2)
         self.replan = replan
         self.events = events
         self.landing = landing or LandingSettings()
+        self.proximity = proximity
         self.trajs: dict[int, KinematicTrajectory] = {}
         self.costs: dict[int, float] = {}
         self.next_guidance: dict[int, float] = {}
         self.rounds: list[RoundRecord] = []
         self.assignment: list[int] = []
+
+    def proximity_replans(self, t: float, pos, vel, idx, flown, heights: dict, above, due) -> list[int]:
+        """The agents to re-plan off schedule at control time ``t`` because their measured
+        motion closes on another's (:meth:`ProximityPolicy.select`, with this
+        coordinator's plans); emits a ``proximity`` event when there are any."""
+        if self.proximity is None:
+            return []
+        extra = self.proximity.select(t, pos, vel, idx, flown, self.trajs, heights, above, due)
+        if extra:
+            self.events.emit("proximity", t, agents=[a + 1 for a in extra],
+                             horizon_s=self.proximity.settings.proximity_horizon_s)
+        return extra
 
     # ------------------------------------------------------------------ helpers
     def _take(self, msg: TrajectoryMsg) -> None:

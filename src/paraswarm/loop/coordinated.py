@@ -30,6 +30,7 @@ from ..coordination.agent import AgentSpec
 from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
 from ..coordination.events import EventLog
 from ..coordination.messages import AgentReport, ControlRequest
+from ..coordination.proximity import ProximityPolicy
 from ..coordination.transport import make_transport
 from ..models.sixdof import ground_velocity
 from ..sim.simulator import TruthSimulator
@@ -150,7 +151,8 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
         events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
     transport = make_transport(specs, settings.jobs)
     setup = time.perf_counter() - wall0
-    coord = Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing)
+    proximity = ProximityPolicy(settings, replan.d_s, replan.d_plan, tree.phases.replan_floor_m)
+    coord = Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity)
     plan, reports, complete = None, [], True
     try:
         plan = coord.initial_plan(0.0, {i: x_all[i] for i in range(n)}, settings.method, settings.replanning,
@@ -178,8 +180,6 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     """The two-rate loop until every flown vehicle has landed."""
     z_f = sc.landing.altitude
     t = 0.0
-    last_extra: dict[int, float] = {}
-    cooldown = settings.proximity_cooldown_s
     while sim.airborne.any():
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
@@ -187,24 +187,11 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
         due = coord.due(t, above) if t > 0 else []
-        extra = []
-        if t >= settings.proximity_start_s - 1e-9 and t > 0 and settings.replanning and \
-                settings.proximity_horizon_s > 0 and len(above) > 1:
-            d_prox = settings.proximity_distance_m or coord.replan.d_plan
-            pairs = _closing(pos, vel, idx, flown, settings.proximity_horizon_s, d_prox)
-            if settings.proximity_rule == "plan":
-                pairs = _strayed(pairs, coord.trajs, t, settings.proximity_horizon_s, coord.replan.d_s,
-                                 settings.proximity_plan_margin_m, settings.proximity_floor_m)
-            for a in sorted({a for p in pairs for a in p[:2]}):
-                eligible = a in above and a not in due and states[a][2] - z_f >= phases.replan_floor_m
-                if eligible and t - last_extra.get(a, -np.inf) >= cooldown - 1e-9:
-                    extra.append(a)
-                    last_extra[a] = t
-            if extra:
-                events.emit("proximity", t, agents=[a + 1 for a in extra], horizon_s=settings.proximity_horizon_s)
+        heights = {a: states[a][2] - z_f for a in airborne}
+        extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
         info = {}
         if due or extra:
-            low = {a for a in airborne if states[a][2] - z_f < phases.replan_floor_m}
+            low = {a for a in airborne if heights[a] < phases.replan_floor_m}
             rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low)
             info["guidance_max_s"] = rec.guidance_max_s
         near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
@@ -246,44 +233,4 @@ def _neighbours(pos, vel, idx, flown, radius: float) -> dict:
         near = np.flatnonzero((d[k] < radius) & (np.arange(len(idx)) != k))
         if near.size:
             out[flown[idx[k]]] = q[near]
-    return out
-
-
-def _closing(pos, vel, idx, flown, horizon: float, d: float) -> list[tuple[int, int, float]]:
-    """Pairs ``(a, b, d_min)`` (agent ids, ``a < b``) whose measured relative motion
-    (positions ``pos``, ground velocities ``vel`` of the vehicles ``idx``), extrapolated
-    straight for ``horizon`` s, comes within ``d``; ``d_min`` the closest, m."""
-    dp = pos[:, None, :] - pos[None, :, :]
-    dv = vel[:, None, :] - vel[None, :, :]
-    vv = np.maximum(np.sum(dv * dv, axis=2), 1e-12)
-    tau = np.clip(-np.sum(dp * dv, axis=2) / vv, 0.0, horizon)
-    dmin = np.linalg.norm(dp + dv * tau[..., None], axis=2)
-    i, j = np.nonzero(np.triu(dmin < d, 1))
-    return [(flown[idx[a]], flown[idx[b]], float(dmin[a, b])) for a, b in zip(i, j)]
-
-
-def _planned_min(trajs, a: int, b: int, t: float, horizon: float, samples: int = 21) -> float:
-    """The least 3-D distance of agents ``a`` and ``b`` on their current plans over
-    ``[t, t + horizon]``, m (each plan held at its end after touchdown); ``inf`` when a
-    plan is missing or not finite (the rule then falls back to the distance alone)."""
-    if a not in trajs or b not in trajs:
-        return np.inf
-    ts = t + np.linspace(0.0, horizon, samples)
-    d = float(np.min(np.linalg.norm(trajs[a].state(ts)[:, :3] - trajs[b].state(ts)[:, :3], axis=1)))
-    return d if np.isfinite(d) else np.inf
-
-
-def _strayed(pairs, trajs, t: float, horizon: float, d_s: float, margin: float, floor: float):
-    """The ``"plan"`` proximity rule (:attr:`RunSettings.proximity_rule`): of the closing
-    ``pairs`` ``(a, b, d_min)``, those predicted within ``d_s + floor``, or whose plans
-    themselves come within ``d_s + floor`` over the look-ahead (an eq. 25 shortfall),
-    or predicted closer by ``margin`` than their plans bring them."""
-    out = []
-    for a, b, dm in pairs:
-        if dm < d_s + floor:  # the plans need not be looked at
-            out.append((a, b, dm))
-            continue
-        planned = _planned_min(trajs, a, b, t, horizon)
-        if planned < d_s + floor or dm < planned - margin:
-            out.append((a, b, dm))
     return out

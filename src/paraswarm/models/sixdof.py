@@ -39,6 +39,10 @@ __all__ = [
     "SixDOF",
     "STATE_NAMES",
     "N_STATE",
+    "state_index",
+    "KINEMATIC_STATE",
+    "POSITION",
+    "BODY_VELOCITY",
     "sixdof_terms",
     "dynamics_functions",
     "controls_lr_to_sa",
@@ -51,6 +55,22 @@ __all__ = [
 STATE_NAMES: tuple[str, ...] = ("x", "y", "h", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 N_STATE = 12
 _CONTROL_TOL = 1e-9
+
+
+def state_index(*names: str) -> list[int]:
+    """Indices of the named components in the 12-state vector (:data:`STATE_NAMES`)."""
+    try:
+        return [STATE_NAMES.index(n) for n in names]
+    except ValueError:
+        raise ValueError(f"state_index: the states are {', '.join(STATE_NAMES)}; got {names}") from None
+
+
+#: The kinematic model's state ``(x, y, h, psi)`` (eq. 10) within the 6-DOF state.
+KINEMATIC_STATE = state_index("x", "y", "h", "psi")
+#: The position ``(x, y, h)``, m.
+POSITION = state_index("x", "y", "h")
+#: The body-frame velocity ``(u, v, w)``, m/s.
+BODY_VELOCITY = state_index("u", "v", "w")
 
 
 def _skew(a):

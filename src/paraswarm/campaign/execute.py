@@ -1,0 +1,101 @@
+"""One campaign run: fly it and turn the flight into its rows (worker side).
+
+:func:`fly_run` never raises for a failed flight: the run comes back with ``status =
+"failed"`` and its error, after one retry.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+
+import numpy as np
+
+from ..loop.coordinated import fly
+from ..report.run import run_summary
+from ..scenario import loads_scenario
+from ..settings import Settings
+from .spec import RunSpec
+
+__all__ = ["RUN_COLUMNS", "LANDING_COLUMNS", "TIMING_KEYS", "fly_run"]
+
+#: The timing keys of ``summary.json`` carried into the run rows as ``timing_<key>_s``.
+TIMING_KEYS = ("pricing", "allocation", "replanning_max", "guidance_max", "nmpc_median", "nmpc_max",
+               "correction_max", "pricing_total", "initial_replanning", "setup", "codegen_build")
+
+#: Columns of ``runs/``: one row per run.
+RUN_COLUMNS = ("run_id", "scenario", "variant", "seed", "status", "error", "attempts", "n_parafoils",
+               "max_landing_error_m", "mean_landing_error_m", "min_separation_m", "separation_violations",
+               "solver_failures", "late_solves", "flight_time_s", "wall_time_s", "real_time_factor", "d_s",
+               *(f"timing_{k}_s" for k in TIMING_KEYS))
+
+#: Columns of ``landings/``: one row per landing. ``x`` is along the known wind, so the
+#: error along the wind is the touchdown's ``x`` minus the point's.
+LANDING_COLUMNS = ("run_id", "scenario", "variant", "seed", "parafoil", "landing_error_m", "touchdown_x",
+                   "touchdown_y", "touchdown_time_s", "point_x", "point_y", "error_along_wind_m",
+                   "error_across_wind_m")
+
+
+def _num(v) -> float:
+    return float(v) if v is not None and np.isfinite(v) else math.nan
+
+
+def _rows(spec: RunSpec, res, sc) -> tuple[dict, list[dict]]:
+    s = run_summary(res, sc)
+    ts = s["timing_s"]
+    run = {"run_id": spec.run_id, "scenario": spec.scenario, "variant": spec.variant, "seed": spec.seed,
+           "status": "ok" if res.complete else "interrupted", "error": "", "n_parafoils": len(res.flown),
+           "max_landing_error_m": _num(s["max_landing_error_m"]),
+           "mean_landing_error_m": _num(s["mean_landing_error_m"]),
+           "min_separation_m": _num(s["min_separation_m"]), "separation_violations": len(s["separation_violations"]),
+           "solver_failures": int(s["solver_failures"]), "late_solves": int(s["late_solves"]),
+           "flight_time_s": _num(s["flight_time_s"]), "wall_time_s": _num(s["wall_time_s"]),
+           "real_time_factor": _num(s["real_time_factor"]), "d_s": float(res.d_s),
+           **{f"timing_{k}_s": _num(ts.get(k)) for k in TIMING_KEYS}}
+    landings = []
+    pts = res.assigned_points
+    for k, a in enumerate(res.flown):
+        td, p = res.touchdown[k], pts[k]
+        landings.append({"run_id": spec.run_id, "scenario": spec.scenario, "variant": spec.variant,
+                         "seed": spec.seed, "parafoil": a + 1, "landing_error_m": float(res.landing_error_m[k]),
+                         "touchdown_x": float(td[0]), "touchdown_y": float(td[1]),
+                         "touchdown_time_s": float(res.touchdown_time_s[k]), "point_x": float(p[0]),
+                         "point_y": float(p[1]), "error_along_wind_m": float(td[0] - p[0]),
+                         "error_across_wind_m": float(td[1] - p[1])})
+    return run, landings
+
+
+def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
+    row = {c: math.nan for c in RUN_COLUMNS}
+    row.update(run_id=spec.run_id, scenario=spec.scenario, variant=spec.variant, seed=spec.seed, status="failed",
+               error=error, n_parafoils=0, separation_violations=0, solver_failures=0, late_solves=0,
+               attempts=attempts)
+    return row
+
+
+def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
+    """Fly ``spec`` (at most ``attempts`` times while it raises).
+
+    Returns
+    -------
+    dict
+        ``{"run": row, "landings": [row, ...]}`` with the columns :data:`RUN_COLUMNS`
+        and :data:`LANDING_COLUMNS`; a run that raised every time has ``status =
+        "failed"``, its last error (one line, with the exception's type) and no landings.
+    """
+    error = ""
+    for attempt in range(1, attempts + 1):
+        try:
+            sc = loads_scenario(spec.scenario_toml, f"<campaign scenario {spec.scenario}>")
+            tree = Settings.from_dict(spec.settings, f"<campaign variant {spec.variant}>")
+            res = fly(sc, spec.seed, tree, only=None if spec.only is None else (spec.only - 1,))
+            run, landings = _rows(spec, res, sc)
+            run["attempts"] = attempt
+            return {"run": run, "landings": landings}
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a failed flight is data, reported in the run's row
+            last = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+            where = f" ({last.filename.rsplit('/', 1)[-1]}:{last.lineno})" if last else ""
+            error = f"{type(exc).__name__}: {' '.join(str(exc).split())}{where}"
+    return {"run": _failed(spec, error, attempts), "landings": []}

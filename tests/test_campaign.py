@@ -1,0 +1,286 @@
+"""Campaigns (paraswarm.campaign): statistics against closed forms, the spec's validation,
+and campaigns flown end to end on Ray (one Ray for the whole test run: conftest's ``ray``),
+interrupted and resumed."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from paraswarm.campaign import (CampaignError, ResultStore, build_report, load_campaign, paired_difference,
+                                radial_percentiles, run_campaign, wilson_interval)
+from paraswarm.campaign.stats import bootstrap_mean_interval, group_stats
+from paraswarm.cli import main
+
+Z95 = 1.959963984540054
+
+#: Two parafoils released 400 m up, 200 m apart: a flight of about 40 s.
+SCENARIO = """
+name = "low-pair"
+seed = 1
+[wind]
+speed = 3.0
+turbulence = "light"
+[landing]
+safety_distance = 50.0
+points = { circle_radius = 100.0 }
+[[parafoil]]
+position = [-350.0, -100.0, 400.0]
+[[parafoil]]
+position = [-350.0, 100.0, 420.0]
+"""
+
+
+# ------------------------------------------------------------------ statistics
+@pytest.mark.parametrize("n", [1, 7, 100, 1001])
+def test_radial_percentiles_of_evenly_spaced_misses(n):
+    """Misses 1, 2, ..., n: the p-th percentile (linear between order statistics) is
+    1 + (n - 1) p / 100; CEP50 is the median."""
+    miss = np.arange(1, n + 1, dtype=float)
+    np.random.default_rng(0).shuffle(miss)
+    got = radial_percentiles(np.append(miss, np.nan), (50, 90, 99))
+    np.testing.assert_allclose(got, [1 + (n - 1) * p / 100 for p in (50, 90, 99)], rtol=1e-12)
+    assert all(math.isnan(v) for v in radial_percentiles([]))
+
+
+def test_cep_of_a_circular_gaussian():
+    """Radial miss of a circular normal with sigma s is Rayleigh: CEP50 = s sqrt(2 ln 2)
+    = 1.1774 s, CEP90 = s sqrt(2 ln 10) = 2.1460 s."""
+    rng = np.random.default_rng(3)
+    r = np.hypot(*rng.normal(0.0, 10.0, size=(2, 200_000)))
+    cep50, cep90, _ = radial_percentiles(r)
+    assert cep50 == pytest.approx(10 * math.sqrt(2 * math.log(2)), rel=0.01)
+    assert cep90 == pytest.approx(10 * math.sqrt(2 * math.log(10)), rel=0.01)
+
+
+@pytest.mark.parametrize("k, n", [(0, 10), (5, 10), (10, 10), (1, 100), (37, 250)])
+def test_wilson_interval_against_its_closed_form(k, n):
+    """The interval's ends are the roots of (p - k/n)^2 = z^2 p (1 - p) / n."""
+    lo, hi = wilson_interval(k, n)
+    for p in (lo, hi):
+        assert (p - k / n) ** 2 == pytest.approx(Z95 ** 2 * p * (1 - p) / n, abs=1e-12)
+    assert 0.0 <= lo <= k / n <= hi <= 1.0
+    if k == 0:
+        assert lo == 0.0 and hi == pytest.approx(Z95 ** 2 / (n + Z95 ** 2), rel=1e-12)
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_bootstrap_interval_of_a_mean():
+    """A constant sample's interval is that constant; a large normal sample's is close to
+    the normal one, mean +- 1.96 s / sqrt(n)."""
+    assert bootstrap_mean_interval(np.full(30, 2.5)) == (2.5, 2.5)
+    d = np.random.default_rng(1).normal(1.0, 2.0, 400)
+    lo, hi = bootstrap_mean_interval(d)
+    half = Z95 * d.std(ddof=1) / math.sqrt(d.size)
+    assert lo == pytest.approx(d.mean() - half, abs=0.1 * half) and hi == pytest.approx(d.mean() + half,
+                                                                                         abs=0.1 * half)
+    assert bootstrap_mean_interval(d) == (lo, hi)  # seeded: the same data give the same interval
+
+
+def _run(seed, variant="a", err=1.0, sep=80.0, viol=0, status="ok"):
+    return {"run_id": f"{variant}{seed}", "scenario": "s", "variant": variant, "seed": seed, "status": status,
+            "mean_landing_error_m": err, "max_landing_error_m": err, "min_separation_m": sep,
+            "separation_violations": viol, "real_time_factor": 10.0, "solver_failures": 0, "d_s": 50.0}
+
+
+def test_group_stats_and_paired_difference_on_synthetic_rows():
+    runs = [_run(s, viol=int(s <= 3), sep=40.0 if s <= 3 else 60.0 + s) for s in range(1, 21)]
+    runs.append(_run(21, status="failed"))
+    landings = [{"landing_error_m": float(e), "scenario": "s", "variant": "a"} for e in range(1, 41)]
+    g = group_stats(runs, landings)
+    assert g["n_runs"] == 21 and g["n_failed"] == 1 and g["n_landings"] == 40
+    assert g["cep50_m"] == pytest.approx(20.5) and g["max_m"] == 40.0 and g["within_10m"] == 0.25
+    assert g["violation_runs"] == 3 and g["violation_rate"] == pytest.approx(3 / 20)
+    assert g["violation_rate_ci95"] == list(wilson_interval(3, 20))
+    assert g["min_separation_min_m"] == 40.0
+    other = [_run(s, "b", err=1.0 + 0.5 * (s % 2)) for s in range(1, 21)]
+    d = paired_difference(runs, other)
+    assert d["n_pairs"] == 20 and d["mean"] == pytest.approx(0.25)
+    assert d["ci95"][0] <= 0.25 <= d["ci95"][1]
+
+
+# ------------------------------------------------------------------ the spec
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("campaign") / "low-pair.toml"
+    p.write_text(SCENARIO)
+    return p
+
+
+def _spec(path, body):
+    path.write_text(body)
+    return path
+
+
+@pytest.mark.parametrize("body, message", [
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = { first = 1, cont = 2 }\n',
+     "unknown field 'seeds.cont' (did you mean 'seeds.count'?)"),
+    ('name = "x"\nscenarios = ["nowhere.toml"]\nseeds = [1]\n', "field 'scenarios[1]': nowhere.toml: no such"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1, 1]\n', "field 'seeds': a seed is listed twice"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\nonly = 3\n',
+     "field 'only': scenario 'low-pair.toml' has parafoils 1..2, got 3"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\n'
+     'set = { "nmpc.q_landng" = 3 }\n', "variant 'v': unknown setting 'nmpc.q_landng' (did you mean"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\nsett = {}\n',
+     "unknown field 'variant[1].sett' (did you mean 'variant[1].set'?)"),
+    ('name = "x"\nscenario = ["low-pair.toml"]\n', "unknown field 'scenario' (did you mean 'scenarios'?)"),
+])
+def test_bad_campaign_files_exit_2_naming_the_key(scenario_file, body, message):
+    spec = _spec(scenario_file.parent / "bad.toml", body)
+    with pytest.raises(CampaignError) as err:
+        load_campaign(spec)
+    assert message in str(err.value) and str(err.value).startswith(str(spec))
+    res = CliRunner().invoke(main, ["campaign", "run", str(spec), "--out", str(scenario_file.parent / "o")])
+    assert res.exit_code == 2 and len(res.stderr.strip().splitlines()) == 1 and message in res.stderr
+
+
+def test_runs_and_their_ids(scenario_file):
+    spec = load_campaign(_spec(scenario_file.parent / "ids.toml",
+                               'name = "ids"\nscenarios = ["low-pair.toml", "paper"]\nseeds = [3, 4]\n'
+                               '[[variant]]\nname = "a"\n[[variant]]\nname = "b"\nset = { "nmpc.q_landing" = 40 }\n'))
+    runs = spec.runs()
+    assert len(runs) == 8 and len({r.run_id for r in runs}) == 8
+    assert [(r.scenario, r.variant, r.seed) for r in runs[:4]] == [
+        ("low-pair.toml", "a", 3), ("low-pair.toml", "a", 4), ("low-pair.toml", "b", 3), ("low-pair.toml", "b", 4)]
+    assert runs[2].settings["nmpc"]["q_landing"] == 40.0 and runs[0].settings["nmpc"]["q_landing"] == 20.0
+    again = load_campaign(scenario_file.parent / "ids.toml").runs()
+    assert [r.run_id for r in again] == [r.run_id for r in runs]  # the same inputs, the same ids
+
+
+# ------------------------------------------------------------------ on Ray
+SPEC = """
+name = "pair-3"
+scenarios = ["low-pair.toml"]
+seeds = { first = 1, count = 3 }
+
+[[variant]]
+name = "proposed"
+
+[[variant]]
+name = "short"
+set = { "sim.max_time" = 15.0 }     # still airborne at 15 s: every run fails
+"""
+
+#: Statistics that depend on the machine's speed, not on the flights.
+TIMING = ("rtf_median", "rtf_min")
+
+
+def _flight_stats(stats):
+    """The statistics of the flights (NaN as None, so that they compare), without timing."""
+    from paraswarm.jsonutil import clean_json
+
+    return clean_json({sc: {v: {k: x for k, x in g.items() if k not in TIMING} for v, g in per.items()}
+                       for sc, per in stats["groups"].items()})
+
+
+@pytest.fixture(scope="module")
+def campaign(ray, scenario_file):
+    spec_path = _spec(scenario_file.parent / "pair-3.toml", SPEC)
+    out = scenario_file.parent / "pair-3"
+    res = run_campaign(load_campaign(spec_path), out, progress=False, spec_text=SPEC)
+    return spec_path, out, res, build_report(out)
+
+
+@pytest.mark.xdist_group("ray")
+def test_a_campaign_stores_every_run_once_with_its_statistics(campaign):
+    spec_path, out, res, stats = campaign
+    assert (res.total, res.flown, res.failed) == (6, 6, 3)
+    runs, landings = ResultStore(out).read()
+    assert sorted(r["run_id"] for r in runs) == sorted(json.loads((out / "manifest.json").read_text())["run_ids"])
+    ok = [r for r in runs if r["variant"] == "proposed"]
+    assert all(r["status"] == "ok" and r["n_parafoils"] == 2 for r in ok) and len(landings) == 6
+    bad = [r for r in runs if r["variant"] == "short"]
+    assert all(r["status"] == "failed" and r["attempts"] == 2 and "RuntimeError" in r["error"] for r in bad)
+    g = stats["groups"]["low-pair.toml"]
+    miss = [x["landing_error_m"] for x in landings]
+    assert g["proposed"]["n_landings"] == 6 and g["proposed"]["cep50_m"] == pytest.approx(np.median(miss))
+    assert g["short"]["n_failed"] == 3 and g["short"]["n_landings"] == 0
+    assert json.loads((out / "stats.json").read_text())["engine"]["name"] == "ray"
+    for x in landings:
+        assert x["landing_error_m"] == pytest.approx(math.hypot(x["error_along_wind_m"], x["error_across_wind_m"]))
+
+
+@pytest.mark.xdist_group("ray")
+def test_a_campaign_run_is_the_flight_paraswarm_run_makes(campaign, scenario_file):
+    from paraswarm.loop.coordinated import fly
+    from paraswarm.scenario import load_scenario
+
+    _, out, _, _ = campaign
+    runs, landings = ResultStore(out).read()
+    row = next(r for r in runs if r["variant"] == "proposed" and r["seed"] == 2)
+    sc = load_scenario(scenario_file)
+    res = fly(sc, 2, sc.settings)
+    mine = sorted((x["parafoil"], x["landing_error_m"]) for x in landings if x["run_id"] == row["run_id"])
+    assert mine == [(a + 1, float(e)) for a, e in zip(res.flown, res.landing_error_m)]  # to the bit
+
+
+@pytest.mark.xdist_group("ray")
+def test_stored_parts_read_back_with_duckdb_and_pandas(campaign):
+    duckdb = pytest.importorskip("duckdb")
+    pd = pytest.importorskip("pandas")
+    _, out, _, stats = campaign
+    q = duckdb.sql(f"select variant, median(landing_error_m) as cep50 from read_parquet('{out}/landings/*.parquet') "
+                   "group by variant").fetchall()
+    assert q == [("proposed", pytest.approx(stats["groups"]["low-pair.toml"]["proposed"]["cep50_m"]))]
+    df = pd.read_parquet(out / "runs")
+    assert len(df) == 6 and set(df["status"]) == {"ok", "failed"}
+
+
+@pytest.mark.xdist_group("ray")
+def test_an_interrupted_campaign_resumes_to_the_same_statistics(campaign, scenario_file, tmp_path):
+    """SIGINT to a campaign in a subprocess: it stops with status 130 keeping what it
+    finished; the same command again flies the rest; every run is stored once and the
+    statistics equal the uninterrupted campaign's."""
+    spec_path, _, _, reference = campaign
+    out = tmp_path / "again"
+    cmd = [sys.executable, "-m", "paraswarm.cli", "campaign", "run", str(spec_path), "--out", str(out),
+           "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None and len(list((out / "runs").glob("*.parquet"))) < 1:
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "run the same command again to resume" in err
+    stored = len(list((out / "runs").glob("*.parquet")))
+    assert 1 <= stored < 6
+    assert not list(out.rglob("*.tmp"))  # nothing half-written
+    res = run_campaign(load_campaign(spec_path), out, progress=False)
+    assert res.skipped == stored and res.flown == 6 - stored
+    runs, _ = ResultStore(out).read()
+    assert len(runs) == len({r["run_id"] for r in runs}) == 6
+    assert _flight_stats(build_report(out)) == _flight_stats(reference)
+
+
+@pytest.mark.xdist_group("ray")
+def test_campaign_report_rebuilds_from_the_parts(campaign, tmp_path):
+    _, out, _, stats = campaign
+    (out / "stats.json").unlink()
+    res = CliRunner().invoke(main, ["campaign", "report", str(out)])
+    assert res.exit_code == 0, res.output
+    assert _flight_stats(json.loads((out / "stats.json").read_text())) == _flight_stats(stats)
+    missing = CliRunner().invoke(main, ["campaign", "report", str(tmp_path)])
+    assert missing.exit_code == 2 and "no campaign here" in missing.stderr
+
+
+@pytest.mark.xdist_group("ray")
+def test_campaign_page_renders_in_headless_chromium(campaign, chromium, tmp_path):
+    exe = chromium
+    _, out, _, _ = campaign
+    html_text = (out / "campaign.html").read_text()
+    assert "http://" not in html_text.split("<script>")[0] and html_text.count("Plotly.newPlot") == 4
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", f"--user-data-dir={tmp_path / 'profile'}",
+           "--virtual-time-budget=10000", "--dump-dom", (out / "campaign.html").as_uri()]
+    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
+    assert 'data-errors="0"' in dom
+    assert dom.count('data-drawn="1"') == 4 and "main-svg" in dom
