@@ -278,8 +278,9 @@ def test_campaign_page_renders_in_headless_chromium(campaign, chromium, tmp_path
     exe = chromium
     _, out, _, _ = campaign
     html_text = (out / "campaign.html").read_text()
-    assert "http://" not in html_text.split("<script>")[0] and html_text.count("Plotly.newPlot") == 4
-    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", f"--user-data-dir={tmp_path / 'profile'}",
+    assert html_text.count("Plotly.newPlot") == 4 and "<script src" not in html_text and "<link" not in html_text
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+           f"--user-data-dir={tmp_path / 'profile'}",
            "--virtual-time-budget=10000", "--dump-dom", (out / "campaign.html").as_uri()]
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
     assert 'data-errors="0"' in dom

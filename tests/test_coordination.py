@@ -1,4 +1,6 @@
-"""Coordination layer: messages, agents, transports, coordinator; the coordinated loop."""
+"""Coordination layer: transports, coordinator; the coordinated loop. (The agent, its guidance
+policy, wind observer and recorder: test_agent.py, test_guidance.py, test_observer.py,
+test_recorder.py.)"""
 
 from __future__ import annotations
 
@@ -9,7 +11,6 @@ import pickle
 import numpy as np
 import pytest
 
-from paraswarm.coordination.agent import AgentSpec
 from paraswarm.coordination.coordinator import Coordinator
 from paraswarm.coordination.events import EventLog
 from paraswarm.coordination.messages import ControlRequest, LandingPointMsg, PriceRequest
@@ -22,6 +23,7 @@ from paraswarm.planning.replanning import ReplanSettings
 from paraswarm.settings import (CorrectionSettings, GuidanceSettings, NMPCSettings, PhaseSchedule, RunSettings,
                                 Settings)
 from paraswarm.scenario import load_scenario
+from test_agent import _spec
 
 
 @pytest.fixture(scope="module")
@@ -30,22 +32,7 @@ def sc():
 
 
 def _specs(sc, ids):
-    return [AgentSpec(agent=i, settings=Settings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
-                      turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center), z_f=sc.landing.altitude,
-                      psi_f=sc.landing.heading, control_period_s=1.0, guidance_period_s=10.0) for i in ids]
-
-
-def _assigned_agent(sc, settings, **spec_kw):
-    """Agent 0 built with ``settings`` (and ``spec_kw`` on its spec), priced and assigned
-    the first landing point at t0; with its initial state."""
-    from paraswarm.coordination.agent import Agent
-
-    agent = Agent(dataclasses.replace(_specs(sc, [0])[0], settings=settings, **spec_kw))
-    x = sc.initial_states()
-    pts = sc.landing.points_array()
-    agent.price(PriceRequest(t=0.0, x=x[0], points=pts))
-    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
-    return agent, x[0].copy()
+    return [_spec(sc, i) for i in ids]
 
 
 def _exchange(transport, sc, ids):
@@ -88,20 +75,6 @@ def test_an_agent_bug_comes_back_with_its_traceback(sc, kind):
         assert "Traceback" in str(info.value)
         with pytest.raises(AgentError, match="unknown agent method"):
             tp.call(0, "solve_everything", None)
-
-
-@pytest.mark.parametrize("alone, change, expected", [(False, {}, 0.05), (True, {}, 0.0),
-                                                     (True, {"range_reserve_alone": 0.05}, 0.05),
-                                                     (False, {"range_reserve": 0.1}, 0.1)])
-def test_guidance_plans_with_the_range_reserve_of_its_flight(sc, alone, change, expected):
-    """Above ``phases.reserve_full_m`` the re-plan's model is the agent's own with its
-    horizontal speed shortened by the reserve: 5 % among others, none alone (default)."""
-    from paraswarm.coordination.messages import GuidanceRequest
-
-    agent, x0 = _assigned_agent(sc, Settings().replace(guidance=change), alone=alone)
-    msg = agent.guidance(GuidanceRequest(t=0.0, x=x0, scheduled=False))
-    assert msg.success
-    assert msg.solution.problem.model.v_h == pytest.approx(agent.model.v_h * (1.0 - expected), rel=1e-12)
 
 
 def test_make_transport_rejects_negative_jobs(sc):
@@ -170,28 +143,6 @@ def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
     assert one.landing_error_m == pytest.approx(float(paper_run.landing_error_m[a]), abs=1e-6)
 
 
-def test_a_failed_guidance_solve_keeps_the_reference_and_is_reported(sc, monkeypatch):
-    from paraswarm.planning import landing
-
-    orig = landing.LandingOCP.solve
-
-    def flaky(self, problem, *args, **kw):
-        sol = orig(self, problem, *args, **kw)
-        if abs(problem.t0 - 30.0) < 1e-9 and self.n_obstacles == 0:
-            return dataclasses.replace(sol, success=False, status="Injected_Failure")
-        return sol
-
-    monkeypatch.setattr(landing.LandingOCP, "solve", flaky)
-    r = fly(sc, 3, only=(1,))
-    fails = [e for e in r.events if e["type"] == "solver_failure" and e["solve"] == "guidance"]
-    assert len(fails) == 1 and fails[0]["t"] == 30.0 and fails[0]["agent"] == 2
-    rep = r.reports[1]
-    assert rep.guidance_failures == 1
-    kinds = [(t, k) for t, k, _ in rep.references]
-    assert (30.0, "guidance") not in kinds and (40.0, "guidance") in kinds
-    assert r.complete and np.isfinite(r.touchdown_time_s[0])
-
-
 def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
     from paraswarm.report.run import write_run
 
@@ -235,29 +186,6 @@ def test_run_settings_reject_bad_values(cls, kw, msg):
         cls(**kw)
 
 
-@pytest.mark.parametrize("kw, msg", [({"turbulence": "stormy"}, "AgentSpec.turbulence"),
-                                     ({"aero_dispersion": 1.5}, "AgentSpec.aero_dispersion")])
-def test_agent_spec_rejects_bad_values(kw, msg):
-    sc = load_scenario("paper")
-    with pytest.raises(ValueError, match=msg):
-        AgentSpec(agent=0, settings=Settings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
-                  turn_fraction=sc.vehicle.turn_fraction, center=(0.0, 0.0), z_f=0.0, psi_f=np.pi,
-                  control_period_s=1.0, guidance_period_s=10.0, **kw)
-
-
-def test_noise_aware_correction_is_wired_to_the_scenario():
-    """``correction.filter = "noise-aware"``: the agent's filter gets the scenario's turbulence and
-    dispersion, and in light turbulence keeps the correction near zero (the windows
-    are gust) where the fixed filter follows them."""
-    sc = load_scenario("paper")
-    fixed = fly_single(sc, 1, 2, Settings())
-    aware = fly_single(sc, 1, 2, Settings().replace(correction={"filter": "noise-aware"}))
-    assert aware.corrections and len(aware.corrections) == len(fixed.corrections)
-    lam_aware = np.abs([c[1:] for c in aware.corrections]).max()
-    lam_fixed = np.abs([c[1:] for c in fixed.corrections]).max()
-    assert lam_aware < 0.05 < lam_fixed
-
-
 def test_multiprocess_loop_flies_the_in_process_flight(sc):
     """Agents in two worker processes fly exactly the flight of agents in this process
     (to the bit: no solver state is shared between agents or carried over from the
@@ -267,30 +195,6 @@ def test_multiprocess_loop_flies_the_in_process_flight(sc):
     assert b.transport == "multi-process" and b.workers == 2
     np.testing.assert_array_equal(a.touchdown, b.touchdown)
     assert [e["type"] for e in a.events] == [e["type"] for e in b.events]
-
-
-def test_off_schedule_guidance_replans_without_correcting(sc):
-    """An extra update the coordinator asks for re-plans but leaves eq. 26 (and the
-    agent's schedule) to the guidance period."""
-    from paraswarm.coordination.agent import Agent
-    from paraswarm.coordination.messages import GuidanceRequest
-
-    agent = Agent(_specs(sc, [0])[0])
-    x = sc.initial_states()[0]
-    pts = sc.landing.points_array()
-    agent.price(PriceRequest(t=0.0, x=x, points=pts))
-    agent.assign(LandingPointMsg(agent=0, k=0, point=tuple(pts[0])))
-    for k in range(21):  # a straight glide at the nominal trim sink, measured every second
-        xk = x.copy()
-        xk[0] += 15.0 * k
-        xk[2] -= 10.0 * k
-        agent.control(ControlRequest(t=float(k), x=xk))
-    next_before = agent.next_guidance
-    extra = agent.guidance(GuidanceRequest(t=20.0, x=xk, scheduled=False))
-    assert extra.kind == "guidance" and agent.report_data.corrections == []
-    assert agent.next_guidance == next_before
-    agent.guidance(GuidanceRequest(t=20.0, x=xk))
-    assert len(agent.report_data.corrections) == 1 and agent.next_guidance == 30.0
 
 
 def test_turbulence_band_reaches_the_truth_simulator(sc):
@@ -316,121 +220,3 @@ def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
     again = fly_single(sc, 1, 7, Settings())
     np.testing.assert_array_equal(first.touchdown, again.touchdown)
     assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)
-
-
-def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
-    """Dryden's profile is a function of the height above the ground: an agent landing at
-    z_f = 200 m hands its filter the measured altitude minus 200 m."""
-    from paraswarm.coordination.agent import Agent
-
-    spec = dataclasses.replace(_specs(sc, [0])[0], settings=Settings().replace(correction={"filter": "noise-aware"}), z_f=200.0,
-                               turbulence="light", aero_dispersion=0.05)
-    agent = Agent(spec)
-    seen = []
-    update = agent.speed_filter.update
-    agent.speed_filter.update = lambda t, h, *a, **k: seen.append(h) or update(t, h, *a, **k)
-    x = sc.initial_states()[0]
-    for k in range(20, 31):  # a straight trim glide sampled at 1 s, 1200 m and below
-        z = np.array([x[0] + 16.0 * k, x[1], 1500.0 - 10.0 * k, 0.0])
-        agent.meas.append((float(k), z))
-    agent._correct(agent.meas[-1][1])
-    assert seen == [pytest.approx(1500.0 - 10.0 * 30 - 200.0)]
-
-
-def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling(sc):
-    """The NMPC's wind observer (``NMPCSettings.wind_observer_s``) against the truth
-    simulator's own wind (turbulence and the constant wind, averaged over each
-    estimate's interval): its horizontal estimates follow the gusts; and the flight is
-    the one without the observer, to the bit, until the vehicle is below the
-    observer's ceiling (the estimate is made all along, used only there)."""
-
-    on = fly_single(sc, 3, 2)  # the default: observer on
-    off = fly_single(sc, 3, 2, Settings().replace(nmpc={"wind_observer_s": 0.0}))
-    assert not off.wind_estimates
-    t, x, _, w = on.sim.log.arrays()
-    est = np.array(on.wind_estimates)
-    truth = np.array([w[(t > te - 1.0 - 1e-9) & (t <= te + 1e-9), 0].mean(axis=0) for te in est[:, 0]])
-    settled = est[:, 0] > 20.0
-    err = est[settled, 1:3] - truth[settled, :2]
-    rms = np.sqrt(np.mean(err ** 2, axis=0))
-    assert np.all(rms < 0.6 * truth[settled, :2].std(axis=0)), rms  # the known wind: >= 1 x the std
-    t2, x2 = off.sim.log.arrays()[:2]
-    ceiling = PhaseSchedule().observer_ceiling_m
-    high = x[:, 0, 2] > ceiling + 30.0  # a period's sink above it: the commands are still the same
-    k = int(np.argmin(high))
-    np.testing.assert_array_equal(x[:k, 0], x2[:k, 0])
-    assert np.all(high[:k]) and k > 100
-    assert np.abs(on.touchdown - off.touchdown).max() > 1e-3
-
-
-@pytest.mark.parametrize("height, ceiling", [(150.0, 200.0), (60.0, 200.0), (300.0, 200.0), (150.0, 0.0)])
-def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, ceiling):
-    """Below ``phases.planning_wind_ceiling_m`` a guidance re-plan's kinematic model carries the
-    observer's horizontal gust averaged over the time left to the ground, decaying at
-    Dryden's correlation time (quadrature); above it, or with the ceiling at 0, the
-    known wind."""
-    from paraswarm.coordination.messages import GuidanceRequest
-    from paraswarm.wind.dryden import scale_lengths
-
-    agent, xs = _assigned_agent(sc, Settings().replace(phases={"planning_wind_ceiling_m": ceiling}))
-    gust = np.array([1.2, -0.7, 0.4])
-    agent.wind_estimate = agent.nmpc.wind + gust
-    agent.report_data.wind_estimates.append((0.0, *agent.wind_estimate))
-    posed = []
-    real_solve = agent.ocp.solve
-    monkeypatch.setattr(agent.ocp, "solve", lambda problem, **kw: posed.append(problem) or real_solve(problem, **kw))
-    xs[2] = sc.landing.altitude + height
-    agent.guidance(GuidanceRequest(t=0.0, x=xs, scheduled=False))
-    model = posed[0].model
-    if height < ceiling:
-        left = height / (agent.model.v_d + agent.model.lambda_d)
-        tau = np.array(scale_lengths(height))[:2] / np.hypot(agent.km0.v_h, agent.km0.v_d)
-        s = np.linspace(0.0, left, 20001)
-        mean = np.trapezoid(gust[:2, None] * np.exp(-s[None, :] / tau[:, None]), s, axis=1) / left
-        np.testing.assert_allclose([model.w_x, model.w_y], agent.nmpc.wind[:2] + mean, rtol=1e-6)
-        assert abs(model.w_y) > 0.1
-    else:
-        assert (model.w_x, model.w_y) == (sc.wind.speed, 0.0)
-
-
-@pytest.mark.parametrize("height", [30.0, 150.0, 250.0])
-def test_the_observer_hands_the_nmpc_its_gust_decayed_from_the_last_interval(sc, height):
-    """``Agent._observe_wind``: the wind over the next period (the gust decayed over
-    ``T``), the gust at the horizon's start (``3T/2``) and Dryden's ``L / V`` at the
-    vehicle's height; nothing above the ceiling (the estimate is still made)."""
-    from paraswarm.wind.dryden import scale_lengths
-
-    agent, x = _assigned_agent(sc, Settings())
-    g = np.array([1.0, -0.6, 0.0])
-    agent.wind_estimate = agent.nmpc.wind + g
-    x[2] = sc.landing.altitude + height
-    z = np.array([x[0], x[1], x[2], x[5]])
-    obs = agent._observe_wind(5.0, x, np.array([0.5, 0.0]), z)  # no previous measurement: no update
-    if height >= PhaseSchedule().observer_ceiling_m:
-        assert obs is None
-        return
-    tau = np.array(scale_lengths(height)) / np.hypot(agent.km0.v_h, agent.km0.v_d)
-    T = agent.T
-    np.testing.assert_allclose(obs[0], agent.nmpc.wind + g * np.exp(-T / tau), rtol=1e-12)
-    np.testing.assert_allclose(obs[1], g * np.exp(-1.5 * T / tau), rtol=1e-12)
-    np.testing.assert_allclose(obs[2], tau, rtol=1e-12)
-    # the next period's measurement updates the estimate by the filter's gain, and records it
-    x1 = agent.nmpc.predict(x, np.array([0.5, 0.0]), agent.nmpc.wind + np.array([2.0, 0.0, 0.0]))
-    agent._observe_wind(5.0 + T, x1, np.array([0.5, 0.0]), z)
-    assert len(agent.report_data.wind_estimates) == 1
-    assert agent.wind_estimate[0] == pytest.approx(agent.nmpc.wind[0] + 1.0 + (1.0 - np.exp(-T / 3.0)) * 1.0,
-                                                   abs=0.05)
-
-
-@pytest.mark.parametrize("case", ["observer off", "no estimate yet", "eq. 26 estimates the wind"])
-def test_terminal_replans_keep_the_known_wind_without_an_observed_one(sc, case):
-
-    settings = {"observer off": Settings().replace(nmpc={"wind_observer_s": 0.0}),
-                "no estimate yet": Settings(),
-                "eq. 26 estimates the wind": Settings().replace(correction={"estimate_wind": True})}[case]
-    agent, x = _assigned_agent(sc, settings)
-    agent.wind_estimate = agent.nmpc.wind + np.array([1.0, -0.6, 0.0])
-    if case != "no estimate yet":
-        agent.report_data.wind_estimates.append((0.0, *agent.wind_estimate))
-    z = np.array([x[0], x[1], sc.landing.altitude + 100.0, x[5]])
-    assert agent._planning_wind(z, 10.0) is None

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
 import subprocess
 
 import numpy as np
@@ -71,32 +69,53 @@ def test_run_writes_events_references_and_every_figure(run_dir):
         assert list(run_dir.glob(f"fig{k:02d}_*.png")), f"Fig. {k} missing"
 
 
+def test_run_writes_the_registry_figures_and_lists_them(run_dir):
+    from paraswarm.report.figures import RUN_FIGURES
+
+    drawn = {f.filename for f in RUN_FIGURES if f.key != "fig9"}  # a default run solves no centralized baseline
+    assert {p.name for p in run_dir.glob("*.png")} == drawn
+    assert drawn <= set(json.loads((run_dir / "summary.json").read_text())["files"])
+
+
 def test_report_is_self_contained(run_dir):
     page = (run_dir / "report.html").read_text()
+    library = re.search(r"<script id='plotly-js'>.*?</script>", page, re.S)
+    assert library, "Plotly's JavaScript is embedded"
+    page = page.replace(library.group(0), "")  # the library's own code mentions its web site; it loads nothing
+    assert "<script src" not in page and "<link" not in page
     assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", page)
     assert "Table 2" in page and "Table 3" in page and page.count("data:image/png;base64,") >= 10
 
 
-def _chromium():
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    if os.environ.get("PARASWARM_REQUIRE_CHROMIUM"):
-        pytest.fail("Chromium is required here (PARASWARM_REQUIRE_CHROMIUM) but not installed: apt-get install chromium")
-    pytest.skip("Chromium not installed (Debian: apt-get install chromium; .ci/run installs it)")
-
-
-def test_report_renders_in_headless_chromium_without_console_errors(run_dir, tmp_path):
-    exe = _chromium()
-    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0",
-           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000", "--dump-dom",
+def test_report_renders_in_headless_chromium_without_console_errors(run_dir, chromium, tmp_path):
+    exe = chromium
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--enable-logging=stderr",
+           "--v=0", f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000", "--dump-dom",
            (run_dir / "report.html").as_uri()]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     dom, log = p.stdout, p.stderr
-    consoles = [line for line in log.splitlines() if ":CONSOLE" in line]
+    # the page's own console output; the browser's notes on its software WebGL and canvas readbacks are not
+    browser = ("GL Driver Message", "WebGL", "Canvas2D: Multiple readback")
+    consoles = [line for line in log.splitlines() if ":CONSOLE" in line and not any(b in line for b in browser)]
     assert not consoles, "console messages:\n" + "\n".join(consoles)
     assert re.search(r"<body[^>]*data-errors=\"0\"", dom), "script errors (or the page did not run)"
-    m = re.search(r"<canvas[^>]*id=\"view3d\"[^>]*>", dom)
+    m = re.search(r"<div[^>]*id=\"view3d\"[^>]*>", dom)
     assert m and 'data-drawn="1"' in m.group(0), "the 3-D view was not drawn"
-    assert int(re.search(r'data-segments="(\d+)"', m.group(0)).group(1)) > 100
+    assert int(re.search(r'data-points="(\d+)"', m.group(0)).group(1)) > 100
+    assert dom.count("class=\"scatter3d\"") + dom.count("gl-container") >= 1  # Plotly's WebGL scene
+
+
+def test_report_flight_view_carries_every_track_with_units(run_dir):
+    """The 3-D view's figure: one track per flown parafoil with its 1 Hz samples, the
+    landing points, the area; axes in m; hover names parafoil, time and altitude."""
+    page = (run_dir / "report.html").read_text()
+    fig = json.loads(re.search(r"Plotly\.newPlot\('view3d', f\.data, f\.layout, \{responsive: true\}\)"
+                                r"\.then\(function\(d\)\{d\.dataset\.drawn = '1';\}\);\}\)\((\{.*?\})\);</script>",
+                                page, re.S).group(1))
+    tracks = [t for t in fig["data"] if t.get("name", "").startswith("parafoil ")]
+    names = {t.get("name") for t in fig["data"]}
+    assert len(tracks) == 6
+    assert all("t = %{customdata" in t["hovertemplate"] and "h = %{z" in t["hovertemplate"] for t in tracks)
+    scene = fig["layout"]["scene"]
+    assert all("(m" in scene[f"{a}axis"]["title"]["text"] for a in "xyz")
+    assert names >= {"landing points", "landing area"}

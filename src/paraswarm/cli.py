@@ -18,24 +18,39 @@ from .scenario import BUILTIN_NAMES, ScenarioError, load_scenario, scenario_toml
 __all__ = ["main"]
 
 
-class _Progress:
-    """Progress on stderr: one updating line on a terminal, periodic lines otherwise."""
+class _FlightBar:
+    """A progress bar (tqdm, on standard error) over a flight's simulated time: the
+    parafoils airborne, the last solve times, and the ETA from the time to the ground
+    at the nominal sink rate (the bar's length grows if the flight outlasts it)."""
 
-    def __init__(self, every_s: float = 10.0):
-        self.tty = sys.stderr.isatty()
-        self.every = every_s
-        self._last = -np.inf
+    def __init__(self, label: str, sc, flown: int | None = None):
+        from tqdm import tqdm
 
-    def __call__(self, text: str, t_sim: float) -> None:
-        if self.tty:
-            click.echo("\r" + text.ljust(79), nl=False, err=True)
-        elif t_sim - self._last >= self.every:
-            click.echo(text, err=True)
-            self._last = t_sim
+        from .models.trim import kinematic_speeds
+
+        sink = kinematic_speeds(None, sc.vehicle.trim_brake).v_d
+        height = float(np.max(sc.initial_states()[:, 2])) - sc.landing.altitude
+        tty = sys.stderr.isatty()
+        self.bar = tqdm(total=round(max(height / max(sink, 1e-3), 1.0), 1), desc=label, unit="s sim",
+                        mininterval=0.2 if tty else 10.0, dynamic_ncols=True, leave=tty,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.0f}/{total:.0f} s "
+                                   "[{elapsed}<{remaining}{postfix}]")
+        self.n = sc.n if flown is None else flown
+
+    def __call__(self, t: float, airborne: int, info: dict | None = None) -> None:
+        info = info or {}
+        if t > self.bar.total:
+            self.bar.total = round(t * 1.05, 1)
+        post = f"airborne {airborne}/{self.n}"
+        if "nmpc_max_s" in info:
+            post += f", NMPC {info['nmpc_max_s'] * 1e3:.0f} ms"
+        if info.get("guidance_max_s") is not None:
+            post += f", guidance {info['guidance_max_s'] * 1e3:.0f} ms"
+        self.bar.set_postfix_str(post, refresh=False)
+        self.bar.update(t - self.bar.n)
 
     def done(self) -> None:
-        if self.tty:
-            click.echo("", err=True)
+        self.bar.close()
 
 
 def _fail(msg: str) -> None:
@@ -321,11 +336,10 @@ def simulate_cmd(scenario: str, out: Path, brake: float | None, seed: int | None
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     sim = TruthSimulator(sc.vehicle_params(seed), sc.initial_states(), sc.wind_field(seed), sc.sim_config(tree.sim))
-    progress = _Progress()
+    progress = _FlightBar(f"simulate {sc.name}", sc)
     complete = True
     try:
-        sim.run_open_loop(np.full((sc.n, 2), brake), progress=lambda m: progress(
-            f"simulate {sc.name}: t = {m.t:6.1f} s, airborne {int(m.airborne.sum())}/{sc.n}", m.t))
+        sim.run_open_loop(np.full((sc.n, 2), brake), progress=lambda m: progress(m.t, int(m.airborne.sum())))
     except KeyboardInterrupt:
         complete = False
         click.echo("\ninterrupted: writing what was simulated so far", err=True)
@@ -543,21 +557,23 @@ def run_cmd(scenario: str, out: Path, seed, jobs, only, no_correction: bool, est
         seed = _summary_seed(settings_from) if settings_from is not None else sc.seed
     only_ids = None if only is None else (only - 1,)
     out.mkdir(parents=True, exist_ok=True)
-    progress = _Progress()
+    n_flown = sc.n if only_ids is None else 1
+    bars = []
 
     def show(label):
-        def cb(t, airborne, info):
-            g = info.get("guidance_max_s")
-            progress(f"{label}: t = {t:6.1f} s, airborne {airborne:3d}, NMPC {info.get('nmpc_max_s', 0) * 1e3:5.1f} ms"
-                     + (f", guidance {g * 1e3:6.1f} ms" if g is not None else ""), t)
-        return cb
+        bars.append(_FlightBar(label, sc, n_flown))
+        return bars[-1]
+
+    def done():
+        if bars:
+            bars.pop().done()
 
     res = fly(sc, seed, tree, only=only_ids, progress=show(f"run {sc.name}"), events_path=out / "events.jsonl")
-    progress.done()
+    done()
     interrupted = not res.complete
     companions = {}
     if compare and not interrupted:
-        companions, complete = fly_comparisons(sc, seed, tree, only=only_ids, progress=show, done=progress.done)
+        companions, complete = fly_comparisons(sc, seed, tree, only=only_ids, progress=show, done=done)
         interrupted = not complete
     summary = write_run(out, res, sc, companions, extra={"settings": tree.to_dict(), "only": only})
     err = summary["max_landing_error_m"]

@@ -163,7 +163,10 @@ def _figures(stats: dict, runs: list[dict], landings: list[dict], variants: list
         sep.update_layout(title=f"{sc}: minimum separation per run", xaxis_title="minimum separation (m)",
                           yaxis_title="runs", barmode="overlay")
         rtf.update_layout(title=f"{sc}: real-time factor per run", yaxis_title="flight time / wall time")
-        figs += [(f"{sc}-cdf", cdf), (f"{sc}-touchdowns", scatter), (f"{sc}-separation", sep), (f"{sc}-rtf", rtf)]
+        figs += [(f"{sc}-cdf", cdf), (f"{sc}-touchdowns", scatter)]
+        if sep.data:  # no pairs when one parafoil flies
+            figs.append((f"{sc}-separation", sep))
+        figs.append((f"{sc}-rtf", rtf))
     return figs
 
 
@@ -182,7 +185,7 @@ def _page(stats: dict, runs: list[dict], landings: list[dict], variants: list[st
     return "\n".join([
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         f"<title>paraswarm campaign {html.escape(stats['name'])}</title><style>{_CSS}</style>",
-        f"<script>{get_plotlyjs()}</script></head><body>", _GUARD,
+        f"<script id='plotly-js'>{get_plotlyjs()}</script></head><body>", _GUARD,
         f"<h1>Campaign {html.escape(stats['name'])}</h1>",
         f"<p class=note>{stats['n_runs_stored']} of {stats['n_runs_planned']} runs stored; seeds "
         f"{_seed_text(stats['seeds'])}; engine {html.escape(engine['name'])} {html.escape(engine['version'])}, "

@@ -7,8 +7,9 @@ simulation times, s; states are the measured 12-state ``x`` of the truth simulat
 
 Agent -> coordinator: :class:`CostRow` (Algorithm 2 line 1), :class:`TrajectoryMsg`
 (lines 2, 4, 6), :class:`Command` (the NMPC's output, to the vehicle), and
-:class:`AgentReport` at the end. Coordinator -> agent: :class:`PriceRequest`,
-:class:`LandingPointMsg` (Algorithm 1 line 2), :class:`GuidanceRequest`,
+:class:`AgentReport` at the end (the agent's
+:class:`~paraswarm.coordination.recorder.Recorder`). Coordinator -> agent:
+:class:`PriceRequest`, :class:`LandingPointMsg` (Algorithm 1 line 2), :class:`GuidanceRequest`,
 :class:`ReplanRequest` (the frozen trajectories, Algorithm 1 line 8),
 :class:`ControlRequest`, and :class:`TrajectoryMsg` when the coordinator imposes a plan
 (the centralized baseline).
@@ -22,9 +23,10 @@ import numpy as np
 
 from ..planning.landing import LandingSolution
 from ..planning.trajectory import KinematicTrajectory
+from .recorder import Recorder
 
-__all__ = ["AgentReport", "Command", "ControlRequest", "CostRow", "GuidanceRequest", "LandingPointMsg",
-           "PriceRequest", "ReplanRequest", "TrajectoryMsg"]
+__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "GuidanceRequest",
+           "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg"]
 
 
 @dataclass(frozen=True)
@@ -153,24 +155,81 @@ class Command:
     late: bool
 
 
+#: The channels of an agent's :class:`~paraswarm.coordination.recorder.Recorder`
+#: (``t`` implied, s): one record per NMPC solve (eq. 31), guidance re-plan (eq. 11),
+#: avoidance re-plan (eq. 25), model correction (eq. 26; the corrections in use after
+#: it, m/s), tracking error at a control time (m), wind observer estimate (m/s) and
+#: reference adopted (``kind``: assigned, guidance, replan or imposed).
+AGENT_CHANNELS: dict[str, tuple[str, ...]] = {
+    "nmpc": ("solve_time_s", "success", "late"),
+    "guidance": ("solve_time_s", "success", "scheduled"),
+    "replan": ("solve_time_s", "success"),
+    "correction": ("solve_time_s", "lambda_h", "lambda_d"),
+    "tracking": ("cross_track_m", "altitude_m"),
+    "wind": ("w_x", "w_y", "w_z"),
+    "reference": ("kind", "trajectory"),
+}
+
+
+def _agent_recorder() -> Recorder:
+    return Recorder(AGENT_CHANNELS)
+
+
 @dataclass
 class AgentReport:
-    """What an agent measured over the flight (plain data)."""
+    """What an agent measured over the flight: its :class:`Recorder` (plain, picklable
+    data; channels :data:`AGENT_CHANNELS`).
+
+    The attributes below are read-only views of the recorder, new lists on each access.
+
+    Attributes
+    ----------
+    agent : int
+        0-based id.
+    recorder : Recorder
+    nmpc_times_s, nmpc_t : list of float
+        Each NMPC solve's wall time and the control time it ran at, s.
+    guidance_times_s, guidance_t : list of float
+        Each guidance re-plan's (eq. 11) wall time and time, s.
+    replan_times_s, replan_t : list of float
+        Each avoidance re-plan's (eq. 25) wall time and time, s.
+    correction_times_s, correction_t : list of float
+        Each model correction's (eq. 26) wall time and time, s.
+    corrections : list of (float, float, float)
+        ``(t, lambda_h, lambda_d)``: the corrections in use after each eq. 26, s, m/s.
+    tracking : list of (float, float, float)
+        ``(t, cross-track, altitude)`` errors to the reference at each control time, s, m.
+    wind_estimates : list of (float, float, float, float)
+        ``(t, w_x, w_y, w_z)``: the NMPC's wind observer after each update, s, m/s.
+    references : list of (float, str, KinematicTrajectory)
+        ``(t, kind, reference)`` for each reference adopted.
+    nmpc_failures, late_solves, guidance_failures, replan_failures : int
+        Failed NMPC solves, NMPC solves longer than the control period, failed guidance
+        and avoidance re-plans.
+    """
 
     agent: int
-    nmpc_times_s: list[float] = field(default_factory=list)
-    correction_times_s: list[float] = field(default_factory=list)
-    guidance_times_s: list[float] = field(default_factory=list)
-    replan_times_s: list[float] = field(default_factory=list)
-    nmpc_t: list[float] = field(default_factory=list)        # when each of those solves ran, s
-    correction_t: list[float] = field(default_factory=list)
-    guidance_t: list[float] = field(default_factory=list)
-    replan_t: list[float] = field(default_factory=list)
-    corrections: list[tuple[float, float, float]] = field(default_factory=list)  # (t, lambda_h, lambda_d)
-    tracking: list[tuple[float, float, float]] = field(default_factory=list)  # (t, cross-track m, altitude m)
-    wind_estimates: list[tuple[float, float, float, float]] = field(default_factory=list)  # (t, w_x, w_y, w_z) m/s
-    references: list[tuple[float, str, KinematicTrajectory]] = field(default_factory=list)  # (t, kind, ref)
-    nmpc_failures: int = 0
-    late_solves: int = 0
-    guidance_failures: int = 0
-    replan_failures: int = 0
+    recorder: Recorder = field(default_factory=_agent_recorder)
+
+    def _col(self, channel: str, name: str) -> list:
+        return self.recorder.column(channel, name)
+
+    def _failures(self, channel: str) -> int:
+        return int(sum(not s for s in self._col(channel, "success")))
+
+    nmpc_times_s = property(lambda self: self._col("nmpc", "solve_time_s"))
+    nmpc_t = property(lambda self: self._col("nmpc", "t"))
+    correction_times_s = property(lambda self: self._col("correction", "solve_time_s"))
+    correction_t = property(lambda self: self._col("correction", "t"))
+    guidance_times_s = property(lambda self: self._col("guidance", "solve_time_s"))
+    guidance_t = property(lambda self: self._col("guidance", "t"))
+    replan_times_s = property(lambda self: self._col("replan", "solve_time_s"))
+    replan_t = property(lambda self: self._col("replan", "t"))
+    corrections = property(lambda self: self.recorder.rows("correction", "t", "lambda_h", "lambda_d"))
+    tracking = property(lambda self: self.recorder.rows("tracking", "t", "cross_track_m", "altitude_m"))
+    wind_estimates = property(lambda self: self.recorder.rows("wind", "t", "w_x", "w_y", "w_z"))
+    references = property(lambda self: self.recorder.rows("reference", "t", "kind", "trajectory"))
+    nmpc_failures = property(lambda self: self._failures("nmpc"))
+    late_solves = property(lambda self: int(sum(bool(v) for v in self._col("nmpc", "late"))))
+    guidance_failures = property(lambda self: self._failures("guidance"))
+    replan_failures = property(lambda self: self._failures("replan"))

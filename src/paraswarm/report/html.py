@@ -1,22 +1,21 @@
 """``report.html``: one self-contained page (no external URL) for a coordinated run.
 
-It holds an interactive 3-D view of the flight (a small canvas viewer written here:
-drag to rotate, wheel to zoom, double-click to reset), the Table 2 and Table 3
-equivalents, the landing and separation results, the solve times and every figure
-(PNG, inlined). Script errors are counted into ``body[data-errors]`` and the viewer
-marks its canvas ``data-drawn="1"`` once drawn, so a headless browser can check both.
+It holds an interactive 3-D view of the flight (Plotly, its JavaScript embedded: rotate,
+zoom, hover for parafoil, time and altitude, legend entries toggle the tracks), the
+Table 2 and Table 3 equivalents, the landing and separation results, the solve times and
+every figure (PNG, inlined). Script errors are counted into ``body[data-errors]`` and the
+3-D view marks its element ``data-drawn="1"`` (and ``data-points``, the samples drawn)
+once Plotly has drawn it, so a headless browser can check both.
 """
 
 from __future__ import annotations
 
 import base64
 import html
-import json
 from pathlib import Path
 
 import numpy as np
 
-from ..jsonutil import clean_json
 
 __all__ = ["write_report"]
 
@@ -26,61 +25,10 @@ h1{font-size:1.5em}h2{font-size:1.15em;margin-top:1.6em;border-bottom:1px solid 
 table{border-collapse:collapse;margin:.5em 0;font-size:.9em}td,th{border:1px solid #bbb;padding:.2em .5em;
 text-align:right}th{background:#f0f0f0}td.l,th.l{text-align:left}.asg{font-weight:bold;background:#e6f2ff}
 figure{margin:1em 0}figure img{max-width:100%}figcaption{font-size:.85em;color:#555}
-#view3d{border:1px solid #999;cursor:grab;background:#fff}.note{color:#555;font-size:.9em}
+#view3d{border:1px solid #ccc;width:100%;height:640px}.note{color:#555;font-size:.9em}
 """
 
-_JS = r"""
-(function(){
-  const data = JSON.parse(document.getElementById('flight-data').textContent);
-  const cv = document.getElementById('view3d'); const ctx = cv.getContext('2d');
-  const colors = ['#1f77b4','#ff7f0e','#2ca02c','#d62728','#9467bd','#8c564b','#e377c2','#7f7f7f',
-                  '#bcbd22','#17becf'];
-  let yaw = -0.9, pitch = 0.45, zoom = 1.0;
-  const all = []; data.tracks.forEach(tr => tr.p.forEach(p => all.push(p)));
-  data.points.forEach(p => all.push([p[0], p[1], 0]));
-  const lo = [0,1,2].map(k => Math.min(...all.map(p => p[k])));
-  const hi = [0,1,2].map(k => Math.max(...all.map(p => p[k])));
-  const c = lo.map((v,k) => (v + hi[k]) / 2);
-  const span = Math.max(hi[0]-lo[0], hi[1]-lo[1], hi[2]-lo[2], 1);
-  function proj(p){
-    const x = p[0]-c[0], y = p[1]-c[1], z = p[2]-c[2];
-    const xr = Math.cos(yaw)*x - Math.sin(yaw)*y, yr = Math.sin(yaw)*x + Math.cos(yaw)*y;
-    const sy = Math.cos(pitch)*z - Math.sin(pitch)*yr;
-    const s = zoom * 0.8 * Math.min(cv.width, cv.height) / span;
-    return [cv.width/2 + s*xr, cv.height/2 - s*sy];
-  }
-  function draw(){
-    ctx.clearRect(0,0,cv.width,cv.height);
-    ctx.strokeStyle = '#999'; ctx.setLineDash([4,4]); ctx.beginPath();
-    for (let k = 0; k <= 120; k++){ const a = 2*Math.PI*k/120;
-      const q = proj([data.center[0]+data.radius*Math.cos(a), data.center[1]+data.radius*Math.sin(a), 0]);
-      k ? ctx.lineTo(q[0],q[1]) : ctx.moveTo(q[0],q[1]); }
-    ctx.stroke(); ctx.setLineDash([]);
-    let segs = 0;
-    data.tracks.forEach((tr, i) => {
-      ctx.strokeStyle = colors[i % colors.length]; ctx.lineWidth = 1.5; ctx.beginPath();
-      tr.p.forEach((p, k) => { const q = proj(p); k ? ctx.lineTo(q[0],q[1]) : ctx.moveTo(q[0],q[1]); segs++; });
-      ctx.stroke();
-      const e = proj(tr.p[tr.p.length-1]); ctx.fillStyle = ctx.strokeStyle; ctx.fillRect(e[0]-3,e[1]-3,6,6);
-      const s = proj(tr.p[0]); ctx.fillText(String(tr.id), s[0]+4, s[1]-4);
-    });
-    ctx.fillStyle = '#000';
-    data.points.forEach(p => { const q = proj([p[0],p[1],0]); ctx.beginPath();
-      ctx.moveTo(q[0],q[1]-5); ctx.lineTo(q[0]-4,q[1]+3); ctx.lineTo(q[0]+4,q[1]+3); ctx.fill(); });
-    cv.dataset.drawn = segs > 0 ? '1' : '0'; cv.dataset.segments = String(segs);
-  }
-  let drag = null;
-  cv.addEventListener('mousedown', e => { drag = [e.clientX, e.clientY, yaw, pitch]; });
-  window.addEventListener('mouseup', () => { drag = null; });
-  window.addEventListener('mousemove', e => { if (!drag) return;
-    yaw = drag[2] + (e.clientX - drag[0]) * 0.01;
-    pitch = Math.max(-1.5, Math.min(1.5, drag[3] + (e.clientY - drag[1]) * 0.01)); draw(); });
-  cv.addEventListener('wheel', e => { e.preventDefault(); zoom *= e.deltaY < 0 ? 1.1 : 1/1.1; draw(); },
-                      {passive: false});
-  cv.addEventListener('dblclick', () => { yaw = -0.9; pitch = 0.45; zoom = 1; draw(); });
-  draw();
-})();
-"""
+
 
 _GUARD = ("<script>document.body.dataset.errors='0';window.addEventListener('error',function(){"
           "document.body.dataset.errors=String(Number(document.body.dataset.errors)+1);});</script>")
@@ -108,14 +56,47 @@ def _table(head, rows, cls=None) -> str:
     return f"<table><tr>{h}</tr>{''.join(body)}</table>"
 
 
-def _flight_data(res, sc, rows: np.ndarray) -> dict:
-    tracks = []
-    for i in np.unique(rows[:, 1]).astype(int):
+_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+           "#17becf")
+
+
+def flight_figure(res, sc, rows: np.ndarray):
+    """The interactive 3-D flight: each parafoil's track at about 1 Hz (hover: parafoil,
+    time, position, altitude), its touchdown, the landing points and the landing area,
+    axes in m. Returns a Plotly figure and the number of track samples drawn."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    n = 0
+    z_f = sc.landing.altitude
+    for k, i in enumerate(np.unique(rows[:, 1]).astype(int) if len(rows) else []):
         r = rows[rows[:, 1] == i]
         keep = np.r_[np.flatnonzero(np.diff(np.floor(r[:, 0])) > 0), len(r) - 1]  # ~1 Hz and the touchdown
-        tracks.append({"id": int(i), "p": np.round(r[keep][:, 2:5], 1).tolist()})
-    return {"tracks": tracks, "points": res.landing_points.tolist(), "center": list(sc.landing.center),
-            "radius": sc.landing.area_radius}
+        t, x, y, h = r[keep, 0], r[keep, 2], r[keep, 3], r[keep, 4]
+        n += len(t)
+        col = _COLORS[k % len(_COLORS)]
+        fig.add_trace(go.Scatter3d(x=x, y=y, z=h, mode="lines", name=f"parafoil {i}", legendgroup=str(i),
+                                   line={"color": col, "width": 4}, customdata=t,
+                                   hovertemplate=f"parafoil {i}<br>t = %{{customdata:.1f}} s<br>x = %{{x:.0f}} m, "
+                                                 "y = %{y:.0f} m<br>h = %{z:.0f} m<extra></extra>"))
+        fig.add_trace(go.Scatter3d(x=x[-1:], y=y[-1:], z=h[-1:], mode="markers", legendgroup=str(i),
+                                   showlegend=False, marker={"color": col, "size": 4, "symbol": "square"},
+                                   hovertemplate=f"parafoil {i} touchdown<br>t = {t[-1]:.1f} s<extra></extra>"))
+    pts = res.landing_points
+    if len(pts):
+        fig.add_trace(go.Scatter3d(x=pts[:, 0], y=pts[:, 1], z=np.full(len(pts), z_f), mode="markers",
+                                   name="landing points", marker={"color": "black", "size": 4, "symbol": "diamond"},
+                                   text=[f"LP {k + 1}" for k in range(len(pts))],
+                                   hovertemplate="%{text}: (%{x:.0f}, %{y:.0f}) m<extra></extra>"))
+    a = np.linspace(0.0, 2 * np.pi, 121)
+    cx, cy = sc.landing.center
+    fig.add_trace(go.Scatter3d(x=cx + sc.landing.area_radius * np.cos(a), y=cy + sc.landing.area_radius * np.sin(a),
+                               z=np.full(a.size, z_f), mode="lines", name="landing area",
+                               line={"color": "#999", "dash": "dash"}, hoverinfo="name"))
+    fig.update_layout(scene={"xaxis_title": "x (m, along the wind)", "yaxis_title": "y (m)",
+                             "zaxis_title": "h (m)", "aspectmode": "data"},
+                      margin={"l": 0, "r": 0, "t": 30, "b": 0}, legend={"itemclick": "toggle"})
+    return fig, n
 
 
 def write_report(path: "str | Path", res, sc, summary: dict, rows: np.ndarray, figures: dict) -> None:
@@ -138,9 +119,13 @@ def write_report(path: "str | Path", res, sc, summary: dict, rows: np.ndarray, f
         ["solver failures", _fmt(summary["solver_failures"])],
         ["wall time [s] / real-time factor", f"{_fmt(summary['wall_time_s'])} / {_fmt(summary['real_time_factor'], 1)}"],
     ], [["l", ""]] * 7))
-    parts.append("<h2>Interactive 3-D flight</h2><p class='note'>Drag to rotate, wheel to zoom, double-click to "
-                 "reset. Squares: touchdowns; triangles: landing points; dashed: landing area.</p>"
-                 "<canvas id='view3d' width='900' height='600'></canvas>")
+    fig3d, n3d = flight_figure(res, sc, rows)
+    parts.append("<h2>Interactive 3-D flight</h2><p class='note'>Drag to rotate, scroll to zoom, hover for the "
+                 "parafoil, time and altitude; click a legend entry to hide or show it. Squares: touchdowns; "
+                 "diamonds: landing points; dashed: landing area.</p>"
+                 f"<div id='view3d' data-points='{n3d}'></div><script>(function(f){{Plotly.newPlot('view3d', "
+                 "f.data, f.layout, {responsive: true}).then(function(d){d.dataset.drawn = '1';});})("
+                 f"{fig3d.to_json()});</script>")
     if plan is not None:
         R = plan.cost_matrix
         m = R.shape[1]
@@ -191,12 +176,11 @@ def write_report(path: "str | Path", res, sc, summary: dict, rows: np.ndarray, f
         data = base64.b64encode((out / figures[key]).read_bytes()).decode()
         parts.append(f"<figure><img alt='{key}' src='data:image/png;base64,{data}'>"
                      f"<figcaption>{html.escape(figures[key])}</figcaption></figure>")
-    flight = json.dumps(clean_json(_flight_data(res, sc, rows))) if len(rows) else \
-        json.dumps({"tracks": [], "points": [], "center": [0, 0], "radius": 0})
+    from plotly.offline import get_plotlyjs
+
     page = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>paraswarm run</title>"
-            f"<style>{_CSS}</style></head><body>{_GUARD}{''.join(parts)}"
-            f"<script type='application/json' id='flight-data'>{flight}</script>"
-            f"<script>{_JS}</script></body></html>")
+            f"<style>{_CSS}</style><script id='plotly-js'>{get_plotlyjs()}</script></head><body>{_GUARD}{''.join(parts)}"
+            "</body></html>")
     tmp = path.with_suffix(".html.part")
     tmp.write_text(page, encoding="utf-8")
     tmp.replace(path)
