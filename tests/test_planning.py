@@ -196,7 +196,7 @@ def test_sensitivity_solves_the_kkt_system_of_eq_16(ocp, paper_refs, method):
     L = nlp["f"] + ca.dot(lam, nlp["g"])
     H = ca.Function("H", [nlp["x"], nlp["p"], lam], [ca.hessian(L, nlp["x"])[0]])
     J = ca.Function("J", [nlp["x"], nlp["p"]], [ca.jacobian(nlp["g"], nlp["x"])])
-    G = ca.Function("G", [nlp["x"], nlp["p"]], [ca.jacobian(nlp["g"], nlp["p"])[:, 0:2]])
+    G = ca.Function("G", [nlp["x"], nlp["p"]], [ca.jacobian(nlp["g"], nlp["p"])[:, ocp.p_layout.slice("theta")]])
     P = ref.problem.parameters(ref.psi_target)
     Hm, Jm, Gm = H(ref.w, P, ref.lam_g).sparse(), J(ref.w, P).sparse(), np.asarray(G(ref.w, P))
     free = np.flatnonzero(np.abs(ref.lam_w) < 1e-6)

@@ -12,6 +12,7 @@ from paraswarm.planning.centralized import plan_centralized
 from paraswarm.planning.collocation import radau_basis
 from paraswarm.planning.conflicts import detect_conflicts, min_distances_to, separation_history
 from paraswarm.planning.landing import LandingOCP, LandingSettings
+from paraswarm.planning.obstacles import LANDED_DROP, pair
 from paraswarm.planning.plan import plan_landing
 from paraswarm.planning.replanning import ReplanRecord, ReplanSettings, SequentialReplanner, replan_order, replan_passes
 from paraswarm.planning.trajectory import KinematicTrajectory
@@ -141,15 +142,16 @@ def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_pl
     ocp = LandingOCP(n_obstacles=1)
     tr = paper_plan.solutions[1].trajectory
     Tc = tr.duration - 0.5  # the window reaches past the obstacle's touchdown
-    P = ocp.obstacle_parameters([tr], 0.0, 50.0, Tc, 1.0)
+    P = ocp.obstacles.parameter_values([tr], 0.0, 50.0, Tc, 1.0)
     M = ocp.settings.avoidance_window_samples
-    tau = ocp.check_times(1.0)
-    Q = P[2:2 + 3 * len(tau) * M].reshape(M, len(tau), 3)  # after the trust region (T_c, W)
+    tau = ocp.checks.times(1.0)
+    Q = ocp.obstacles.parameters.unpack(P)["samples[0]"]  # (M, n, 3)
+    assert Q.shape == (M, len(tau), 3)
     Tm = Tc + np.linspace(-1.0, 1.0, M)
     for m in range(M):
         t = tau * Tm[m]
         expected = tr.state(t)[:, :3]
-        expected[t > tr.t_final, 2] -= ocp.LANDED_DROP * 50.0  # landed: no longer an obstacle
+        expected[t > tr.t_final, 2] -= LANDED_DROP * 50.0  # landed: no longer an obstacle
         np.testing.assert_allclose(Q[m], expected, atol=1e-9)
     assert np.any(tau * Tm[-1] > tr.t_final)
 
@@ -284,10 +286,10 @@ def test_halfspace_rows_are_horizontal_and_take_out_the_vertical_separation():
     ocp = LandingOCP(n_obstacles=1)
     d, T = 50.0, 60.0
     own = _straight(ocp, (-480.0, 0.0, 1000.0), 0.0, T)                    # eastbound
-    tau = ocp.check_times(T)
+    tau = ocp.checks.times(T)
     for dz, active in ((30.0, True), (60.0, False)):
         other = _straight(ocp, (0.0, -480.0, 1000.0 - dz), math.pi / 2, T)  # northbound, crossing at t = 30 s
-        n, need = ocp._halfspace_rows(*ocp._pair(own, other, tau, d), tau, np.full(tau.size, d))
+        n, need = ocp.obstacles.halfspace_rows(*pair(own, other, tau, d), tau, np.full(tau.size, d))
         n = n.reshape(-1, 3)
         far = tau > 15.0  # beyond the near-term recovery cap
         if active:
@@ -388,14 +390,14 @@ def test_separation_shortfall_is_in_metres_for_both_forms(form):
     problem, other = _head_on(ocp, 400.0)
     plan = LandingOCP().solve(problem)
     T = plan.trajectory.duration
-    P = np.concatenate([problem.parameters(plan.psi_target),
-                        ocp.obstacle_parameters([other], 0.0, 50.0, T, 1.0, plan.trajectory)])
-    tau = ocp.check_times(T)
-    demand = ocp._required_distance(*ocp._pair(plan.trajectory, other, tau, 50.0), tau, 50.0)
+    P = ocp.parameters(problem, plan.psi_target,
+                       ocp.obstacles.parameter_values([other], 0.0, 50.0, T, 1.0, plan.trajectory))
+    tau = ocp.checks.times(T)
+    demand = ocp.obstacles.required_distance(*pair(plan.trajectory, other, tau, 50.0), tau, 50.0)
     dist = np.linalg.norm(plan.trajectory.state(tau)[:, :3] - other.state(tau)[:, :3], axis=1)
     expected = max(0.0, float(np.max(demand - dist)))
     assert expected > 40.0  # the straight plans collide
-    got = ocp._shortfall_m(ocp._fit(plan.w), P)
+    got = ocp.shortfall_m(ocp._fit(plan.w), P)
     if form == "ball":
         assert got == pytest.approx(expected, rel=1e-6)
     else:

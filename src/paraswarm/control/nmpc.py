@@ -12,9 +12,8 @@ eq. 30 (``0 <= delta_s``, ``delta_s +- delta_a <= 1``), with the controls held o
 interval. The dynamics are eliminated (single shooting; a parafoil is open-loop stable
 over a 10-20 s horizon), leaving a problem in the ``2 N`` controls solved by a
 Gauss-Newton SQP: each iteration linearises the residuals (compiled per-interval
-Jacobians, chained over the horizon) and solves a dense QP (qpOASES: 0.3 ms here where
-CasADi's ``qrqp`` takes 1.7 ms) with the eq. 30 rows, with a backtracking step on the
-cost. Warm start: the previous solution shifted by one
+Jacobians, chained over the horizon) and solves a dense QP (qpOASES) with the eq. 30
+rows, with a backtracking step on the cost. Warm start: the previous solution shifted by one
 interval. Every solve has an iteration and a wall-time limit; a solve that fails (QP
 failure or no decrease) returns the shifted previous solution, flagged.
 

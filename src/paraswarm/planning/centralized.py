@@ -10,7 +10,7 @@ Two ways of pairing the constraint in time:
   is paired with the i-th of the other. Their final times differ, so the two points are
   at different absolute times, and the constraint protects nothing in particular; the
   paper's Table 3 shows the result (43.55 m < d_s).
-* ``aligned=True`` (correct): at each check time of parafoil i (absolute ``tau_c T_i``)
+* ``aligned=True`` (beyond the paper): at each check time of parafoil i (absolute ``tau_c T_i``)
   the other parafoil's position at that same absolute time is its own collocation
   polynomial evaluated at ``sigma = tau_c T_i / T_j``, with ``sigma`` taken from the
   initial guess (the terminal altitude condition pins every ``T`` to its sink time;
@@ -31,6 +31,8 @@ import numpy as np
 
 from .conflicts import ConflictReport, detect_conflicts
 from .landing import LandingOCP, LandingSettings, LandingSolution
+from .layout import VectorLayout
+from .obstacles import pair, required_distance
 
 __all__ = ["CentralizedResult", "plan_centralized"]
 
@@ -78,29 +80,30 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     t_build = time.perf_counter()
     ocp = LandingOCP(settings)
     st = ocp.settings
-    K, d = st.elements, st.degree
+    K = st.elements
     n = len(solutions)
     fg = ca.Function("vehicle", [ocp._nlp["x"], ocp._nlp["p"]], [ocp._nlp["f"], ocp._nlp["g"]])
+    # The stacked NLP: every vehicle's w (ocp.w_layout) in turn; every vehicle's g, then the separation rows.
+    vehicles = [f"vehicle[{i}]" for i in range(n)]
+    w_layout = VectorLayout([(name, (ocp.n_w,)) for name in vehicles])
     W = [ca.MX.sym(f"w{i}", ocp.n_w) for i in range(n)]
-    J, G, lbg, ubg = 0, [], [], []
+    J, G = 0, []
     for i, sol in enumerate(solutions):
         f_i, g_i = fg(W[i], sol.problem.parameters(sol.psi_target))
         J += f_i
         G.append(g_i)
-        lbg.append(np.zeros(ocp.n_g))
-        ubg.append(np.zeros(ocp.n_g))
-    X = [ca.reshape(W[i][ocp._idx_X], 4, ocp.n_nodes) for i in range(n)]
-    T0 = [float(sol.w[ocp._idx_T]) for sol in solutions]
-    tau_c = ocp.check_times(1.0)
+    X = [ca.reshape(W[i][ocp.w_layout.slice("X")], 4, ocp.n_nodes) for i in range(n)]
+    T0 = [float(sol.w[ocp.w_layout.index("T")]) for sol in solutions]
+    tau_c = ocp.checks.times(1.0)
     sep = []
     for i in range(n):
         for j in range(i + 1, n):
-            if not aligned:
+            if not aligned:  # the positions at the nodes after the (fixed) start, node by node
                 diff = X[i][0:3, 1:] - X[j][0:3, 1:]
                 sep.append(ca.sum1(diff ** 2).T / d_s ** 2 - 1.0)
                 continue
             for a, b in ((i, j), (j, i)):
-                Xc = ocp.check_positions(X[a])
+                Xc = ocp.checks.positions(X[a])
                 sigma0 = tau_c * T0[a] / T0[b]
                 rows = np.flatnonzero(sigma0 <= 1.0)  # b still airborne in the initial guess
                 if rows.size == 0:
@@ -111,29 +114,30 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                 wts = ocp.basis.weights(sigma0[rows] * K - k)  # (rows, d+1)
                 Pb = np.zeros((ocp.n_nodes, rows.size))
                 for col, (kk, wr) in enumerate(zip(k, wts)):
-                    Pb[kk * d:kk * d + d + 1, col] = wr
+                    Pb[ocp.basis.element_nodes(kk), col] = wr
                 pos_b = ca.mtimes(X[b][0:3, :], ca.DM(Pb))
                 diff = Xc[:, rows.tolist()] - pos_b
                 # Same check points and demanded distance as eq. 25 (relative speeds
                 # from the initial guess).
                 ta = solutions[a].trajectory
-                d_c = ocp._required_distance(*ocp._pair(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], d_s),
-                                             tau_c * T0[a], d_s)
+                d_c = required_distance(*pair(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], d_s),
+                                        tau_c * T0[a], d_s, st.avoidance_margin_m, st.avoidance_recovery_mps2)
                 sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
     g = ca.vertcat(*G, *sep)
-    n_sep = g.numel() - n * ocp.n_g
-    lbg = np.concatenate(lbg + [np.zeros(n_sep)])
-    ubg = np.concatenate(ubg + [np.full(n_sep, np.inf)])
-    w = ca.vertcat(*W)
+    g_layout = VectorLayout([*((name, (ocp.n_g,)) for name in vehicles), ("separation", (g.numel() - n * ocp.n_g,))])
+    lbg = np.zeros(g_layout.size)
+    ubg = g_layout.pack(separation=np.inf)
+    w = w_layout.vertcat(dict(zip(vehicles, W)))
     opts = ocp._options(warm=False)
     opts.update({"ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_time_s), "expand": True,
                  "calc_lam_p": False})
     opts.pop("clip_inactive_lam", None)
     opts.pop("sens_linsol", None)
     solver = ca.nlpsol("centralized", "ipopt", {"x": w, "f": J, "g": g}, opts)
-    lbw = np.concatenate([ocp.bounds(s.problem)[0] for s in solutions])
-    ubw = np.concatenate([ocp.bounds(s.problem)[1] for s in solutions])
-    x0 = np.concatenate([s.w for s in solutions])
+    bounds = [ocp.bounds(s.problem) for s in solutions]
+    lbw = w_layout.pack({name: lb for name, (lb, _) in zip(vehicles, bounds)})
+    ubw = w_layout.pack({name: ub for name, (_, ub) in zip(vehicles, bounds)})
+    x0 = w_layout.pack({name: s.w for name, s in zip(vehicles, solutions)})
     build = time.perf_counter() - t_build
     t0 = time.perf_counter()
     res = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
@@ -143,11 +147,10 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     lam_x = np.asarray(res["lam_x"]).ravel()
     lam_g = np.asarray(res["lam_g"]).ravel()
     out = []
-    for i, sol in enumerate(solutions):
-        wi = wv[i * ocp.n_w:(i + 1) * ocp.n_w]
+    for name, sol in zip(vehicles, solutions):
+        wi = wv[w_layout.slice(name)]
         part = {"x": wi, "f": float(fg(wi, sol.problem.parameters(sol.psi_target))[0]),
-                "lam_x": lam_x[i * ocp.n_w:(i + 1) * ocp.n_w], "lam_g": lam_g[i * ocp.n_g:(i + 1) * ocp.n_g],
-                "lam_p": np.zeros(0)}
+                "lam_x": lam_x[w_layout.slice(name)], "lam_g": lam_g[g_layout.slice(name)], "lam_p": np.zeros(0)}
         out.append(ocp._result(sol.problem, part, elapsed, sol.psi_target, stats))
     report = detect_conflicts([s.trajectory for s in out], d_s, clock_dt, [s.control_energy for s in out])
     return CentralizedResult(solutions=out, success=bool(stats.get("success", False)),

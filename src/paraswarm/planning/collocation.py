@@ -50,6 +50,12 @@ class RadauBasis:
         eye = np.eye(self.degree + 1, dtype=bool)[None]
         return np.where(eye, 1.0, gaps).prod(axis=2) / _denominators(self.tau.tobytes())
 
+    def element_nodes(self, k: int) -> slice:
+        """Element ``k``'s ``d + 1`` nodes (its start, then its Radau points) in the node
+        grid of a collocation: the start, then ``d`` nodes per element, consecutive
+        elements sharing their boundary node."""
+        return slice(k * self.degree, (k + 1) * self.degree + 1)
+
     def interpolate(self, values: np.ndarray, s) -> np.ndarray:
         """Evaluate the element polynomial through ``values`` ((d + 1, n)) at ``s`` in [0, 1]."""
         return self.weights(s) @ values

@@ -6,17 +6,24 @@
           x(t_f) - theta_x = p_x - n_x,   y(t_f) - theta_y = p_y - n_y
           h(t_f) - z_f     = p_z - n_z,   psi(t_f) - psi_f = p_psi - n_psi,   p, n >= 0
 
-Discretised by Radau collocation on ``elements`` finite elements of equal length
-``t_f / elements`` (free final time), with the heading rate piecewise constant per
-element; solved by IPOPT (MUMPS). One NLP is built per settings and reused for every
-parafoil and landing point: the landing point, initial state, kinematic parameters,
-landing altitude and heading are NLP *parameters* ``P``, which is also what the
-sensitivity pricing (eq. 12-17) differentiates with respect to.
+What is posed is a :class:`LandingProblem` (start, model, landing point, terminal
+altitude and heading); :class:`LandingOCP` is its transcription: Radau collocation on
+``elements`` finite elements of equal length ``t_f / elements`` (free final time), with
+the heading rate piecewise constant per element, solved by IPOPT (MUMPS). One NLP is
+built per settings and reused for every parafoil and landing point: the landing point,
+initial state, kinematic parameters, landing altitude and heading are NLP *parameters*
+``P``, which is also what the sensitivity pricing (eq. 12-17) differentiates with
+respect to. Built with ``n_obstacles``, the same NLP is eq. 25: eq. 11 with the moving
+obstacles of eq. 24 (:mod:`.obstacles`).
+
+The NLP's decision vector ``w``, parameters ``P`` and constraints ``g`` are named
+:class:`~.layout.VectorLayout` s (:attr:`LandingOCP.w_layout`, :attr:`~LandingOCP.p_layout`,
+:attr:`~LandingOCP.g_layout`); the eq. 11 blocks lead each, eq. 25's follow.
 
 Terminal heading: ``psi`` is not wrapped, so ``psi_f`` and ``psi_f + 2 pi k`` are
 different targets (turn left or right into the wind). :meth:`LandingOCP.solve` picks the
 branch ``k`` nearest to the initial heading unless told otherwise, and
-:func:`best_heading_branch` tries the neighbouring ones.
+:meth:`LandingOCP.solve_best_branch` tries the neighbouring ones.
 """
 
 from __future__ import annotations
@@ -32,18 +39,19 @@ import numpy as np
 from ..models.kinematic import KIN_PARAM_NAMES, KinematicModel, kinematic_function
 from ..settings import LandingSettings
 from .collocation import radau_basis
+from .layout import VectorLayout
+from .obstacles import CheckPoints, MovingObstacles
 from .sensitivity import KKTSensitivity
 from .trajectory import KinematicTrajectory
 
-__all__ = ["LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP", "P_THETA", "N_P"]
+__all__ = ["LANDING_PARAMETERS", "LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP"]
 
-#: Index slice of the landing point (theta_x, theta_y) in the parameter vector.
-P_THETA = slice(0, 2)
-_P_X0 = slice(2, 6)
-_P_KIN = slice(6, 6 + len(KIN_PARAM_NAMES))
-_P_ZF = 6 + len(KIN_PARAM_NAMES)
-_P_PSIF = _P_ZF + 1
-N_P = _P_PSIF + 1
+#: The parameters ``P`` of eq. 11: the landing point ``theta = (x_f, y_f)`` (m), the
+#: initial state ``x0 = (x, y, h, psi)``, the kinematic parameters ``kin`` (ordered as
+#: :data:`~paraswarm.models.kinematic.KIN_PARAM_NAMES`), the landing altitude ``z_f``
+#: (m) and the terminal heading ``psi_f`` (rad, the branch targeted).
+LANDING_PARAMETERS = VectorLayout([("theta", (2,)), ("x0", (4,)), ("kin", (len(KIN_PARAM_NAMES),)),
+                                   ("z_f", ()), ("psi_f", ())])
 
 
 @dataclass(frozen=True)
@@ -86,9 +94,14 @@ class LandingProblem:
         """Terminal heading ``psi_f + 2 pi k``; default ``k``: :attr:`nearest_branch`."""
         return self.psi_f + 2 * math.pi * (self.nearest_branch if k is None else k)
 
+    def parameter_blocks(self, psi_target: float) -> dict:
+        """The blocks of :data:`LANDING_PARAMETERS` for the terminal heading ``psi_target``."""
+        return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target}
+
     def parameters(self, psi_target: float) -> np.ndarray:
-        """The NLP parameter vector ``P``."""
-        return np.concatenate([self.target, self.x0, self.model.theta, [self.z_f, psi_target]])
+        """The parameters ``P`` of eq. 11 (:data:`LANDING_PARAMETERS`) for the terminal
+        heading ``psi_target``."""
+        return LANDING_PARAMETERS.pack(self.parameter_blocks(psi_target))
 
     @property
     def nominal_duration(self) -> float:
@@ -98,7 +111,7 @@ class LandingProblem:
 
 @dataclass
 class LandingSolution:
-    """Result of one solve of eq. 11 (plain data).
+    """Result of one solve of eq. 11 or eq. 25 (plain data).
 
     Attributes
     ----------
@@ -126,9 +139,11 @@ class LandingSolution:
         Primal and dual solution (for warm starts and sensitivities).
     psi_target : float
         The heading branch targeted, rad.
+    problem : LandingProblem
+        The problem solved.
     separation_shortfall_m : float
-        Eq. 25 with elastic separation rows: the largest shortfall of eq. 24 at a check
-        point, m (0 where eq. 24 holds; always 0 for eq. 11).
+        Eq. 25: the largest shortfall of eq. 24 at a check point, m (0 where eq. 24
+        holds; always 0 for eq. 11).
     """
 
     success: bool
@@ -162,29 +177,32 @@ class LandingSolution:
                 "terminal_multipliers_inf": float(np.max(np.abs(self.terminal_multipliers)))}
 
 
-def _lagrange(s, m: int, M: int):
-    """The Lagrange basis polynomial of node ``m`` on the nodes ``0..M-1``, at ``s``."""
-    out = 1.0
-    for k in range(M):
-        if k != m:
-            out = out * (s - k) / (m - k)
-    return out
-
-
-def _relative_velocity(current: KinematicTrajectory, other: KinematicTrajectory, times,
-                       e: float = 0.05) -> np.ndarray:
-    """Velocity of ``current`` relative to ``other`` at ``times`` (central differences,
-    ``e`` s), (n, 3) in m/s."""
-    rel = lambda t: current.state(t)[:, :3] - other.state(t)[:, :3]  # noqa: E731
-    return (rel(times + e) - rel(times - e)) / (2 * e)
-
-
 class LandingOCP:
-    """The discretised eq. 11, built once and solved many times.
+    """The transcribed eq. 11 (eq. 25 with ``n_obstacles``), built once and solved many times.
+
+    Layouts of the NLP (:class:`~.layout.VectorLayout`):
+
+    * decision vector ``w`` (:attr:`w_layout`): the final time ``T``; the node states
+      ``X`` ``(K d + 1, 4)`` (the start, then ``d`` Radau points per element); the
+      heading rates ``U`` ``(K,)``; the terminal slacks ``p`` and ``n`` ``(4,)``
+      (x, y, h, psi); with elastic separation rows, their slacks ``elastic`` and
+      ``buffer`` (:class:`~.obstacles.MovingObstacles`);
+    * parameters ``P`` (:attr:`p_layout`): :data:`LANDING_PARAMETERS`, then with
+      obstacles ``obstacles`` (:attr:`MovingObstacles.parameters
+      <.obstacles.MovingObstacles.parameters>`);
+    * constraints ``g`` (:attr:`g_layout`): ``initial`` ``x(0) = x_init`` (4,);
+      ``collocation`` ``(K, d, 4)``, element by element and Radau point by point;
+      the terminal conditions ``terminal_xy`` (2,), ``terminal_h``, ``terminal_psi``
+      (equalities, ``= 0``); with obstacles, the eq. 24 rows ``separation`` (``>= 0``).
+
+    :attr:`landing_w_layout` and :attr:`landing_g_layout` are the eq. 11 blocks alone,
+    the leading part of :attr:`w_layout` and :attr:`g_layout`.
 
     Parameters
     ----------
     settings : LandingSettings, optional
+    n_obstacles : int
+        Moving-obstacle slots of eq. 25 (0: eq. 11).
     """
 
     def __init__(self, settings: LandingSettings | None = None, n_obstacles: int = 0):
@@ -196,6 +214,38 @@ class LandingOCP:
         self.basis = radau_basis(s.degree)
         K, d = s.elements, s.degree
         self.n_nodes = K * d + 1
+        #: Where eq. 24 is enforced (also the centralized baseline's check points).
+        self.checks = CheckPoints(self.basis, K, s.avoidance_checks_per_element)
+        #: Eq. 24-25's moving obstacles (None for eq. 11).
+        self.obstacles = MovingObstacles(s, self.n_obstacles, self.checks) if self.n_obstacles else None
+        self.landing_w_layout = VectorLayout([("T", ()), ("X", (self.n_nodes, 4)), ("U", (K,)), ("p", (4,)),
+                                              ("n", (4,))])
+        self.landing_g_layout = VectorLayout([("initial", (4,)), ("collocation", (K, d, 4)), ("terminal_xy", (2,)),
+                                              ("terminal_h", ()), ("terminal_psi", ())])
+        obs = self.obstacles
+        if obs is None:
+            self.w_layout, self.p_layout, self.g_layout = self.landing_w_layout, LANDING_PARAMETERS, \
+                self.landing_g_layout
+        else:
+            self.w_layout = self.landing_w_layout.extend(obs.slack_blocks)
+            self.p_layout = LANDING_PARAMETERS.extend([("obstacles", (obs.parameters.size,))])
+            self.g_layout = self.landing_g_layout.extend([("separation", (obs.n_rows,))])
+        self._build()
+
+    def _build(self) -> None:
+        """The NLP ``{x: w, p: P, f, g}`` of the collocation (CasADi MX).
+
+        Eq. 11 transcribed: the objective ``R = (T / K) sum_k U_k^2`` (the integral of
+        the piecewise-constant ``u_psi^2``) plus ``beta`` times the terminal slacks; the
+        initial condition; at each Radau point of each element the collocation equation
+        of eq. 10, ``sum_r C[r, j] X_r = h f(X_j, U_k, kin)`` with ``h = T / K``; the
+        l1-penalised terminal conditions. With obstacles, eq. 24's rows, slacks and
+        their cost from :meth:`MovingObstacles.transcribe
+        <.obstacles.MovingObstacles.transcribe>` (eq. 25).
+        """
+        s = self.settings
+        K, d = s.elements, s.degree
+        pl = self.p_layout
         f = kinematic_function()
 
         T = ca.MX.sym("T")
@@ -203,11 +253,11 @@ class LandingOCP:
         U = ca.MX.sym("U", K)
         sp = ca.MX.sym("sp", 4)
         sn = ca.MX.sym("sn", 4)
-        P = ca.MX.sym("P", N_P + (2 + self.n_obstacles * self._slot(0)[3] if self.n_obstacles else 0))
-        th = P[_P_KIN]
+        P = ca.MX.sym("P", pl.size)
+        th = P[pl.slice("kin")]
         C = self.basis.C
         h = T / K
-        g = [X[:, 0] - P[_P_X0]]
+        g = [X[:, 0] - P[pl.slice("x0")]]
         # Collocation equations, vectorised per element through map.
         xs = ca.MX.sym("xs", 4, d + 1)
         us = ca.MX.sym("us")
@@ -219,258 +269,51 @@ class LandingOCP:
             res.append(xp - hs * f(xs[:, j], us, ths))
         elem = ca.Function("elem", [xs, us, hs, ths], [ca.vertcat(*res)])
         elem_map = elem.map(K)
-        Xe = ca.horzcat(*[X[:, k * d:(k + 1) * d + 1] for k in range(K)])  # 4 x K(d+1)
+        Xe = ca.horzcat(*[X[:, self.basis.element_nodes(k)] for k in range(K)])  # 4 x K(d+1)
         g.append(ca.vec(elem_map(Xe, U.T, h, ca.repmat(th, 1, K))))
         x_end = X[:, -1]
-        target = ca.vertcat(P[P_THETA], P[_P_ZF], P[_P_PSIF])
+        target = ca.vertcat(P[pl.slice("theta")], P[pl.index("z_f")], P[pl.index("psi_f")])
         g.append(x_end - target - sp + sn)
-        n_eq = sum(gi.numel() for gi in g)
         R = h * ca.sumsqr(U)
         J = R + s.beta * (ca.sum1(sp) + ca.sum1(sn))
-        parts = [T, ca.vec(X), U, sp, sn]
-        self.n_sep = self.n_buffer = 0
-        self.elastic = bool(self.n_obstacles and s.avoidance_elastic_weight > 0 and s.avoidance_form == "halfspace")
-        sep = None
-        if self.n_obstacles:
-            sep = self._avoidance_constraints(X, T, P[N_P:])
-            self.n_sep = sep.numel()
-            self.n_buffer = self.n_obstacles if s.avoidance_buffer_slack == "obstacle" else self.n_sep
-            g_sep = sep
-            if self.elastic:  # eq. 24 made elastic: g + b + e >= 0, b, e >= 0, l1 cost on both
-                E = ca.MX.sym("E", self.n_sep)
-                B = ca.MX.sym("B", self.n_buffer)
-                parts += [E, B]
-                if s.avoidance_buffer_slack == "row":  # a buffer slack per row (eq. 24's rows, eq. 25's cost)
-                    g_sep = sep + E + B
-                else:  # one per obstacle, shared by its rows: the encounter's deepest intrusion
-                    rows = self.n_sep // self.n_obstacles
-                    g_sep = sep + E + ca.vertcat(*[ca.repmat(B[o], rows, 1) for o in range(self.n_obstacles)])
-                J = J + self.HALFSPACE_SCALE_M * (s.avoidance_elastic_weight * ca.sum1(E)
-                                                  + s.avoidance_buffer_weight * ca.sum1(B))
-            g.append(g_sep)
-        self._w = ca.vertcat(*parts)
+        slacks = {}
+        rows = None
+        if self.obstacles is not None:
+            rows = self.obstacles.transcribe(X, T, P[pl.slice("obstacles")])
+            slacks = rows.slacks
+            if rows.cost is not None:
+                J = J + rows.cost
+            g.append(rows.constraints)
+        self._w = self.w_layout.vertcat(T=T, X=X, U=U, p=sp, n=sn, **slacks)
         self._g = ca.vertcat(*g)
-        self.n_w = self._w.numel()
-        self.n_g = self._g.numel()
-        self._idx_T = 0
-        self._idx_X = slice(1, 1 + 4 * self.n_nodes)
-        self._idx_U = slice(1 + 4 * self.n_nodes, 1 + 4 * self.n_nodes + K)
-        self._idx_sp = slice(self._idx_U.stop, self._idx_U.stop + 4)
-        self._idx_sn = slice(self._idx_sp.stop, self._idx_sp.stop + 4)
-        self._idx_E = slice(self._idx_sn.stop, self._idx_sn.stop + (self.n_sep if self.elastic else 0))
-        self._idx_B = slice(self._idx_E.stop, self._idx_E.stop + (self.n_buffer if self.elastic else 0))
-        self.n_w_base = self._idx_sn.stop  # T, X, U and the terminal slacks
-        if sep is not None:  # the rows' values without the elastic slacks (start, shortfall)
-            self._sep_fun = ca.Function("separation_rows", [self._w, P], [sep])
-        self._g_term = slice(n_eq - 4, n_eq)
-        self._n_eq = n_eq
+        if self._g.numel() != self.g_layout.size:
+            raise RuntimeError(f"LandingOCP: {self._g.numel()} constraints built for a layout of {self.g_layout.size}")
+        self.n_w = self.w_layout.size
+        self.n_g = self.g_layout.size
+        if rows is not None:  # the rows' values without the elastic slacks (start, shortfall)
+            self._separation_rows = ca.Function("separation_rows", [self._w, P], [rows.rows])
         self.R_fun = ca.Function("R", [self._w], [R])
         self.R_grad = ca.Function("R_grad", [self._w], [ca.gradient(R, self._w)])
         self._nlp = {"x": self._w, "p": P, "f": J, "g": self._g}
 
-    # ------------------------------------------------------- collision avoidance
-    #: How far below its touchdown point a landed obstacle is put (in units of d_s): a
-    #: parafoil on the ground is no longer airborne and imposes no constraint (eq. 22).
-    LANDED_DROP = 10.0
-    #: Length (m) by which the half-space rows of eq. 24 are divided.
-    HALFSPACE_SCALE_M = 50.0
-
-    def _slot(self, o: int):
-        """Obstacle ``o``'s parameters in the tail after ``(T_c, W)``: the slices of its
-        frozen samples (3 n M), half-space normals (3 n) and demanded distances (n) for
-        ``n`` check points, and the slot's length."""
-        n = self.settings.elements * self.settings.avoidance_checks_per_element
-        M = self.settings.avoidance_window_samples
-        size = 3 * n * M + 4 * n
-        base = 2 + o * size
-        return (slice(base, base + 3 * n * M), slice(base + 3 * n * M, base + 3 * n * M + 3 * n),
-                slice(base + 3 * n * M + 3 * n, base + size), size)
-
-    def _avoidance_constraints(self, X, T, Pobs):
-        """Eq. 24: ``||r(t_j) - r_s(t_j)||^2 - d_s^2 >= 0`` at every collocation time.
-
-        The node times ``t_j = tau_j T`` move with the free final time ``T``, so the
-        frozen trajectory is needed at a variable time. Within a trust region
-        ``|T - T_c| <= W`` about a centre ``T_c`` (the warm start's duration; the
-        terminal altitude condition pins ``T`` to the sink time in practice) each node's
-        obstacle position is the polynomial interpolant (Lagrange, degree ``M - 1``), in
-        ``T``, of the frozen trajectory sampled at ``tau_j T_m`` for ``M`` values ``T_m``
-        uniformly covering the region (exact at the samples, smooth in ``T``; a
-        piecewise-linear interpolant has a kink at the start ``T = T_c``, where IPOPT's
-        steps collapse): one weight vector of ``T`` shared by every node and obstacle,
-        and a matrix-vector product per obstacle. :meth:`solve` re-centres and
-        solves again when ``T`` ends on the region's edge, so the region never binds.
-        The constraint is enforced at :meth:`check_times` (the start is excluded: it is
-        fixed, a violation there cannot be planned away) with ``d_s`` raised by
-        ``avoidance_margin_m``.
-        """
-        M = self.settings.avoidance_window_samples
-        Xc = self.check_positions(X)
-        n = Xc.size2()
-        Tc, W = Pobs[0], Pobs[1]
-        s = (T - Tc + W) / (2 * W) * (M - 1)  # position on the window grid, 0..M-1
-        hats = ca.vertcat(*[_lagrange(s, m, M) for m in range(M)])
-        out = []
-        for o in range(self.n_obstacles):
-            samples, normal_slice, demand, _ = self._slot(o)
-            Q = ca.reshape(Pobs[samples], 3 * n, M)
-            r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
-            d_eff = Pobs[demand]  # per check point, m
-            if self.settings.avoidance_form == "ball":
-                # eq. 24, scaled (a shortfall of x metres reads about 2 x / d)
-                out.append(ca.sum1((Xc - r_s) ** 2).T / d_eff ** 2 - 1.0)
-            else:  # half-space n . (r - r_s) >= d: inside eq. 24's feasible set, linear in r
-                normals = ca.reshape(Pobs[normal_slice], 3, n)
-                # Scaled by a fixed length, not by d: a near-term row's demand can be
-                # small or negative (the recovery cap), and dividing by it would make the
-                # row's gradient arbitrarily large.
-                out.append((ca.sum1(normals * (Xc - r_s)).T - d_eff) / self.HALFSPACE_SCALE_M)
-        return ca.vertcat(*out)
-
-    def check_positions(self, X):
-        """Positions ``(3, K c)`` at :meth:`check_times` of the node states ``X`` (4, nodes):
-        each element's collocation polynomial, linear in ``X`` (symbolic or numeric)."""
-        K, d, c = self.settings.elements, self.settings.degree, self.settings.avoidance_checks_per_element
-        L = ca.DM(self.basis.weights(np.arange(1, c + 1) / c)).T  # (d+1, c)
-        return ca.horzcat(*[ca.mtimes(X[0:3, k * d:(k + 1) * d + 1], L) for k in range(K)])
-
-    def _obstacle_positions(self, tr: KinematicTrajectory, times, d_s: float) -> np.ndarray:
-        """A frozen trajectory's positions at ``times`` (any shape), ``LANDED_DROP * d_s``
-        below its touchdown point once it has landed."""
-        times = np.asarray(times, dtype=float)
-        r = tr.state(times.ravel())[:, :3].reshape(times.shape + (3,))
-        r[..., 2] -= np.where(times > tr.t_final, self.LANDED_DROP * d_s, 0.0)
-        return r
-
-    def obstacle_parameters(self, frozen: list[KinematicTrajectory], t0: float, d_s: float, T_center: float,
-                            window: float, current: KinematicTrajectory | None = None) -> np.ndarray:
-        """Parameter tail for eq. 24: the trust region, the frozen samples, the
-        half-space normals and the distance demanded at each check point.
-
-        ``frozen`` may hold fewer trajectories than ``n_obstacles``; the rest are
-        placed far below the ground (no constraint). A frozen parafoil is held at its
-        first state before its trajectory starts and is dropped ``LANDED_DROP * d_s``
-        below the ground after its touchdown. The half-space normals and demands are
-        linearised about ``current`` (the parafoil's present trajectory) at the check
-        times for duration ``T_center`` (:meth:`_halfspace_rows`; without ``current``
-        the normals are vertical placeholders and the demand ``d_s`` plus the margin).
-        """
-        if len(frozen) > self.n_obstacles:
-            raise ValueError(f"{len(frozen)} frozen trajectories for a problem built for {self.n_obstacles}")
-        M = self.settings.avoidance_window_samples
-        tau = self.check_times(1.0)
-        Tm = T_center + np.linspace(-window, window, M)
-        times = t0 + np.outer(tau, Tm)  # (n, M) absolute
-        out = [np.array([T_center, window])]
-        t_now = t0 + tau * T_center
-        up = np.tile([0.0, 0.0, 1.0], len(tau))
-        for tr in frozen:
-            r = self._obstacle_positions(tr, times, d_s)  # (n, M, 3)
-            out.append(np.transpose(r, (1, 0, 2)).ravel())  # column m of Q = node-major r[:, m, :]
-            normals = up  # the ball form does not read them
-            if current is None:
-                d_req = np.full_like(t_now, d_s + self.settings.avoidance_margin_m)
-            else:
-                diff, v_rel = self._pair(current, tr, t_now, d_s)
-                d_req = self._required_distance(diff, v_rel, tau * T_center, d_s)
-                if self.settings.avoidance_form == "halfspace":
-                    normals, d_req = self._halfspace_rows(diff, v_rel, tau * T_center, d_req)
-            out.append(normals)
-            out.append(d_req)
-        far = np.zeros((M, len(tau), 3))
-        far[..., 2] = -1e3
-        for _ in range(self.n_obstacles - len(frozen)):
-            out.extend([far.ravel(), up, np.full(len(tau), d_s + self.settings.avoidance_margin_m)])
-        return np.concatenate(out)
-
-    def _pair(self, current: KinematicTrajectory, tr: KinematicTrajectory, times, d_s: float):
-        """The pair on its current trajectories at ``times``: ``current``'s offset from
-        the obstacle ``tr`` (as eq. 24 sees it, :meth:`_obstacle_positions`) and its
-        velocity relative to it, both (n, 3), m and m/s."""
-        diff = current.state(times)[:, :3] - self._obstacle_positions(tr, times, d_s)
-        return diff, _relative_velocity(current, tr, times)
-
-    def _required_distance(self, diff, v_rel, t_rel, d_s) -> np.ndarray:
-        """Distance to demand at each check point so that ``d_s`` holds between them.
-
-        With relative velocity ``v`` (from the current trajectories) and check points
-        ``dt`` apart, the closest approach lies within ``dt / 2`` of a check point, where
-        straight relative motion gives ``d_check^2 <= d_min^2 + (v dt / 2)^2``:
-        demanding ``sqrt(d_s^2 + (v dt / 2)^2)`` (plus ``avoidance_margin_m``) keeps
-        ``d_min >= d_s`` between check points for crossing traffic too. A pair closer
-        than that on the current trajectories within the next seconds is demanded only
-        ``d_current(t) + a t^2 / 2`` (``a = avoidance_recovery_mps2``) there.
-
-        ``diff`` and ``v_rel``: :meth:`_pair` at the check times, ``t_rel`` s after the
-        problem's start.
-        """
-        dt = np.diff(np.concatenate([[0.0], t_rel]))
-        v = np.linalg.norm(v_rel, axis=1)
-        need = np.sqrt(d_s ** 2 + (v * dt / 2) ** 2) + self.settings.avoidance_margin_m
-        # Near-term conflicts of the current trajectories (a pair the flown vehicles
-        # brought too close) can only be opened at a bounded rate: the start is fixed.
-        d_cur = np.linalg.norm(diff, axis=1)
-        return np.minimum(need, d_cur + 0.5 * self.settings.avoidance_recovery_mps2 * t_rel ** 2)
-
-    def _halfspace_rows(self, diff, v_rel, t_rel, d_req):
-        """Normals and demanded distances of the half-space form, in the horizontal plane.
-
-        The kinematic model sinks at a constant rate (eq. 10), so at each check time the
-        vertical separation ``dz`` of the pair is fixed by the clock, whatever the heading
-        rates: only the horizontal separation can be planned. Eq. 24,
-        ``||r - r_s|| >= d``, is then ``||r_h - r_s,h|| >= d_h = sqrt(d^2 - dz^2)``, and
-        each row is a tangent half-space of that horizontal disk,
-        ``n . (r_h - r_s,h) >= d_h`` (inside eq. 24 for any unit ``n``). A 3-D normal
-        would tilt toward the fixed vertical offset of a stacked pair and demand
-        horizontal distance no manoeuvre gives: the eq. 25 failures of the closed loop
-        were mostly that. Where ``|dz| >= d`` the row is inactive (normal along ``dz``,
-        demand ``|dz| / 2``).
-
-        ``n`` is the horizontal direction from the obstacle to the current trajectory
-        where that passes wide enough (``d_h,current >= d_h``); where it does not, the
-        horizontal perpendicular to the pair's relative velocity (pass, don't stop), on
-        ONE side for all those rows, the side of their summed miss vectors (the miss
-        vector of a near-collision flips sign along the encounter, and normals that
-        follow it demand both sides at once); ties pass on the left of the relative
-        velocity. Near-term rows are capped at what the vehicle can open from the
-        current trajectory, ``n . r_current + a t^2 / 2`` (see :meth:`_required_distance`;
-        ``diff``, ``v_rel`` and ``t_rel`` as there).
-        """
-        dz = diff[:, 2]
-        dh_vec = diff[:, :2]
-        dh = np.linalg.norm(dh_vec, axis=1)
-        need = np.sqrt(np.maximum(np.asarray(d_req, dtype=float) ** 2 - dz ** 2, 0.0))
-        active = need >= 1.0
-        n = np.zeros((len(dz), 3))
-        radial = dh > 1e-6
-        n[radial, :2] = dh_vec[radial] / dh[radial, None]
-        n[~radial, 0] = 1.0
-        close = np.flatnonzero(active & (dh < need))
-        if close.size:
-            v = v_rel[close, :2]
-            vn = np.linalg.norm(v, axis=1)
-            left = np.stack([-v[:, 1], v[:, 0]], axis=1) / np.maximum(vn, 1e-12)[:, None]
-            moving = vn > 1e-3
-            # a tie (a head-on pair, miss vectors at round-off level) passes on the left
-            side = -1.0 if float(np.sum(dh_vec[close] * left)) < -1e-6 * close.size else 1.0
-            n[close[moving], :2] = side * left[moving]
-        proj = np.sum(n[:, :2] * dh_vec, axis=1)
-        need = np.minimum(need, proj + 0.5 * self.settings.avoidance_recovery_mps2 * np.asarray(t_rel) ** 2)
-        inactive = ~active
-        n[inactive] = 0.0
-        n[inactive, 2] = np.where(dz[inactive] >= 0, 1.0, -1.0)
-        need = np.where(inactive, np.maximum(np.abs(dz), 1e-3) / 2.0, need)
-        return n.ravel(), need
-
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)``: equalities, then the separation inequalities (>= 0)."""
         lbg = np.zeros(self.n_g)
-        ubg = np.zeros(self.n_g)
-        ubg[self._n_eq:] = np.inf
+        ubg = self.g_layout.pack(separation=np.inf) if "separation" in self.g_layout else np.zeros(self.n_g)
         return lbg, ubg
+
+    def parameters(self, problem: LandingProblem, psi_target: float, obstacles: np.ndarray | None = None
+                   ) -> np.ndarray:
+        """The NLP parameters ``P`` of ``problem`` for the heading ``psi_target``, with
+        the obstacle parameters ``obstacles`` (:meth:`MovingObstacles.parameter_values
+        <.obstacles.MovingObstacles.parameter_values>`) when the NLP has obstacles."""
+        if obstacles is None:
+            return self.p_layout.pack(problem.parameter_blocks(psi_target))
+        return self.p_layout.pack(problem.parameter_blocks(psi_target), obstacles=obstacles)
 
     # --------------------------------------------------------------- structure
     def _options(self, warm: bool) -> dict:
+        """IPOPT's options of this NLP, for a primal start or a primal-dual (``warm``) one."""
         s = self.settings
         opts = {
             "ipopt.print_level": 0,
@@ -484,13 +327,12 @@ class LandingOCP:
             "error_on_fail": False,
             # Parametric sensitivities (eq. 14-17): without clipping, multipliers of
             # inactive bounds leak into the KKT system and the sensitivities are wrong;
-            # the default 'qr' linear solver is about 100x slower than MUMPS here.
+            # MUMPS solves their linear systems.
             "clip_inactive_lam": True,
             "sens_linsol": "mumps",
         }
-        # Scalar (SX) graph: the Jacobian and Hessian evaluations dominate an iteration
-        # of the MX graph; expanded, a guidance re-plan takes 14 ms instead of 36 (same
-        # iterates to 1e-12 m) and the separation rows evaluate ~3x faster.
+        # The NLP is expanded to a scalar (SX) graph, whose Jacobian and Hessian
+        # evaluations are the cost of an IPOPT iteration.
         opts["expand"] = True
         if warm:
             # Near a previous solution of the same problem the barrier can start near
@@ -534,9 +376,10 @@ class LandingOCP:
         """The fast structured KKT sensitivity solve (eq. 14-17) for this discretisation."""
         if self.n_obstacles:
             raise ValueError("sensitivity pricing is defined on the landing problem without obstacles (eq. 11)")
-        t = self._g_term.start
+        g = self.g_layout
         # theta enters the terminal x, y rows; T and the terminal h row couple globally.
-        return KKTSensitivity(self, theta_rows=(t, t + 1), border_vars=(self._idx_T,), border_rows=(t + 2,))
+        return KKTSensitivity(self, theta_rows=g.indices("terminal_xy"), border_vars=(self.w_layout.index("T"),),
+                              border_rows=(g.index("terminal_h"),))
 
     def solve_best_branch(self, problem: LandingProblem, branches=(-1, 0, 1)) -> LandingSolution:
         """Solve for the terminal-heading branches ``k0 + b`` and keep the best objective.
@@ -552,36 +395,34 @@ class LandingOCP:
                 best = sol
         return best
 
-    def bounds(self, problem: LandingProblem):
-        """Variable bounds ``(lbw, ubw)`` for a problem."""
+    def bounds(self, problem: LandingProblem, soft_m: float = 0.0):
+        """Variable bounds ``(lbw, ubw)`` for a problem: the final time within a factor 4
+        of the sink time, the heading rate within ``psi_dot_max``, nonnegative slacks;
+        with elastic separation rows, a planning buffer of ``soft_m`` metres
+        (:meth:`MovingObstacles.slack_bounds <.obstacles.MovingObstacles.slack_bounds>`)."""
         T0 = problem.nominal_duration
-        lbw = np.full(self.n_w, -np.inf)
-        ubw = np.full(self.n_w, np.inf)
-        lbw[self._idx_T], ubw[self._idx_T] = 0.25 * T0, 4.0 * T0
         umax = problem.model.psi_dot_max
-        lbw[self._idx_U], ubw[self._idx_U] = -umax, umax
-        lbw[self._idx_sp], lbw[self._idx_sn] = 0.0, 0.0
-        lbw[self._idx_E] = 0.0
-        lbw[self._idx_B], ubw[self._idx_B] = 0.0, 0.0  # the buffer tier: opened by solve(soft_m=...)
-        return lbw, ubw
+        lower = {"T": 0.25 * T0, "U": -umax, "p": 0.0, "n": 0.0}
+        upper = {"T": 4.0 * T0, "U": umax}
+        if self.obstacles is not None:
+            for name, (lo, hi) in self.obstacles.slack_bounds(soft_m).items():
+                lower[name], upper[name] = lo, hi
+        return self.w_layout.pack(lower, fill=-np.inf), self.w_layout.pack(upper, fill=np.inf)
 
     # ------------------------------------------------------------- guesses
+    def _guess(self, problem: LandingProblem, psi_target: float, T: float, X: np.ndarray, U) -> np.ndarray:
+        """The primal vector of final time ``T``, node states ``X`` (nodes, 4) and heading
+        rates ``U``, its terminal slacks the miss of ``X``'s end (other slacks zero)."""
+        miss = X[-1] - np.array([*problem.target, problem.z_f, psi_target])
+        return self.w_layout.pack(T=T, X=X, U=U, p=np.maximum(miss, 0), n=np.maximum(-miss, 0))
+
     def initial_guess(self, problem: LandingProblem, psi_target: float) -> np.ndarray:
         """A dynamically consistent guess: constant turn toward the target heading."""
         T = problem.nominal_duration
         umax = problem.model.psi_dot_max
         u = float(np.clip((psi_target - problem.x0[3]) / T, -umax, umax))
-        w = np.zeros(self.n_w)
-        w[self._idx_T] = T
-        times = self.node_times(T)
-        X = np.array([problem.model.propagate(problem.x0, u, t) for t in times]).T
-        w[self._idx_X] = X.T.ravel()
-        w[self._idx_U] = u
-        end = X[:, -1]
-        miss = end - np.array([*problem.target, problem.z_f, psi_target])
-        w[self._idx_sp] = np.maximum(miss, 0)
-        w[self._idx_sn] = np.maximum(-miss, 0)
-        return w
+        X = np.array([problem.model.propagate(problem.x0, u, t) for t in self.node_times(T)])
+        return self._guess(problem, psi_target, T, X, u)
 
     def shifted_guess(self, previous: LandingSolution, problem: LandingProblem, psi_target: float) -> np.ndarray:
         """The rest of a previous plan as the primal start of a re-plan from ``problem``
@@ -593,26 +434,14 @@ class LandingOCP:
         T = float(tr.t_final - problem.t0)
         if not T > 1.0:
             return self.initial_guess(problem, psi_target)
-        w = np.zeros(self.n_w)
-        w[self._idx_T] = T
         times = self.node_times(T)
         X = tr.state(problem.t0 + times)
         offset = np.asarray(problem.x0) - X[0]
         X = X + offset[None, :] * (1.0 - times / T)[:, None]
-        w[self._idx_X] = X.ravel()
         K = self.settings.elements
-        w[self._idx_U] = np.clip(tr.control(problem.t0 + T * (np.arange(K) + 0.5) / K), -problem.model.psi_dot_max,
-                                 problem.model.psi_dot_max)
-        miss = X[-1] - np.array([*problem.target, problem.z_f, psi_target])
-        w[self._idx_sp] = np.maximum(miss, 0)
-        w[self._idx_sn] = np.maximum(-miss, 0)
-        return w
-
-    def check_times(self, T: float) -> np.ndarray:
-        """Times (from the start) where eq. 24 is enforced for duration ``T``: each
-        element's ``avoidance_checks_per_element`` uniformly spaced points, its end included."""
-        K, c = self.settings.elements, self.settings.avoidance_checks_per_element
-        return (np.arange(K)[:, None] + np.arange(1, c + 1)[None, :] / c).ravel() * T / K
+        U = np.clip(tr.control(problem.t0 + T * (np.arange(K) + 0.5) / K), -problem.model.psi_dot_max,
+                    problem.model.psi_dot_max)
+        return self._guess(problem, psi_target, T, X, U)
 
     def node_times(self, T: float) -> np.ndarray:
         """Times (from the start) of the collocation nodes for duration ``T``."""
@@ -629,107 +458,130 @@ class LandingOCP:
               d_s: float | None = None, soft_m: float = 0.0) -> LandingSolution:
         """Solve eq. 11 (or eq. 25 with ``frozen``) for ``problem``.
 
-        ``warm`` may be a :class:`LandingSolution` (primal and dual start; with
-        obstacles, a solution of the problem without them gives the primal start only)
-        or a primal vector (e.g. the sensitivity prediction). ``frozen`` are the other
-        parafoils' trajectories kept fixed (at most ``n_obstacles``) and ``d_s`` the
-        safety distance (m), both required when the problem has obstacles. ``soft_m``
-        (m, eq. 25 with elastic rows): the last ``soft_m`` of ``d_s`` is a planning
-        buffer whose shortfall is weighted ``avoidance_buffer_weight`` per metre instead
-        of ``avoidance_elastic_weight``. IPOPT failures are reported in the result
-        (``success``, ``status``), never raised.
+        Parameters
+        ----------
+        problem : LandingProblem
+        warm : LandingSolution or ndarray, optional
+            A :class:`LandingSolution` (primal and dual start; with obstacles, a
+            solution of the problem without them gives the primal start and its
+            multipliers of eq. 11) or a primal vector (e.g. the sensitivity prediction);
+            a vector of another problem of this family keeps its eq. 11 blocks. Default:
+            :meth:`initial_guess`.
+        psi_target : float, optional
+            Terminal heading targeted; default: ``warm``'s, else the nearest branch.
+        frozen : list of KinematicTrajectory, optional
+            The other parafoils' trajectories kept fixed (eq. 25; at most
+            ``n_obstacles``).
+        d_s : float, optional
+            Safety distance, m (required with obstacles).
+        soft_m : float
+            With elastic separation rows (beyond the paper), the last ``soft_m`` metres
+            of ``d_s`` are a planning buffer whose shortfall is weighted
+            ``avoidance_buffer_weight`` per metre instead of ``avoidance_elastic_weight``.
+
+        IPOPT failures are reported in the result (``success``, ``status``), never raised.
         """
         if psi_target is None:
             psi_target = warm.psi_target if isinstance(warm, LandingSolution) else problem.branch_target()
-        P = problem.parameters(psi_target)
         if not self.n_obstacles and frozen:
             raise ValueError("LandingOCP.solve: frozen trajectories given to a problem built without obstacles")
         if self.n_obstacles and d_s is None:
             raise ValueError("LandingOCP.solve: d_s is required for a problem with obstacles")
         if soft_m < 0:
             raise ValueError(f"LandingOCP.solve: soft_m must be >= 0 (m), got {soft_m}")
-        lbw, ubw = self.bounds(problem)
-        soft = float(soft_m) / self.HALFSPACE_SCALE_M
-        ubw[self._idx_B] = soft
+        lbw, ubw = self.bounds(problem, soft_m)
         lbg, ubg = self.constraint_bounds()
-        if isinstance(warm, LandingSolution) and warm.lam_g.size not in (self.n_g, self._n_eq):
+        if isinstance(warm, LandingSolution) and warm.lam_g.size not in (self.n_g, self.landing_g_layout.size):
             warm = warm.w  # a solution of another problem: primal start only
         if isinstance(warm, LandingSolution):
-            lam_g0 = np.zeros(self.n_g)  # separation multipliers start at zero
-            lam_g0[:warm.lam_g.size] = warm.lam_g
-            args = dict(x0=self._fit(warm.w), lam_x0=self._fit(warm.lam_w), lam_g0=lam_g0)
+            args = dict(x0=self._fit(warm.w), lam_x0=self._fit(warm.lam_w),
+                        lam_g0=self._fit_constraint_duals(warm.lam_g))
         elif warm is not None:
             args = dict(x0=self._fit(np.asarray(warm, dtype=float)))
         else:
             args = dict(x0=self.initial_guess(problem, psi_target))
         solver = self.warm_solver if isinstance(warm, LandingSolution) else self.solver
-        if not self.n_obstacles:
+        if self.obstacles is None:
             t0 = time.perf_counter()
-            sol = solver(p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **args)
+            sol = solver(p=self.parameters(problem, psi_target), lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **args)
             elapsed = time.perf_counter() - t0
             return self._result(problem, sol, elapsed, psi_target, solver.stats())
-        # Eq. 25: the trust region on T (see _avoidance_constraints), re-centred while it binds.
-        W = self.settings.avoidance_window_s
-        Tc = float(args["x0"][self._idx_T])
+        return self._solve_avoiding(problem, psi_target, frozen or [], d_s, soft_m, (lbw, ubw), (lbg, ubg), args,
+                                    solver)
+
+    def _solve_avoiding(self, problem, psi_target, frozen, d_s, soft_m, w_bounds, g_bounds, args, solver
+                        ) -> LandingSolution:
+        """Eq. 25 from the start ``args``: the moving obstacles' parameters set about the
+        start's final time and the start's trajectory, the elastic slacks started at
+        the rows' shortfall, solved within the trust region on ``T`` and re-centred
+        while it binds (:meth:`TrustRegion.recentre <.obstacles.TrustRegion.recentre>`)."""
+        obs = self.obstacles
+        lbw, ubw = w_bounds
+        lbg, ubg = g_bounds
+        iT = self.w_layout.index("T")
         elapsed, iters = 0.0, 0
-        for _ in range(4):
-            Tc = float(np.clip(Tc, lbw[self._idx_T], ubw[self._idx_T]))
+        sol = stats = P = None
+
+        def solve_within(T_c, T_lo, T_hi):
+            nonlocal args, solver, elapsed, iters, sol, stats, P
             lo, hi = lbw.copy(), ubw.copy()
-            lo[self._idx_T] = max(lbw[self._idx_T], Tc - W)
-            hi[self._idx_T] = min(ubw[self._idx_T], Tc + W)
+            lo[iT], hi[iT] = T_lo, T_hi
             current = self.trajectory(np.asarray(args["x0"]), problem.t0)
-            Pfull = np.concatenate([P, self.obstacle_parameters(frozen or [], problem.t0, d_s, Tc, W, current)])
-            if self.elastic:  # the elastic slacks start at the rows' shortfall: a feasible start
+            P = self.parameters(problem, psi_target, obs.parameter_values(frozen, problem.t0, d_s, T_c,
+                                                                          obs.trust_region.window, current))
+            if obs.elastic:  # the elastic slacks start at the rows' shortfall: a feasible start
                 x0 = np.array(args["x0"], dtype=float)
-                x0[self._idx_E] = x0[self._idx_B] = 0.0
-                short = np.maximum(-np.asarray(self._sep_fun(x0, Pfull)).ravel(), 0.0)
-                b = np.minimum(short.reshape(self.n_buffer, -1).max(axis=1), soft)  # per row or per obstacle
-                x0[self._idx_B] = b
-                x0[self._idx_E] = np.maximum(short - np.repeat(b, short.size // self.n_buffer), 0.0)
+                for name, value in obs.slack_start(self._separation_rows(x0, P), soft_m).items():
+                    x0[self.w_layout.slice(name)] = value
                 args["x0"] = x0
             t0 = time.perf_counter()
-            sol = solver(p=Pfull, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
+            sol = solver(p=P, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
             elapsed += time.perf_counter() - t0
-            st = dict(solver.stats())
-            iters += int(st.get("iter_count", 0))
-            T = float(sol["x"][self._idx_T])
-            binding = (T - lo[self._idx_T] < 1e-6 and lo[self._idx_T] > lbw[self._idx_T]) or \
-                      (hi[self._idx_T] - T < 1e-6 and hi[self._idx_T] < ubw[self._idx_T])
-            if not (st.get("success") and binding):
-                break
-            Tc = T
+            stats = dict(solver.stats())
+            iters += int(stats.get("iter_count", 0))
+            # the start of a re-centred solve: this solution, primal and dual
             args = dict(x0=np.asarray(sol["x"]).ravel(), lam_x0=np.asarray(sol["lam_x"]).ravel(),
                         lam_g0=np.asarray(sol["lam_g"]).ravel())
             solver = self.warm_solver
-        st["iter_count"] = iters
-        out = self._result(problem, sol, elapsed, psi_target, st)
-        out.separation_shortfall_m = self._shortfall_m(out.w, Pfull)
+            return float(sol["x"][iT]), bool(stats.get("success"))
+
+        obs.trust_region.recentre(solve_within, float(args["x0"][iT]), lbw[iT], ubw[iT])
+        stats["iter_count"] = iters
+        out = self._result(problem, sol, elapsed, psi_target, stats)
+        out.separation_shortfall_m = self.shortfall_m(out.w, P)
         return out
 
-    def _shortfall_m(self, w: np.ndarray, Pfull: np.ndarray) -> float:
-        """The largest shortfall (m) of the separation rows at ``w`` (0 if all hold)."""
-        rows = np.asarray(self._sep_fun(w, Pfull)).ravel()
-        if self.settings.avoidance_form == "halfspace":
-            return float(max(0.0, -rows.min(initial=0.0)) * self.HALFSPACE_SCALE_M)
-        # ball rows ||r - r_s||^2 / d^2 - 1: the distance is d sqrt(1 + row)
-        d = np.concatenate([Pfull[N_P:][self._slot(o)[2]] for o in range(self.n_obstacles)])
-        return float(max(0.0, np.max(d * (1.0 - np.sqrt(np.maximum(1.0 + rows, 0.0))))))
+    def shortfall_m(self, w: np.ndarray, P: np.ndarray) -> float:
+        """The largest shortfall (m) of eq. 24 at the check points of the primal vector
+        ``w`` with parameters ``P`` (0 where eq. 24 holds; :meth:`MovingObstacles.shortfall_m
+        <.obstacles.MovingObstacles.shortfall_m>`)."""
+        if self.obstacles is None:
+            raise ValueError("LandingOCP.shortfall_m: the problem has no obstacles")
+        return self.obstacles.shortfall_m(self._separation_rows(w, P), P[self.p_layout.slice("obstacles")])
 
     def _fit(self, v: np.ndarray) -> np.ndarray:
         """A primal (or bound-multiplier) vector of this problem from one of another
-        problem's: the common part (T, X, U, terminal slacks) kept, elastic slacks zero."""
+        problem of this family: its eq. 11 blocks kept, the others zero."""
         v = np.asarray(v, dtype=float).ravel()
         if v.size == self.n_w:
             return v.copy()
-        out = np.zeros(self.n_w)
-        out[:self.n_w_base] = v[:self.n_w_base]
-        return out
+        base = self.landing_w_layout
+        return self.w_layout.pack(base.unpack(v[:base.size]))
+
+    def _fit_constraint_duals(self, lam_g: np.ndarray) -> np.ndarray:
+        """Constraint multipliers of this problem from those of this problem or of eq. 11
+        (the separation multipliers zero)."""
+        if lam_g.size == self.n_g:
+            return np.array(lam_g, dtype=float)
+        return self.g_layout.pack(self.landing_g_layout.unpack(lam_g))
 
     def _result(self, problem, sol, elapsed, psi_target, st) -> LandingSolution:
+        """The :class:`LandingSolution` of IPOPT's output ``sol`` and statistics ``st``."""
         w = np.asarray(sol["x"]).ravel()
         lam_g = np.asarray(sol["lam_g"]).ravel()
-        miss = w[self._idx_sp] - w[self._idx_sn]
-        lam_term = lam_g[self._g_term]
+        parts = self.w_layout.unpack(w)
+        miss = parts["p"] - parts["n"]
+        lam_term = lam_g[self.g_layout.span("terminal_xy", "terminal_psi")]
         traj = self.trajectory(w, problem.t0)
         R = float(self.R_fun(w))
         return LandingSolution(
@@ -756,13 +608,11 @@ class LandingOCP:
         )
 
     def trajectory(self, w: np.ndarray, t0: float = 0.0) -> KinematicTrajectory:
-        """The collocation solution as a trajectory on the absolute clock."""
-        T = float(w[self._idx_T])
-        X = w[self._idx_X].reshape(self.n_nodes, 4)
-        U = w[self._idx_U].copy()
-        return KinematicTrajectory(t0=t0, duration=T, nodes=X, controls=U, basis=self.basis)
+        """The collocation solution ``w`` as a trajectory on the absolute clock."""
+        parts = self.w_layout.unpack(w)
+        return KinematicTrajectory(t0=t0, duration=parts["T"], nodes=parts["X"], controls=parts["U"].copy(),
+                                   basis=self.basis)
 
     def unpack(self, w: np.ndarray) -> dict:
-        """Named parts of a primal vector."""
-        return {"T": float(w[self._idx_T]), "X": w[self._idx_X].reshape(self.n_nodes, 4),
-                "U": w[self._idx_U], "sp": w[self._idx_sp], "sn": w[self._idx_sn]}
+        """Named parts of a primal vector (:attr:`w_layout`)."""
+        return self.w_layout.unpack(w)

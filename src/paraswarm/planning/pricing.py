@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .landing import P_THETA, LandingOCP, LandingSolution
+from .landing import LandingOCP, LandingSolution
 from .sensitivity import SensitivityError
 
 __all__ = ["PointPricing", "price_points"]
@@ -101,7 +101,7 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: st
     t0 = time.perf_counter()
     prob = reference.problem
     P = prob.parameters(reference.psi_target)
-    term = ocp._g_term.start
+    xy = ocp.g_layout.slice("terminal_xy")
     dw = None
     if method == "kkt":
         try:
@@ -113,8 +113,8 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: st
     gradR = ocp.R_grad(reference.w).full().ravel() @ dw
     # Envelope theorem: theta enters only as g_xy = ... - theta, so dJ*/dtheta = -lambda_xy
     # (CasADi's lam_p[theta] is the same lambda_xy), and its Hessian is -dlambda_xy/dtheta.
-    g_val = -reference.lam_g[term:term + 2]
-    H = -dlam_g[term:term + 2, :]
+    g_val = -reference.lam_g[xy]
+    H = -dlam_g[xy, :]
     H = 0.5 * (H + H.T)
     dth = pts - np.asarray(prob.target)[None, :]
     first = reference.control_energy + dth @ gradR
@@ -127,7 +127,7 @@ def _casadi_sensitivity(ocp: LandingOCP, reference: LandingSolution, P: np.ndarr
     """Eq. 16 through CasADi's solver forward derivative (no re-solve)."""
     lbw, ubw = ocp.bounds(reference.problem)
     fwd_p = np.zeros((P.size, 2))
-    fwd_p[P_THETA, :] = np.eye(2)
+    fwd_p[ocp.p_layout.slice("theta"), :] = np.eye(2)
     zero_w = np.zeros((ocp.n_w, 2))
     zero_g = np.zeros((ocp.n_g, 2))
     res = ocp.forward_sensitivity(

@@ -107,8 +107,8 @@ class AvoidanceSolver:
     """Solve one parafoil's eq. 25 problem, with the problems cached per obstacle count.
 
     One eq. 25 problem is built per (obstacle count, constraint form), on first use, and
-    kept (building costs 0.1-0.3 s; dummy slots would cost every solve their inactive rows
-    instead). This is the agent's side of the replanning: the coordinator only sends
+    kept (building costs 0.1-0.3 s), so that each solve has exactly its obstacles' rows.
+    This is the agent's side of the replanning: the coordinator only sends
     the frozen trajectories (Algorithm 2, line 6).
 
     Parameters

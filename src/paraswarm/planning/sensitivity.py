@@ -18,11 +18,13 @@ The matrix has a fixed sparsity for a given discretisation: active bounds are ap
 a numeric mask (rows and columns of held variables replaced by the identity), so its
 structure, a band after reverse Cuthill-McKee ordering bordered by the final time and
 the terminal altitude condition (whose coupling is global), is analysed once. Each
-evaluation is then one CasADi call for the matrix entries and one LAPACK
-banded LU (``dgbtrf``) with a small Schur complement for the border: about 1 ms where
-CasADi's generic solver-derivative path (``nlpsol.forward``, kept as
-``price_points(..., method="casadi")`` and used by the tests as a cross-check) takes
-5-8 ms.
+evaluation is then one CasADi call for the matrix entries and one LAPACK banded LU
+(``dgbtrf``) with a small Schur complement for the border. CasADi's generic
+solver-derivative path (``nlpsol.forward``) solves the same system:
+``price_points(..., method="casadi")``, the tests' cross-check.
+
+The unknowns of the system are laid out as ``[dw; dlambda_g]``
+(:attr:`KKTSensitivity.layout`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from .layout import VectorLayout
 
 __all__ = ["KKTSensitivity", "SensitivityError"]
 
@@ -54,12 +58,20 @@ class KKTSensitivity:
         Variables and constraint rows with global coupling, eliminated by a Schur
         complement instead of being put in the band (the final time ``T`` and the
         terminal altitude condition, which is dependent once ``T`` is fixed).
+
+    Attributes
+    ----------
+    layout : VectorLayout
+        The unknowns of the KKT system: ``dw`` (the NLP's variables), then
+        ``dlambda_g`` (its constraint multipliers).
     """
 
     def __init__(self, ocp, theta_rows, border_vars, border_rows):
         nlp = ocp._nlp
         n_w, n_g = ocp.n_w, ocp.n_g
         self.n_w, self.n_g = n_w, n_g
+        self.layout = VectorLayout([("dw", (n_w,)), ("dlambda_g", (n_g,))])
+        dual0 = self.layout["dlambda_g"].start  # the KKT row of constraint row 0
         fg = ca.Function("landing_fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).expand()
         w = ca.SX.sym("w", n_w)
         p = ca.SX.sym("p", nlp["p"].numel())
@@ -73,13 +85,11 @@ class KKTSensitivity:
                          [ca.mtimes(J, Df), ca.SX(n_g, n_g)]])
         self._sparsity = K.sparsity()
         # Entries only (structure is fixed): one dense output, no sparse conversion per call.
-        # Interpreted: C code generation would take ~15 s to build and saves nothing
-        # measurable here (bench/planning.py gives the same pricing time either way).
         self._entries = ca.Function("landing_kkt_entries", [w, p, lam, free], [K.nz[:]])
-        n = n_w + n_g
+        n = self.layout.size
         self.n = n
         rows, cols = (np.asarray(a) for a in self._sparsity.get_triplet())
-        border = np.array(sorted({*border_vars, *(n_w + r for r in border_rows)}), dtype=int)
+        border = np.array(sorted({*border_vars, *(dual0 + r for r in border_rows)}), dtype=int)
         keep = np.setdiff1d(np.arange(n), border)
         pattern = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
         band = pattern[keep][:, keep]
@@ -107,7 +117,7 @@ class KKTSensitivity:
         self._rhs = np.zeros((n, len(theta_rows)))
         for j, r in enumerate(theta_rows):
             # g = ... - theta_j: d g/d theta_j = -e_r, so the right-hand side is +e_r.
-            self._rhs[n_w + r, j] = 1.0
+            self._rhs[dual0 + r, j] = 1.0
 
     @staticmethod
     def active_bounds(lam_w: np.ndarray) -> np.ndarray:
@@ -152,4 +162,4 @@ class KKTSensitivity:
         out = np.empty((self.n, k))
         out[self._order] = y - Z @ xb
         out[self._border] = xb
-        return out[:self.n_w], out[self.n_w:]
+        return out[self.layout.slice("dw")], out[self.layout.slice("dlambda_g")]
