@@ -15,26 +15,23 @@ from __future__ import annotations
 import argparse
 import time
 
-from paraswarm.models import KinematicModel
 from paraswarm.planning.centralized import plan_centralized
 from paraswarm.planning.landing import LandingSettings
-from paraswarm.planning.plan import plan_landing
+from paraswarm.loop.coordinated import plan_initial
 from paraswarm.planning.replanning import ORDERS, ReplanSettings, SequentialReplanner
 from paraswarm.scenario import load_scenario
 from paraswarm.scenario.generator import generate_mass_drop
 
 
 def _plan(sc):
-    km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
-    starts = sc.initial_states()[:, [0, 1, 2, 5]]
-    return plan_landing(starts, [km] * sc.n, sc.landing.points_array(), center=sc.landing.center,
-                        z_f=sc.landing.altitude, psi_f=sc.landing.heading)
+    """Every parafoil's solve to its assigned point at t0, before any replanning."""
+    return plan_initial(sc, sc.settings.replace(run={"replanning": False}))[0].final_solutions
 
 
 def _sequential(plan, d_s, order="ascending", landing=None):
     rp = SequentialReplanner(landing, ReplanSettings(d_s=d_s, order=order, buffer_m=0.0, request_margin_m=0.0))  # the paper's planning
-    rp.replan(plan.solutions)  # builds the problems it needs (setup), then the measured run
-    return rp.replan(plan.solutions), rp.setup_time_s
+    rp.replan(plan)  # builds the problems it needs (setup), then the measured run
+    return rp.replan(plan), rp.setup_time_s
 
 
 def main() -> None:
@@ -60,7 +57,7 @@ def main() -> None:
               f"{res.time_s / max(1, n0) * 1e3:.0f} ms per initial conflict)", flush=True)
         if sc.n <= args.centralized_up_to:
             for aligned in (False, True):
-                c = plan_centralized(plan.solutions, d_s, aligned=aligned, max_time_s=args.centralized_max_time)
+                c = plan_centralized(plan, d_s, aligned=aligned, max_time_s=args.centralized_max_time)
                 label = "centralized-aligned" if aligned else "centralized (paper)"
                 status = "" if c.success else f"  [{c.status}]"
                 print(f"{name:<16} {label:<20} {c.time_s:8.3f} {'':>6} {'':>4} {n0:5d} {len(c.conflicts.conflicts):4d} "

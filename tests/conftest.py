@@ -1,12 +1,16 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the helpers several test files use."""
 
+import dataclasses
 import os
 import shutil
 
 import numpy as np
 import pytest
 
-from paraswarm.models import ParafoilParams, glide
+from paraswarm.coordination.agent import AgentSpec
+from paraswarm.models import ParafoilParams, glide, trim
+from paraswarm.scenario import load_scenario
+from paraswarm.settings import Settings
 
 
 @pytest.fixture(scope="session")
@@ -46,3 +50,31 @@ def chromium():
     if os.environ.get("PARASWARM_REQUIRE_CHROMIUM"):
         pytest.fail("Chromium is required here (PARASWARM_REQUIRE_CHROMIUM) but not installed: apt-get install chromium")
     pytest.skip("Chromium not installed (Debian: apt-get install chromium; .ci/run installs it)")
+
+
+@pytest.fixture(scope="module")
+def sc():
+    """The paper's scenario (Table 1)."""
+    return load_scenario("paper")
+
+
+@pytest.fixture(scope="module")
+def x_trim():
+    """The trim state at 25 % brake, 1000 m up."""
+    x = trim(None, 0.25, 0.0).state.copy()
+    x[2] = 1000.0
+    return x
+
+
+def _spec(sc, agent: int = 0, **kw) -> AgentSpec:
+    """Agent ``agent``'s spec for scenario ``sc`` (default settings, 1 s control and 10 s
+    guidance periods), with ``kw`` replaced."""
+    spec = AgentSpec(agent=agent, settings=Settings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
+                     turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
+                     z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0,
+                     guidance_period_s=10.0)
+    return dataclasses.replace(spec, **kw)
+
+
+def _specs(sc, ids):
+    return [_spec(sc, i) for i in ids]

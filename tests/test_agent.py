@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from conftest import _spec
 from paraswarm.coordination.agent import Agent, AgentSpec
 from paraswarm.coordination.messages import ControlRequest, GuidanceRequest, LandingPointMsg, PriceRequest
 from paraswarm.loop.coordinated import fly
@@ -16,21 +17,6 @@ from paraswarm.loop.single import fly_single
 from paraswarm.settings import PhaseSchedule, Settings
 from paraswarm.scenario import load_scenario
 from paraswarm.wind.dryden import scale_lengths
-
-
-@pytest.fixture(scope="module")
-def sc():
-    return load_scenario("paper")
-
-
-def _spec(sc, agent: int = 0, **kw) -> AgentSpec:
-    """Agent ``agent``'s spec for scenario ``sc`` (default settings, 1 s control and 10 s
-    guidance periods), with ``kw`` replaced."""
-    spec = AgentSpec(agent=agent, settings=Settings(), wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
-                     turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
-                     z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0,
-                     guidance_period_s=10.0)
-    return dataclasses.replace(spec, **kw)
 
 
 def _assigned_agent(sc, settings, **spec_kw):
@@ -117,6 +103,7 @@ def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
     assert seen == [pytest.approx(1500.0 - 10.0 * 30 - 200.0)]
 
 
+@pytest.mark.slow
 def test_noise_aware_correction_is_wired_to_the_scenario():
     """``correction.filter = "noise-aware"``: the agent's filter gets the scenario's turbulence and
     dispersion, and in light turbulence keeps the correction near zero (the windows
@@ -130,6 +117,7 @@ def test_noise_aware_correction_is_wired_to_the_scenario():
     assert lam_aware < 0.05 < lam_fixed
 
 
+@pytest.mark.slow
 def test_a_failed_guidance_solve_keeps_the_reference_and_is_reported(sc, monkeypatch):
     from paraswarm.planning import landing
 

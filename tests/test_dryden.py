@@ -136,6 +136,7 @@ def long_series():
     return out, dt
 
 
+@pytest.mark.slow
 def test_sample_variance(long_series):
     data, _ = long_series
     s = np.array(intensities(H_TEST, "moderate"))
@@ -144,6 +145,7 @@ def test_sample_variance(long_series):
     np.testing.assert_allclose(var, s**2, rtol=0.05)
 
 
+@pytest.mark.slow
 def test_autocorrelation(long_series):
     data, dt = long_series
     lu, lv, lw = scale_lengths(H_TEST, "moderate")
@@ -158,6 +160,7 @@ def test_autocorrelation(long_series):
             assert r == pytest.approx(rho, abs=0.03), (form, lag)
 
 
+@pytest.mark.slow
 def test_welch_psd_matches_aliased_spectrum(long_series):
     data, dt = long_series
     fs = 1 / dt
@@ -178,7 +181,7 @@ def test_welch_psd_matches_aliased_spectrum(long_series):
         assert np.all(np.abs(ratio - 1) < 0.35)
 
 
-@pytest.mark.parametrize("dt, steps", [(0.05, 2000), (1.0, 400)])
+@pytest.mark.parametrize("dt, steps", [pytest.param(0.05, 2000, marks=pytest.mark.slow), (1.0, 400)])
 def test_intensity_does_not_depend_on_step(dt, steps):
     """The classic pitfall (noise not scaled with the step) would miss by sqrt(dt ratio)."""
     d = DrydenTurbulence("light", 200, seed=5)
@@ -199,6 +202,7 @@ def test_same_seed_same_series_and_vehicles_independent():
     assert not np.allclose(sa[:, 0], sa[:, 1])
 
 
+@pytest.mark.slow
 def test_one_long_call_equals_chunked_calls():
     a = DrydenTurbulence("moderate", 2, seed=4)
     long = a.series(200.0, 17.0, 250.0, 0.1)

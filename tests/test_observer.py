@@ -109,6 +109,7 @@ def test_the_observer_state_is_plain_data():
     assert back.estimate.tolist() == obs.estimate.tolist() and back.updates == 1 and back.last[0] == 1.0
 
 
+@pytest.mark.slow
 def test_wind_observer_tracks_the_flown_wind_and_acts_only_below_its_ceiling():
     """The NMPC's wind observer (``NMPCSettings.wind_observer_s``) against the truth
     simulator's own wind (turbulence and the constant wind, averaged over each

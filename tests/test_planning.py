@@ -229,7 +229,7 @@ def test_plan_command_writes_a_consistent_plan(tmp_path):
     assert R.shape == (6, 6) and np.max(np.abs(R / Rr - 1)) < 0.01
     assert sorted(plan["assignment"]) == list(range(6))
     assert plan["assignment"] == allocate(R)
-    for key in ("pricing", "resolve", "allocation", "trajectories"):
+    for key in ("pricing", "resolve_total", "allocation", "trajectories_wall"):
         assert plan["timing_s"][key] >= 0
     assert all(s["success"] for s in plan["solves"])
     # Integrating eq. 10 with the sampled controls (u_psi[k] on [t_k, t_k+1)) reproduces the states.
@@ -248,17 +248,25 @@ def test_plan_command_writes_a_consistent_plan(tmp_path):
     assert "[" in res.output  # the Table 2-style matrix with the assignment marked
 
 
-def test_failed_solves_are_reported_and_the_plan_carries_on(km):
-    """An IPOPT failure (iteration limit) is recorded per solve with its status; no exception."""
-    from paraswarm.planning.plan import plan_landing
+def test_failed_solves_are_reported_and_the_plan_carries_on():
+    """An IPOPT failure (iteration limit) is recorded per solve with its status, and as a
+    solver-failure event; no exception, a finite cost matrix, every point assigned."""
+    import dataclasses
 
-    sc = load_scenario("paper")
-    starts = sc.initial_states()[:3][:, [0, 1, 2, 5]]
-    plan = plan_landing(starts, [km] * 3, sc.landing.points_array()[:3], settings=LandingSettings(max_iter=2))
-    assert len(plan.solutions) == 3 and sorted(plan.assignment) == [0, 1, 2]
-    failed = [s for s in plan.solves if not s["success"]]
+    from paraswarm.loop.coordinated import plan_initial
+    from paraswarm.report.plan import plan_data
+
+    paper = load_scenario("paper")
+    sc = dataclasses.replace(paper, parafoils=paper.parafoils[:3],
+                             landing=dataclasses.replace(paper.landing, points=paper.landing.points[:3]))
+    tree = sc.settings.replace(landing={"max_iter": 2})
+    plan, events = plan_initial(sc, tree)
+    assert len(plan.final_solutions) == 3 and sorted(plan.assignment) == [0, 1, 2]
+    solves = plan_data(plan, sc, tree)["solves"]
+    failed = [s for s in solves if not s["success"]]
     assert failed and all(s["status"] == "Maximum_Iterations_Exceeded" for s in failed)
-    assert {s["kind"] for s in plan.solves} == {"reference", "assigned"}
+    assert {s["kind"] for s in solves} == {"reference", "final"}
+    assert {e["solve"] for e in events if e["type"] == "solver_failure"} >= {"reference"}
     assert np.all(np.isfinite(plan.cost_matrix))
 
 

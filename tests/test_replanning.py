@@ -13,7 +13,7 @@ from paraswarm.planning.collocation import radau_basis
 from paraswarm.planning.conflicts import detect_conflicts, min_distances_to, separation_history
 from paraswarm.planning.landing import LandingOCP, LandingSettings
 from paraswarm.planning.obstacles import LANDED_DROP, pair
-from paraswarm.planning.plan import plan_landing
+from paraswarm.loop.coordinated import plan_initial
 from paraswarm.planning.replanning import ReplanRecord, ReplanSettings, SequentialReplanner, replan_order, replan_passes
 from paraswarm.planning.trajectory import KinematicTrajectory
 from paraswarm.scenario import ScenarioError, load_scenario
@@ -111,18 +111,17 @@ def test_avoidance_solve_rejects_a_negative_soft_tier():
 # ------------------------------------------------------------------ replanning
 @pytest.fixture(scope="module")
 def paper_plan():
+    """The paper scenario's plans to the assigned points at t0, before any replanning."""
     sc = load_scenario("paper")
-    km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
-    starts = sc.initial_states()[:, [0, 1, 2, 5]]
-    return plan_landing(starts, [km] * sc.n, sc.landing.points_array())
+    return plan_initial(sc, sc.settings.replace(run={"replanning": False}))[0]
 
 
 @pytest.mark.parametrize("form", ["halfspace", "ball"])
 def test_sequential_replanning_removes_the_paper_conflict(paper_plan, form):
-    before = detect_conflicts([s.trajectory for s in paper_plan.solutions], 50.0)
+    before = detect_conflicts([s.trajectory for s in paper_plan.final_solutions], 50.0)
     assert not before.clean and before.min_separation_m < 50.0  # the paper: one pair, 32.89 m
     rp = SequentialReplanner(LandingSettings(avoidance_form=form), ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0))
-    res = rp.replan(paper_plan.solutions)
+    res = rp.replan(paper_plan.final_solutions)
     assert res.clean and not res.failures
     # Independent check on a finer clock than the one the replanner used.
     fine = detect_conflicts([s.trajectory for s in res.solutions], 50.0, dt=0.02)
@@ -130,17 +129,17 @@ def test_sequential_replanning_removes_the_paper_conflict(paper_plan, form):
     for i in res.replanned:
         sol = res.solutions[i]
         assert sol.success and sol.reachable  # landing kept: the detour costs energy, not accuracy
-        assert sol.control_energy > paper_plan.solutions[i].control_energy
+        assert sol.control_energy > paper_plan.final_solutions[i].control_energy
     untouched = set(range(6)) - set(res.replanned)
     for i in untouched:
-        assert res.solutions[i] is paper_plan.solutions[i]
+        assert res.solutions[i] is paper_plan.final_solutions[i]
 
 
 def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_plan):
     """The obstacle samples of eq. 24 at T in the window equal the frozen trajectory
     evaluated at tau_c T (the interpolation in T is exact at the samples)."""
     ocp = LandingOCP(n_obstacles=1)
-    tr = paper_plan.solutions[1].trajectory
+    tr = paper_plan.final_solutions[1].trajectory
     Tc = tr.duration - 0.5  # the window reaches past the obstacle's touchdown
     P = ocp.obstacles.parameter_values([tr], 0.0, 50.0, Tc, 1.0)
     M = ocp.settings.avoidance_window_samples
@@ -158,10 +157,10 @@ def test_frozen_obstacle_interpolation_is_exact_within_the_trust_region(paper_pl
 
 def test_failed_subproblems_keep_previous_trajectories(paper_plan):
     rp = SequentialReplanner(LandingSettings(max_iter=1, avoidance_max_iter=1), ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0, max_passes=2))
-    res = rp.replan(paper_plan.solutions)
+    res = rp.replan(paper_plan.final_solutions)
     assert res.failures and all(r.kept_previous for r in res.failures)
     assert all(f.status != "Solve_Succeeded" for f in res.failures)
-    assert [s.trajectory for s in res.solutions] == [s.trajectory for s in paper_plan.solutions]
+    assert [s.trajectory for s in res.solutions] == [s.trajectory for s in paper_plan.final_solutions]
     assert not res.clean and res.passes == 1  # reported, bounded (a failed sub-problem is not posed again)
 
 
@@ -199,7 +198,7 @@ def test_centralized_paired_by_index_versus_aligned(paper_plan):
     """Eq. 8 on the two conflicting parafoils: on the common clock the result is clean on
     the dense clock; paired by collocation index the constraint is not about the same
     instants (the measured separation is whatever it happens to be)."""
-    sols = [paper_plan.solutions[2], paper_plan.solutions[3]]
+    sols = [paper_plan.final_solutions[2], paper_plan.final_solutions[3]]
     aligned = plan_centralized(sols, 50.0, aligned=True, max_time_s=60)
     assert aligned.success and aligned.conflicts.clean
     assert aligned.conflicts.min_separation_m >= 50.0 and aligned.max_time_shift_s < 0.5
@@ -371,7 +370,7 @@ def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):
     sols = {}
     for w in (100.0, 0.0):
         rp = SequentialReplanner(LandingSettings(avoidance_elastic_weight=w), ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0))
-        sols[w] = rp.replan(paper_plan.solutions)
+        sols[w] = rp.replan(paper_plan.final_solutions)
     assert sols[100.0].clean and sols[0.0].clean and sols[100.0].replanned == sols[0.0].replanned
     for i in sols[0.0].replanned:
         a, b = sols[100.0].solutions[i], sols[0.0].solutions[i]

@@ -14,7 +14,8 @@ from click.testing import CliRunner
 from paraswarm.cli import main
 from paraswarm.scenario import ScenarioError, load_scenario, loads_scenario
 from paraswarm.scenario.io import dumps_scenario
-from paraswarm.settings import SECTIONS, Settings, SettingsError, parse_assignment
+from paraswarm.settings import (SECTIONS, CorrectionSettings, GuidanceSettings, NMPCSettings, PhaseSchedule,
+                                RunSettings, Settings, SettingsError, parse_assignment)
 
 FIELDS = [(section, f) for section, cls in SECTIONS.items() for f in dataclasses.fields(cls)
           if not f.metadata.get("derived")]
@@ -210,3 +211,28 @@ def test_every_command_and_option_has_help(name, cmd):
     for p in cmd.params:
         if isinstance(p, click.Option) and p.name not in ("help", "version"):
             assert (p.help or "").strip(), f"{name} {p.opts[0]} has no help"
+
+
+@pytest.mark.parametrize("cls, kw, msg", [
+    (RunSettings, {"method": "telepathy"}, "method must be one of"),
+    (RunSettings, {"jobs": -2}, "jobs must be >= 0"),
+    (RunSettings, {"neighbour_radius_m": -1.0}, "RunSettings.neighbour_radius_m"),
+    (RunSettings, {"proximity_cooldown_s": -1.0}, "RunSettings.proximity_cooldown_s"),
+    (RunSettings, {"proximity_start_s": -1.0}, "RunSettings.proximity_start_s"),
+    (RunSettings, {"proximity_distance_m": -1.0}, "RunSettings.proximity_distance_m"),
+    (RunSettings, {"turbulence_band_m": (100.0, 50.0)}, "RunSettings.turbulence_band_m"),
+    (RunSettings, {"proximity_rule": "hunch"}, "RunSettings.proximity_rule"),
+    (RunSettings, {"proximity_floor_m": -1.0}, "proximity_floor_m must be >= 0"),
+    (RunSettings, {"proximity_plan_margin_m": float("nan")}, "proximity_plan_margin_m must be >= 0"),
+    (GuidanceSettings, {"range_reserve": 1.0}, "GuidanceSettings.range_reserve"),
+    (GuidanceSettings, {"range_reserve_alone": -0.1}, "GuidanceSettings.range_reserve_alone"),
+    (NMPCSettings, {"separation_margin_m": -5.0}, "NMPCSettings.separation_margin_m"),
+    (PhaseSchedule, {"planning_wind_ceiling_m": -1.0}, "PhaseSchedule.planning_wind_ceiling_m"),
+    (PhaseSchedule, {"replan_floor_m": float("nan")}, "PhaseSchedule.replan_floor_m"),
+    (CorrectionSettings, {"gain": 0.0}, "CorrectionSettings.gain"),
+    (CorrectionSettings, {"gain": 1.5}, "CorrectionSettings.gain"),
+    (CorrectionSettings, {"filter": "kalman"}, "CorrectionSettings.filter"),
+])
+def test_run_settings_reject_bad_values(cls, kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        cls(**kw)

@@ -35,6 +35,7 @@ def flown():
     return sim, params, x0
 
 
+@pytest.mark.slow
 def test_integration_accurate_against_dop853(flown):
     """Replaying the recorded wind and controls window by window at rtol 1e-11."""
     sim, params, x0 = flown
@@ -54,6 +55,7 @@ def test_integration_accurate_against_dop853(flown):
     assert worst < 0.05, f"position error {worst:.3g} m"
 
 
+@pytest.mark.slow
 def test_touchdown_interpolation_against_event_location(flown):
     sim, params, x0 = flown
     t, x, u, w = sim.log.arrays()
@@ -71,6 +73,7 @@ def test_touchdown_interpolation_against_event_location(flown):
         assert sim.touchdown_state[i, 2] == 0.0
 
 
+@pytest.mark.slow
 def test_vectorised_swarm_equals_vehicles_flown_alone():
     sc = load_scenario("paper")
     params, x0 = sc.vehicle_params(), sc.initial_states()

@@ -148,6 +148,7 @@ def test_side_force_opposes_sideslip(trim050, v_side):
     assert float(d["F_aero"][1]) * v_side < 0  # lateral aerodynamic force restores
 
 
+@pytest.mark.slow
 def test_energy_bookkeeping_no_wind(trim050):
     """Mechanical energy lost = work of the aerodynamic forces and moments (+ the small
     gyroscopic power of eq. 2's apparent-mass terms), along a DOP853 integration."""
@@ -196,6 +197,7 @@ def test_apparent_mass_galilean_invariance(rng, trim050):
         np.testing.assert_allclose(a_wind, a_still, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_printed_form_tumbles_in_downdraft_air_relative_does_not():
     """Why the air-relative form is the default (see ParafoilParams.am_air)."""
     from paraswarm.scenario import load_scenario

@@ -393,7 +393,8 @@ def _cost_table(R, assignment) -> str:
 @main.command("plan")
 @click.argument("scenario", default="paper")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
-@click.option("--verify-sensitivity", is_flag=True, help="Also re-solve every (parafoil, point) pair.")
+@click.option("--verify-sensitivity", is_flag=True,
+              help="Short for --set run.verify_pricing=true (also re-solve every parafoil-point pair).")
 @click.option("--elements", type=click.IntRange(min=2), default=None, help="Short for --set landing.elements=K.")
 @click.option("--degree", type=click.IntRange(1, 9), default=None, help="Short for --set landing.degree=D.")
 @click.option("--beta", type=click.FloatRange(min=0.0, min_open=True), default=None,
@@ -401,7 +402,8 @@ def _cost_table(R, assignment) -> str:
 @click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned", "none"]),
               default="sequential", show_default=True,
               help="How conflicts are removed: sequential replanning (eq. 22-25), the centralized NLP "
-                   "(eq. 8) paired by collocation index as in the paper or on the common clock, or none.")
+                   "(eq. 8) paired by collocation index as in the paper or on the common clock, or none "
+                   "(short for --set run.method=METHOD, or run.replanning=false for none).")
 @click.option("--order", type=click.Choice(["ascending", "descending", "id", "random"]), default=None,
               help="Short for --set replan.order=ORDER (ascending control energy = the paper).")
 @click.option("--max-passes", type=click.IntRange(min=1), default=None, help="Short for --set replan.max_passes=P.")
@@ -411,15 +413,11 @@ def _cost_table(R, assignment) -> str:
 @_settings_options
 def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree, beta, method, order,
              max_passes, seed, centralized_max_time, assignments, settings_from) -> None:
-    """Price every landing point by NLP sensitivity, allocate, plan each parafoil (eq. 11-21)
-    and remove conflicts (eq. 22-25, or eq. 8 centralized), with the closed loop's settings."""
-    import dataclasses
-
-    from .models.kinematic import KinematicModel
-    from .planning.conflicts import separation_history
-    from .planning.plan import make_collision_free, plan_landing
-    from .report.figures import relative_distances, trajectories_3d
-    from .report.outputs import write_json
+    """The coordinated loop's plan at t0, as paraswarm run makes it: every parafoil prices
+    the landing points by NLP sensitivity, the points are allocated, each parafoil plans
+    to its point (eq. 11-21) and the conflicts are removed (eq. 22-25, or eq. 8)."""
+    from .loop.coordinated import plan_initial
+    from .report.plan import write_plan
 
     sc = _load(scenario)
     flags = [(k, v, o) for k, v, o in (("landing.elements", elements, "--elements"),
@@ -427,34 +425,20 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
                                        ("replan.order", order, "--order"),
                                        ("replan.max_passes", max_passes, "--max-passes"),
                                        ("replan.seed", seed, "--seed"),
-                                       ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time"))
+                                       ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time"),
+                                       ("run.verify_pricing", True if verify_sensitivity else None,
+                                        "--verify-sensitivity"),
+                                       ("run.replanning", False if method == "none" else None, "--method none"),
+                                       ("run.method", method if method != "none" else None, "--method"))
              if v is not None]
     tree = _effective_settings(sc, assignments, settings_from, flags)
-    settings = tree.landing
-    out.mkdir(parents=True, exist_ok=True)
-    x0 = sc.initial_states()
-    starts = x0[:, [0, 1, 2, 5]]
-    km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
-    click.echo(f"plan {sc.name}: {sc.n} parafoils, {len(sc.landing.points)} landing points "
-               f"(v_h = {km.v_h:.2f} m/s, v_d = {km.v_d:.2f} m/s, psi_dot_max = {km.psi_dot_max:.4f} rad/s)", err=True)
-    plan = plan_landing(starts, [km] * sc.n, sc.landing.points_array(), center=sc.landing.center,
-                        z_f=sc.landing.altitude, psi_f=sc.landing.heading, settings=settings,
-                        verify=verify_sensitivity)
-    replan = dataclasses.replace(tree.replan, d_s=sc.landing.safety_distance)
-    centralized_max_time = tree.run.centralized_max_time_s
-    if method.startswith("centralized"):
-        click.echo(f"centralized solve ({method}), time limit {centralized_max_time:g} s ...", err=True)
-    make_collision_free(plan, method, replan, settings, centralized_max_time_s=centralized_max_time)
-    data = {"scenario": sc.name, "method": method, "d_s": replan.d_s, "settings": tree.to_dict(), **plan.to_dict()}
-    write_json(out / "plan.json", data)
-    rows = []
-    for i, tr in enumerate(data["trajectories"]):
-        rows.append(np.column_stack([tr["t"], np.full(len(tr["t"]), i + 1), tr["x"], tr["y"], tr["h"]]))
-    trajectories_3d(out / "plan_3d.png", np.vstack(rows), sc.landing.points_array(), sc.landing.center,
-                    sc.landing.area_radius, f"{sc.name}: planned landing trajectories")
-    hist = separation_history([sol.trajectory for sol in plan.solutions], replan.clock_dt)
-    relative_distances(out / "plan_distances.png", hist.t, hist.pairs, hist.distance, replan.d_s,
-                       f"{sc.name}: relative distances after planning ({method})")
+    click.echo(f"plan {sc.name}: {sc.n} parafoils, {len(sc.landing.points)} landing points, conflicts removed at "
+               f"d_s + replan.buffer_m = {sc.landing.safety_distance + tree.replan.buffer_m:g} m", err=True)
+    if tree.run.method.startswith("centralized") and tree.run.replanning:
+        click.echo(f"centralized solve ({tree.run.method}), time limit {tree.run.centralized_max_time_s:g} s ...",
+                   err=True)
+    plan, events = plan_initial(sc, tree)
+    data = write_plan(out, plan, sc, tree, events)
     click.echo("control energy R (sensitivity, second order); [ ] = assigned")
     click.echo(_cost_table(plan.cost_matrix, plan.assignment))
     if plan.cost_matrix_resolved is not None:
@@ -462,32 +446,33 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
         click.echo(f"sensitivity vs re-solve: max relative error {np.nanmax(err):.2e}")
     for label, rep in (("before", plan.conflicts_before), ("after", plan.conflicts_after)):
         pairs = ", ".join(f"{c.i + 1}-{c.j + 1} {c.min_distance_m:.2f} m at {c.time_s:.1f} s" for c in rep.conflicts)
-        click.echo(f"conflicts {label} ({method}): {pairs or 'none'}; min separation {rep.min_separation_m:.2f} m")
-    if plan.replanned:
-        click.echo("replanned (in order): " + ", ".join(str(i + 1) for i in plan.replanned))
-    click.echo(f"total control energy {plan.total_control_energy:.4f}")
-    co = plan.coordination
-    if co and not co.get("clean", True):
-        click.echo(f"warning: conflicts remain after {method} ({co.get('status', '')}): see conflicts_after in "
-                   "plan.json", err=True)
-    for f in co.get("failures", []):
+        click.echo(f"conflicts {label} ({plan.method}): {pairs or 'none'}; min separation "
+                   f"{rep.min_separation_m:.2f} m")
+    if data["replanned"]:
+        click.echo("replanned (in order): " + ", ".join(str(i) for i in data["replanned"]))
+    click.echo(f"total control energy {data['total_control_energy']:.4f}")
+    if plan.method != "none" and not plan.conflicts_after.clean:
+        click.echo(f"warning: conflicts remain after {plan.method}: see conflicts_after in plan.json", err=True)
+    for f in data["coordination"]["failures"]:
         click.echo(f"replanning failed: parafoil {f['parafoil']} pass {f['pass']}: {f['status']} "
                    "(kept its previous trajectory)", err=True)
-    t = plan.timing_s
-    click.echo("timing: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
-    weak = [s for s in plan.solves if s["success"] and not s["beta_ok"]]
+    ci = plan.centralized_info
+    if ci and not ci.get("success", True):
+        click.echo(f"centralized solve failed ({ci.get('status')}): the sequential plan is kept", err=True)
+    click.echo("timing: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in plan.timing_s.items()))
+    weak = [s for s in data["solves"] if s.get("success") and not s.get("beta_ok", True)]
     if weak:
-        click.echo(f"warning: in {len(weak)} solves a terminal multiplier saturates at beta = {settings.beta:g} "
+        click.echo(f"warning: in {len(weak)} solves a terminal multiplier saturates at beta = {tree.landing.beta:g} "
                    "with a nonzero miss (the paper's beta >= ||lambda||_inf fails): the l1 penalty is not exact "
                    "there; re-run with a larger --beta (e.g. 10x), and points that still miss are unreachable",
                    err=True)
-    failed = [s for s in plan.solves if not s["success"]]
-    for s in failed:
-        click.echo(f"solve failed: {s['kind']} parafoil {s['parafoil']}: {s['status']}", err=True)
-    for i, sol in enumerate(plan.solutions):
-        if not sol.reachable:
-            miss = float(np.hypot(*sol.terminal_miss[:2]))
-            click.echo(f"parafoil {i + 1}: landing point {plan.assignment[i] + 1} not reachable "
+    for s in data["solves"]:
+        if not s.get("success", True):
+            click.echo(f"solve failed: {s['kind']} parafoil {s['parafoil']}: {s.get('status')}", err=True)
+    for tr in data["trajectories"]:
+        if not tr["reachable"]:
+            miss = float(np.hypot(tr["terminal_miss"]["x_m"], tr["terminal_miss"]["y_m"]))
+            click.echo(f"parafoil {tr['id']}: landing point {tr['landing_point'] + 1} not reachable "
                        f"(miss {miss:.1f} m)", err=True)
     click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}")
 

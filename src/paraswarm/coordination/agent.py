@@ -242,7 +242,8 @@ class Agent:
         return CostRow(agent=self.id, second_order=np.asarray(r2), first_order=np.asarray(r1), resolved=resolved,
                        reference_ok=ref.success, reference_time_s=t_ref,
                        pricing_time_s=pp.time_s if pp is not None else 0.0, resolve_time_s=t_res,
-                       reference=ref.trajectory if ref.success else None, resolved_trajectories=trajs)
+                       reference=ref.trajectory if ref.success else None, resolved_trajectories=trajs,
+                       reference_stats=ref.stats())
 
     # ------------------------------------------------------------------ line 2
     def assign(self, msg: LandingPointMsg) -> TrajectoryMsg:

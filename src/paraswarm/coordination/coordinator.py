@@ -39,7 +39,8 @@ class InitialPlan:
     ``assigned`` are the trajectories as first planned to the assigned points,
     ``sequential`` after the sequential replanning (``None`` if not run), ``centralized``
     the eq. 8 solution when it was computed (adopted if ``method`` is centralized and it
-    succeeded), ``final`` the trajectories flown from.
+    succeeded), ``final`` the trajectories flown from and ``final_solutions`` their
+    solves (terminal misses, multipliers, status).
     """
 
     cost_matrix: np.ndarray
@@ -61,6 +62,7 @@ class InitialPlan:
     conflicts_after: ConflictReport
     method: str
     timing_s: dict = field(default_factory=dict)
+    final_solutions: list[LandingSolution] = field(default_factory=list)
 
 
 @dataclass
@@ -101,6 +103,7 @@ class Coordinator:
         self.events = events
         self.landing = landing or LandingSettings()
         self.proximity = proximity
+        self.solutions: dict[int, LandingSolution] = {}
         self.trajs: dict[int, KinematicTrajectory] = {}
         self.costs: dict[int, float] = {}
         self.next_guidance: dict[int, float] = {}
@@ -121,6 +124,7 @@ class Coordinator:
 
     # ------------------------------------------------------------------ helpers
     def _take(self, msg: TrajectoryMsg) -> None:
+        self.solutions[msg.agent] = msg.solution
         self.trajs[msg.agent] = msg.trajectory
         self.costs[msg.agent] = msg.control_energy
         self.next_guidance[msg.agent] = msg.next_guidance_s
@@ -254,7 +258,8 @@ class Coordinator:
                            conflicts_before=before, sequential=seq, sequential_costs=seq_costs,
                            sequential_result=seq_res, sequential_time_s=t_seq, centralized=cen,
                            centralized_info=cen_info, final=final, final_costs=final_costs, conflicts_after=after,
-                           method=method if replanning else "none", timing_s=timing)
+                           method=method if replanning else "none", timing_s=timing,
+                           final_solutions=[self.solutions[a] for a in agents])
 
     # ------------------------------------------------------------------ each guidance round
     def due(self, t: float, airborne: list[int]) -> list[int]:

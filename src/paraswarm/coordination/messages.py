@@ -57,6 +57,7 @@ class CostRow:
     resolve_time_s: float
     reference: KinematicTrajectory | None = None
     resolved_trajectories: list[KinematicTrajectory] | None = None
+    reference_stats: dict = field(default_factory=dict)  # the reference solve's LandingSolution.stats()
 
 
 @dataclass(frozen=True)

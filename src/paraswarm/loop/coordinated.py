@@ -19,8 +19,8 @@ incomplete and holds everything so far.
 
 from __future__ import annotations
 
-import time
 import dataclasses
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,11 +33,12 @@ from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.proximity import ProximityPolicy
 from ..coordination.transport import make_transport
 from ..models.sixdof import ground_velocity
-from ..sim.simulator import TruthSimulator
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
+from ..sim.simulator import TruthSimulator
 from ..wind.field import WindField
 
-__all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "RunResult", "RunSettings", "fly", "flight_separation"]
+__all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "RunResult", "RunSettings", "agent_specs", "coordinator", "fly",
+           "flight_separation", "plan_initial"]
 
 @dataclass
 class RunResult:
@@ -132,14 +133,7 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
         if not 0 <= a < n:
             raise ValueError(f"parafoil {a + 1} is outside 1..{n}")
     T = 1.0 / sc.rates.control_hz
-    Tg = 1.0 / sc.rates.guidance_hz
-    replan = dataclasses.replace(tree.replan, d_s=sc.landing.safety_distance)  # d_s: the scenario's
-    specs = [AgentSpec(agent=i, settings=tree, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
-                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
-                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=T,
-                       guidance_period_s=Tg, safety_distance=sc.landing.safety_distance, alone=len(flown) == 1,
-                       turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion)
-             for i in range(n)]
+    specs = agent_specs(sc, tree, alone=len(flown) == 1)
     events = EventLog(events_path)
     x_all = sc.initial_states()
     params = sc.vehicle_params(seed)
@@ -151,13 +145,11 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
         events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
     transport = make_transport(specs, settings.jobs)
     setup = time.perf_counter() - wall0
-    proximity = ProximityPolicy(settings, replan.d_s, replan.d_plan, tree.phases.replan_floor_m)
-    coord = Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity)
+    coord = coordinator(sc, tree, transport, events)
+    replan = coord.replan
     plan, reports, complete = None, [], True
     try:
-        plan = coord.initial_plan(0.0, {i: x_all[i] for i in range(n)}, settings.method, settings.replanning,
-                                  settings.verify_pricing, settings.compare_centralized,
-                                  settings.centralized_max_time_s)
+        plan = _initial_plan(coord, sc, tree)
         _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress)
     except KeyboardInterrupt:
         complete = False
@@ -173,6 +165,56 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
                      d_s=replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
                      workers=transport.workers, setup_time_s=setup, wall_time_s=time.perf_counter() - wall0,
                      complete=complete, codegen_build_s=build_time_s() - build0)
+
+
+def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
+    """What each of scenario ``sc``'s agents is built from, with the settings tree
+    ``tree`` (``alone``: only one vehicle is flown)."""
+    return [AgentSpec(agent=i, settings=tree, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
+                      turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
+                      z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
+                      guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
+                      alone=alone, turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion)
+            for i in range(sc.n)]
+
+
+def coordinator(sc, tree: Settings, transport, events: EventLog) -> Coordinator:
+    """The coordinator of scenario ``sc`` over ``transport``: the replanning at the
+    scenario's ``d_s`` and the proximity policy, with the settings tree ``tree``."""
+    replan = dataclasses.replace(tree.replan, d_s=sc.landing.safety_distance)  # d_s: the scenario's
+    proximity = ProximityPolicy(tree.run, replan.d_s, replan.d_plan, tree.phases.replan_floor_m)
+    return Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity)
+
+
+def _initial_plan(coord: Coordinator, sc, tree: Settings) -> InitialPlan:
+    s = tree.run
+    x = sc.initial_states()
+    return coord.initial_plan(0.0, {i: x[i] for i in range(sc.n)}, s.method, s.replanning, s.verify_pricing,
+                              s.compare_centralized, s.centralized_max_time_s)
+
+
+def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tuple[InitialPlan, list[dict]]:
+    """The coordinated loop's plan at ``t_0`` alone (Algorithm 1 lines 1-2 and the first
+    replanning): every agent prices the landing points from one solve (eq. 11-17), the
+    coordinator allocates them (eq. 18-20), the agents plan to their points (eq. 21)
+    and the conflicts are removed (eq. 22-25, or eq. 8 with ``run.method``
+    centralized; ``run.replanning`` false detects only). The same pipeline, with the
+    same settings, as :func:`fly`'s first step.
+
+    Returns
+    -------
+    (InitialPlan, list of dict)
+        The plan and the events it emitted.
+    """
+    tree = settings or Settings()
+    events = EventLog(events_path)
+    transport = make_transport(agent_specs(sc, tree), tree.run.jobs)
+    try:
+        plan = _initial_plan(coordinator(sc, tree, transport, events), sc, tree)
+    finally:
+        transport.close()
+        events.close()
+    return plan, events.events
 
 
 def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,

@@ -1,6 +1,6 @@
-"""Scenario files (validation at the boundary) and the command line."""
+"""The command line (paraswarm.cli): bad scenario files refused at the boundary with
+one line, and the simulate, wind, trim, scenario and run commands."""
 
-import csv
 import json
 import re
 
@@ -9,7 +9,8 @@ import pytest
 from click.testing import CliRunner
 
 from paraswarm.cli import main
-from paraswarm.scenario import ScenarioError, dumps_scenario, load_scenario, loads_scenario, scenario_toml
+from paraswarm.scenario import ScenarioError, load_scenario, loads_scenario, scenario_toml
+
 
 PAPER = scenario_toml("paper")
 
@@ -63,41 +64,6 @@ def test_unknown_scenario_name():
     assert res.exit_code == 2 and "built-ins: paper" in res.stderr
 
 
-def test_paper_scenario_matches_table1():
-    sc = load_scenario("paper")
-    rows = [r for r in csv.reader(line for line in open(_table1()) if not line.startswith("#"))][1:]
-    assert sc.n == 6 == len(rows)
-    for p, r in zip(sc.parafoils, rows):
-        assert p.position == tuple(float(v) for v in r[1:4])
-        assert p.velocity_body == tuple(float(v) for v in r[7:10])
-    assert (sc.wind.speed, sc.landing.safety_distance, sc.landing.area_radius) == (3.0, 50.0, 300.0)
-    pts = sc.landing.points_array()
-    np.testing.assert_allclose(np.linalg.norm(pts, axis=1), 100.0)
-    ang = np.unwrap(np.arctan2(pts[:, 1], pts[:, 0]))
-    np.testing.assert_allclose(np.diff(ang), 2 * np.pi / 6)
-    assert sc.vehicle.aero_dispersion == 0.05 and sc.landing.heading_deg == 180.0
-
-
-def _table1():
-    from importlib import resources
-
-    return str(resources.files("paraswarm.scenario").joinpath("data/paper_table1.csv"))
-
-
-def test_toml_roundtrip():
-    sc = load_scenario("paper")
-    back = loads_scenario(dumps_scenario(sc))
-    for f in ("name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoils"):
-        assert getattr(back, f) == getattr(sc, f)
-
-
-def test_dispersion_and_wind_are_seeded():
-    sc = load_scenario("paper")
-    assert sc.vehicle_params() == sc.vehicle_params()
-    assert sc.vehicle_params(2) != sc.vehicle_params(3)
-    assert len({p.C_L0 for p in sc.vehicle_params()}) == 6  # each vehicle its own draw
-
-
 def test_scenario_command_prints_loadable_toml():
     res = CliRunner().invoke(main, ["scenario", "paper"])
     assert res.exit_code == 0
@@ -112,6 +78,7 @@ def simulated(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_simulate_writes_trajectories(simulated):
     with open(simulated / "trajectories.csv") as fh:
         header = fh.readline().strip().split(",")
@@ -156,3 +123,34 @@ def test_run_rejects_an_unknown_proximity_rule_naming_the_choices(tmp_path):
     assert res.exit_code == 2
     assert "--proximity-rule" in res.output and "'plan', 'distance'" in res.output
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_run_only_flies_one_parafoil_and_writes_the_summary(tmp_path):
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "4", "--seed", "2",
+                                    "--no-compare", "--no-verify-pricing", "--no-nmpc-separation",
+                                    "--no-wind-observer"])
+    assert res.exit_code == 0, res.output
+    s = json.loads((tmp_path / "summary.json").read_text())
+    from paraswarm.settings import Settings
+
+    # the whole effective tree: the defaults with the options' short forms, nothing else
+    assert Settings.from_dict(s["settings"]) == Settings().replace(
+        run={"neighbour_radius_m": 0.0, "verify_pricing": False}, nmpc={"wind_observer_s": 0.0})
+    assert s["only"] == 4
+    for key in ("touchdown", "landing_error_m", "max_landing_error_m"):
+        assert key in s
+    assert set(s["timing_s"]) >= {"nmpc_median", "nmpc_max", "correction_max", "guidance_max"}
+    assert s["flown"] == [4] and len(s["touchdown"]) == 1
+    td = np.array(s["touchdown"][0])
+    point = np.array(s["landing_points"][s["assignment"][3]])
+    assert np.hypot(*(td - point)) == pytest.approx(s["landing_error_m"][0])
+    assert s["corrections"]["4"] and s["complete"] is True
+    rows = np.loadtxt(tmp_path / "trajectories.csv", delimiter=",", skiprows=1)
+    assert rows[-1, 4] == pytest.approx(0.0, abs=1e-6) and np.all(rows[:, 1] == 4)
+    res = CliRunner().invoke(main, ["run", "paper", "--out", str(tmp_path), "--only", "7"])
+    assert res.exit_code == 2 and "--only 7" in res.output

@@ -1,0 +1,88 @@
+"""The coordinator (paraswarm.coordination.coordinator): Algorithm 1's initial plan over
+messages against the same plan computed in one process from the planning layer, and the
+t0 pipeline that paraswarm plan and the closed loop share."""
+
+import numpy as np
+import pytest
+
+from conftest import _specs
+from paraswarm.coordination.coordinator import Coordinator
+from paraswarm.coordination.events import EventLog
+from paraswarm.coordination.transport import InProcessTransport
+from paraswarm.models.kinematic import KinematicModel
+from paraswarm.planning.allocation import allocate
+from paraswarm.planning.conflicts import detect_conflicts
+from paraswarm.planning.landing import LandingOCP, LandingProblem
+from paraswarm.planning.plan import price_row, solve_assigned
+from paraswarm.planning.replanning import ReplanSettings, SequentialReplanner
+
+
+def _one_process_plan(sc, rp):
+    """Eq. 11-25 in one process, straight from the planning layer: reference solves to the
+    centre, sensitivity pricing, the Hungarian allocation, the assigned solves, then the
+    sequential replanning."""
+    km = KinematicModel.from_trim(None, sc.wind.speed, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
+    ocp = LandingOCP()
+    pts = sc.landing.points_array()
+    x = sc.initial_states()
+
+    def problem(i, target):
+        return LandingProblem(x0=tuple(x[i, [0, 1, 2, 5]]), model=km, target=tuple(target), z_f=sc.landing.altitude,
+                              psi_f=sc.landing.heading, t0=0.0)
+
+    refs = [ocp.solve_best_branch(problem(i, sc.landing.center)) for i in range(sc.n)]
+    rows = [price_row(ocp, r, pts) for r in refs]
+    R = np.array([r[1] for r in rows])
+    assignment = allocate(R)
+    sols = [solve_assigned(ocp, problem(i, pts[k]), refs[i], rows[i][0], k) for i, k in enumerate(assignment)]
+    before = detect_conflicts([s.trajectory for s in sols], rp.d_plan, rp.clock_dt)
+    return R, list(assignment), before, SequentialReplanner(None, rp).replan(sols)
+
+
+@pytest.mark.slow
+def test_coordinator_initial_plan_equals_the_one_process_plan(sc):
+    """Algorithm 1 over messages reproduces the one-process computation exactly."""
+    ids = list(range(sc.n))
+    x = sc.initial_states()
+    rp = ReplanSettings(d_s=sc.landing.safety_distance, buffer_m=0.0, request_margin_m=0.0)  # the paper's planning
+    R, assignment, before, ref = _one_process_plan(sc, rp)
+    with InProcessTransport(_specs(sc, ids)) as tp:
+        co = Coordinator(tp, sc.landing.points_array(), rp, EventLog())
+        plan = co.initial_plan(0.0, {i: x[i] for i in ids})
+    np.testing.assert_allclose(plan.cost_matrix, R, rtol=1e-9)
+    assert plan.assignment == assignment
+    assert len(plan.conflicts_before.conflicts) == len(before.conflicts) >= 1
+    assert plan.conflicts_after.clean and ref.clean
+    for a, b in zip(plan.final, ref.solutions):
+        np.testing.assert_allclose(a.nodes, b.trajectory.nodes, rtol=1e-7, atol=1e-6)
+    types = [e["type"] for e in co.events.events]
+    assert types.count("allocation") == 1 and "replan" in types and "conflict" in types
+
+
+@pytest.mark.slow
+def test_paraswarm_plan_is_the_first_plan_the_loop_flies(sc, tmp_path):
+    """``paraswarm plan`` writes the plan ``fly`` starts from: plan_initial and the loop
+    build their agents and coordinator alike (same cost matrix, assignment and final
+    trajectories to the bit), and plan.json holds it."""
+    import json
+
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+    from paraswarm.loop.coordinated import fly, plan_initial
+
+    tree = sc.settings
+    plan, events = plan_initial(sc, tree)
+    run = fly(sc, 1, tree, only=(0,), progress=lambda t, a, i: (_ for _ in ()).throw(KeyboardInterrupt))
+    np.testing.assert_array_equal(plan.cost_matrix, run.plan.cost_matrix)
+    assert plan.assignment == run.plan.assignment
+    for a, b in zip(plan.final, run.plan.final):
+        np.testing.assert_array_equal(a.nodes, b.nodes)
+    assert any(e["type"] == "allocation" for e in events)
+    res = CliRunner().invoke(main, ["plan", "paper", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    data = json.loads((tmp_path / "plan.json").read_text())
+    assert data["assignment"] == plan.assignment and data["d_plan"] == sc.landing.safety_distance + 20.0
+    np.testing.assert_array_equal(data["cost_matrix"], plan.cost_matrix)
+    for tr, t in zip(data["trajectories"], plan.final):
+        np.testing.assert_allclose(tr["x"][-1], t.state(t.t_final)[0][0], atol=1e-9)

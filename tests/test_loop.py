@@ -1,0 +1,112 @@
+"""The closed loops (paraswarm.loop.coordinated, paraswarm.loop.single): the paper's
+coordinated flight, one vehicle alone, interruption, worker processes, the
+turbulence band, seed reproducibility."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from paraswarm.loop.coordinated import flight_separation, fly
+from paraswarm.loop.single import fly_single
+from paraswarm.settings import RunSettings, Settings
+
+
+@pytest.fixture(scope="module")
+def paper_run(sc):
+    return fly(sc, 3, Settings())
+
+
+@pytest.mark.slow
+def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
+    r = paper_run
+    assert r.complete and r.flown == list(range(sc.n))
+    assert np.all(np.isfinite(r.touchdown_time_s))
+    assert sorted(e["agent"] for e in r.events if e["type"] == "touchdown") == list(range(1, sc.n + 1))
+    # flight separation from the simulator log, checked against a direct pairwise loop
+    t, pairs, d = flight_separation(r.sim)
+    _, x, _, _ = r.sim.log.arrays()
+    i, j = pairs[int(np.nanargmin(np.nanmin(d, axis=1)))]
+    direct = np.nanmin(np.linalg.norm(x[:, i, :3] - x[:, j, :3], axis=1))
+    assert np.nanmin(d) == pytest.approx(direct, abs=1e-9)
+    assert np.nanmin(d) > sc.landing.safety_distance
+    # guidance rounds fall on the control clock; every 10 s (0.1 Hz) all agents update
+    assert all(abs(rd.t - round(rd.t)) < 1e-9 for rd in r.rounds)
+    for t_round in (10.0, 20.0, 30.0):
+        assert any(abs(rd.t - t_round) < 1e-9 and len(rd.agents) == sc.n for rd in r.rounds)
+    for rep in r.reports:
+        assert rep.nmpc_times_s and rep.guidance_times_s and len(rep.nmpc_t) == len(rep.nmpc_times_s)
+        assert rep.references[0][1] == "assigned"
+    # proximity re-plans happen, and none in the release transient
+    prox = [e["t"] for e in r.events if e["type"] == "proximity"]
+    assert prox and min(prox) >= RunSettings().proximity_start_s
+
+
+@pytest.mark.slow
+def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
+    """Flying parafoil 2 alone differs from the full run only through coordination: where
+    the full run never replanned it, the flights agree exactly."""
+    untouched = [a for a in range(sc.n) if not any(e["type"] == "replan" and e["agent"] == a + 1
+                                                   for e in paper_run.events)]
+    a = untouched[0]
+    one = fly_single(sc, a, 3, Settings().replace(guidance={"range_reserve_alone": 0.05}))  # as in the full run
+    assert one.landing_error_m == pytest.approx(float(paper_run.landing_error_m[a]), abs=1e-6)
+
+
+@pytest.mark.slow
+def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
+    from paraswarm.report.run import write_run
+
+    def stop(t, airborne, info):
+        if t >= 25.0:
+            raise KeyboardInterrupt
+
+    r = fly(sc, 1, only=(0,), progress=stop, events_path=tmp_path / "events.jsonl")
+    assert not r.complete and 24.0 <= r.sim.t <= 26.0
+    assert r.reports and r.reports[0].nmpc_times_s
+    s = write_run(tmp_path, r, sc, figures=False)
+    assert s["complete"] is False and np.all(np.isnan(s["touchdown"][0]))  # not landed
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["complete"] is False and on_disk["touchdown"][0] == [None, None]  # NaN written as null
+    lines = (tmp_path / "events.jsonl").read_text().splitlines()
+    assert '"interrupted"' in lines[-1]
+
+
+@pytest.mark.slow
+def test_multiprocess_loop_flies_the_in_process_flight(sc):
+    """Agents in two worker processes fly exactly the flight of agents in this process
+    (to the bit: no solver state is shared between agents or carried over from the
+    runs this process made before)."""
+    a = fly(sc, 4, only=(0, 3))
+    b = fly(sc, 4, Settings().replace(run={"jobs": 2}), only=(0, 3))
+    assert b.transport == "multi-process" and b.workers == 2
+    np.testing.assert_array_equal(a.touchdown, b.touchdown)
+    assert [e["type"] for e in a.events] == [e["type"] for e in b.events]
+
+
+@pytest.mark.slow
+def test_turbulence_band_reaches_the_truth_simulator(sc):
+    """A band above the release altitude leaves only the constant wind: the flight is the
+    still-air scenario's to the bit; a band holding the whole descent flies the unbanded
+    flight to the bit."""
+    still = dataclasses.replace(sc, wind=dataclasses.replace(sc.wind, turbulence="none"))
+    calm = fly_single(sc, 2, 4, Settings().replace(run={"turbulence_band_m": (1.0e4, float("inf"))}))
+    ref = fly_single(still, 2, 4, Settings())
+    np.testing.assert_array_equal(calm.touchdown, ref.touchdown)
+    gusty = fly_single(sc, 2, 4, Settings().replace(run={"turbulence_band_m": (0.0, 1.0e4)}))
+    np.testing.assert_array_equal(gusty.touchdown, fly_single(sc, 2, 4, Settings()).touchdown)
+    assert np.linalg.norm(gusty.touchdown - ref.touchdown) > 0.1
+
+
+@pytest.mark.slow
+def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
+    """A solver that remembered an earlier run (qpOASES hot-starts from the last QP its
+    instance solved) makes a seed's flight depend, at rounding level, on the runs before
+    it in the process, and the loop in turbulence can grow a rounding-level difference
+    into a different landing."""
+    first = fly_single(sc, 1, 7, Settings())
+    fly_single(sc, 4, 5, Settings())
+    again = fly_single(sc, 1, 7, Settings())
+    np.testing.assert_array_equal(first.touchdown, again.touchdown)
+    assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)
