@@ -248,7 +248,7 @@ def test_an_interrupted_campaign_resumes_to_the_same_statistics(campaign, scenar
     while time.time() < deadline and proc.poll() is None and len(list((out / "runs").glob("*.parquet"))) < 1:
         time.sleep(0.2)
     assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)  # as Ctrl-C; the command handles it even if its parent ignores SIGINT
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "run the same command again to resume" in err

@@ -197,8 +197,17 @@ def campaign_cmd() -> None:
 def campaign_run_cmd(spec: Path, out: Path, workers, address, resume) -> None:
     """Fly every (scenario, variant, seed) of the campaign file SPEC on Ray, one task per
     run, storing each as it ends; then write stats.json and campaign.html."""
+    import signal
+
     from .campaign import CampaignError, CampaignInterrupted, build_report, load_campaign, run_campaign
 
+    # Ctrl-C and SIGTERM stop the campaign keeping every finished run, also where the
+    # process was started with SIGINT ignored (a background job of a shell script).
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, stop)
     try:
         camp = load_campaign(spec)
     except CampaignError as exc:
