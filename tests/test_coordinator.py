@@ -71,9 +71,13 @@ def test_paraswarm_plan_is_the_first_plan_the_loop_flies(sc, tmp_path):
     from paraswarm.cli import main
     from paraswarm.loop.coordinated import fly, plan_initial
 
+    def stop_after_the_first_period(t, airborne, info):
+        raise KeyboardInterrupt  # fly keeps what it has: its t0 plan
+
     tree = sc.settings
     plan, events = plan_initial(sc, tree)
-    run = fly(sc, 1, tree, only=(0,), progress=lambda t, a, i: (_ for _ in ()).throw(KeyboardInterrupt))
+    run = fly(sc, 1, tree, only=(0,), progress=stop_after_the_first_period)
+    assert not run.complete
     np.testing.assert_array_equal(plan.cost_matrix, run.plan.cost_matrix)
     assert plan.assignment == run.plan.assignment
     for a, b in zip(plan.final, run.plan.final):
