@@ -83,6 +83,8 @@ def test_toml_and_json_round_trips_give_the_same_tree():
     ({"run.replanning": "no"}, "setting 'run.replanning': expected true or false"),
     ({"landing.beta": "ten"}, "setting 'landing.beta': expected a number in 1/m"),
     ({"landing.beta": float("nan")}, "setting 'landing.beta': expected a number"),
+    ({"landing.beta": float("inf")}, "setting 'landing.beta': expected a finite number in 1/m"),
+    ({"landing.beta": None}, "setting 'landing.beta': expected a number in 1/m, got None"),
     ({"run.method": "centralised"}, "expected one of sequential, centralized, centralized-aligned, got "
                                     "'centralised' (did you mean 'centralized'?)"),
     ({"nmpc.wind_observer_axes": 4}, "setting 'nmpc.wind_observer_axes': expected one of 2, 3"),
@@ -113,6 +115,11 @@ def test_parse_assignment(text, key, value):
 def test_parse_assignment_rejects_malformed(text):
     with pytest.raises(SettingsError, match="expected SECTION.FIELD=VALUE"):
         parse_assignment(text)
+
+
+def test_unbounded_fields_take_infinity_and_json_null():
+    tree = Settings().merged({"phases.observer_ceiling_m": None, "correction.lambda_bound": math.inf}, "x")
+    assert tree.phases.observer_ceiling_m == math.inf and tree.correction.lambda_bound == math.inf
 
 
 def test_integers_are_taken_for_floats_and_the_later_value_wins():

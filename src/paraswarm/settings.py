@@ -58,13 +58,15 @@ class SettingsError(ValueError):
 
 
 def setting(default: Any = dataclasses.MISSING, doc: str = "", unit: str = "", *, choices: tuple = (),
-            factory: Any = dataclasses.MISSING, derived: str = "") -> Any:
+            factory: Any = dataclasses.MISSING, derived: str = "", unbounded: bool = False) -> Any:
     """A settings field with its one-line ``doc``, ``unit`` and allowed ``choices``.
 
     ``derived``: the field is not part of the settings tree (not printed, not settable
     from files or ``--set``); the string names where its run-time value comes from.
+    ``unbounded``: a number field that may be infinite (``inf``; JSON's ``null``, as a
+    summary writes it); other number fields must be finite.
     """
-    meta = {"doc": doc, "unit": unit, "choices": tuple(choices), "derived": derived}
+    meta = {"doc": doc, "unit": unit, "choices": tuple(choices), "derived": derived, "unbounded": unbounded}
     if factory is not dataclasses.MISSING:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
@@ -280,7 +282,7 @@ class CorrectionSettings:
                                          "paper)")
     r_wind: float = setting(0.1, "regularisation of the wind correction", "(s/m)^2")
     lambda_bound: float = setting(0.5, "bound on |lambda_h| and |lambda_d| (inf: unbounded; beyond the paper)",
-                                  "m/s")
+                                  "m/s", unbounded=True)
     start_s: float = setting(15.0, "measurements before this time (the release transient) are not used", "s")
     filter: str = setting("fixed", "how windows combine: fixed (gain) or noise-aware (each window weighed "
                                    "against the gust it averages; beyond the paper)", choices=CORRECTION_FILTERS)
@@ -336,15 +338,15 @@ class PhaseSchedule:
     area, in one place (beyond the paper, whose guidance has one phase)."""
 
     terminal_m: float = setting(200.0, "the terminal phase starts: re-plans every guidance.terminal_period_s, "
-                                       "the sharper turn", "m")
-    observer_ceiling_m: float = setting(200.0, "the NMPC predicts with the observed gust below this", "m")
+                                       "the sharper turn", "m", unbounded=True)
+    observer_ceiling_m: float = setting(200.0, "the NMPC predicts with the observed gust below this", "m", unbounded=True)
     planning_wind_ceiling_m: float = setting(200.0, "re-plans use the observer's expected wind below this (0: "
-                                                    "the known wind throughout)", "m")
+                                                    "the known wind throughout)", "m", unbounded=True)
     reserve_full_m: float = setting(400.0, "the range reserve is full above this and tapers to 0 at "
-                                           "terminal_m", "m")
-    correction_floor_m: float = setting(400.0, "eq. 26 is frozen below this (the last correction is kept)", "m")
+                                           "terminal_m", "m", unbounded=True)
+    correction_floor_m: float = setting(400.0, "eq. 26 is frozen below this (the last correction is kept)", "m", unbounded=True)
     replan_floor_m: float = setting(150.0, "an agent below this no longer re-solves for separation; it stays "
-                                           "a frozen obstacle for the others", "m")
+                                           "a frozen obstacle for the others", "m", unbounded=True)
 
     def __post_init__(self):
         _nonneg(self, *(f.name for f in dataclasses.fields(self)))
@@ -593,10 +595,13 @@ def _coerce(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
             raise SettingsError(f"{where}: expected one of {', '.join(map(str, choices))}, got {value!r}")
         return value
     if tp is float:
-        if value is None:  # JSON has no infinity: a summary writes it as null
+        unbounded = f.metadata.get("unbounded", False)
+        if value is None and unbounded:  # JSON has no infinity: a summary writes it as null
             return math.inf
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
             raise SettingsError(f"{where}: expected a number{u}, got {value!r}")
+        if math.isinf(value) and not unbounded:
+            raise SettingsError(f"{where}: expected a finite number{u}, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
