@@ -201,13 +201,10 @@ def campaign_run_cmd(spec: Path, out: Path, workers, address, resume) -> None:
 
     from .campaign import CampaignError, CampaignInterrupted, build_report, load_campaign, run_campaign
 
-    # Ctrl-C and SIGTERM stop the campaign keeping every finished run, also where the
-    # process was started with SIGINT ignored (a background job of a shell script).
-    def stop(signum, frame):
-        raise KeyboardInterrupt
-
+    # Ctrl-C stops the campaign keeping every finished run, also where the process was
+    # started with SIGINT ignored (a background job of a shell script); SIGTERM likewise
+    # (run_campaign).
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, stop)
     try:
         camp = load_campaign(spec)
     except CampaignError as exc:

@@ -189,6 +189,7 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
         return CampaignResult(out=store.out, total=len(runs), skipped=len(runs), flown=0, failed=0,
                               wall_time_s=time.perf_counter() - wall0, workers=0, engine=engine)
     started, cpus = start_ray(workers, address)
+    restore = _stop_on_sigterm()  # after ray.init, whose own SIGTERM handler would end the process at once
     limit = max(1, min(workers or cpus, cpus))
     engine = {"name": "ray", "version": ray.__version__, "workers": limit, "address": address or "local",
               "paraswarm": __version__}
@@ -225,10 +226,27 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
         raise CampaignInterrupted(len(store.done_ids()), len(runs)) from None
     finally:
         bar.close()
+        restore()
         if started:
             ray.shutdown()
     return CampaignResult(out=store.out, total=len(runs), skipped=len(runs) - len(todo), flown=flown, failed=failed,
                           wall_time_s=time.perf_counter() - wall0, workers=limit, engine=engine)
+
+
+def _stop_on_sigterm():
+    """Make SIGTERM stop the campaign as Ctrl-C does (in the main thread); returns the
+    function that restores the previous handler."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    return lambda: signal.signal(signal.SIGTERM, previous)
 
 
 def _write_manifest(out: Path, spec: CampaignSpec, engine: dict) -> None:
