@@ -193,7 +193,7 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
     limit = max(1, min(workers or cpus, cpus))
     engine = {"name": "ray", "version": ray.__version__, "workers": limit, "address": address or "local",
               "paraswarm": __version__}
-    _write_manifest(store.out, spec, engine)
+    _write_manifest(store.out, spec, runs, engine)
     task = ray.remote(num_cpus=1, max_retries=1)(fly_run)
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), unit="run", desc=spec.name, disable=not progress,
                dynamic_ncols=True)
@@ -249,10 +249,10 @@ def _stop_on_sigterm():
     return lambda: signal.signal(signal.SIGTERM, previous)
 
 
-def _write_manifest(out: Path, spec: CampaignSpec, engine: dict) -> None:
+def _write_manifest(out: Path, spec: CampaignSpec, runs: list[RunSpec], engine: dict) -> None:
     data = {"name": spec.name, "variants": [{"name": v.name, "set": v.set} for v in spec.variants],
             "scenarios": [label for label, _ in spec.scenarios], "seeds": list(spec.seeds), "only": spec.only,
-            "run_ids": [r.run_id for r in spec.runs()], "engine": engine}
+            "run_ids": [r.run_id for r in runs], "engine": engine}
     tmp = out / ".manifest.json.tmp"
     tmp.write_text(json.dumps(data, indent=2), encoding="utf-8")
     os.replace(tmp, out / "manifest.json")

@@ -60,10 +60,6 @@ def bootstrap_mean_interval(d, level: float = 0.95, resamples: int = 4000, seed:
     return float(lo), float(hi)
 
 
-def _finite(v) -> float | None:
-    return float(v) if v is not None and np.isfinite(v) else None
-
-
 def group_stats(runs: list[dict], landings: list[dict]) -> dict:
     """The statistics of one (scenario, variant): its run rows and landing rows."""
     ok = [r for r in runs if r["status"] == "ok"]
