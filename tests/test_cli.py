@@ -42,6 +42,9 @@ BAD = [
     ("point outside area", lambda t: _mutate(t, "[landing.points]\ncircle_radius = 100.0\nstart_deg = 0.0",
                                              "points = [[0, 0], [400, 0], [1, 1], [2, 2], [3, 3], [4, 4]]"),
      r"landing.points\[2\]"),
+    ("released within d_s", lambda t: _mutate(t, "safety_distance = 50.0", "safety_distance = 80.0"),
+     (r"parafoil\[\d\].position'?: parafoil \d \('parafoil \d'\) and \d \('parafoil \d'\) are released [\d.]+ m "
+      r"apart, within the safety distance 80 m.*lower landing.safety_distance")),
 ]
 
 
@@ -68,6 +71,52 @@ def test_scenario_command_prints_loadable_toml():
     res = CliRunner().invoke(main, ["scenario", "paper"])
     assert res.exit_code == 0
     assert loads_scenario(res.output).n == 6
+
+
+GENERATE = [
+    # the issue's examples: 12 parafoils in a grid about 70 m apart at nearly one height, landing on a grid
+    # of points; 24 in three parallel sticks of eight, landing on two rings; and a cluster
+    ["--n", "12", "--layout", "grid", "--spacing", "70", "--height-step", "5", "--points", "grid"],
+    ["--n", "24", "--per-stick", "8", "--rings", "2"],
+    ["--n", "20", "--layout", "cluster", "--spacing", "60", "--safety-distance", "45", "--wind", "5",
+     "--turbulence", "moderate", "--levels", "2", "--seed", "3"],
+]
+
+
+@pytest.mark.parametrize("args", GENERATE, ids=["grid", "sticks", "cluster"])
+def test_scenario_generate_writes_a_file_the_commands_load(tmp_path, args):
+    path = tmp_path / "drop.toml"
+    res = CliRunner().invoke(main, ["scenario", "generate", *args, "--out", str(path)])
+    assert res.exit_code == 0, res.output + res.stderr
+    sc = load_scenario(path)
+    n = int(args[1])
+    assert sc.n == n and f"wrote {path} ({n} parafoils)" in res.stderr
+    x = sc.initial_states()[:, :3]
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)[np.triu_indices(n, 1)]
+    assert d.min() >= sc.landing.safety_distance
+    res = CliRunner().invoke(main, ["settings", str(path), "--no-docs"])  # the commands load it
+    assert res.exit_code == 0, res.output + res.stderr
+    if "grid" in args:
+        assert np.ptp(x[:, 2]) <= 15.0 and np.ptp(np.diff(np.unique(np.round(x[:, 0], 6)))) < 1e-6
+    if "--per-stick" in args:
+        assert len(np.unique(np.round(x[:, 0], 6))) == 3  # three parallel sticks
+        assert len(np.unique(np.round(np.hypot(*sc.landing.points_array().T), 6))) == 2  # two rings
+    if "cluster" in args:
+        assert (sc.wind.speed, sc.wind.turbulence, sc.landing.safety_distance) == (5.0, "moderate", 45.0)
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--layout", "ring"], r"--layout must be one of stick, grid, cluster; got 'ring'"),
+    (["--turbulence", "lite"], r"--turbulence .*did you mean 'light'"),
+    (["--spacing", "30"], r"--spacing 30 m is below the safety distance 50 m"),
+    (["--per-stick", "2", "--stick-offset", "0", "--stick-climb", "0"], r"--stick-offset or --stick-climb"),
+], ids=["layout", "turbulence", "spacing", "sticks"])
+def test_scenario_generate_bad_options_exit_2_with_one_line(tmp_path, args, named):
+    res = CliRunner().invoke(main, ["scenario", "generate", "--n", "6", *args, "--out", str(tmp_path / "d.toml")])
+    assert res.exit_code == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and re.search(named, lines[0]), res.stderr
+    assert "Traceback" not in res.output and not (tmp_path / "d.toml").exists()
 
 
 @pytest.fixture(scope="module")

@@ -147,29 +147,57 @@ def scenario_cmd() -> None:
 
 @scenario_cmd.command("generate")
 @click.option("--n", "n", type=click.IntRange(min=1), required=True, help="Number of parafoils.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed (heading scatter, and the run's seed).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed (heading scatter, the cluster's draws, and the run's seed).")
+@click.option("--layout", default="stick", show_default=True, metavar="stick|grid|cluster",
+              help="Release formation: stick (along the track, in passes of --per-stick), grid (a near-square "
+                   "grid) or cluster (a seeded random cluster).")
 @click.option("--spacing", type=click.FloatRange(min=0.0, min_open=True), default=80.0, show_default=True,
-              help="Release spacing along the track, m.")
+              help="Release spacing, m: along a stick, between grid neighbours, the least in a cluster; at "
+                   "least --safety-distance.")
 @click.option("--altitude", type=click.FloatRange(min=0.0, min_open=True), default=1500.0, show_default=True,
-              help="Release altitude of the first stick, m.")
+              help="Release altitude (of the first stick; the centre of the height levels), m.")
+@click.option("--height-step", type=click.FloatRange(min=0.0), default=None,
+              help="Height between release levels, m [default: 60 for stick, 5 for grid and cluster].")
+@click.option("--levels", type=click.IntRange(min=1), default=4, show_default=True,
+              help="Number of release heights the parafoils cycle over.")
 @click.option("--per-stick", type=click.IntRange(min=1), default=16, show_default=True,
-              help="Parafoils per aircraft pass.")
+              help="Parafoils per aircraft pass (stick).")
+@click.option("--stick-offset", type=float, default=250.0, show_default=True,
+              help="Each further stick this much farther upwind, parallel to the first, m (stick).")
+@click.option("--stick-climb", type=float, default=150.0, show_default=True,
+              help="Each further stick this much higher, m (stick).")
 @click.option("--points", type=click.Choice(["rings", "grid"]), default="rings", show_default=True,
               help="Landing-point layout.")
 @click.option("--point-spacing", type=click.FloatRange(min=0.0, min_open=True), default=80.0, show_default=True,
               help="Distance between landing points, m.")
+@click.option("--rings", type=click.IntRange(min=1), default=None,
+              help="With --points rings: exactly this many rings, --point-spacing apart [default: rings at "
+                   "--point-spacing, 2x, ..., as many as the points need].")
 @click.option("--area-radius", type=click.FloatRange(min=0.0, min_open=True), default=300.0, show_default=True,
               help="Landing-area radius d_f, m.")
+@click.option("--safety-distance", type=click.FloatRange(min=0.0, min_open=True), default=50.0, show_default=True,
+              help="Safety distance d_s, m.")
+@click.option("--wind", type=click.FloatRange(min=0.0), default=3.0, show_default=True,
+              help="Known constant wind along +x, m/s.")
+@click.option("--turbulence", default="light", show_default=True, metavar="none|light|moderate|severe",
+              help="Dryden turbulence level: none, light, moderate or severe.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the TOML here (default: standard output).")
-def scenario_generate_cmd(n, seed, spacing, altitude, per_stick, points, point_spacing, area_radius, out) -> None:
-    """Generate a mass-drop scenario: N parafoils released in sticks, landing points on rings or a grid."""
+def scenario_generate_cmd(n, seed, layout, spacing, altitude, height_step, levels, per_stick, stick_offset,
+                          stick_climb, points, point_spacing, rings, area_radius, safety_distance, wind, turbulence,
+                          out) -> None:
+    """Generate a mass-drop scenario: N parafoils released in sticks, a grid or a cluster, landing points on
+    rings or a grid."""
     from .scenario.generator import generate_mass_drop
     from .scenario.io import dumps_scenario
 
     try:
-        sc = generate_mass_drop(n, seed, spacing_m=spacing, altitude_m=altitude, per_stick=per_stick, points=points,
-                                point_spacing_m=point_spacing, area_radius_m=area_radius)
+        sc = generate_mass_drop(n, seed, layout=layout, spacing_m=spacing, altitude_m=altitude,
+                                height_step_m=height_step, levels=levels, per_stick=per_stick,
+                                stick_offset_m=stick_offset, stick_climb_m=stick_climb, points=points,
+                                point_spacing_m=point_spacing, rings=rings, area_radius_m=area_radius,
+                                safety_distance_m=safety_distance, wind_speed=wind, turbulence=turbulence)
     except ScenarioError as exc:
         _fail(str(exc))
     text = dumps_scenario(sc)

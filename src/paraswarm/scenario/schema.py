@@ -21,7 +21,9 @@ about the centre
 ``[settings.SECTION]`` values of the settings tree (:mod:`paraswarm.settings`) for this
 scenario, e.g. ``[settings.sim]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
 ``[[parafoil]]`` ``position`` [[x, y, h] m], ``attitude_deg`` ([phi, theta, psi]),
-``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``
+``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``;
+no two release positions closer than d_s (3-D distance), or the scenario would start
+in conflict (the message names the closest pair)
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ __all__ = [
     "RatesSpec",
     "ParafoilSpec",
     "parse_scenario",
+    "release_conflicts",
     "MAX_BODY_SPEED",
     "MIN_BODY_SPEED",
 ]
@@ -383,6 +386,7 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     d_f = c.number(tl, "area_radius", "landing.area_radius", 300.0, positive=True, unit=" (m)")
     d_s = c.number(tl, "safety_distance", "landing.safety_distance", 50.0, positive=True, unit=" (m)")
     heading = c.number(tl, "heading_deg", "landing.heading_deg", 180.0, unit=" (deg)")
+    _check_release(c, parafoils, d_s)
     spec = tl.get("points", {"circle_radius": 100.0})
     points = _points(c, spec, center, d_f, len(parafoils))
     if len(points) < len(parafoils):
@@ -398,6 +402,56 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
     )
+
+
+def release_conflicts(positions, d_s: float) -> np.ndarray:
+    """The pairs released within the safety distance, closest first.
+
+    Parameters
+    ----------
+    positions : array_like, shape (N, 3)
+        Release positions [x, y, h], m.
+    d_s : float
+        Safety distance, m.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 3)
+        One row ``(i, j, distance)`` per pair ``i < j`` (0-based) whose 3-D distance is
+        below ``d_s``, sorted by distance, then ``i``, then ``j``; empty if none. A k-d
+        tree finds the candidate pairs, so the cost is about N log N for spread-out
+        releases.
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(positions, dtype=float).reshape(-1, 3)
+    if len(x) < 2:
+        return np.empty((0, 3))
+    pairs = cKDTree(x).query_pairs(r=d_s, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.empty((0, 3))
+    d = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+    keep = d < d_s
+    pairs, d = pairs[keep], d[keep]
+    order = np.lexsort((pairs[:, 1], pairs[:, 0], d))
+    return np.column_stack([pairs[order], d[order]])
+
+
+def _check_release(c: _Ctx, parafoils: list[ParafoilSpec], d_s: float) -> None:
+    """Refuse a release that starts two parafoils within ``d_s`` of each other."""
+    bad = release_conflicts([p.position for p in parafoils], d_s)
+    if len(bad) == 0:
+        return
+    i, j, d = int(bad[0, 0]), int(bad[0, 1]), float(bad[0, 2])
+
+    def name(k: int) -> str:
+        label = parafoils[k].label
+        return f"{k + 1} ({label!r})" if label else f"{k + 1}"
+
+    more = f" ({len(bad)} pairs in all)" if len(bad) > 1 else ""
+    raise c.fail(f"parafoil[{j + 1}].position",
+                 f"parafoil {name(i)} and {name(j)} are released {d:.1f} m apart, within the safety distance "
+                 f"{d_s:g} m{more}: move one or lower landing.safety_distance")
 
 
 def _points(c: _Ctx, spec, center, d_f: float, n: int) -> list[tuple[float, float]]:
