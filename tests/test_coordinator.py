@@ -90,3 +90,55 @@ def test_paraswarm_plan_is_the_first_plan_the_loop_flies(sc, tmp_path):
     np.testing.assert_array_equal(data["cost_matrix"], plan.cost_matrix)
     for tr, t in zip(data["trajectories"], plan.final):
         np.testing.assert_allclose(tr["x"][-1], t.state(t.t_final)[0][0], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_escalation_takes_the_paper_plan_out_of_d_s(sc):
+    """The paper's plan before any replanning has a pair within d_s: escalation (joint
+    solves of the clusters with the others frozen, re-allocation of a cluster's points)
+    leaves no pair within d_s on a finer clock than the one it checks on; every step is
+    recorded and emitted, a joint step that is adopted leaves the frozen plans as they
+    were, and a re-allocation permutes the cluster's own points."""
+    ids = list(range(sc.n))
+    x = sc.initial_states()
+    rp = ReplanSettings(d_s=sc.landing.safety_distance)
+    with InProcessTransport(_specs(sc, ids)) as tp:
+        co = Coordinator(tp, sc.landing.points_array(), rp, EventLog())
+        plan = co.initial_plan(0.0, {i: x[i] for i in ids}, replanning=False)
+        assert plan.conflicts_after.min_separation_m < rp.d_s
+        assignment0 = list(co.assignment)
+        snapshots = []
+        original = co._joint
+
+        def joint(cluster, agents, t):
+            before = {a: co.trajs[a] for a in agents}
+            info = original(cluster, agents, t)
+            snapshots.append((cluster, before, {a: co.trajs[a] for a in agents}))
+            return info
+
+        co._joint = joint
+        steps = co.escalate(ids, 0.0, {i: x[i] for i in ids}, plan.cost_matrix)
+    assert steps and all(st["step"] in ("joint", "prioritized", "reallocation", "vertical") for st in steps)
+    assert any(st["adopted"] for st in steps)
+    after = detect_conflicts([co.trajs[a] for a in ids], rp.d_s, 0.02)
+    assert after.min_separation_m >= rp.d_s
+    joints = [st for st in steps if st["step"] == "joint"]
+    assert len(joints) == len(snapshots)
+    for st, (cluster, before, after_joint) in zip(joints, snapshots):
+        for a in set(ids) - set(cluster):  # the others are frozen
+            assert after_joint[a] is before[a]
+        if st["adopted"]:
+            assert st["closest_after_m"] > st["closest_before_m"]
+            assert all(after_joint[a] is not before[a] for a in cluster)
+    for st in steps:
+        if st["step"] == "reallocation" and st["adopted"]:
+            members = [a - 1 for a in st["cluster"]]
+            assert sorted(co.assignment[a] for a in members) == sorted(assignment0[a] for a in members)
+    assert sum(e["type"] == "escalation" for e in co.events.events) == len(steps)
+
+
+def test_replan_settings_escalation_fields_are_checked():
+    with pytest.raises(ValueError, match="joint_max_size"):
+        ReplanSettings(joint_max_size=1)
+    with pytest.raises(ValueError, match="joint_max_time_s"):
+        ReplanSettings(joint_max_time_s=0.0)

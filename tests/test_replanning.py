@@ -10,7 +10,7 @@ import pytest
 from paraswarm.models import KinematicModel
 from paraswarm.planning.centralized import plan_centralized
 from paraswarm.planning.collocation import radau_basis
-from paraswarm.planning.conflicts import detect_conflicts, min_distances_to, separation_history
+from paraswarm.planning.conflicts import close_pairs, detect_conflicts, min_distances_to, separation_history
 from paraswarm.planning.landing import LandingOCP, LandingSettings
 from paraswarm.planning.obstacles import LANDED_DROP, pair
 from paraswarm.loop.coordinated import plan_initial
@@ -77,6 +77,57 @@ def test_detection_matches_brute_force_and_orders_by_cost(rng):
     for c in rep.conflicts:
         if c.i == 0:
             assert dm[c.j] == pytest.approx(c.min_distance_m)
+
+
+def _brute(trajs, d_s, dt=0.1, t_start=None):
+    """Every pair at every tick of the absolute clock, straight from ``state``."""
+    t_lo = min(tr.t0 for tr in trajs) if t_start is None else t_start
+    k = np.arange(int(np.ceil(t_lo / dt - 1e-9)), int(np.floor(max(tr.t_final for tr in trajs) / dt + 1e-9)) + 1)
+    t = k * dt
+    out, best = {}, (np.inf, None)
+    for i in range(len(trajs)):
+        for j in range(i + 1, len(trajs)):
+            m = ((t >= trajs[i].t0 - 1e-9) & (t <= trajs[i].t_final + 1e-9) & (t >= trajs[j].t0 - 1e-9)
+                 & (t <= trajs[j].t_final + 1e-9))
+            if not m.any():
+                continue
+            d = np.linalg.norm(trajs[i].state(t[m])[:, :3] - trajs[j].state(t[m])[:, :3], axis=1)
+            q = int(np.argmin(d))
+            if d[q] < d_s:
+                out[(i, j)] = (d[q], t[m][q])
+            if d[q] < best[0]:
+                best = (d[q], (i, j))
+    return out, best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_swept_detection_finds_the_brute_force_conflicts(seed):
+    """The windowed broad phase finds exactly the conflicts (pair, distance, time) and the
+    smallest separation of testing every pair at every tick, for staggered starts and
+    a present time."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(8, 40))
+    trajs = [straight(rng.uniform(-400, 400, 3) * [1, 1, 0] + [0, 0, 800], rng.uniform(-14, 14, 3) * [1, 1, 0]
+                      + [0, 0, -6], rng.uniform(15, 90), t0=float(rng.uniform(0, 25))) for _ in range(n)]
+    d_s = float(rng.uniform(30, 120))
+    t_start = None if seed % 2 else float(rng.uniform(0, 30))
+    rep = detect_conflicts(trajs, d_s, t_start=t_start)
+    brute, (d_min, pair_min) = _brute(trajs, d_s, t_start=t_start)
+    assert {(c.i, c.j) for c in rep.conflicts} == set(brute)
+    for c in rep.conflicts:
+        assert c.min_distance_m == pytest.approx(brute[(c.i, c.j)][0], abs=1e-9)
+        assert c.time_s == pytest.approx(brute[(c.i, c.j)][1], abs=1e-9)
+    assert rep.min_separation_m == pytest.approx(d_min, abs=1e-9) and rep.min_separation_pair == pair_min
+
+
+def test_close_pairs_radius_and_windows_do_not_change_the_answer(rng):
+    trajs = [straight(rng.uniform(-300, 300, 3) * [1, 1, 0] + [0, 0, 600], rng.uniform(-15, 15, 3) * [1, 1, 0]
+                      + [0, 0, -5], 60.0) for _ in range(25)]
+    ref = close_pairs(trajs, 90.0, window=1)  # one tick per window: every pair's every tick is a box
+    for window in (2, 7, 32, 1000):
+        got = close_pairs(trajs, 90.0, window=window)
+        assert np.array_equal(got[0], ref[0]) and np.allclose(got[1], ref[1]) and np.allclose(got[2], ref[2])
+    assert np.all(ref[1] < 90.0) and len(ref[0]) > 0
 
 
 @pytest.mark.parametrize("order, expected", [("ascending", [2, 0, 1]), ("descending", [1, 0, 2]),
@@ -206,6 +257,20 @@ def test_centralized_paired_by_index_versus_aligned(paper_plan):
     assert paired.success
     # by-index pairing: nodes k of both are at tau_k T_i and tau_k T_j, T_i != T_j
     assert abs(sols[0].trajectory.duration - sols[1].trajectory.duration) > 1.0
+
+
+def test_centralized_cluster_with_the_others_frozen(paper_plan):
+    """Eq. 8 restricted to the conflicting pair, the other four frozen as moving
+    obstacles: the pair is separated from each other and from every frozen parafoil on
+    the dense clock, and the frozen trajectories are returned unchanged in the check."""
+    sols = paper_plan.final_solutions
+    frozen = [sols[k].trajectory for k in (0, 1, 4, 5)]
+    res = plan_centralized([sols[2], sols[3]], 50.0, aligned=True, max_time_s=60, frozen=frozen)
+    assert res.success
+    fine = detect_conflicts([s.trajectory for s in res.solutions] + frozen, 50.0, dt=0.02)
+    assert fine.clean and res.conflicts.min_separation_m >= 50.0
+    with pytest.raises(ValueError, match="aligned"):
+        plan_centralized([sols[2], sols[3]], 50.0, aligned=False, frozen=frozen)
 
 
 # ----------------------------------------------------------------- generator/CLI

@@ -53,6 +53,8 @@ def _non_default(cls, f):
         return v + 1
     if isinstance(v, tuple):
         return (v[0] + 10.0, v[0] + 500.0)
+    if isinstance(v, str):  # a free string (run.address)
+        return "127.0.0.1:6379"
     if f.name in ("gain", "range_reserve", "range_reserve_alone"):
         return 0.3
     return v * 1.5 + 1.0 if math.isfinite(v) else 2.0

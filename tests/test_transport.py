@@ -8,7 +8,8 @@ import pytest
 
 from conftest import _specs
 from paraswarm.coordination.messages import ControlRequest, LandingPointMsg, PriceRequest
-from paraswarm.coordination.transport import AgentError, InProcessTransport, MultiProcessTransport, make_transport
+from paraswarm.coordination.transport import (AgentError, InProcessTransport, MultiProcessTransport, RayTransport,
+                                              make_transport)
 
 
 def _exchange(transport, sc, ids):
@@ -40,6 +41,29 @@ def test_multiprocess_transport_gives_the_in_process_replies(sc):
     # every message crossed a process boundary, so it pickles; check the reply types do too
     for m in a[0] + a[1] + a[2]:
         assert type(pickle.loads(pickle.dumps(m))) is type(m)
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("ray")
+def test_ray_transport_gives_the_in_process_replies(sc, ray):
+    """Agents as Ray actors (the transport of --address) reply as in this process; an
+    agent's bug comes back with its traceback; closing kills the actors but leaves the
+    Ray it found running."""
+    ids = [0, 3]
+    with InProcessTransport(_specs(sc, ids)) as tp:
+        a = _exchange(tp, sc, ids)
+    with RayTransport(_specs(sc, ids), workers=2) as tp:
+        assert tp.workers == 2 and tp.name == "ray"
+        b = _exchange(tp, sc, ids)
+        with pytest.raises(AgentError, match="agent 1 failed in control"):
+            tp.map([(0, "control", ControlRequest(t=0.0, x=np.zeros(3)))])
+    for ra, rb in zip(a[0], b[0]):
+        np.testing.assert_allclose(ra.second_order, rb.second_order, rtol=1e-10)
+    for ma, mb in zip(a[1], b[1]):
+        np.testing.assert_allclose(ma.solution.w, mb.solution.w, rtol=1e-9, atol=1e-12)
+    for ca, cb in zip(a[2], b[2]):
+        np.testing.assert_allclose(ca.u_lr, cb.u_lr)
+    assert ray.is_initialized()
 
 
 @pytest.mark.parametrize("kind", ["inprocess", pytest.param("multiprocess", marks=pytest.mark.slow)])

@@ -484,6 +484,10 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
                    f"{rep.min_separation_m:.2f} m")
     if data["replanned"]:
         click.echo("replanned (in order): " + ", ".join(str(i) for i in data["replanned"]))
+    for e in plan.escalation:
+        verdict = "adopted" if e["adopted"] else "not adopted" + (f" ({e['status']})" if "status" in e else "")
+        click.echo(f"escalation: {e['step']} of {', '.join(str(a) for a in e['cluster'])}: {verdict}; closest "
+                   f"{e['closest_before_m']:.2f} -> {e['closest_after_m']:.2f} m, {e['time_s']:.1f} s")
     click.echo(f"total control energy {data['total_control_energy']:.4f}")
     if plan.method != "none" and not plan.conflicts_after.clean:
         click.echo(f"warning: conflicts remain after {plan.method}: see conflicts_after in plan.json", err=True)
@@ -505,9 +509,10 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
             click.echo(f"solve failed: {s['kind']} parafoil {s['parafoil']}: {s.get('status')}", err=True)
     for tr in data["trajectories"]:
         if not tr["reachable"]:
-            miss = float(np.hypot(tr["terminal_miss"]["x_m"], tr["terminal_miss"]["y_m"]))
-            click.echo(f"parafoil {tr['id']}: landing point {tr['landing_point'] + 1} not reachable "
-                       f"(miss {miss:.1f} m)", err=True)
+            m = tr["terminal_miss"]
+            click.echo(f"parafoil {tr['id']}: landing point {tr['landing_point'] + 1} not met (miss "
+                       f"{float(np.hypot(m['x_m'], m['y_m'])):.1f} m horizontal, {m['h_m']:.1f} m in altitude, "
+                       f"{np.degrees(m['psi_rad']):.1f} deg in heading)", err=True)
     click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}")
 
 
@@ -519,6 +524,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
               help="Override the scenario's seed (with --settings-from, default: the summary's).")
 @click.option("--jobs", type=click.IntRange(min=0), default=None,
               help="Short for --set run.jobs=K (1: agents in this process; K: K worker processes; 0: one per agent).")
+@click.option("--address", default=None,
+              help="Short for --set run.address=ADDR (the agents' workers run as Ray actors on that cluster).")
 @click.option("--only", "only", type=click.IntRange(min=1), default=None,
               help="Fly parafoil ID alone (all are priced and allocated).")
 @click.option("--no-correction", is_flag=True, help="Short for --set correction.enabled=false (no eq. 26).")
@@ -544,7 +551,7 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
               help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart; "
                    "run.verify_pricing).")
 @_settings_options
-def run_cmd(scenario: str, out: Path, seed, jobs, only, no_correction: bool, estimate_wind: bool,
+def run_cmd(scenario: str, out: Path, seed, jobs, address, only, no_correction: bool, estimate_wind: bool,
             no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method, proximity_rule,
             compare_centralized: bool, centralized_max_time, compare: bool, verify_pricing: bool,
             assignments, settings_from) -> None:
@@ -567,6 +574,7 @@ def run_cmd(scenario: str, out: Path, seed, jobs, only, no_correction: bool, est
         ("run.compare_centralized", True, "--compare-centralized", compare_centralized),
         ("run.verify_pricing", verify_pricing, "--verify-pricing", True),
         ("run.jobs", jobs, "--jobs", jobs is not None),
+        ("run.address", address, "--address", address is not None),
         ("run.method", method, "--method", method is not None),
         ("run.proximity_rule", proximity_rule, "--proximity-rule", proximity_rule is not None),
         ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time",

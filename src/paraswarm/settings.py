@@ -191,6 +191,18 @@ class ReplanSettings:
                                            "at discrete check points)", "m")
     shortfall_tolerance_m: float = setting(1.0, "a replan still short of the demanded separation by more than "
                                                 "this is adopted but not posed again in the round", "m")
+    escalate: bool = setting(True, "when the sequential passes leave a pair within d_s at t0, solve each "
+                                   "conflicting cluster jointly, then re-allocate its points (beyond the paper)")
+    joint_max_size: int = setting(6, "largest cluster solved jointly (eq. 8 restricted to it); larger ones go "
+                                     "to re-allocation")
+    joint_max_time_s: float = setting(10.0, "IPOPT's time limit of one cluster's joint solve", "s")
+    crossing_penalty: float = setting(1.0, "cost added per pair of crossing straight approaches when a "
+                                           "cluster's points are re-allocated (in control-energy units)",
+                                      "rad^2/s")
+    stack_brake_step: float = setting(0.25, "vertical separation: members glide at the trim brake and this "
+                                            "much below and above it (0: no vertical step)")
+    reallocation_exhaustive: int = setting(7, "clusters up to this size try every assignment of their points; "
+                                              "larger ones swap pairs until no swap helps")
 
     @property
     def d_plan(self) -> float:
@@ -213,7 +225,12 @@ class ReplanSettings:
         _positive(self, "d_s", "clock_dt")
         _check(self.max_passes >= 1, n, "max_passes", "be at least 1", self.max_passes)
         _choice(self, "order", ORDERS)
-        _nonneg(self, "request_margin_m", "buffer_m", "shortfall_tolerance_m")
+        _nonneg(self, "request_margin_m", "buffer_m", "shortfall_tolerance_m", "crossing_penalty",
+                "stack_brake_step")
+        _positive(self, "joint_max_time_s")
+        _check(self.joint_max_size >= 2, n, "joint_max_size", "be at least 2", self.joint_max_size)
+        _check(self.reallocation_exhaustive >= 1, n, "reallocation_exhaustive", "be at least 1",
+               self.reallocation_exhaustive)
         if not self.relevance_radius_m > self.d_plan:
             raise ValueError(f"ReplanSettings.relevance_radius_m ({self.relevance_radius_m} m) must exceed "
                              f"d_s + buffer_m ({self.d_plan} m)")
@@ -382,6 +399,8 @@ class RunSettings:
     neighbour_radius_m: float = setting(400.0, "each agent's NMPC is told the others within this distance (0: "
                                                "none, no reactive separation)", "m")
     jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent")
+    address: str = setting("", "a Ray cluster's address: the agents' workers (run.jobs of them, 0: one per "
+                               "agent) are Ray actors there; empty: this machine's processes")
     turbulence_band_m: tuple[float, float] = setting((0.0, math.inf), "the truth's turbulence blows only at "
                                                                       "heights low <= h < high (a diagnostic)",
                                                      "m")

@@ -26,6 +26,7 @@ sees the flown vehicle's coefficients or the turbulence.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ from ..planning.replanning import AvoidanceSolver
 from ..settings import Settings
 from ..wind.dryden import Intensity
 from .guidance import GuidancePolicy, ModelCorrection, reference_states
-from .messages import (AgentReport, Command, ControlRequest, CostRow, GuidanceRequest, LandingPointMsg,
+from .messages import (AgentReport, Command, ControlRequest, CostRow, GlideRequest, GuidanceRequest, LandingPointMsg,
                        PriceRequest, ReplanRequest, TrajectoryMsg)
 
 __all__ = ["Agent", "AgentSpec", "reference_states"]
@@ -171,10 +172,6 @@ class Agent:
         self.id = spec.agent
         s = spec.settings
         self.settings = s
-        self.km0 = KinematicModel.from_trim(None, spec.wind_speed, spec.trim_brake, spec.turn_fraction)
-        self.model = self.km0
-        self.ocp, self.avoidance, proto = _toolkit(spec)
-        self.nmpc = proto.fresh()
         self.T = spec.control_period_s
         self.Tg = spec.guidance_period_s
         self.ref: LandingSolution | None = None
@@ -186,12 +183,23 @@ class Agent:
         self.applied: dict[float, float] = {}
         self.next_guidance = self.Tg
         self.policy = GuidancePolicy(s, self.Tg, spec.alone)
+        self._trim(spec)
+        self.report_data = AgentReport(agent=self.id)
+        self.recorder = self.report_data.recorder
+
+    def _trim(self, spec: AgentSpec) -> None:
+        """What follows from the glide trim ``spec.trim_brake``: the kinematic model
+        (eq. 10), the solvers, the NMPC, the model correction and the wind observer."""
+        self.spec = spec
+        self.km0 = KinematicModel.from_trim(None, spec.wind_speed, spec.trim_brake, spec.turn_fraction)
+        self.model = self.km0
+        self.ocp, self.avoidance, proto = _toolkit(spec)
+        self.nmpc = proto.fresh()
+        s = self.settings
         self.correction = ModelCorrection(s, self.km0, self.T, spec.trim_brake, spec.turbulence,
                                           spec.aero_dispersion)
         self.observer = WindObserver(s.nmpc, self.nmpc.wind, self.T, math.hypot(self.km0.v_h, self.km0.v_d),
                                      spec.turbulence, s.phases.observer_ceiling_m)
-        self.report_data = AgentReport(agent=self.id)
-        self.recorder = self.report_data.recorder
 
     # ------------------------------------------------------------------ helpers
     def _observe(self, t: float, x) -> np.ndarray:
@@ -256,6 +264,26 @@ class Agent:
         self._adopt(t, "assigned", sol)  # even a failed solve is the best reference there is
         self.u_sa = self.nmpc.control_reference([sol.trajectory.control(t)[0]])[0]
         return self._msg(t, "assigned", sol, sol.success, sol.status, elapsed, sol.iterations)
+
+    def glide(self, req: GlideRequest) -> TrajectoryMsg:
+        """Fly another glide (beyond the paper; the coordinator's vertical separation):
+        rebuild the model, NMPC, correction and observer about the trim at brake
+        ``req.brake`` and plan from the last measured state to the landing point with
+        it (eq. 11, the three nearest heading branches). A failed plan is reported; the
+        glide is taken either way (the coordinator restores the old one if it keeps the
+        old plan)."""
+        if not 0.0 <= req.brake < 1.0:
+            raise ValueError(f"glide: brake must lie in [0, 1), got {req.brake}")
+        if self.point is None:
+            raise ValueError("glide: no landing point assigned yet")
+        self._trim(dataclasses.replace(self.spec, trim_brake=float(req.brake)))
+        t, z = self.meas[-1]
+        t0 = time.perf_counter()
+        sol = self.ocp.solve_best_branch(self._problem(z, t, self.point))
+        elapsed = time.perf_counter() - t0
+        self._adopt(t, "glide", sol)
+        self.u_sa = self.nmpc.control_reference([sol.trajectory.control(t)[0]])[0]
+        return self._msg(t, "glide", sol, sol.success, sol.status, elapsed, sol.iterations)
 
     def impose(self, msg: TrajectoryMsg) -> TrajectoryMsg:
         """Take a reference computed elsewhere (the centralized baseline, eq. 8)."""

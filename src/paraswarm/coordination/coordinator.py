@@ -20,12 +20,14 @@ import numpy as np
 
 from ..planning.allocation import allocate
 from ..planning.centralized import plan_centralized
-from ..planning.conflicts import ConflictReport, detect_conflicts
+from ..planning.conflicts import ConflictReport, detect_conflicts, min_distances_to
+from ..planning.reallocation import conflict_clusters, reallocate
 from ..planning.landing import LandingSettings, LandingSolution
-from ..planning.replanning import PassResult, ReplanRecord, ReplanSettings, replan_passes
+from ..planning.replanning import PassResult, ReplanRecord, ReplanSettings, replan_order, replan_passes
 from ..planning.trajectory import KinematicTrajectory
 from .events import EventLog
-from .messages import CostRow, GuidanceRequest, LandingPointMsg, PriceRequest, ReplanRequest, TrajectoryMsg
+from .messages import (CostRow, GlideRequest, GuidanceRequest, LandingPointMsg, PriceRequest, ReplanRequest,
+                       TrajectoryMsg)
 from .proximity import ProximityPolicy
 from .transport import Transport
 
@@ -63,6 +65,17 @@ class InitialPlan:
     method: str
     timing_s: dict = field(default_factory=dict)
     final_solutions: list[LandingSolution] = field(default_factory=list)
+    escalation: list[dict] = field(default_factory=list)
+
+    @property
+    def steps_needed(self) -> list[str]:
+        """The escalation steps that changed the plan (``joint``, ``reallocation``), in
+        order of first use; empty when the sequential passes sufficed."""
+        out: list[str] = []
+        for e in self.escalation:
+            if e.get("adopted") and e["step"] not in out:
+                out.append(e["step"])
+        return out
 
 
 @dataclass
@@ -109,6 +122,10 @@ class Coordinator:
         self.next_guidance: dict[int, float] = {}
         self.rounds: list[RoundRecord] = []
         self.assignment: list[int] = []
+        #: The agents' glide trim brake (the vertical separation's middle level; None: no
+        #: vertical step), and each agent's current glide brake where it differs.
+        self.trim_brake: float | None = None
+        self.brakes: dict[int, float] = {}
 
     def proximity_replans(self, t: float, pos, vel, idx, flown, heights: dict, above, due) -> list[int]:
         """The agents to re-plan off schedule at control time ``t`` because their measured
@@ -135,12 +152,15 @@ class Coordinator:
         costs = [self.costs[a] for a in agents]
         rp = self.replan
 
-        def solve_one(b, obstacles, pass_index):
+        def request(b, obstacles, pass_index):
             a = agents[b]
-            before = costs[b]
-            msg = self.transport.call(a, "replan", ReplanRequest(
+            return (a, "replan", ReplanRequest(
                 agent=a, t=t, frozen=[trajs[j] for j in obstacles], obstacles=[agents[j] for j in obstacles],
                 d_s=rp.d_request, pass_index=pass_index, soft_m=rp.soft_m))
+
+        def reply(b, obstacles, pass_index, msg):
+            a = agents[b]
+            before = costs[b]
             shortfall = msg.solution.separation_shortfall_m if msg.success else float("nan")
             self.events.emit("replan", t, agent=a + 1, pass_index=pass_index + 1,
                              obstacles=[agents[j] + 1 for j in obstacles], success=msg.success, status=msg.status,
@@ -156,9 +176,16 @@ class Coordinator:
                                shortfall_m=shortfall)
             return rec, (msg.trajectory if msg.success else None), msg.control_energy
 
+        def solve_one(b, obstacles, pass_index):
+            return reply(b, obstacles, pass_index, self.transport.call(*request(b, obstacles, pass_index)))
+
+        def solve_batch(jobs):  # one wave: the agents' workers solve it in parallel
+            msgs = self.transport.map([request(*job) for job in jobs])
+            return [reply(*job, msg) for job, msg in zip(jobs, msgs)]
+
         repl = None if replannable is None else {b for b, a in enumerate(agents) if a in replannable}
         t0 = time.perf_counter()
-        res = replan_passes(trajs, costs, rp, solve_one, t_start=t, replannable=repl)
+        res = replan_passes(trajs, costs, rp, solve_one, t_start=t, replannable=repl, solve_batch=solve_batch)
         elapsed = time.perf_counter() - t0
         for c in res.conflicts_before.conflicts:
             self.events.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1],
@@ -220,10 +247,16 @@ class Coordinator:
                     at_s=c.time_s, stage="initial plan")
         seq = seq_costs = seq_res = None
         t_seq = 0.0
+        escalation: list[dict] = []
+        t_esc = 0.0
         if replanning:
             seq_res, t_seq = self._replan(agents, t, None)
             seq = [self.trajs[a] for a in agents]
             seq_costs = [self.costs[a] for a in agents]
+            if self.replan.escalate and seq_res.conflicts_after.min_separation_m < self.replan.d_s:
+                t3 = time.perf_counter()
+                escalation = self.escalate(agents, t, states, R2)
+                t_esc = time.perf_counter() - t3
         cen, cen_info = None, {}
         if replanning and (method.startswith("centralized") or compare_centralized):
             res = plan_centralized(solutions, self.replan.d_plan, aligned=(method == "centralized-aligned"),
@@ -251,15 +284,239 @@ class Coordinator:
         pricing = [r.pricing_time_s for r in rows]
         timing = {"reference_max": max(r.reference_time_s for r in rows), "pricing": max(pricing),
                   "pricing_total": float(sum(pricing)), "cost_rows_wall": t_rows, "allocation": t_alloc,
-                  "trajectories_wall": t_traj, "replanning": t_seq,
+                  "trajectories_wall": t_traj, "replanning": t_seq, "escalation": t_esc,
                   "resolve_total": float(sum(r.resolve_time_s for r in rows))}
         return InitialPlan(cost_matrix=R2, cost_matrix_first_order=R1, cost_matrix_resolved=R_res, rows=rows,
-                           assignment=[int(k) for k in assignment], assigned=assigned, assigned_costs=assigned_costs,
+                           assignment=list(self.assignment), assigned=assigned, assigned_costs=assigned_costs,
                            conflicts_before=before, sequential=seq, sequential_costs=seq_costs,
                            sequential_result=seq_res, sequential_time_s=t_seq, centralized=cen,
                            centralized_info=cen_info, final=final, final_costs=final_costs, conflicts_after=after,
                            method=method if replanning else "none", timing_s=timing,
-                           final_solutions=[self.solutions[a] for a in agents])
+                           final_solutions=[self.solutions[a] for a in agents], escalation=escalation)
+
+    # ------------------------------------------------------------------ escalation
+    def _conflicts(self, agents: list[int], t: float) -> ConflictReport:
+        return detect_conflicts([self.trajs[a] for a in agents], self.replan.d_plan, self.replan.clock_dt,
+                                [self.costs[a] for a in agents], t)
+
+    @staticmethod
+    def _closest(report: ConflictReport, members: set[int]) -> float:
+        """The smallest distance of a conflict involving ``members`` (inf if none)."""
+        return min((c.min_distance_m for c in report.conflicts if c.i in members or c.j in members),
+                   default=float("inf"))
+
+    def escalate(self, agents: list[int], t: float, states: dict, cost_matrix) -> list[dict]:
+        """What follows a sequential replanning that left conflicts (beyond the paper).
+
+        Run when a pair is left within ``d_s``; the clusters are those of the
+        conflicts at ``d_s + buffer_m``. Each cluster of conflicting parafoils
+        (connected by conflicts, everyone else frozen) of at most
+        ``replan.joint_max_size`` is (1) solved jointly: eq. 8 restricted to the cluster with the others
+        as moving obstacles (:func:`~paraswarm.planning.centralized.plan_centralized`
+        with ``frozen``), adopted when it leaves the cluster's closest conflict farther
+        apart; if conflicts remain, (1b) the cluster is replanned in priority order
+        (:meth:`_prioritized`: each member against the others outside the cluster and
+        the members already replanned only); if conflicts remain, (2) the cluster's
+        landing points are re-allocated
+        among its members (:func:`~paraswarm.planning.reallocation.reallocate`: the
+        priced costs plus a penalty per crossing approach), the members plan to their
+        new points and replan sequentially (eq. 22-25), and steps (1) and (1b) are
+        tried again; if conflicts remain, (3) the cluster is separated vertically
+        (:meth:`_vertical`: neighbours glide at different brakes, so at different sink
+        rates). What still conflicts is (4) reported (``conflict`` events, stage
+        ``unresolved``). Every step is an ``escalation`` event and a record of the
+        returned list (``step``, ``cluster`` 1-based, ``adopted``, ``time_s``, the
+        closest distance before and after).
+
+        Parameters
+        ----------
+        agents : every agent of the plan (0-based, sorted).
+        t : the plan's time, s.
+        states : the agents' measured 12-states at ``t``.
+        cost_matrix : (n, M) priced costs of eq. 19 (rows in ``agents`` order).
+        """
+        out: list[dict] = []
+        row = {a: r for r, a in enumerate(agents)}
+        for step in ("joint", "prioritized", "reallocation", "joint", "vertical"):
+            report = self._conflicts(agents, t)
+            if report.clean:
+                break
+            for cl in conflict_clusters(report.conflicts):
+                cluster = [agents[b] for b in cl]
+                t0 = time.perf_counter()
+                before = self._closest(self._conflicts(agents, t), set(cl))
+                if before == float("inf"):  # resolved by an earlier cluster's step
+                    continue
+                if step == "joint" and len(cluster) > self.replan.joint_max_size:
+                    continue
+                if step == "joint":
+                    info = self._joint(cluster, agents, t)
+                elif step == "prioritized":
+                    info = self._prioritized(cluster, agents, t)
+                elif step == "vertical":
+                    if self.trim_brake is None or self.replan.stack_brake_step <= 0:
+                        continue
+                    info = self._vertical(cluster, agents, t, report)
+                else:
+                    info = self._reallocate(cluster, agents, t, states, cost_matrix, row)
+                after = self._closest(self._conflicts(agents, t), set(cl))
+                rec = {"step": step, "cluster": [a + 1 for a in cluster], "closest_before_m": before,
+                       "closest_after_m": after, "time_s": time.perf_counter() - t0, **info}
+                out.append(rec)
+                self.events.emit("escalation", t, **rec)
+        for c in self._conflicts(agents, t).conflicts if out else []:
+            self.events.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1],
+                             min_distance_m=c.min_distance_m, at_s=c.time_s, stage="unresolved after escalation")
+        return out
+
+    def _joint(self, cluster: list[int], agents: list[int], t: float) -> dict:
+        """Step (1): eq. 8 for ``cluster`` with the others frozen; adopted if it moves
+        the cluster's closest conflict farther apart."""
+        rp = self.replan
+        idx = [agents.index(a) for a in cluster]
+        trajs = [self.trajs[a] for a in agents]
+        near = np.zeros(len(agents), dtype=bool)
+        for b in idx:
+            near |= min_distances_to(trajs, b, rp.clock_dt) < rp.relevance_radius_m
+        near[idx] = False
+        others = [agents[b] for b in np.flatnonzero(near)]
+        before = self._closest(self._conflicts(agents, t), set(idx))
+        res = plan_centralized([self.solutions[a] for a in cluster], rp.d_request, aligned=True,
+                               settings=self.landing, max_time_s=rp.joint_max_time_s, clock_dt=rp.clock_dt,
+                               frozen=[self.trajs[a] for a in others])
+        info = {"frozen": [a + 1 for a in others], "success": res.success, "status": res.status,
+                "iterations": res.iterations, "adopted": False}
+        if not res.success:
+            self.events.emit("solver_failure", t, solve="joint", status=res.status,
+                             agents=[a + 1 for a in cluster], fallback="the cluster keeps its sequential plans")
+            return info
+        saved = {a: (self.solutions[a], self.trajs[a], self.costs[a]) for a in cluster}
+        for a, sol in zip(cluster, res.solutions):
+            self.solutions[a], self.trajs[a], self.costs[a] = sol, sol.trajectory, sol.control_energy
+        if self._closest(self._conflicts(agents, t), set(idx)) > before:
+            for a, sol in zip(cluster, res.solutions):
+                self._take(self.transport.call(a, "impose", TrajectoryMsg(
+                    agent=a, t=t, kind="imposed", solution=sol, success=True, status="joint",
+                    solve_time_s=res.time_s)))
+            info["adopted"] = True
+        else:
+            for a, (sol, tr, c) in saved.items():
+                self.solutions[a], self.trajs[a], self.costs[a] = sol, tr, c
+        return info
+
+    def _prioritized(self, cluster: list[int], agents: list[int], t: float) -> dict:
+        """Step (1b): prioritized planning of ``cluster``. In eq. 23's order each member
+        re-solves eq. 25 against the parafoils outside the cluster and the members
+        before it only (those after it adapt to it in turn), so that no sub-problem is
+        posed against plans that are about to change. Adopted when it moves the
+        cluster's closest conflict farther apart; otherwise every member gets its plan
+        back."""
+        rp = self.replan
+        idx = [agents.index(a) for a in cluster]
+        before = self._closest(self._conflicts(agents, t), set(idx))
+        saved = {a: self.solutions[a] for a in cluster}
+        order = [agents[b] for b in replan_order(idx, [self.costs[a] for a in agents], rp.order)]
+        done: set[int] = set()
+        solves, failures = 0, 0
+        for a in order:
+            trajs = [self.trajs[x] for x in agents]
+            dmin = min_distances_to(trajs, agents.index(a), rp.clock_dt)
+            obstacles = [agents[j] for j in np.flatnonzero(dmin < rp.relevance_radius_m)
+                         if agents[j] not in cluster or agents[j] in done]
+            done.add(a)
+            if not obstacles or min(dmin[agents.index(o)] for o in obstacles) >= rp.d_plan:
+                continue
+            msg = self.transport.call(a, "replan", ReplanRequest(
+                agent=a, t=t, frozen=[self.trajs[o] for o in obstacles], obstacles=obstacles, d_s=rp.d_request,
+                pass_index=0, soft_m=rp.soft_m))
+            solves += 1
+            self.events.emit("replan", t, agent=a + 1, pass_index=0, obstacles=[o + 1 for o in obstacles],
+                             success=msg.success, status=msg.status, solve_time_s=msg.solve_time_s,
+                             control_energy_before=self.costs[a], control_energy_after=msg.control_energy,
+                             separation_shortfall_m=msg.solution.separation_shortfall_m if msg.success
+                             else float("nan"))
+            if msg.success:
+                self._take(msg)
+            else:
+                failures += 1
+        adopted = self._closest(self._conflicts(agents, t), set(idx)) > before
+        if not adopted:
+            for a, sol in saved.items():
+                self._take(self.transport.call(a, "impose", TrajectoryMsg(
+                    agent=a, t=t, kind="imposed", solution=sol, success=True, status="restored", solve_time_s=0.0)))
+        return {"order": [a + 1 for a in order], "solves": solves, "failures": failures, "adopted": adopted}
+
+    def _vertical(self, cluster: list[int], agents: list[int], t: float, report: ConflictReport) -> dict:
+        """Step (3): vertical separation. The cluster's members are given glide brakes
+        from ``trim - step, trim, trim + step`` (``replan.stack_brake_step``) by a
+        greedy colouring of their conflict graph (most conflicts first; the trim where
+        no conflicting neighbour has it, else the level fewest of them have), so that
+        conflicting neighbours sink at different rates (the kinematic model's ``v_h``,
+        ``v_d`` from the 6-DOF trim at each brake) and part vertically. The members off
+        the trim fly that glide (:meth:`Agent.glide`: model, NMPC and correction about
+        the new trim, a plan to their point), then the cluster replans sequentially.
+        Adopted when it moves the cluster's closest conflict farther apart; otherwise
+        every member gets its glide and plan back."""
+        rp = self.replan
+        trim = float(self.trim_brake)
+        levels = [trim] + [b for b in (trim - rp.stack_brake_step, trim + rp.stack_brake_step) if 0.0 <= b < 0.9]
+        idx = {agents.index(a): a for a in cluster}
+        nbrs: dict[int, set[int]] = {a: set() for a in cluster}
+        for c in report.conflicts:
+            if c.i in idx and c.j in idx:
+                nbrs[idx[c.i]].add(idx[c.j])
+                nbrs[idx[c.j]].add(idx[c.i])
+        brake: dict[int, float] = {}
+        for a in sorted(cluster, key=lambda m: (-len(nbrs[m]), m)):
+            used = [brake[o] for o in nbrs[a] if o in brake]
+            brake[a] = min(levels, key=lambda b: (used.count(b), levels.index(b)))
+        before = self._closest(report, set(idx))
+        saved = {a: (self.solutions[a], self.brakes.get(a, trim)) for a in cluster}
+        moved = [a for a in cluster if abs(brake[a] - saved[a][1]) > 1e-12]
+        msgs = self.transport.map([(a, "glide", GlideRequest(agent=a, t=t, brake=brake[a])) for a in moved])
+        for m in msgs:
+            self._take(m)
+            self.brakes[m.agent] = brake[m.agent]
+            if not m.success:
+                self.events.emit("solver_failure", t, agent=m.agent + 1, solve="glide", status=m.status)
+        if moved:
+            self._replan(agents, t, set(cluster))
+        adopted = bool(moved) and self._closest(self._conflicts(agents, t), set(idx)) > before
+        if moved and not adopted:
+            self.transport.map([(a, "glide", GlideRequest(agent=a, t=t, brake=saved[a][1])) for a in moved])
+            for a in cluster:
+                self.brakes[a] = saved[a][1]
+                self._take(self.transport.call(a, "impose", TrajectoryMsg(
+                    agent=a, t=t, kind="imposed", solution=saved[a][0], success=True, status="restored",
+                    solve_time_s=0.0)))
+        return {"brakes": [brake[a] for a in cluster], "moved": [a + 1 for a in moved], "adopted": adopted}
+
+    def _reallocate(self, cluster: list[int], agents: list[int], t: float, states: dict, cost_matrix,
+                    row: dict) -> dict:
+        """Step (2): exchange the cluster's landing points (fewer crossing approaches at
+        a priced cost), plan to them (eq. 21) and replan the cluster (eq. 22-25)."""
+        rp = self.replan
+        ks = [self.assignment[a] for a in cluster]
+        cost = np.asarray(cost_matrix)[np.ix_([row[a] for a in cluster], ks)]
+        perm, info = reallocate(cost, [states[a][:2] for a in cluster], self.points[ks],
+                                list(range(len(cluster))), rp.crossing_penalty, rp.reallocation_exhaustive)
+        info["adopted"] = bool(info["changed"])
+        if not info["changed"]:
+            return info
+        new_k = {a: ks[perm[m]] for m, a in enumerate(cluster)}
+        msgs = self.transport.map([(a, "assign", LandingPointMsg(agent=a, k=int(new_k[a]),
+                                                                 point=tuple(self.points[new_k[a]])))
+                                   for a in cluster])
+        for m in msgs:
+            self._take(m)
+            self.assignment[m.agent] = int(new_k[m.agent])
+            if not m.success:
+                self.events.emit("solver_failure", t, agent=m.agent + 1, solve="assigned", status=m.status)
+        self.events.emit("reallocation", t, agents=[a + 1 for a in cluster],
+                         points=[int(new_k[a]) + 1 for a in cluster])
+        info["points"] = [int(new_k[a]) + 1 for a in cluster]
+        self._replan(agents, t, set(cluster))
+        return info
 
     # ------------------------------------------------------------------ each guidance round
     def due(self, t: float, airborne: list[int]) -> list[int]:

@@ -25,8 +25,8 @@ from ..planning.landing import LandingSolution
 from ..planning.trajectory import KinematicTrajectory
 from .recorder import Recorder
 
-__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "GuidanceRequest",
-           "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg"]
+__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "GlideRequest",
+           "GuidanceRequest", "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,17 @@ class ReplanRequest:
     d_s: float
     pass_index: int = 0
     soft_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class GlideRequest:
+    """Fly the glide of symmetric brake ``brake`` (beyond the paper): the agent's planning
+    model, NMPC trim and model correction are rebuilt about that trim, and it plans
+    from its last measured state to its landing point (eq. 11) with it."""
+
+    agent: int
+    t: float
+    brake: float
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,9 @@ replies in the same order. :class:`InProcessTransport` calls the agents one afte
 other; :class:`MultiProcessTransport` hosts the agents in long-lived worker processes
 (one per agent by default, ``workers`` to share fewer among them), so the requests of
 one batch (the pricing of every agent, their guidance re-plans, their NMPC solves) are
-really solved in parallel. Only :mod:`~paraswarm.coordination.messages` cross it.
+really solved in parallel. :class:`RayTransport` hosts them in Ray actors, on this
+machine or on the nodes of a Ray cluster (``address``), so that one drop can be larger
+than a machine. Only :mod:`~paraswarm.coordination.messages` cross it.
 
 A solver failure is an ordinary reply (the agents report it in the message); an
 exception raised inside an agent is a bug and comes back as :class:`AgentError` with the
@@ -22,10 +24,11 @@ from abc import ABC, abstractmethod
 
 from .agent import Agent, AgentSpec
 
-__all__ = ["METHODS", "AgentError", "InProcessTransport", "MultiProcessTransport", "Transport", "make_transport"]
+__all__ = ["METHODS", "AgentError", "InProcessTransport", "MultiProcessTransport", "RayTransport", "Transport",
+           "make_transport"]
 
 #: The agent methods a transport may call (one per message type).
-METHODS = ("price", "assign", "impose", "guidance", "replan", "control", "report")
+METHODS = ("price", "assign", "impose", "glide", "guidance", "replan", "control", "report")
 
 
 class AgentError(RuntimeError):
@@ -192,12 +195,109 @@ class MultiProcessTransport(Transport):
         self._conns, self._procs = [], []
 
 
-def make_transport(specs: list[AgentSpec], jobs: int = 1) -> Transport:
+class _AgentHost:
+    """A Ray actor's body: some agents, and batches of requests to them."""
+
+    def __init__(self, specs: list[AgentSpec]):
+        self.agents = {s.agent: Agent(s) for s in specs}
+
+    def ready(self) -> bool:
+        return True
+
+    def run(self, batch: list) -> list:
+        replies = []
+        for agent, method, msg in batch:
+            try:
+                replies.append(("ok", _dispatch(self.agents, agent, method, msg)))
+            except Exception as exc:
+                replies.append(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+        return replies
+
+
+class RayTransport(Transport):
+    """Agents hosted by long-lived Ray actors, agent ``i`` on actor ``i mod workers``
+    (the same batching as :class:`MultiProcessTransport`).
+
+    Uses the Ray already started in this process; otherwise joins the cluster at
+    ``address`` (``ray.init(address=...)``), or starts a local Ray, and shuts down on
+    :meth:`close` what it started. Each actor takes one CPU.
+
+    Parameters
+    ----------
+    specs : list of AgentSpec
+    workers : int, optional
+        Number of actors (default: one per agent).
+    address : str, optional
+        A Ray cluster's address.
+    """
+
+    name = "ray"
+
+    def __init__(self, specs: list[AgentSpec], workers: int | None = None, address: str | None = None):
+        import logging
+
+        import ray
+
+        if workers is not None and workers < 1:
+            raise ValueError(f"workers must be at least 1, got {workers}")
+        t0 = time.perf_counter()
+        self._started = False
+        if not ray.is_initialized():
+            kw = {"include_dashboard": False, "logging_level": logging.ERROR, "log_to_driver": False}
+            ray.init(address=address, **kw) if address else ray.init(**kw)
+            self._started = True
+        self._ray = ray
+        self.n = len(specs)
+        self.workers = min(self.n, workers or self.n)
+        self._home = {s.agent: k % self.workers for k, s in enumerate(specs)}
+        host = ray.remote(num_cpus=1)(_AgentHost)
+        self._actors = [host.remote([s for s in specs if self._home[s.agent] == w]) for w in range(self.workers)]
+        try:
+            ray.get([a.ready.remote() for a in self._actors])
+        except Exception as exc:
+            self.close()
+            raise AgentError(0, "start-up", f"{type(exc).__name__}: {exc}") from exc
+        self.setup_time_s = time.perf_counter() - t0
+
+    def map(self, calls):
+        batches: dict[int, list] = {}
+        slots: dict[int, list[int]] = {}
+        for k, (agent, method, msg) in enumerate(calls):
+            w = self._home[agent]
+            batches.setdefault(w, []).append((agent, method, msg))
+            slots.setdefault(w, []).append(k)
+        refs = {w: self._actors[w].run.remote(batch) for w, batch in batches.items()}
+        out = [None] * len(calls)
+        errors = []
+        for w, ref in refs.items():
+            for k, reply in zip(slots[w], self._ray.get(ref)):
+                if reply[0] == "ok":
+                    out[k] = reply[1]
+                else:
+                    errors.append(AgentError(calls[k][0], calls[k][1], reply[1], reply[2]))
+        if errors:
+            raise errors[0]
+        return out
+
+    def close(self) -> None:
+        for a in getattr(self, "_actors", []):
+            try:
+                self._ray.kill(a)
+            except Exception:  # noqa: BLE001 - an actor already gone
+                pass
+        self._actors = []
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+            self._started = False
+
+
+def make_transport(specs: list[AgentSpec], jobs: int = 1, address: str | None = None) -> Transport:
     """In-process for ``jobs == 1``; otherwise ``jobs`` worker processes (``jobs == 0``:
-    one per agent)."""
+    one per agent); with a Ray ``address``, that many Ray actors on that cluster."""
     if jobs < 0:
         raise ValueError(f"jobs must be >= 0 (0: one worker per agent), got {jobs}")
+    if address:
+        return RayTransport(specs, workers=None if jobs == 0 else jobs, address=address)
     if jobs == 1:
         return InProcessTransport(specs)
     return MultiProcessTransport(specs, workers=None if jobs == 0 else jobs)
-

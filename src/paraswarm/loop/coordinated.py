@@ -143,7 +143,7 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     if wind.banded:  # a diagnostic run: say so in its record
         lo, hi = wind.band
         events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
-    transport = make_transport(specs, settings.jobs)
+    transport = make_transport(specs, settings.jobs, settings.address or None)
     setup = time.perf_counter() - wall0
     coord = coordinator(sc, tree, transport, events)
     replan = coord.replan
@@ -183,7 +183,9 @@ def coordinator(sc, tree: Settings, transport, events: EventLog) -> Coordinator:
     scenario's ``d_s`` and the proximity policy, with the settings tree ``tree``."""
     replan = dataclasses.replace(tree.replan, d_s=sc.landing.safety_distance)  # d_s: the scenario's
     proximity = ProximityPolicy(tree.run, replan.d_s, replan.d_plan, tree.phases.replan_floor_m)
-    return Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity)
+    coord = Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity)
+    coord.trim_brake = sc.vehicle.trim_brake  # the vertical separation's middle glide
+    return coord
 
 
 def _initial_plan(coord: Coordinator, sc, tree: Settings) -> InitialPlan:
@@ -208,7 +210,7 @@ def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tupl
     """
     tree = settings or Settings()
     events = EventLog(events_path)
-    transport = make_transport(agent_specs(sc, tree), tree.run.jobs)
+    transport = make_transport(agent_specs(sc, tree), tree.run.jobs, tree.run.address or None)
     try:
         plan = _initial_plan(coordinator(sc, tree, transport, events), sc, tree)
     finally:

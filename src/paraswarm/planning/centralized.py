@@ -32,7 +32,8 @@ import numpy as np
 from .conflicts import ConflictReport, detect_conflicts
 from .landing import LandingOCP, LandingSettings, LandingSolution
 from .layout import VectorLayout
-from .obstacles import pair, required_distance
+from .obstacles import obstacle_positions, pair, required_distance
+from .trajectory import KinematicTrajectory
 
 __all__ = ["CentralizedResult", "plan_centralized"]
 
@@ -58,8 +59,14 @@ class CentralizedResult:
 
 def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool = True,
                      settings: LandingSettings | None = None, max_time_s: float = 120.0,
-                     max_iter: int = 3000, clock_dt: float = 0.1) -> CentralizedResult:
+                     max_iter: int = 3000, clock_dt: float = 0.1,
+                     frozen: list[KinematicTrajectory] = ()) -> CentralizedResult:
     """Solve eq. 8 for all parafoils at once, starting from their independent plans.
+
+    With ``frozen`` trajectories (beyond the paper), eq. 8 is posed for a cluster of
+    parafoils alone: every parafoil of ``solutions`` also keeps eq. 24 against each
+    frozen trajectory (the moving obstacles of eq. 25, at its check times on the
+    absolute clock of its initial guess), which do not move.
 
     Parameters
     ----------
@@ -74,9 +81,16 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     max_time_s, max_iter : IPOPT limits (the baseline is slow; it must not hang).
     clock_dt : float
         Dense clock of the separation check of the result, s.
+    frozen : list of KinematicTrajectory, optional
+        Trajectories of the parafoils outside the problem, kept fixed (``aligned``
+        only). The result's :attr:`CentralizedResult.conflicts` are among
+        ``solutions`` and these together (the frozen ones last).
     """
     if not d_s > 0:
         raise ValueError(f"plan_centralized: d_s must be positive (m), got {d_s}")
+    frozen = list(frozen)
+    if frozen and not aligned:
+        raise ValueError("plan_centralized: frozen trajectories need aligned=True (the common clock)")
     t_build = time.perf_counter()
     ocp = LandingOCP(settings)
     st = ocp.settings
@@ -123,6 +137,19 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                 d_c = required_distance(*pair(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], d_s),
                                         tau_c * T0[a], d_s, st.avoidance_margin_m, st.avoidance_recovery_mps2)
                 sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
+    for a in range(n):  # eq. 24 against the frozen trajectories, as in eq. 25
+        ta = solutions[a].trajectory
+        times = ta.t0 + tau_c * T0[a]
+        Xc = ocp.checks.positions(X[a])
+        for tr in frozen:
+            rows = np.flatnonzero(times <= tr.t_final)
+            if rows.size == 0:
+                continue
+            diff0, v_rel = pair(ta, tr, times, d_s)
+            d_c = required_distance(diff0, v_rel, tau_c * T0[a], d_s, st.avoidance_margin_m,
+                                    st.avoidance_recovery_mps2)
+            diff = Xc[:, rows.tolist()] - ca.DM(obstacle_positions(tr, times[rows], d_s).T)
+            sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
     g = ca.vertcat(*G, *sep)
     g_layout = VectorLayout([*((name, (ocp.n_g,)) for name in vehicles), ("separation", (g.numel() - n * ocp.n_g,))])
     lbg = np.zeros(g_layout.size)
@@ -137,7 +164,7 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     bounds = [ocp.bounds(s.problem) for s in solutions]
     lbw = w_layout.pack({name: lb for name, (lb, _) in zip(vehicles, bounds)})
     ubw = w_layout.pack({name: ub for name, (_, ub) in zip(vehicles, bounds)})
-    x0 = w_layout.pack({name: s.w for name, s in zip(vehicles, solutions)})
+    x0 = w_layout.pack({name: ocp._fit(s.w) for name, s in zip(vehicles, solutions)})  # eq. 11 blocks
     build = time.perf_counter() - t_build
     t0 = time.perf_counter()
     res = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
@@ -152,7 +179,8 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
         part = {"x": wi, "f": float(fg(wi, sol.problem.parameters(sol.psi_target))[0]),
                 "lam_x": lam_x[w_layout.slice(name)], "lam_g": lam_g[g_layout.slice(name)], "lam_p": np.zeros(0)}
         out.append(ocp._result(sol.problem, part, elapsed, sol.psi_target, stats))
-    report = detect_conflicts([s.trajectory for s in out], d_s, clock_dt, [s.control_energy for s in out])
+    report = detect_conflicts([s.trajectory for s in out] + frozen, d_s, clock_dt,
+                              [s.control_energy for s in out] + [np.inf] * len(frozen))
     return CentralizedResult(solutions=out, success=bool(stats.get("success", False)),
                              status=str(stats.get("return_status", "unknown")),
                              iterations=int(stats.get("iter_count", -1)), time_s=elapsed, build_time_s=build,

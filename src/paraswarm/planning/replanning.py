@@ -33,7 +33,7 @@ from .landing import LandingOCP, LandingSettings, LandingSolution
 from .trajectory import KinematicTrajectory
 
 __all__ = ["ORDERS", "AvoidanceSolver", "PassResult", "ReplanRecord", "ReplanResult", "ReplanSettings",
-           "SequentialReplanner", "replan_order", "replan_passes"]
+           "SequentialReplanner", "independent_groups", "replan_order", "replan_passes"]
 
 @dataclass
 class ReplanRecord:
@@ -186,8 +186,42 @@ class PassResult:
     passes: int
 
 
+#: ``solve_batch([(b, obstacles, pass_index), ...])`` of :func:`replan_passes`: the
+#: sub-problems of one wave (independent of each other), solved together (in parallel
+#: where the transport has several workers); returns :data:`SolveOne`'s replies in order.
+SolveBatch = Callable[[list], list]
+
+
+def independent_groups(trajs: list[KinematicTrajectory], members: list[int], radius: float, dt: float
+                       ) -> list[list[int]]:
+    """``members`` split into groups whose trajectories never come within ``radius`` of
+    another group's (connected components of the "within ``radius``" graph), each in
+    the order of ``members``, the groups in the order of their first member."""
+    parent = {m: m for m in members}
+
+    def root(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    pos = {m: k for k, m in enumerate(members)}
+    for m in members:
+        near = min_distances_to(trajs, m, dt)
+        for o in members:
+            if o != m and near[o] < radius:
+                ra, rb = root(m), root(o)
+                if ra != rb:
+                    parent[max(ra, rb, key=pos.get)] = min(ra, rb, key=pos.get)
+    groups: dict[int, list[int]] = {}
+    for m in members:
+        groups.setdefault(root(m), []).append(m)
+    return sorted(groups.values(), key=lambda g: pos[g[0]])
+
+
 def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings: ReplanSettings,
-                  solve_one: SolveOne, t_start: float | None = None, replannable=None) -> PassResult:
+                  solve_one: SolveOne, t_start: float | None = None, replannable=None,
+                  solve_batch: SolveBatch | None = None) -> PassResult:
     """The coordinator's side of eq. 22-25 (Algorithm 1, lines 4-10).
 
     Detect conflicts on the absolute clock, order the parafoils involved (eq. 23), and
@@ -195,6 +229,14 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
     (``solve_one``); repeat passes until clean or ``settings.max_passes``. A parafoil
     whose obstacles are still the plans it last solved against in this round is not
     posed the same sub-problem again. ``trajs`` and ``costs`` are updated in place.
+
+    The members of a pass fall into independent groups (beyond the paper): parafoils
+    whose trajectories never come within ``relevance_radius_m`` of another group's,
+    so that no group's sub-problems see another group's plans. Each group is replanned
+    in eq. 23's order; the groups proceed together, in waves of one member per group,
+    each wave solved as one batch (``solve_batch``, in parallel across the agents'
+    workers). With one group this is the sequential pass itself; the waves do not
+    depend on the number of workers.
 
     Parameters
     ----------
@@ -207,6 +249,8 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
     replannable : set of int, optional
         Only these may re-solve (in the closed loop: those whose start state is the
         present); the others stay frozen. Default: all.
+    solve_batch : SolveBatch, optional
+        Runs one wave's sub-problems together; default: ``solve_one`` on each in turn.
     """
     s = settings
     d = s.d_plan
@@ -218,32 +262,40 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
     passes = 0
     failed: set[int] = set()  # a sub-problem that failed (or fell short) is not posed again
     posed: dict[int, tuple] = {}  # each parafoil's last sub-problem: its obstacles and their trajectories
+    batch = solve_batch or (lambda jobs: [solve_one(*job) for job in jobs])
     while not report.clean and passes < s.max_passes:
         members = [b for b in report.involved if (replannable is None or b in replannable) and b not in failed]
         if not members:
             break
-        for b in replan_order(members, costs, s.order, rng):
-            dmin = min_distances_to(trajs, b, s.clock_dt)
-            if s.skip_resolved and np.all(dmin >= d):
-                records.append(_skipped(b, passes, [], costs[b], "no conflict left"))
-                continue
-            obstacles = [int(j) for j in np.flatnonzero(dmin < s.relevance_radius_m)]
-            last = posed.get(b)
-            if last is not None and last[0] == obstacles and all(_same_trajectory(a, trajs[j])
-                                                                 for a, j in zip(last[1], obstacles)):
-                # Its own problem and every obstacle as when it last solved in this round
-                # (a pair at a fixed point returns equal trajectories each pass): the same
-                # sub-problem, whose answer it already holds.
-                records.append(_skipped(b, passes, obstacles, costs[b], "unchanged sub-problem"))
-                continue
-            posed[b] = (obstacles, [trajs[j] for j in obstacles])
-            rec, traj, cost = solve_one(b, obstacles, passes)
-            if traj is not None:
-                trajs[b], costs[b] = traj, cost
-            if traj is None or rec.shortfall_m > s.shortfall_tolerance_m:
-                failed.add(b)
-            records.append(rec)
-            replanned.append(b)
+        ordered = replan_order(members, costs, s.order, rng)
+        queues = independent_groups(trajs, ordered, s.relevance_radius_m, s.clock_dt) if len(ordered) > 1 \
+            else [ordered]
+        while any(queues):
+            wave = [q.pop(0) for q in queues if q]
+            jobs = []
+            for b in wave:
+                dmin = min_distances_to(trajs, b, s.clock_dt)
+                if s.skip_resolved and np.all(dmin >= d):
+                    records.append(_skipped(b, passes, [], costs[b], "no conflict left"))
+                    continue
+                obstacles = [int(j) for j in np.flatnonzero(dmin < s.relevance_radius_m)]
+                last = posed.get(b)
+                if last is not None and last[0] == obstacles and all(_same_trajectory(a, trajs[j])
+                                                                     for a, j in zip(last[1], obstacles)):
+                    # Its own problem and every obstacle as when it last solved in this round
+                    # (a pair at a fixed point returns equal trajectories each pass): the same
+                    # sub-problem, whose answer it already holds.
+                    records.append(_skipped(b, passes, obstacles, costs[b], "unchanged sub-problem"))
+                    continue
+                posed[b] = (obstacles, [trajs[j] for j in obstacles])
+                jobs.append((b, obstacles, passes))
+            for (b, _, _), (rec, traj, cost) in zip(jobs, batch(jobs) if jobs else []):
+                if traj is not None:
+                    trajs[b], costs[b] = traj, cost
+                if traj is None or rec.shortfall_m > s.shortfall_tolerance_m:
+                    failed.add(b)
+                records.append(rec)
+                replanned.append(b)
         passes += 1
         report = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     return PassResult(before, report, replanned, records, passes)

@@ -8,7 +8,7 @@ constant. Later layers sample it on common absolute clocks (conflict detection e
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,31 @@ class KinematicTrajectory:
     nodes: np.ndarray
     controls: np.ndarray
     basis: RadauBasis
+    _clock_cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __getstate__(self):  # the clock samples are a cache: not sent between processes
+        state = dict(self.__dict__)
+        state["_clock_cache"] = {}
+        return state
+
+    def on_clock(self, dt: float) -> tuple[int, np.ndarray]:
+        """Positions at the absolute clock times ``k dt`` of the airborne span (cached).
+
+        Returns ``(k0, pos)``: the first tick index ``k0`` and the (K, 3) positions at
+        ``t = (k0 + m) dt``, for every tick with ``t0 - 1e-9 <= t <= t_final + 1e-9``.
+        The nodes are taken as fixed after construction (the cache is not invalidated).
+        """
+        hit = self._clock_cache.get(dt)
+        if hit is None:
+            lo = int(np.floor(self.t0 / dt)) - 1
+            hi = int(np.ceil(self.t_final / dt)) + 1
+            k = np.arange(lo, hi + 1)
+            t = k * dt
+            k = k[(t >= self.t0 - 1e-9) & (t <= self.t_final + 1e-9)]
+            pos = self.state(k * dt)[:, :3] if k.size else np.zeros((0, 3))
+            hit = (int(k[0]) if k.size else 0, pos)
+            self._clock_cache[dt] = hit
+        return hit
 
     @property
     def elements(self) -> int:

@@ -50,6 +50,8 @@ def plan_data(plan, sc, tree, events: list[dict] | None = None, sample_dt: float
                          "max_passes": tree.replan.max_passes, "clean": after.clean,
                          "failures": [r.to_dict() for r in seq.records if not r.success] if seq is not None else []},
         "centralized": plan.centralized_info,
+        "escalation": list(plan.escalation),
+        "escalation_steps": plan.steps_needed,
         "settings": tree.to_dict(),
         "trajectories": [],
     }
