@@ -143,6 +143,10 @@ class LandingSettings:
     avoidance_recovery_mps2: float = setting(0.5, "a pair closer than demanded is asked to open by at most "
                                                   "a t^2 / 2 after t seconds, with this a (beyond the paper)",
                                              "m/s^2")
+    vertical_closure_mps: float = setting(2.0, "a planned vertical separation is trusted to shrink at this rate "
+                                               "from the plan's time (the vehicle sinks faster in turns)", "m/s")
+    vertical_closure_max_m: float = setting(30.0, "by at most this much in all (0: planned vertical separation "
+                                                  "is trusted as planned)", "m")
     avoidance_form: str = setting("halfspace", "eq. 24 as written (ball) or its convex half-space linearisation "
                                                "about the current trajectory (halfspace; a failed solve retries "
                                                "the ball)", choices=("halfspace", "ball"))
@@ -152,6 +156,12 @@ class LandingSettings:
                                                   "(replan.buffer_m), per slack", "1/m")
     avoidance_buffer_slack: str = setting("row", "one buffer slack per separation row (row) or one per obstacle, "
                                                  "its deepest intrusion (obstacle)", choices=("row", "obstacle"))
+
+    @property
+    def vertical_closure(self) -> tuple[float, float]:
+        """``(vertical_closure_mps, vertical_closure_max_m)``: how planned vertical
+        separation is discounted (:func:`~paraswarm.planning.conflicts.effective_distance`)."""
+        return (self.vertical_closure_mps, self.vertical_closure_max_m)
 
     def __post_init__(self):
         n = "LandingSettings"
@@ -169,6 +179,7 @@ class LandingSettings:
                 "avoidance_mu_init")
         _choice(self, "avoidance_buffer_slack", ("row", "obstacle"))
         _choice(self, "avoidance_form", ("ball", "halfspace"))
+        _nonneg(self, "vertical_closure_mps", "vertical_closure_max_m")
 
 
 @_document

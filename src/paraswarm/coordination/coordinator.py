@@ -185,7 +185,8 @@ class Coordinator:
 
         repl = None if replannable is None else {b for b, a in enumerate(agents) if a in replannable}
         t0 = time.perf_counter()
-        res = replan_passes(trajs, costs, rp, solve_one, t_start=t, replannable=repl, solve_batch=solve_batch)
+        res = replan_passes(trajs, costs, rp, solve_one, t_start=t, replannable=repl, solve_batch=solve_batch,
+                            vertical_closure=self.landing.vertical_closure)
         elapsed = time.perf_counter() - t0
         for c in res.conflicts_before.conflicts:
             self.events.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1],
@@ -241,7 +242,8 @@ class Coordinator:
                 ev.emit("solver_failure", t, agent=m.agent + 1, solve="assigned", status=m.status)
         assigned = [self.trajs[a] for a in agents]
         assigned_costs = [self.costs[a] for a in agents]
-        before = detect_conflicts(assigned, self.replan.d_plan, self.replan.clock_dt, assigned_costs, t)
+        vc = self.landing.vertical_closure
+        before = detect_conflicts(assigned, self.replan.d_plan, self.replan.clock_dt, assigned_costs, t, vc)
         for c in before.conflicts:
             ev.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1], min_distance_m=c.min_distance_m,
                     at_s=c.time_s, stage="initial plan")
@@ -280,7 +282,7 @@ class Coordinator:
                         fallback="the sequential replanning's trajectories are flown")
         final = [self.trajs[a] for a in agents]
         final_costs = [self.costs[a] for a in agents]
-        after = detect_conflicts(final, self.replan.d_plan, self.replan.clock_dt, final_costs, t)
+        after = detect_conflicts(final, self.replan.d_plan, self.replan.clock_dt, final_costs, t, vc)
         pricing = [r.pricing_time_s for r in rows]
         timing = {"reference_max": max(r.reference_time_s for r in rows), "pricing": max(pricing),
                   "pricing_total": float(sum(pricing)), "cost_rows_wall": t_rows, "allocation": t_alloc,
@@ -297,7 +299,7 @@ class Coordinator:
     # ------------------------------------------------------------------ escalation
     def _conflicts(self, agents: list[int], t: float) -> ConflictReport:
         return detect_conflicts([self.trajs[a] for a in agents], self.replan.d_plan, self.replan.clock_dt,
-                                [self.costs[a] for a in agents], t)
+                                [self.costs[a] for a in agents], t, self.landing.vertical_closure)
 
     @staticmethod
     def _closest(report: ConflictReport, members: set[int]) -> float:
@@ -337,7 +339,7 @@ class Coordinator:
         """
         out: list[dict] = []
         row = {a: r for r, a in enumerate(agents)}
-        for step in ("joint", "prioritized", "reallocation", "joint", "vertical"):
+        for step in ("joint", "prioritized", "reallocation", "vertical", "joint", "prioritized"):
             report = self._conflicts(agents, t)
             if report.clean:
                 break
@@ -377,7 +379,8 @@ class Coordinator:
         trajs = [self.trajs[a] for a in agents]
         near = np.zeros(len(agents), dtype=bool)
         for b in idx:
-            near |= min_distances_to(trajs, b, rp.clock_dt) < rp.relevance_radius_m
+            near |= min_distances_to(trajs, b, rp.clock_dt, self.landing.vertical_closure, t) \
+                < rp.relevance_radius_m
         near[idx] = False
         others = [agents[b] for b in np.flatnonzero(near)]
         before = self._closest(self._conflicts(agents, t), set(idx))
@@ -420,7 +423,7 @@ class Coordinator:
         solves, failures = 0, 0
         for a in order:
             trajs = [self.trajs[x] for x in agents]
-            dmin = min_distances_to(trajs, agents.index(a), rp.clock_dt)
+            dmin = min_distances_to(trajs, agents.index(a), rp.clock_dt, self.landing.vertical_closure, t)
             obstacles = [agents[j] for j in np.flatnonzero(dmin < rp.relevance_radius_m)
                          if agents[j] not in cluster or agents[j] in done]
             done.add(a)

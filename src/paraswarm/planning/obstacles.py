@@ -133,7 +133,7 @@ def required_distance(diff, v_rel, t_rel, d_s: float, margin_m: float, recovery_
     return np.minimum(need, d_cur + 0.5 * recovery_mps2 * t_rel ** 2)
 
 
-def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
+def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float, vertical_closure=(0.0, 0.0)):
     """Normals and demanded distances of eq. 24's half-space form, in the horizontal plane.
 
     Beyond the paper. The kinematic model sinks at a constant rate (eq. 10), so at each
@@ -142,7 +142,10 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
     ``||r - r_s|| >= d``, is then ``||r_h - r_s,h|| >= d_h = sqrt(d^2 - dz^2)``, and each
     row is a tangent half-space of that horizontal disk, ``n . (r_h - r_s,h) >= d_h``
     (inside eq. 24 for any unit ``n``). Where ``|dz| >= d`` the row is inactive (normal
-    along ``dz``, demand ``|dz| / 2``).
+    along ``dz``, demand ``|dz| / 2``). The vehicle's sink is not constant (it sinks
+    faster in turns), so ``|dz|`` is counted as shrinking from the problem's start at
+    ``vertical_closure[0]`` m/s, by at most ``vertical_closure[1]`` m
+    (:func:`~.conflicts.effective_distance`; rate 0: as planned).
 
     ``n`` is the horizontal direction from the obstacle to the current trajectory where
     that passes wide enough (``d_h,current >= d_h``); where it does not, the horizontal
@@ -163,6 +166,8 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
         The distances demanded (:func:`required_distance`), m.
     recovery_mps2 : float
         The recovery rate ``a``, m/s^2.
+    vertical_closure : (float, float)
+        Rate (m/s) and bound (m) of the shrinking of the planned vertical separation.
 
     Returns
     -------
@@ -171,7 +176,11 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
     need : ndarray (n,)
         Demanded distances along them, m.
     """
-    dz = diff[:, 2]
+    dz = dz0 = diff[:, 2]
+    rate, cap = float(vertical_closure[0]), float(vertical_closure[1])
+    if rate > 0 and cap > 0:
+        shrink = np.minimum(rate * np.asarray(t_rel, dtype=float), cap)
+        dz = np.sign(dz) * np.maximum(np.abs(dz) - shrink, 0.0)
     dh_vec = diff[:, :2]
     dh = np.linalg.norm(dh_vec, axis=1)
     need = np.sqrt(np.maximum(np.asarray(d_req, dtype=float) ** 2 - dz ** 2, 0.0))
@@ -193,8 +202,8 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
     need = np.minimum(need, proj + 0.5 * recovery_mps2 * np.asarray(t_rel) ** 2)
     inactive = ~active
     n[inactive] = 0.0
-    n[inactive, 2] = np.where(dz[inactive] >= 0, 1.0, -1.0)
-    need = np.where(inactive, np.maximum(np.abs(dz), 1e-3) / 2.0, need)
+    n[inactive, 2] = np.where(dz0[inactive] >= 0, 1.0, -1.0)  # a placeholder row, always met as planned
+    need = np.where(inactive, np.maximum(np.abs(dz0), 1e-3) / 2.0, need)
     return n.ravel(), need
 
 
@@ -441,7 +450,8 @@ class MovingObstacles:
 
     def halfspace_rows(self, diff, v_rel, t_rel, d_req):
         """:func:`halfspace_rows` with the settings' recovery rate."""
-        return halfspace_rows(diff, v_rel, t_rel, d_req, self.settings.avoidance_recovery_mps2)
+        return halfspace_rows(diff, v_rel, t_rel, d_req, self.settings.avoidance_recovery_mps2,
+                              self.settings.vertical_closure)
 
     def parameter_values(self, frozen: list[KinematicTrajectory], t0: float, d_s: float, T_center: float,
                          window: float, current: KinematicTrajectory | None = None) -> np.ndarray:
