@@ -11,7 +11,8 @@ import pytest
 
 from conftest import _spec
 from paraswarm.coordination.agent import Agent, AgentSpec
-from paraswarm.coordination.messages import ControlRequest, GuidanceRequest, LandingPointMsg, PriceRequest
+from paraswarm.coordination.messages import (ControlRequest, GlideRequest, GuidanceRequest, LandingPointMsg,
+                                            PriceRequest)
 from paraswarm.loop.coordinated import fly
 from paraswarm.loop.single import fly_single
 from paraswarm.settings import PhaseSchedule, Settings
@@ -207,3 +208,28 @@ def test_the_observer_hands_the_nmpc_its_gust_decayed_from_the_last_interval(sc,
     assert agent.observer.estimate[0] == pytest.approx(agent.nmpc.wind[0] + 1.0 + (1.0 - np.exp(-T / 3.0)) * 1.0,
                                                        abs=0.05)
     assert agent.report_data.wind_estimates[0] == (5.0 + T, *map(float, agent.observer.estimate))
+
+
+def test_glide_flies_the_trim_of_another_brake(sc):
+    """Vertical separation's agent side: a glide at a higher brake rebuilds the planning
+    model about that brake's 6-DOF trim (slower sink, so a longer flight to the same
+    point), the NMPC and the correction about it too; a glide back restores the first
+    model exactly; bad brakes and a glide before any point are refused."""
+    from paraswarm.models.kinematic import KinematicModel
+
+    agent, _ = _assigned_agent(sc, sc.settings)
+    trim = agent.spec.trim_brake
+    first = agent.ref
+    reply = agent.glide(GlideRequest(agent=0, t=0.0, brake=trim + 0.25))
+    expected = KinematicModel.from_trim(None, sc.wind.speed, trim + 0.25, sc.vehicle.turn_fraction)
+    assert reply.success and agent.spec.trim_brake == trim + 0.25
+    assert agent.model.v_d == pytest.approx(expected.v_d) and agent.model.v_d < first.problem.model.v_d
+    assert agent.nmpc.trim_brake == trim + 0.25 and agent.correction is not None
+    assert reply.trajectory.duration > first.trajectory.duration + 5.0
+    np.testing.assert_allclose(reply.trajectory.state(reply.trajectory.t_final)[0, :2], agent.point, atol=1.0)
+    agent.glide(GlideRequest(agent=0, t=0.0, brake=trim))
+    assert agent.model.v_d == first.problem.model.v_d
+    with pytest.raises(ValueError, match="brake"):
+        agent.glide(GlideRequest(agent=0, t=0.0, brake=1.0))
+    with pytest.raises(ValueError, match="no landing point"):
+        Agent(_spec(sc)).glide(GlideRequest(agent=0, t=0.0, brake=trim))

@@ -69,8 +69,9 @@ class InitialPlan:
 
     @property
     def steps_needed(self) -> list[str]:
-        """The escalation steps that changed the plan (``joint``, ``reallocation``), in
-        order of first use; empty when the sequential passes sufficed."""
+        """The escalation steps that changed the plan (``joint``, ``prioritized``,
+        ``reallocation``, ``vertical``), in order of first use; empty when the
+        sequential passes sufficed."""
         out: list[str] = []
         for e in self.escalation:
             if e.get("adopted") and e["step"] not in out:
