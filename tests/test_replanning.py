@@ -479,3 +479,37 @@ def test_separation_shortfall_is_in_metres_for_both_forms(form):
         assert got == pytest.approx(expected, rel=1e-6)
     else:
         assert expected - 1e-6 <= got <= float(np.max(demand)) + 1e-6
+
+
+def test_independent_groups_replan_in_waves_with_the_sequential_answer():
+    """Two conflicting pairs 5 km apart are independent groups: each wave poses one
+    sub-problem of each (a batch of two), no sub-problem sees the other group, and the
+    result equals the one-by-one pass."""
+    def trajs():
+        return [straight((x, y, 800.0), (10.0, 0.0, -5.0), 60.0) for x in (0.0, 5000.0) for y in (0.0, 30.0)]
+
+    def run(batched):
+        tr, costs, waves, seen = trajs(), [0.1, 0.2, 0.3, 0.4], [], []
+
+        def solve_one(b, obstacles, pass_index):
+            seen.append((b, tuple(obstacles)))
+            old = tr[b]
+            shift = [0.0, 300.0 * (b % 2 * 2 - 1), 0.0, 0.0]
+            moved = KinematicTrajectory(old.t0, old.duration, old.nodes + shift, old.controls, old.basis)
+            rec = ReplanRecord(b, pass_index, obstacles, True, "ok", 1, 0.0, costs[b], costs[b] + 0.1, False)
+            return rec, moved, costs[b] + 0.1
+
+        def solve_batch(jobs):
+            waves.append([j[0] for j in jobs])
+            return [solve_one(*j) for j in jobs]
+
+        res = replan_passes(tr, costs, ReplanSettings(d_s=50.0), solve_one,
+                            solve_batch=solve_batch if batched else None)
+        return tr, res, waves, seen
+
+    tr_b, res_b, waves, seen = run(True)
+    tr_s, res_s, _, _ = run(False)
+    assert res_b.conflicts_after.clean and res_b.replanned == [0, 2] and waves == [[0, 2]]
+    assert all(set(obs) <= ({0, 1} if b < 2 else {2, 3}) for b, obs in seen)
+    for a, b in zip(tr_b, tr_s):
+        np.testing.assert_array_equal(a.nodes, b.nodes)
