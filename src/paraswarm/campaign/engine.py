@@ -35,8 +35,9 @@ from .spec import CampaignSpec, RunSpec
 
 __all__ = ["CampaignInterrupted", "CampaignResult", "ResultStore", "run_campaign"]
 
-_STR = {"run_id", "scenario", "variant", "status", "error"}
-_INT = {"seed", "attempts", "n_parafoils", "separation_violations", "solver_failures", "late_solves", "parafoil"}
+_STR = {"run_id", "scenario", "variant", "status", "error", "escalation_steps"}
+_INT = {"seed", "attempts", "n_parafoils", "separation_violations", "solver_failures", "late_solves", "parafoil",
+        "plan_pairs_within_ds"}
 
 
 def _schema(columns) -> pa.Schema:

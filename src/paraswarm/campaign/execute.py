@@ -12,6 +12,7 @@ import traceback
 import numpy as np
 
 from ..loop.coordinated import fly
+from ..planning.conflicts import detect_conflicts
 from ..report.run import run_summary
 from ..scenario import loads_scenario
 from ..settings import Settings
@@ -27,6 +28,7 @@ TIMING_KEYS = ("pricing", "allocation", "replanning_max", "guidance_max", "nmpc_
 RUN_COLUMNS = ("run_id", "scenario", "variant", "seed", "status", "error", "attempts", "n_parafoils",
                "max_landing_error_m", "mean_landing_error_m", "min_separation_m", "separation_violations",
                "solver_failures", "late_solves", "flight_time_s", "wall_time_s", "real_time_factor", "d_s",
+               "plan_min_separation_m", "plan_pairs_within_ds", "escalation_steps",
                *(f"timing_{k}_s" for k in TIMING_KEYS))
 
 #: Columns of ``landings/``: one row per landing. ``x`` is along the known wind, so the
@@ -43,6 +45,8 @@ def _num(v) -> float:
 def _rows(spec: RunSpec, res, sc) -> tuple[dict, list[dict]]:
     s = run_summary(res, sc)
     ts = s["timing_s"]
+    # the t0 plan flown from, on the dense 0.1 s clock at the true 3-D distance
+    plan = detect_conflicts(res.plan.final, res.d_s, 0.1) if res.plan is not None else None
     run = {"run_id": spec.run_id, "scenario": spec.scenario, "variant": spec.variant, "seed": spec.seed,
            "status": "ok" if res.complete else "interrupted", "error": "", "n_parafoils": len(res.flown),
            "max_landing_error_m": _num(s["max_landing_error_m"]),
@@ -51,6 +55,9 @@ def _rows(spec: RunSpec, res, sc) -> tuple[dict, list[dict]]:
            "solver_failures": int(s["solver_failures"]), "late_solves": int(s["late_solves"]),
            "flight_time_s": _num(s["flight_time_s"]), "wall_time_s": _num(s["wall_time_s"]),
            "real_time_factor": _num(s["real_time_factor"]), "d_s": float(res.d_s),
+           "plan_min_separation_m": _num(plan.min_separation_m) if plan is not None else math.nan,
+           "plan_pairs_within_ds": len(plan.conflicts) if plan is not None else 0,
+           "escalation_steps": ",".join(res.plan.steps_needed) if res.plan is not None else "",
            **{f"timing_{k}_s": _num(ts.get(k)) for k in TIMING_KEYS}}
     landings = []
     pts = res.assigned_points
@@ -69,7 +76,7 @@ def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
     row = {c: math.nan for c in RUN_COLUMNS}
     row.update(run_id=spec.run_id, scenario=spec.scenario, variant=spec.variant, seed=spec.seed, status="failed",
                error=error, n_parafoils=0, separation_violations=0, solver_failures=0, late_solves=0,
-               attempts=attempts)
+               attempts=attempts, plan_pairs_within_ds=0, escalation_steps="")
     return row
 
 
