@@ -143,7 +143,7 @@ class LandingSettings:
     avoidance_recovery_mps2: float = setting(0.5, "a pair closer than demanded is asked to open by at most "
                                                   "a t^2 / 2 after t seconds, with this a (beyond the paper)",
                                              "m/s^2")
-    vertical_closure_mps: float = setting(2.0, "a planned vertical separation is trusted to shrink at this rate "
+    vertical_closure_mps: float = setting(0.0, "a planned vertical separation is trusted to shrink at this rate "
                                                "from the plan's time (the vehicle sinks faster in turns)", "m/s")
     vertical_closure_max_m: float = setting(30.0, "by at most this much in all (0: planned vertical separation "
                                                   "is trusted as planned)", "m")
