@@ -110,3 +110,43 @@ def test_a_seed_flies_the_same_flight_whatever_flew_before(sc):
     again = fly_single(sc, 1, 7, Settings())
     np.testing.assert_array_equal(first.touchdown, again.touchdown)
     assert first.nmpc_times_s and len(first.nmpc_times_s) == len(again.nmpc_times_s)
+
+
+@pytest.mark.slow
+def test_the_nmpc_knows_its_neighbours_from_the_first_control_period(sc, monkeypatch):
+    """At release (t = 0) every agent's first control request already carries the
+    others within run.neighbour_radius_m (the NMPC's separation term acts from the
+    first period), with their measured positions and ground velocities."""
+    import paraswarm.loop.coordinated as loop
+
+    seen = []
+    real = loop.make_transport
+
+    def spy(*args, **kw):
+        tp = real(*args, **kw)
+        inner = tp.map
+
+        def map_(calls):
+            seen.extend(c for c in calls if c[1] == "control")
+            return inner(calls)
+
+        tp.map = map_
+        return tp
+
+    def stop(t, airborne, info):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(loop, "make_transport", spy)
+    fly(sc, 1, sc.settings.replace(run={"verify_pricing": False}), progress=stop)
+    first = [msg for _, _, msg in seen if msg.t == 0.0]
+    assert len(first) == sc.n
+    x = sc.initial_states()
+    radius = sc.settings.run.neighbour_radius_m
+    for a, (_, _, msg) in enumerate(seen[:sc.n]):
+        d = np.linalg.norm(x[:, :3] - x[a, :3], axis=1)
+        expected = int(np.sum((d < radius) & (np.arange(sc.n) != a)))
+        got = 0 if msg.neighbours is None else len(msg.neighbours)
+        assert got == expected and expected >= 1
+        if got:
+            assert np.min(np.linalg.norm(msg.neighbours[:, :3] - x[a, :3], axis=1)) == pytest.approx(
+                float(np.min(d[d > 0])))
