@@ -612,8 +612,13 @@ def run_cmd(scenario: str, out: Path, seed, jobs, address, only, no_correction: 
                if err is not None else f"{sc.name}: no parafoil landed")
     build = summary["timing_s"].get("codegen_build") or 0.0
     if build > 1.0:
-        click.echo(f"(this run generated and compiled its C code once, {build:.0f} s of its "
-                   f"{summary['wall_time_s']:.0f} s; cached in {cache_dir()} for the next runs)")
+        click.echo(f"(this run waited {build:.0f} s of its {summary['wall_time_s']:.0f} s for its C code; "
+                   f"cached in {cache_dir()} for the next runs)")
+    from .codegen import pending_builds
+
+    if pending_builds():
+        click.echo(f"({pending_builds()} C builds continue in the background into {cache_dir()}; until they "
+                   "finish, runs fly those functions interpreted: same results, slower)")
     click.echo(f"wrote {out}/: " + ", ".join(summary["files"]))
     if interrupted:
         click.echo("interrupted: the files hold the flight so far (summary complete = false)", err=True)

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import math
+import os
 import traceback
 
 import numpy as np
@@ -90,6 +91,9 @@ def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
         and :data:`LANDING_COLUMNS`; a run that raised every time has ``status =
         "failed"``, its last error (one line, with the exception's type) and no landings.
     """
+    # A campaign's runs wait for their C code rather than fly interpreted while it builds:
+    # an interpreted NMPC on busy workers can hit nmpc.max_time_s and change the flight.
+    os.environ.setdefault("PARASWARM_CODEGEN_WAIT", "1")
     error = ""
     for attempt in range(1, attempts + 1):
         try:

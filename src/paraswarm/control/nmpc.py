@@ -153,8 +153,9 @@ class NMPCTracker:
         w = ca.SX.sym("w", 3)
         xk = rk4_steps(f, x, u, w, pv, self.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
         step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
-        self._step = Evaluator(compiled(step_sx))
-        self._step_w = Evaluator(compiled(ca.Function("nmpc_step_w", [x, u, w], [xk, ca.jacobian(xk, w)])))
+        self._step = Evaluator(compiled(step_sx, background=True))
+        self._step_w = Evaluator(compiled(ca.Function("nmpc_step_w", [x, u, w], [xk, ca.jacobian(xk, w)]),
+                                          background=True))
         # One interval and its Jacobians; the horizon's sensitivities are chained from
         # these (a fully unrolled scalar horizon is too large for the C compiler).
         step_jac_sx = ca.Function("nmpc_step_jac", [x, u, w], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
@@ -177,8 +178,9 @@ class NMPCTracker:
             xv = step_sx(xv, Um[2 * l:2 * l + 2], wm[:, l])
             Pv.append(xv[sel])
         horizon = ca.Function("nmpc_horizon", [x0m, Um, wm], [ca.vertcat(*P), ca.vertcat(*dP)])
-        self._horizon = Evaluator(compiled(horizon))
-        self._horizon_value = Evaluator(compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)])))
+        self._horizon = Evaluator(compiled(horizon, background=True))
+        self._horizon_value = Evaluator(compiled(ca.Function("nmpc_horizon_value", [x0m, Um, wm], [ca.vertcat(*Pv)]),
+                                                       background=True))
         ks = kinematic_speeds(self.params, self.trim_brake)
         self._vh, self._vd = ks.v_h, ks.v_d
         q = np.array([s.q_along, s.q_cross, s.q_alt, s.q_psi, s.q_energy])

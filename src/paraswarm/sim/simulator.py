@@ -71,7 +71,7 @@ def rk4_window_function(substeps: int) -> ca.Function:
     """One wind window: ``substeps`` RK4 steps of size ``h`` with held control and wind.
 
     Signature ``(x[12], u_lr[2], wind[3], p, h) -> x_next[12]``; compiled to C when a
-    compiler is available (see :mod:`paraswarm.codegen`).
+    compiler is available, in the background on a cache miss (see :mod:`paraswarm.codegen`).
     """
     f = dynamics_functions().f_lr
     x = ca.SX.sym("x", N_STATE)
@@ -81,7 +81,7 @@ def rk4_window_function(substeps: int) -> ca.Function:
     h = ca.SX.sym("h")
     xk = rk4_steps(f, x, u, w, p, h, substeps)
     fun = ca.Function(f"paraswarm_rk4_window_{substeps}", [x, u, w, p, h], [xk])
-    return compiled(fun)
+    return compiled(fun, background=True)
 
 
 @lru_cache(maxsize=1)
@@ -90,7 +90,7 @@ def _airspeed_function() -> ca.Function:
     w = ca.SX.sym("w", 3)
     p = ca.SX.sym("p", len(PARAM_NAMES))
     V = sixdof_terms(x, 0.0, 0.0, w, p)["V"]
-    return compiled(ca.Function("paraswarm_airspeed", [x, w, p], [V]))
+    return compiled(ca.Function("paraswarm_airspeed", [x, w, p], [V]), background=True)
 
 
 @dataclass
