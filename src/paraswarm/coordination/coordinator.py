@@ -498,13 +498,18 @@ class Coordinator:
     def _reallocate(self, cluster: list[int], agents: list[int], t: float, states: dict, cost_matrix,
                     row: dict) -> dict:
         """Step (2): exchange the cluster's landing points (fewer crossing approaches at
-        a priced cost), plan to them (eq. 21) and replan the cluster (eq. 22-25)."""
+        a priced cost), plan to them (eq. 21) and replan the cluster (eq. 22-25).
+        Adopted when it moves the cluster's closest conflict farther apart; otherwise
+        every member gets its point and its plan back."""
         rp = self.replan
+        idx = {agents.index(a) for a in cluster}
+        before = self._closest(self._conflicts(agents, t), idx)
+        saved = {a: (self.solutions[a], self.assignment[a]) for a in cluster}
         ks = [self.assignment[a] for a in cluster]
         cost = np.asarray(cost_matrix)[np.ix_([row[a] for a in cluster], ks)]
         perm, info = reallocate(cost, [states[a][:2] for a in cluster], self.points[ks],
                                 list(range(len(cluster))), rp.crossing_penalty, rp.reallocation_exhaustive)
-        info["adopted"] = bool(info["changed"])
+        info["adopted"] = False
         if not info["changed"]:
             return info
         new_k = {a: ks[perm[m]] for m, a in enumerate(cluster)}
@@ -520,6 +525,17 @@ class Coordinator:
                          points=[int(new_k[a]) + 1 for a in cluster])
         info["points"] = [int(new_k[a]) + 1 for a in cluster]
         self._replan(agents, t, set(cluster))
+        info["adopted"] = self._closest(self._conflicts(agents, t), idx) > before
+        if not info["adopted"]:
+            self.transport.map([(a, "assign", LandingPointMsg(agent=a, k=int(k), point=tuple(self.points[k])))
+                                for a, (_, k) in saved.items()])
+            for a, (sol, k) in saved.items():
+                self.assignment[a] = int(k)
+                self._take(self.transport.call(a, "impose", TrajectoryMsg(
+                    agent=a, t=t, kind="imposed", solution=sol, success=True, status="restored",
+                    solve_time_s=0.0)))
+            self.events.emit("reallocation", t, agents=[a + 1 for a in cluster],
+                             points=[int(k) + 1 for _, k in saved.values()], restored=True)
         return info
 
     # ------------------------------------------------------------------ each guidance round
