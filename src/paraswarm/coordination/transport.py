@@ -91,6 +91,52 @@ class InProcessTransport(Transport):
         return out
 
 
+def _run_batch(agents: dict, batch: list) -> list:
+    """A worker's replies to a batch: ``("ok", reply)`` or ``("error", message, traceback)``."""
+    replies = []
+    for agent, method, msg in batch:
+        try:
+            replies.append(("ok", _dispatch(agents, agent, method, msg)))
+        except Exception as exc:
+            replies.append(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+    return replies
+
+
+class _WorkerTransport(Transport):
+    """Agents spread over workers, agent ``i`` on worker ``i mod workers``; a batch is
+    split by worker, every worker's part is sent before any reply is read."""
+
+    _home: dict[int, int]
+
+    def _send(self, w: int, batch: list):
+        """Start worker ``w`` on ``batch``; returns what :meth:`_receive` takes."""
+        raise NotImplementedError
+
+    def _receive(self, w: int, handle) -> list:
+        """Worker ``w``'s replies (:func:`_run_batch`) to the batch ``handle`` stands for."""
+        raise NotImplementedError
+
+    def map(self, calls):
+        batches: dict[int, list] = {}
+        slots: dict[int, list[int]] = {}
+        for k, (agent, method, msg) in enumerate(calls):
+            w = self._home[agent]
+            batches.setdefault(w, []).append((agent, method, msg))
+            slots.setdefault(w, []).append(k)
+        handles = {w: self._send(w, batch) for w, batch in batches.items()}
+        out = [None] * len(calls)
+        errors = []
+        for w, handle in handles.items():
+            for k, reply in zip(slots[w], self._receive(w, handle)):
+                if reply[0] == "ok":
+                    out[k] = reply[1]
+                else:
+                    errors.append(AgentError(calls[k][0], calls[k][1], reply[1], reply[2]))
+        if errors:
+            raise errors[0]
+        return out
+
+
 def _worker_main(conn, specs: list[AgentSpec]) -> None:  # pragma: no cover - runs in the worker
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the coordinator's to handle
     try:
@@ -106,16 +152,10 @@ def _worker_main(conn, specs: list[AgentSpec]) -> None:  # pragma: no cover - ru
             return
         if batch is None:
             return
-        replies = []
-        for agent, method, msg in batch:
-            try:
-                replies.append(("ok", _dispatch(agents, agent, method, msg)))
-            except Exception as exc:
-                replies.append(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
-        conn.send(replies)
+        conn.send(_run_batch(agents, batch))
 
 
-class MultiProcessTransport(Transport):
+class MultiProcessTransport(_WorkerTransport):
     """Agents hosted by long-lived worker processes (``spawn``ed: CasADi and IPOPT are
     not fork-safe), agent ``i`` on worker ``i mod workers``.
 
@@ -159,26 +199,11 @@ class MultiProcessTransport(Transport):
             code = self._procs[w].exitcode
             raise RuntimeError(f"agent worker {w} exited during {what} (exit code {code})") from exc
 
-    def map(self, calls):
-        batches: dict[int, list] = {}
-        slots: dict[int, list[int]] = {}
-        for k, (agent, method, msg) in enumerate(calls):
-            w = self._home[agent]
-            batches.setdefault(w, []).append((agent, method, msg))
-            slots.setdefault(w, []).append(k)
-        for w, batch in batches.items():  # every worker starts before any reply is read
-            self._conns[w].send(batch)
-        out = [None] * len(calls)
-        errors = []
-        for w in batches:
-            for k, reply in zip(slots[w], self._recv(w, "a request")):
-                if reply[0] == "ok":
-                    out[k] = reply[1]
-                else:
-                    errors.append(AgentError(calls[k][0], calls[k][1], reply[1], reply[2]))
-        if errors:
-            raise errors[0]
-        return out
+    def _send(self, w: int, batch: list):
+        self._conns[w].send(batch)
+
+    def _receive(self, w: int, handle) -> list:
+        return self._recv(w, "a request")
 
     def close(self) -> None:
         for c in self._conns:
@@ -205,18 +230,11 @@ class _AgentHost:
         return True
 
     def run(self, batch: list) -> list:
-        replies = []
-        for agent, method, msg in batch:
-            try:
-                replies.append(("ok", _dispatch(self.agents, agent, method, msg)))
-            except Exception as exc:
-                replies.append(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
-        return replies
+        return _run_batch(self.agents, batch)
 
 
-class RayTransport(Transport):
-    """Agents hosted by long-lived Ray actors, agent ``i`` on actor ``i mod workers``
-    (the same batching as :class:`MultiProcessTransport`).
+class RayTransport(_WorkerTransport):
+    """Agents hosted by long-lived Ray actors, agent ``i`` on actor ``i mod workers``.
 
     Uses the Ray already started in this process; otherwise joins the cluster at
     ``address`` (``ray.init(address=...)``), or starts a local Ray, and shuts down on
@@ -259,25 +277,11 @@ class RayTransport(Transport):
             raise AgentError(0, "start-up", f"{type(exc).__name__}: {exc}") from exc
         self.setup_time_s = time.perf_counter() - t0
 
-    def map(self, calls):
-        batches: dict[int, list] = {}
-        slots: dict[int, list[int]] = {}
-        for k, (agent, method, msg) in enumerate(calls):
-            w = self._home[agent]
-            batches.setdefault(w, []).append((agent, method, msg))
-            slots.setdefault(w, []).append(k)
-        refs = {w: self._actors[w].run.remote(batch) for w, batch in batches.items()}
-        out = [None] * len(calls)
-        errors = []
-        for w, ref in refs.items():
-            for k, reply in zip(slots[w], self._ray.get(ref)):
-                if reply[0] == "ok":
-                    out[k] = reply[1]
-                else:
-                    errors.append(AgentError(calls[k][0], calls[k][1], reply[1], reply[2]))
-        if errors:
-            raise errors[0]
-        return out
+    def _send(self, w: int, batch: list):
+        return self._actors[w].run.remote(batch)
+
+    def _receive(self, w: int, handle) -> list:
+        return self._ray.get(handle)
 
     def close(self) -> None:
         for a in getattr(self, "_actors", []):
