@@ -111,9 +111,9 @@ def test_escalation_takes_the_paper_plan_out_of_d_s(sc):
         snapshots = []
         original = co._joint
 
-        def joint(cluster, agents, t):
+        def joint(cluster, agents, t, closest):
             before = {a: co.trajs[a] for a in agents}
-            info = original(cluster, agents, t)
+            info = original(cluster, agents, t, closest)
             snapshots.append((cluster, before, {a: co.trajs[a] for a in agents}))
             return info
 

@@ -353,15 +353,15 @@ class Coordinator:
                 if step == "joint" and len(cluster) > self.replan.joint_max_size:
                     continue
                 if step == "joint":
-                    info = self._joint(cluster, agents, t)
+                    info = self._joint(cluster, agents, t, before)
                 elif step == "prioritized":
-                    info = self._prioritized(cluster, agents, t)
+                    info = self._prioritized(cluster, agents, t, before)
                 elif step == "vertical":
                     if self.trim_brake is None or self.replan.stack_brake_step <= 0:
                         continue
                     info = self._vertical(cluster, agents, t, report)
                 else:
-                    info = self._reallocate(cluster, agents, t, states, cost_matrix, row)
+                    info = self._reallocate(cluster, agents, t, states, cost_matrix, row, before)
                 after = self._closest(self._conflicts(agents, t), set(cl))
                 rec = {"step": step, "cluster": [a + 1 for a in cluster], "closest_before_m": before,
                        "closest_after_m": after, "time_s": time.perf_counter() - t0, **info}
@@ -372,9 +372,15 @@ class Coordinator:
                              min_distance_m=c.min_distance_m, at_s=c.time_s, stage="unresolved after escalation")
         return out
 
-    def _joint(self, cluster: list[int], agents: list[int], t: float) -> dict:
+    def _restore(self, solutions: dict, t: float) -> None:
+        """Give each agent of ``solutions`` that plan back (an escalation step undone)."""
+        for a, sol in solutions.items():
+            self._take(self.transport.call(a, "impose", TrajectoryMsg(
+                agent=a, t=t, kind="imposed", solution=sol, success=True, status="restored", solve_time_s=0.0)))
+
+    def _joint(self, cluster: list[int], agents: list[int], t: float, before: float) -> dict:
         """Step (1): eq. 8 for ``cluster`` with the others frozen; adopted if it moves
-        the cluster's closest conflict farther apart."""
+        the cluster's closest conflict (``before``, m) farther apart."""
         rp = self.replan
         idx = [agents.index(a) for a in cluster]
         trajs = [self.trajs[a] for a in agents]
@@ -384,7 +390,6 @@ class Coordinator:
                 < rp.relevance_radius_m
         near[idx] = False
         others = [agents[b] for b in np.flatnonzero(near)]
-        before = self._closest(self._conflicts(agents, t), set(idx))
         res = plan_centralized([self.solutions[a] for a in cluster], rp.d_request, aligned=True,
                                settings=self.landing, max_time_s=rp.joint_max_time_s, clock_dt=rp.clock_dt,
                                frozen=[self.trajs[a] for a in others])
@@ -408,16 +413,15 @@ class Coordinator:
                 self.solutions[a], self.trajs[a], self.costs[a] = sol, tr, c
         return info
 
-    def _prioritized(self, cluster: list[int], agents: list[int], t: float) -> dict:
+    def _prioritized(self, cluster: list[int], agents: list[int], t: float, before: float) -> dict:
         """Step (1b): prioritized planning of ``cluster``. In eq. 23's order each member
         re-solves eq. 25 against the parafoils outside the cluster and the members
         before it only (those after it adapt to it in turn), so that no sub-problem is
         posed against plans that are about to change. Adopted when it moves the
-        cluster's closest conflict farther apart; otherwise every member gets its plan
-        back."""
+        cluster's closest conflict (``before``, m) farther apart; otherwise every member
+        gets its plan back."""
         rp = self.replan
         idx = [agents.index(a) for a in cluster]
-        before = self._closest(self._conflicts(agents, t), set(idx))
         saved = {a: self.solutions[a] for a in cluster}
         order = [agents[b] for b in replan_order(idx, [self.costs[a] for a in agents], rp.order)]
         done: set[int] = set()
@@ -445,9 +449,7 @@ class Coordinator:
                 failures += 1
         adopted = self._closest(self._conflicts(agents, t), set(idx)) > before
         if not adopted:
-            for a, sol in saved.items():
-                self._take(self.transport.call(a, "impose", TrajectoryMsg(
-                    agent=a, t=t, kind="imposed", solution=sol, success=True, status="restored", solve_time_s=0.0)))
+            self._restore(saved, t)
         return {"order": [a + 1 for a in order], "solves": solves, "failures": failures, "adopted": adopted}
 
     def _vertical(self, cluster: list[int], agents: list[int], t: float, report: ConflictReport) -> dict:
@@ -490,20 +492,17 @@ class Coordinator:
             self.transport.map([(a, "glide", GlideRequest(agent=a, t=t, brake=saved[a][1])) for a in moved])
             for a in cluster:
                 self.brakes[a] = saved[a][1]
-                self._take(self.transport.call(a, "impose", TrajectoryMsg(
-                    agent=a, t=t, kind="imposed", solution=saved[a][0], success=True, status="restored",
-                    solve_time_s=0.0)))
+            self._restore({a: saved[a][0] for a in cluster}, t)
         return {"brakes": [brake[a] for a in cluster], "moved": [a + 1 for a in moved], "adopted": adopted}
 
     def _reallocate(self, cluster: list[int], agents: list[int], t: float, states: dict, cost_matrix,
-                    row: dict) -> dict:
+                    row: dict, before: float) -> dict:
         """Step (2): exchange the cluster's landing points (fewer crossing approaches at
         a priced cost), plan to them (eq. 21) and replan the cluster (eq. 22-25).
-        Adopted when it moves the cluster's closest conflict farther apart; otherwise
-        every member gets its point and its plan back."""
+        Adopted when it moves the cluster's closest conflict (``before``, m) farther
+        apart; otherwise every member gets its point and its plan back."""
         rp = self.replan
         idx = {agents.index(a) for a in cluster}
-        before = self._closest(self._conflicts(agents, t), idx)
         saved = {a: (self.solutions[a], self.assignment[a]) for a in cluster}
         ks = [self.assignment[a] for a in cluster]
         cost = np.asarray(cost_matrix)[np.ix_([row[a] for a in cluster], ks)]
@@ -529,11 +528,9 @@ class Coordinator:
         if not info["adopted"]:
             self.transport.map([(a, "assign", LandingPointMsg(agent=a, k=int(k), point=tuple(self.points[k])))
                                 for a, (_, k) in saved.items()])
-            for a, (sol, k) in saved.items():
+            for a, (_, k) in saved.items():
                 self.assignment[a] = int(k)
-                self._take(self.transport.call(a, "impose", TrajectoryMsg(
-                    agent=a, t=t, kind="imposed", solution=sol, success=True, status="restored",
-                    solve_time_s=0.0)))
+            self._restore({a: sol for a, (sol, _) in saved.items()}, t)
             self.events.emit("reallocation", t, agents=[a + 1 for a in cluster],
                              points=[int(k) + 1 for _, k in saved.values()], restored=True)
         return info
