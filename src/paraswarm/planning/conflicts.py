@@ -254,21 +254,25 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
     return np.c_[I[first], J[first]], d_min[first], t[tick[first]]
 
 
-def _min_separation(trajectories, radius, dt, t_start, found, closure=(0.0, 0.0)) -> tuple[float, tuple[int, int] | None, float]:
+def _min_separation(trajectories, radius, dt, t_start, found, closure=(0.0, 0.0)
+                    ) -> tuple[float, tuple[int, int] | None, float]:
     """The smallest airborne distance of any pair, its pair and time, exactly: from the
     pairs already ``found`` within ``radius`` if there are any, else widening the radius."""
     pairs, dist, tm = found
-    r = radius
-    while pairs.size == 0:
+    none = (float("inf"), None, float("nan"))
+    if pairs.size == 0:
         t, pos = _positions(trajectories, dt, t_start)
         if t.size == 0:
-            return float("inf"), None, float("nan")
+            return none
         with np.errstate(invalid="ignore"):
             span = np.nanmax(pos.reshape(-1, 3), axis=0) - np.nanmin(pos.reshape(-1, 3), axis=0)
         if not np.all(np.isfinite(span)):
-            return float("inf"), None, float("nan")
-        if r > float(np.linalg.norm(span)):  # every simultaneous pair would have been found
-            return float("inf"), None, float("nan")
+            return none
+        diameter = float(np.linalg.norm(span))
+    r = radius
+    while pairs.size == 0:
+        if r > diameter:  # every simultaneous pair would have been found
+            return none
         r *= 2.0
         pairs, dist, tm = close_pairs(trajectories, r, dt, t_start, vertical_closure=closure)
     k = int(np.lexsort((tm, pairs[:, 1], pairs[:, 0], dist))[0])  # the first pair, as row-major order
