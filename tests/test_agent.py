@@ -127,7 +127,7 @@ def test_a_failed_guidance_solve_keeps_the_reference_and_is_reported(sc, monkeyp
     def flaky(self, problem, *args, **kw):
         sol = orig(self, problem, *args, **kw)
         if abs(problem.t0 - 30.0) < 1e-9 and self.n_obstacles == 0:
-            return dataclasses.replace(sol, success=False, status="Injected_Failure")
+            return dataclasses.replace(sol, success=False, converged=False, status="Injected_Failure")
         return sol
 
     monkeypatch.setattr(landing.LandingOCP, "solve", flaky)

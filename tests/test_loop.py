@@ -74,6 +74,43 @@ def test_interrupted_run_keeps_what_it_has(sc, tmp_path):
 
 
 @pytest.mark.slow
+def test_an_agent_that_raises_in_flight_is_reported_and_the_run_completes(sc, monkeypatch):
+    """Exceptions injected into agent 4's NMPC at t = 5 and 6 s and into agent 1's
+    guidance at t = 10 s: each is an ``agent_error`` event, agent 4 flies the command in
+    force through those periods, agent 1 keeps its reference, both land, and the
+    summary counts three."""
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.report.run import run_summary
+
+    control, guidance = Agent.control, Agent.guidance
+
+    def bad_control(self, req):
+        if self.id == 3 and req.t in (5.0, 6.0):
+            raise RuntimeError("injected control fault")
+        return control(self, req)
+
+    def bad_guidance(self, req):
+        if self.id == 0 and req.t == 10.0:
+            raise FloatingPointError("injected guidance fault")
+        return guidance(self, req)
+
+    monkeypatch.setattr(Agent, "control", bad_control)
+    monkeypatch.setattr(Agent, "guidance", bad_guidance)
+    r = fly(sc, 4, Settings().replace(run={"verify_pricing": False}), only=(0, 3))
+    errs = [e for e in r.events if e["type"] == "agent_error"]
+    assert [(e["t"], e["agent"], e["method"]) for e in errs] == [(5.0, 4, "control"), (6.0, 4, "control"),
+                                                                  (10.0, 1, "guidance")]
+    assert "injected control fault" in errs[0]["error"] and "injected guidance fault" in errs[2]["error"]
+    assert r.complete and np.all(np.isfinite(r.touchdown_time_s))
+    # agent 4's command over [5, 7] s is the one in force from t = 4 s
+    t, _, u, _ = r.sim.log.arrays()
+    k = 1  # agent 4 is the second flown vehicle
+    at = {float(round(v, 6)): i for i, v in enumerate(t)}
+    assert at and np.array_equal(u[at[5.0], k], u[at[4.5], k]) and np.array_equal(u[at[6.5], k], u[at[4.5], k])
+    assert run_summary(r, sc)["agent_errors"] == 3
+
+
+@pytest.mark.slow
 def test_multiprocess_loop_flies_the_in_process_flight(sc):
     """Agents in two worker processes fly exactly the flight of agents in this process
     (to the bit: no solver state is shared between agents or carried over from the
@@ -126,9 +163,9 @@ def test_the_nmpc_knows_its_neighbours_from_the_first_control_period(sc, monkeyp
         tp = real(*args, **kw)
         inner = tp.map
 
-        def map_(calls):
+        def map_(calls, **kw):
             seen.extend(c for c in calls if c[1] == "control")
-            return inner(calls)
+            return inner(calls, **kw)
 
         tp.map = map_
         return tp

@@ -286,3 +286,58 @@ def test_nmpc_settings_reject_bad_values(kw):
 def test_nmpc_tracker_rejects_bad_scenario_values(kw):
     with pytest.raises(ValueError, match=f"NMPCTracker: {next(iter(kw))}"):
         NMPCTracker(NMPCSettings(), **kw)
+
+
+#: A vehicle 1 s after release into moderate turbulence in a 6 m/s wind: nose 74 deg
+#: down at 39 m/s (the paper's parafoil 5 released on such a day).
+_DIVE = np.array([88.89, -657.92, 1303.03, -0.2572, -1.2969, 0.5064, 39.262, -0.0661, -0.3992, 0.01455, -1.1277,
+                  0.02775])
+
+
+def test_a_prediction_whose_rk4_step_diverges_is_integrated_at_a_finer_step():
+    """From the dive the interval's four RK4 steps leave their stability region (the state
+    goes non-finite); :meth:`predict` then integrates at a tenth of the step and agrees
+    with a high-accuracy integration of the same model."""
+    from scipy.integrate import solve_ivp
+
+    from paraswarm.models.sixdof import dynamics_functions
+
+    nm = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(6.0, 0.0, 0.0))
+    u = np.array([1.0, 0.0])
+    assert not np.all(np.isfinite(np.asarray(nm._step(_DIVE, u, nm.wind)).ravel()))
+    f = dynamics_functions().f_sa
+    p = ParafoilParams().to_vector()
+    ref = solve_ivp(lambda t, x: np.asarray(f(x, u, nm.wind, p)).ravel(), (0.0, 1.0), _DIVE, rtol=1e-10,
+                    atol=1e-10, method="DOP853").y[:, -1]
+    got = nm.predict(_DIVE, u)
+    np.testing.assert_allclose(got[:3], ref[:3], atol=0.05)
+    np.testing.assert_allclose(got[6:9], ref[6:9], atol=0.05)
+
+
+@pytest.mark.parametrize("bad", ["start", "reference"])
+def test_a_non_finite_start_or_reference_is_a_reported_failure_not_an_exception(x_trim, bad):
+    """A NaN start or reference (a diverged prediction upstream) returns a failed solve
+    with the trim command, never a QP built with NaN bounds."""
+    nm = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(3.0, 0.0, 0.0))
+    N = nm.settings.horizon
+    x0 = x_trim.copy()
+    ref = np.tile([x0[0], x0[1], x0[2], x0[5]], (N, 1)) + np.outer(np.arange(1, N + 1), [16.0, 0.0, -10.0, 0.0])
+    if bad == "start":
+        x0[4] = np.nan
+    else:
+        ref[3, 0] = np.nan
+    res = nm.solve(x0, ref, np.zeros(N))
+    assert not res.success and res.status == "non_finite_input"
+    assert np.all(np.isfinite(res.u)) and np.allclose(res.u[:, 0], 0.25) and np.allclose(res.u[:, 1], 0.0)
+
+
+def test_a_horizon_that_diverges_from_its_start_is_a_reported_failure(x_trim):
+    """From the dive, the horizon's rollouts at the interval's RK4 step diverge: the solve
+    reports it and returns the shifted previous solution, finite, within eq. 30."""
+    nm = NMPCTracker(NMPCSettings(), trim_brake=0.25, wind=(6.0, 0.0, 0.0))
+    N = nm.settings.horizon
+    x0 = _DIVE
+    ref = np.tile([x0[0], x0[1], x0[2], x0[5]], (N, 1)) + np.outer(np.arange(1, N + 1), [20.0, 0.0, -10.0, 0.0])
+    res = nm.solve(x0, ref, np.zeros(N))
+    assert not res.success and res.status == "non_finite_prediction"
+    assert np.all(np.isfinite(res.u)) and np.all(res.u[:, 0] >= 0) and np.all(np.abs(res.u).sum(axis=1) <= 1 + 1e-12)

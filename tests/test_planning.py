@@ -12,6 +12,7 @@ from paraswarm.models import KinematicModel
 from paraswarm.planning.allocation import AllocationError, assignment_cost
 from paraswarm.planning.collocation import radau_basis
 from paraswarm.planning.landing import LandingOCP, LandingProblem, LandingSettings
+from paraswarm.planning.plan import solve_assigned
 from paraswarm.planning.pricing import price_points
 from paraswarm.scenario import load_scenario
 
@@ -106,10 +107,12 @@ def test_warm_start_converges_at_once(ocp, paper_refs):
 
 
 def test_unreachable_point_returns_the_miss(ocp, km):
-    """Too far to glide: a solution still comes back, with the slack showing the miss."""
+    """Too far to glide: a converged solution still comes back, with the slack showing
+    the miss, and is no success."""
     pr = LandingProblem(x0=(0.0, -800.0, 300.0, 0.0), model=km, target=(0.0, 2000.0))
     sol = ocp.solve(pr)
-    assert sol.success and not sol.reachable and not sol.beta_ok  # the penalty saturates
+    assert sol.converged and not sol.success and sol.status == "Terminal_Miss"
+    assert not sol.reachable and not sol.beta_ok  # the penalty saturates
     assert np.hypot(*sol.terminal_miss[:2]) > 500.0  # 2.8 km away, about 0.6 km of glide
 
 
@@ -150,6 +153,40 @@ def test_prediction_is_a_better_warm_start(ocp, km, paper_refs):
     assert from_pred.success
     assert from_pred.control_energy == pytest.approx(cold.control_energy, rel=1e-5)
     assert from_pred.iterations <= cold.iterations
+
+
+def test_a_converged_solve_that_misses_is_a_failure_and_the_other_branches_are_tried(ocp, km, paper_refs):
+    """Parafoil 1 to (100, 0) on the heading branch nearest its start: IPOPT converges
+    to a plan that arrives 162 m up and 1.7 rad off (the l1 penalty makes a miss
+    feasible); that is no success, and the neighbouring branch meets every terminal
+    condition, as the three-branch solve finds."""
+    sc = load_scenario("paper")
+    x = sc.initial_states()[0]
+    pr = LandingProblem(x0=(x[0], x[1], x[2], x[5]), model=km, target=(100.0, 0.0))
+    near = ocp.solve(pr, psi_target=pr.branch_target())
+    assert near.converged and not near.success and near.status == "Terminal_Miss"
+    assert abs(near.terminal_miss[2]) > 100.0
+    best = ocp.solve_branches(pr, near)
+    assert best.success and best.converged and best.status == "Solve_Succeeded" and best.reachable
+    assert best.psi_target != near.psi_target
+    assert best.objective == pytest.approx(ocp.solve_best_branch(pr).objective, rel=1e-6)
+    assert best.objective < 1e-2 * near.objective
+    # the assigned solve (eq. 21) from parafoil 1's reference lands on the same plan
+    ref = paper_refs[0]
+    pp = price_points(ocp, ref, [(100.0, 0.0)])
+    assigned = solve_assigned(ocp, pr, ref, pp, 0)
+    assert assigned.success and assigned.objective == pytest.approx(best.objective, rel=1e-6)
+
+
+@pytest.mark.parametrize("tol_m, ok", [(200.0, True), (5.0, False)])
+def test_the_terminal_tolerance_decides_success(km, tol_m, ok):
+    """The same converged miss is a success only under a tolerance wider than it."""
+    sc = load_scenario("paper")
+    x = sc.initial_states()[0]
+    pr = LandingProblem(x0=(x[0], x[1], x[2], x[5]), model=km, target=(100.0, 0.0))
+    loose = LandingOCP(LandingSettings(terminal_tolerance_m=tol_m, terminal_tolerance_deg=180.0))
+    sol = loose.solve(pr, psi_target=pr.branch_target())
+    assert sol.converged and sol.success is ok
 
 
 # -------------------------------------------------------------------- allocation

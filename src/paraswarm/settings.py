@@ -144,7 +144,8 @@ class LandingSettings:
                                                   "a t^2 / 2 after t seconds, with this a (beyond the paper)",
                                              "m/s^2")
     vertical_closure_mps: float = setting(0.0, "a planned vertical separation is trusted to shrink at this rate "
-                                               "from the plan's time (the vehicle sinks faster in turns)", "m/s")
+                                               "from the plan's time (vertical gusts move the vehicles apart from "
+                                               "their plans' altitudes)", "m/s")
     vertical_closure_max_m: float = setting(30.0, "by at most this much in all (0: planned vertical separation "
                                                   "is trusted as planned)", "m")
     avoidance_form: str = setting("halfspace", "eq. 24 as written (ball) or its convex half-space linearisation "
@@ -156,6 +157,10 @@ class LandingSettings:
                                                   "(replan.buffer_m), per slack", "1/m")
     avoidance_buffer_slack: str = setting("row", "one buffer slack per separation row (row) or one per obstacle, "
                                                  "its deepest intrusion (obstacle)", choices=("row", "obstacle"))
+    terminal_tolerance_m: float = setting(5.0, "a converged solve whose landing point or altitude misses by more "
+                                               "is a failure and other heading branches are tried (beyond the "
+                                               "paper)", "m")
+    terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
 
     @property
     def vertical_closure(self) -> tuple[float, float]:
@@ -168,7 +173,7 @@ class LandingSettings:
         _check(self.elements >= 2, n, "elements", "be at least 2", self.elements)
         _check(1 <= self.degree <= 9, n, "degree", "lie in 1..9", self.degree)
         _positive(self, "beta", "tol", "avoidance_tol", "avoidance_window_s", "avoidance_recovery_mps2",
-                  "max_cpu_time")
+                  "max_cpu_time", "terminal_tolerance_m", "terminal_tolerance_deg")
         _check(self.max_iter >= 1, n, "max_iter", "be at least 1", self.max_iter)
         _check(self.avoidance_max_iter >= 1, n, "avoidance_max_iter", "be at least 1", self.avoidance_max_iter)
         _check(self.avoidance_checks_per_element >= 1, n, "avoidance_checks_per_element", "be at least 1",
@@ -346,6 +351,9 @@ class GuidanceSettings:
                                          "speed, among others (tapers to 0 from phases.reserve_full_m to "
                                          "phases.terminal_m)")
     range_reserve_alone: float = setting(0.0, "the same reserve for a parafoil flown alone")
+    headwind_margin_sigma: float = setting(0.0, "every plan is made in the mean wind strengthened along itself "
+                                                "by this many sigma_u at the vehicle's height, tapered as "
+                                                "range_reserve (0: off)")
     close_altitude: bool = setting(True, "spread a re-plan's terminal altitude miss over the NMPC's reference, "
                                          "so its glide-path term brakes or releases for it")
     altitude_sync: bool = setting(True, "sample the NMPC's reference where its altitude equals the vehicle's "
@@ -354,6 +362,7 @@ class GuidanceSettings:
     def __post_init__(self):
         n = "GuidanceSettings"
         _positive(self, "terminal_period_s", "terminal_turn_factor")
+        _nonneg(self, "headwind_margin_sigma")
         for name in ("range_reserve", "range_reserve_alone"):
             v = getattr(self, name)
             _check(0.0 <= v < 1.0, n, name, "lie in [0, 1)", v)

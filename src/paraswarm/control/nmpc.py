@@ -38,6 +38,8 @@ from ..models.trim import kinematic_speeds, turn_rate_curve
 from ..settings import NMPCSettings
 
 _PSI = STATE_NAMES.index("psi")
+#: The fallback prediction's step is the interval's RK4 step divided by this.
+FINE_FACTOR = 10
 
 __all__ = ["NMPCSettings", "NMPCResult", "NMPCTracker", "SolveContext", "TurnRateMap"]
 
@@ -154,6 +156,11 @@ class NMPCTracker:
         xk = rk4_steps(f, x, u, w, pv, self.period_s / s.substeps, s.substeps)  # one interval (eq. 28)
         step_sx = ca.Function("nmpc_step", [x, u, w], [xk])
         self._step = Evaluator(compiled(step_sx, background=True))
+        # The same interval at a tenth of the step (interpreted): where a state far from
+        # trim (a release transient, a violent gust) puts the RK4 step of eq. 28 outside
+        # its stability region, the one-period prediction is taken from this one.
+        self._step_fine = ca.Function("nmpc_step_fine", [x, u, w], [
+            rk4_steps(f, x, u, w, pv, self.period_s / (FINE_FACTOR * s.substeps), FINE_FACTOR * s.substeps)])
         self._step_w = Evaluator(compiled(ca.Function("nmpc_step_w", [x, u, w], [xk, ca.jacobian(xk, w)]),
                                           background=True))
         # One interval and its Jacobians; the horizon's sensitivities are chained from
@@ -204,7 +211,11 @@ class NMPCTracker:
         """The nominal model's state one period after ``x`` under ``u_sa`` (eq. 28), in
         the known wind or in ``wind`` (ground frame, m/s)."""
         w = self.wind if wind is None else np.asarray(wind, dtype=float)
-        return np.asarray(self._step(np.asarray(x, dtype=float), u_sa, w)).ravel()
+        x = np.asarray(x, dtype=float)
+        out = np.asarray(self._step(x, u_sa, w)).ravel()
+        if not np.all(np.isfinite(out)):  # the step diverged: integrate at the fine step
+            out = np.asarray(self._step_fine(x, u_sa, w)).ravel()
+        return out
 
     def explained_wind(self, x_prev, u_sa, x_now, wind=None, axes: int = 3) -> np.ndarray:
         """The constant wind over the last interval that best explains a measurement.
@@ -235,6 +246,8 @@ class NMPCTracker:
         idx = POSITION + BODY_VELOCITY
         r = np.asarray(x_now, dtype=float)[idx] - np.asarray(xk).ravel()[idx]
         J = np.asarray(Jw)[idx, :axes]
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+            return w  # the interval's step diverged (far from trim): nothing is explained
         w[:axes] += np.linalg.lstsq(J, r, rcond=None)[0]
         return w
 
@@ -272,6 +285,8 @@ class NMPCTracker:
         N = s.horizon
         t0 = time.perf_counter()
         ref = np.array(ref_states, dtype=float).reshape(N, 4)
+        if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(ref)) and np.all(np.isfinite(ref_rates))):
+            return self._failed("non_finite_input", 0, t0, np.nan)
         # Heading branch: move the reference by 2 pi k next to the vehicle's heading.
         ref[:, 3] += 2 * math.pi * np.round((x0[_PSI] - ref[0, 3]) / (2 * math.pi))
         uref = self.control_reference(ref_rates)
@@ -283,6 +298,10 @@ class NMPCTracker:
         r, J = self._residuals(ctx, x0, U, ref, uref, W)
         cost = float(r @ r)
         status, ok, it = "max_iter", True, 0
+        if not (np.isfinite(cost) and np.all(np.isfinite(J))):
+            # The horizon's RK4 steps diverge from this start (far from trim): no
+            # Gauss-Newton step can be taken; the shifted previous solution is flown.
+            return self._failed("non_finite_prediction", 0, t0, cost, uref)
         for it in range(1, s.max_iter + 1):
             H = J.T @ J + 1e-8 * np.eye(2 * N)
             g = J.T @ r
@@ -295,6 +314,8 @@ class NMPCTracker:
             while True:  # backtracking on the cost, value-only rollouts
                 Un = U + alpha * dU
                 cn = self._cost(ctx, x0, Un, ref, uref, W)
+                if not np.isfinite(cn):  # a diverging trial rollout is no decrease
+                    cn = math.inf
                 if cn <= cost or alpha < 0.1:
                     break
                 alpha *= 0.5
@@ -319,6 +340,16 @@ class NMPCTracker:
         Uo = self._project(U)
         self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()  # warm start: shifted by one interval
         return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
+                          solve_time_s=time.perf_counter() - t0, cost=cost)
+
+    def _failed(self, status: str, it: int, t0: float, cost: float, uref=None) -> NMPCResult:
+        """A failed solve's result: the shifted previous solution (the trim command when
+        there is none and no finite reference), the warm start shifted by one interval."""
+        if uref is None or not np.all(np.isfinite(uref)):
+            uref = np.tile([self.trim_brake, 0.0], self.settings.horizon)
+        Uo = self._project(self._shifted(uref))
+        self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()
+        return NMPCResult(u=Uo, success=False, status=status, iterations=it,
                           solve_time_s=time.perf_counter() - t0, cost=cost)
 
     def context(self, x0, neighbours=None, landing=None, gust=None, gust_tau_s=None) -> SolveContext:

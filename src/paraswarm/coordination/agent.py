@@ -182,7 +182,7 @@ class Agent:
         self.meas: list[tuple[float, np.ndarray]] = []
         self.applied: dict[float, float] = {}
         self.next_guidance = self.Tg
-        self.policy = GuidancePolicy(s, self.Tg, spec.alone)
+        self.policy = GuidancePolicy(s, self.Tg, spec.alone, spec.turbulence)
         self._trim(spec)
         self.report_data = AgentReport(agent=self.id)
         self.recorder = self.report_data.recorder
@@ -214,9 +214,13 @@ class Agent:
         return z[2] - self.spec.z_f
 
     def _problem(self, z, t: float, target, model: KinematicModel | None = None) -> LandingProblem:
+        """Eq. 11 from the kinematic state ``z`` at ``t`` to ``target``, with ``model`` or
+        the agent's model with the headwind margin (:func:`~.guidance.headwind_margin`)."""
         sp = self.spec
-        return LandingProblem(x0=tuple(z), model=model or self.model, target=tuple(target), z_f=sp.z_f,
-                              psi_f=sp.psi_f, t0=float(t))
+        if model is None:
+            model = self.policy.headwind_margin(self.model, self._height(z))
+        return LandingProblem(x0=tuple(z), model=model, target=tuple(target), z_f=sp.z_f, psi_f=sp.psi_f,
+                              t0=float(t))
 
     def _msg(self, t, kind, sol, success, status, solve_time, iterations=0) -> TrajectoryMsg:
         return TrajectoryMsg(agent=self.id, t=float(t), kind=kind, solution=sol, success=bool(success),
@@ -296,8 +300,13 @@ class Agent:
         the measured state (eq. 11) with the policy's planning model.
 
         A scheduled update also sets the next guidance time (the phase is judged at the
-        model's sink before the correction). A failed solve keeps the previous reference
-        (``success`` False in the reply).
+        model's sink before the correction). A solve on the current heading branch that is
+        no success (:attr:`LandingSolution.success`: IPOPT failed or the terminal
+        conditions are missed) is retried cold, then on the neighbouring branches
+        (:meth:`LandingOCP.solve_branches`); the best converged plan is taken, even one
+        that still misses (the closest approach the model has; ``success`` False and
+        status ``Terminal_Miss`` in the reply), and only when none converged is the
+        previous reference kept (``success`` False).
         """
         t = float(req.t)
         z = self._observe(t, req.x)
@@ -314,11 +323,12 @@ class Agent:
         problem = self._problem(z, t, self.point, plan_model)
         new = self.ocp.solve(problem, warm=self.ocp.shifted_guess(self.ref, problem, branch), psi_target=branch)
         if not new.success:  # the shifted plan can be a poor start after a large deviation
-            new = self.ocp.solve(problem, psi_target=branch)
+            cold = self.ocp.solve(problem, psi_target=branch)
+            new = self.ocp.solve_branches(problem, cold if cold.rank > new.rank else new)
         elapsed = time.perf_counter() - t0
-        self.recorder.log("guidance", t, solve_time_s=elapsed, success=bool(new.success),
+        self.recorder.log("guidance", t, solve_time_s=elapsed, success=bool(new.converged),
                           scheduled=bool(req.scheduled))
-        if new.success:
+        if new.converged:
             self._adopt(t, "guidance", new)
         return self._msg(t, "guidance", self.ref, new.success, new.status, elapsed, new.iterations)
 

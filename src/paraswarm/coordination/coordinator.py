@@ -29,7 +29,7 @@ from .events import EventLog
 from .messages import (CostRow, GlideRequest, GuidanceRequest, LandingPointMsg, PriceRequest, ReplanRequest,
                        TrajectoryMsg)
 from .proximity import ProximityPolicy
-from .transport import Transport
+from .transport import AgentError, Transport
 
 __all__ = ["Coordinator", "InitialPlan", "RoundRecord"]
 
@@ -177,11 +177,13 @@ class Coordinator:
                                shortfall_m=shortfall)
             return rec, (msg.trajectory if msg.success else None), msg.control_energy
 
+        send = self.transport.map if t == 0.0 else (lambda calls: self._map_in_flight(t, calls))
+
         def solve_one(b, obstacles, pass_index):
-            return reply(b, obstacles, pass_index, self.transport.call(*request(b, obstacles, pass_index)))
+            return reply(b, obstacles, pass_index, send([request(b, obstacles, pass_index)])[0])
 
         def solve_batch(jobs):  # one wave: the agents' workers solve it in parallel
-            msgs = self.transport.map([request(*job) for job in jobs])
+            msgs = send([request(*job) for job in jobs])
             return [reply(*job, msg) for job, msg in zip(jobs, msgs)]
 
         repl = None if replannable is None else {b for b, a in enumerate(agents) if a in replannable}
@@ -540,6 +542,22 @@ class Coordinator:
         """The airborne agents whose next guidance update is due at ``t``."""
         return [a for a in airborne if t >= self.next_guidance.get(a, 0.0) - 1e-9]
 
+    def _map_in_flight(self, t: float, calls: list) -> list:
+        """``transport.map`` for the loop's re-plans: an agent that raises is reported
+        (an ``agent_error`` event) and answered for, so that the run goes on; the reply
+        in its place keeps the agent's previous reference (``success`` False, status
+        ``agent_error``) and it is due again at the next control period."""
+        replies = self.transport.map(calls, errors="return")
+        out = []
+        for (a, method, _), r in zip(calls, replies):
+            if isinstance(r, AgentError):
+                self.events.emit("agent_error", t, agent=a + 1, method=method, error=str(r).splitlines()[0],
+                                 fallback="previous reference kept")
+                r = TrajectoryMsg(agent=a, t=float(t), kind=method, solution=self.solutions[a], success=False,
+                                  status="agent_error", solve_time_s=0.0, next_guidance_s=self.next_guidance[a])
+            out.append(r)
+        return out
+
     def guidance_round(self, t: float, states: dict[int, np.ndarray], due: list[int], airborne: list[int],
                        replanning: bool = True, extra: list[int] = (), frozen=()) -> RoundRecord:
         """Collect the due agents' re-plans (Algorithm 2 line 4), then detect and replan
@@ -549,12 +567,17 @@ class Coordinator:
         never re-solve for separation."""
         extra = [a for a in extra if a not in due]
         due = list(due) + extra
-        msgs = self.transport.map([(a, "guidance", GuidanceRequest(t=t, x=states[a], scheduled=a not in extra))
-                                   for a in due])
+        msgs = self._map_in_flight(t, [(a, "guidance", GuidanceRequest(t=t, x=states[a],
+                                                                       scheduled=a not in extra)) for a in due])
         failures = []
         for m in msgs:
             self._take(m)
-            if not m.success:
+            if m.status == "Terminal_Miss":  # adopted: the closest approach the model has
+                miss = m.solution.terminal_miss
+                self.events.emit("terminal_miss", t, agent=m.agent + 1, solve="guidance",
+                                 miss_xy_m=float(np.hypot(miss[0], miss[1])), miss_h_m=float(miss[2]),
+                                 miss_psi_deg=float(np.degrees(miss[3])))
+            elif not m.success:
                 failures.append(m.agent)
                 self.events.emit("solver_failure", t, agent=m.agent + 1, solve="guidance", status=m.status,
                                  fallback="previous reference kept")

@@ -40,6 +40,7 @@ from ..models.kinematic import KinematicModel
 from ..models.trim import kinematic_speeds
 from ..planning.landing import LandingSolution
 from ..settings import CorrectionSettings, GuidanceSettings, PhaseSchedule, Settings
+from ..wind.dryden import intensities
 
 __all__ = ["CorrectionStep", "GuidancePolicy", "ModelCorrection", "brake_offsets", "correction_window",
            "fixed_filter", "glide_table", "held_brakes", "next_guidance_time", "planning_model", "planning_wind",
@@ -85,8 +86,31 @@ def reserve_taper(height_m: float, phases: PhaseSchedule) -> float:
     return float(np.clip(above / max(phases.reserve_full_m - phases.terminal_m, 1e-9), 0.0, 1.0))
 
 
+def headwind_margin(model: KinematicModel, height_m: float, turbulence: str, settings: Settings) -> KinematicModel:
+    """``model`` in a wind strengthened along its own direction by
+    ``guidance.headwind_margin_sigma`` times Dryden's ``sigma_u`` at ``height_m`` (m above
+    the landing area; level ``turbulence``), times :func:`reserve_taper` (beyond the
+    paper: energy management).
+
+    A plan that is feasible in that wind keeps, at every state, the landing point within
+    reach against a headwind that much stronger than the one planned for (the reachable
+    set of eq. 10 in a constant wind ``w`` from height ``h`` is the disc of radius
+    ``v_h tau`` about ``p + w tau``, ``tau = h / v_d``), so a gust on the final leg finds
+    range to spare, which the re-plans burn near the point. ``model`` itself without a
+    wind or without the margin.
+    """
+    k = settings.guidance.headwind_margin_sigma
+    w = np.array([model.w_x, model.w_y], dtype=float)
+    speed = float(np.hypot(*w))
+    if not k > 0 or speed < 1e-9 or str(turbulence) == "none":
+        return model
+    sigma_u = float(np.asarray(intensities(max(height_m, 0.0), turbulence)[0]))
+    dw = k * sigma_u * reserve_taper(height_m, settings.phases) * w / speed
+    return dataclasses.replace(model, w_x=float(w[0] + dw[0]), w_y=float(w[1] + dw[1]))
+
+
 def planning_model(model: KinematicModel, height_m: float, terminal: bool, settings: Settings,
-                   alone: bool = False, wind=None) -> KinematicModel:
+                   alone: bool = False, wind=None, turbulence: str = "none") -> KinematicModel:
     """The kinematic model (eq. 10) a guidance re-plan (eq. 11) poses (beyond the paper).
 
     Parameters
@@ -104,12 +128,14 @@ def planning_model(model: KinematicModel, height_m: float, terminal: bool, setti
         ``guidance.range_reserve``.
     wind : (2,) array_like, optional
         The horizontal wind to plan in (:func:`planning_wind`), m/s; default the model's.
+    turbulence : str, optional
+        The Dryden level the headwind margin is sized to (:func:`headwind_margin`).
 
     Returns
     -------
     KinematicModel
         ``model`` with ``v_h`` times ``1 - reserve * taper`` (:func:`reserve_taper`), the
-        terminal turn rate and the wind.
+        terminal turn rate and the wind, with the headwind margin.
     """
     g = settings.guidance
     taper = reserve_taper(height_m, settings.phases)
@@ -119,7 +145,7 @@ def planning_model(model: KinematicModel, height_m: float, terminal: bool, setti
         plan = dataclasses.replace(plan, psi_dot_max=plan.psi_dot_max * g.terminal_turn_factor)
     if wind is not None:
         plan = dataclasses.replace(plan, w_x=wind[0], w_y=wind[1])
-    return plan
+    return headwind_margin(plan, height_m, turbulence, settings)
 
 
 def planning_wind(height_m: float, sink_mps: float, known_wind, estimate, gust_tau_s,
@@ -207,9 +233,10 @@ def reference_time(sol: LandingSolution, t_next: float, h_pred: float, settings:
     ``t_next`` itself, as the paper samples (``t_n + l T``); with
     ``guidance.altitude_sync`` (beyond the paper), the time at which the reference's
     altitude (:func:`reference_states`) equals the predicted ``h_pred`` (m), to first
-    order at the plan's sink rate, and not before the plan's start.
+    order at the plan's sink rate, and not before the plan's start (``t_next`` when
+    ``h_pred`` is not finite).
     """
-    if not settings.altitude_sync:
+    if not settings.altitude_sync or not np.isfinite(h_pred):  # no altitude to synchronise on
         return t_next
     h_ref = reference_states(sol, t_next, settings.close_altitude)[0, 2]
     sink = sol.problem.model.v_d + sol.problem.model.lambda_d
@@ -386,11 +413,14 @@ class GuidancePolicy:
         The regular guidance period, s.
     alone : bool, optional
         The vehicle flies alone (``guidance.range_reserve_alone``).
+    turbulence : str, optional
+        The scenario's Dryden level (the headwind margin's size).
     """
 
     settings: Settings
     period_s: float
     alone: bool = False
+    turbulence: str = "none"
 
     def terminal(self, height_m: float, sink_mps: float) -> bool:
         """:func:`terminal_phase`."""
@@ -406,7 +436,11 @@ class GuidancePolicy:
 
     def planning_model(self, model: KinematicModel, height_m: float, terminal: bool, wind=None) -> KinematicModel:
         """:func:`planning_model`."""
-        return planning_model(model, height_m, terminal, self.settings, self.alone, wind)
+        return planning_model(model, height_m, terminal, self.settings, self.alone, wind, self.turbulence)
+
+    def headwind_margin(self, model: KinematicModel, height_m: float) -> KinematicModel:
+        """:func:`headwind_margin`."""
+        return headwind_margin(model, height_m, self.turbulence, self.settings)
 
     def reference_time(self, sol: LandingSolution, t_next: float, h_pred: float) -> float:
         """:func:`reference_time`."""

@@ -10,8 +10,9 @@ machine or on the nodes of a Ray cluster (``address``), so that one drop can be 
 than a machine. Only :mod:`~paraswarm.coordination.messages` cross it.
 
 A solver failure is an ordinary reply (the agents report it in the message); an
-exception raised inside an agent is a bug and comes back as :class:`AgentError` with the
-agent's traceback.
+exception raised inside an agent comes back as :class:`AgentError` with the agent's
+traceback: raised by :meth:`Transport.map`, or with ``errors="return"`` put in the
+failed call's place among the replies (the closed loop handles it there).
 """
 
 from __future__ import annotations
@@ -52,8 +53,12 @@ class Transport(ABC):
     setup_time_s: float = 0.0
 
     @abstractmethod
-    def map(self, calls: list[tuple[int, str, object]]) -> list:
-        """Deliver every ``(agent, method, message)`` and return the replies in order."""
+    def map(self, calls: list[tuple[int, str, object]], errors: str = "raise") -> list:
+        """Deliver every ``(agent, method, message)`` and return the replies in order.
+
+        ``errors``: ``"raise"`` raises the first :class:`AgentError` after every call of
+        the batch was made; ``"return"`` puts each one in its call's place instead.
+        """
 
     def call(self, agent: int, method: str, msg=None):
         """One request, one reply."""
@@ -81,14 +86,23 @@ class InProcessTransport(Transport):
         self.workers = 1
         self.setup_time_s = time.perf_counter() - t0
 
-    def map(self, calls):
+    def map(self, calls, errors: str = "raise"):
+        _check_errors(errors)
         out = []
         for agent, method, msg in calls:
             try:
                 out.append(_dispatch(self.agents, agent, method, msg))
-            except Exception as exc:  # an agent's bug: report it with its traceback
-                raise AgentError(agent, method, f"{type(exc).__name__}: {exc}", traceback.format_exc()) from exc
+            except Exception as exc:  # an agent's exception, with its traceback
+                err = AgentError(agent, method, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+                if errors == "raise":
+                    raise err from exc
+                out.append(err)
         return out
+
+
+def _check_errors(errors: str) -> None:
+    if errors not in ("raise", "return"):
+        raise ValueError(f"Transport.map: errors must be 'raise' or 'return', got {errors!r}")
 
 
 def _run_batch(agents: dict, batch: list) -> list:
@@ -116,7 +130,8 @@ class _WorkerTransport(Transport):
         """Worker ``w``'s replies (:func:`_run_batch`) to the batch ``handle`` stands for."""
         raise NotImplementedError
 
-    def map(self, calls):
+    def map(self, calls, errors: str = "raise"):
+        _check_errors(errors)
         batches: dict[int, list] = {}
         slots: dict[int, list[int]] = {}
         for k, (agent, method, msg) in enumerate(calls):
@@ -125,15 +140,16 @@ class _WorkerTransport(Transport):
             slots.setdefault(w, []).append(k)
         handles = {w: self._send(w, batch) for w, batch in batches.items()}
         out = [None] * len(calls)
-        errors = []
+        failed = []
         for w, handle in handles.items():
             for k, reply in zip(slots[w], self._receive(w, handle)):
                 if reply[0] == "ok":
                     out[k] = reply[1]
                 else:
-                    errors.append(AgentError(calls[k][0], calls[k][1], reply[1], reply[2]))
-        if errors:
-            raise errors[0]
+                    out[k] = AgentError(calls[k][0], calls[k][1], reply[1], reply[2])
+                    failed.append(out[k])
+        if failed and errors == "raise":
+            raise failed[0]
         return out
 
 

@@ -31,7 +31,7 @@ from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
 from ..coordination.events import EventLog
 from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.proximity import ProximityPolicy
-from ..coordination.transport import make_transport
+from ..coordination.transport import AgentError, make_transport
 from ..models.sixdof import ground_velocity
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
@@ -240,9 +240,13 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             info["guidance_max_s"] = rec.guidance_max_s
         near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
         cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a)))
-                              for a in airborne])
+                              for a in airborne], errors="return")
         U = sim.u.copy()
         for k, c in zip(idx, cmds):
+            if isinstance(c, AgentError):  # the vehicle flies on with the command in force
+                events.emit("agent_error", t, agent=flown[k] + 1, method="control", error=str(c).splitlines()[0],
+                            fallback="last command held")
+                continue
             U[k] = c.u_lr
             if c.late:
                 events.emit("late_solve", t, agent=c.agent + 1, solve="nmpc", solve_time_s=c.solve_time_s,
@@ -250,7 +254,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             if not c.success:
                 events.emit("solver_failure", t, agent=c.agent + 1, solve="nmpc",
                             fallback="shifted previous solution applied")
-        info["nmpc_max_s"] = max((c.solve_time_s for c in cmds), default=0.0)
+        info["nmpc_max_s"] = max((c.solve_time_s for c in cmds if not isinstance(c, AgentError)), default=0.0)
         sim.advance(T, U)
         for k in idx[~sim.airborne[idx]]:  # landed during this period
             a = flown[k]

@@ -149,9 +149,9 @@ WINDOW_TICKS = 32
 def effective_distance(diff, t, t_ref: float, closure=(0.0, 0.0)):
     """The distance of offsets ``diff`` (..., 3) at times ``t`` (...) counting their
     vertical part as shrinking from ``t_ref`` (beyond the paper): at ``closure[0]`` m/s,
-    by at most ``closure[1]`` m. The planning model sinks at a constant rate, the vehicle
-    does not (a turn sinks faster), so a vertical separation planned for is trusted
-    less the further ahead it lies. ``closure[0] = 0`` is the 3-D distance of eq. 4."""
+    by at most ``closure[1]`` m. The planning model sinks at a constant rate, the vehicles
+    do not (vertical gusts), so a vertical separation planned for is trusted less the
+    further ahead it lies. ``closure[0] = 0`` is the 3-D distance of eq. 4."""
     diff = np.asarray(diff, dtype=float)
     rate, cap = float(closure[0]), float(closure[1])
     if rate <= 0 or cap <= 0:

@@ -116,9 +116,13 @@ class LandingSolution:
     Attributes
     ----------
     success : bool
-        IPOPT reported convergence.
+        IPOPT converged and, for eq. 11, the terminal conditions hold within
+        ``LandingSettings.terminal_tolerance_m`` / ``terminal_tolerance_deg`` (the l1
+        penalty of eq. 11 lets IPOPT converge to a plan that misses them: a local
+        optimum on the wrong heading branch, or an unreachable condition). For eq. 25,
+        whose elastic rows may trade landing miss for separation, IPOPT's verdict.
     status : str
-        IPOPT's return status.
+        IPOPT's return status; ``Terminal_Miss`` when it converged but missed.
     iterations : int
     solve_time : float
         Wall time of the solve, s.
@@ -144,6 +148,8 @@ class LandingSolution:
     separation_shortfall_m : float
         Eq. 25: the largest shortfall of eq. 24 at a check point, m (0 where eq. 24
         holds; always 0 for eq. 11).
+    converged : bool
+        IPOPT reported convergence (whatever the terminal miss).
     """
 
     success: bool
@@ -163,6 +169,13 @@ class LandingSolution:
     psi_target: float
     problem: LandingProblem | None = field(default=None, repr=False)
     separation_shortfall_m: float = 0.0
+    converged: bool = False
+
+    @property
+    def rank(self) -> tuple:
+        """Order of preference among solves of one problem (larger is better): a success,
+        then a converged solve, then the lower objective."""
+        return (self.success, self.converged, -self.objective if np.isfinite(self.objective) else -np.inf)
 
     @property
     def reachable(self) -> bool:
@@ -172,7 +185,8 @@ class LandingSolution:
 
     def stats(self) -> dict:
         """Solver statistics as plain data."""
-        return {"success": self.success, "status": self.status, "iterations": self.iterations,
+        return {"success": self.success, "converged": self.converged, "status": self.status,
+                "iterations": self.iterations,
                 "solve_time_s": self.solve_time, "beta_ok": self.beta_ok,
                 "terminal_multipliers_inf": float(np.max(np.abs(self.terminal_multipliers)))}
 
@@ -391,7 +405,21 @@ class LandingOCP:
         best = None
         for b in branches:
             sol = self.solve(problem, psi_target=problem.branch_target(k0 + b))
-            if best is None or (sol.success, -sol.objective) > (best.success, -best.objective):
+            if best is None or sol.rank > best.rank:
+                best = sol
+        return best
+
+    def solve_branches(self, problem: LandingProblem, first: LandingSolution, warm=None) -> LandingSolution:
+        """``first``, a solve of ``problem`` on one heading branch, or where it is not a
+        success the best (:attr:`LandingSolution.rank`) of it and cold solves on the two
+        neighbouring branches (beyond the paper: a converged solve can sit on the wrong
+        branch with a large terminal miss; ``warm``, optional, starts the neighbours)."""
+        if first.success:
+            return first
+        best = first
+        for dk in (-1, 1):
+            sol = self.solve(problem, warm=warm, psi_target=first.psi_target + 2 * math.pi * dk)
+            if sol.rank > best.rank:
                 best = sol
         return best
 
@@ -584,9 +612,17 @@ class LandingOCP:
         lam_term = lam_g[self.g_layout.span("terminal_xy", "terminal_psi")]
         traj = self.trajectory(w, problem.t0)
         R = float(self.R_fun(w))
+        converged = bool(st.get("success", False))
+        ls = self.settings
+        # Eq. 11 alone: eq. 25's elastic rows trade landing miss for separation by design
+        # (its shortfall and miss are reported), so there IPOPT's verdict stands.
+        met = self.obstacles is not None or bool(
+            np.all(np.isfinite(miss)) and np.hypot(miss[0], miss[1]) <= ls.terminal_tolerance_m
+            and abs(miss[2]) <= ls.terminal_tolerance_m and abs(miss[3]) <= math.radians(ls.terminal_tolerance_deg))
         return LandingSolution(
-            success=bool(st.get("success", False)),
-            status=str(st.get("return_status", "unknown")),
+            success=converged and met,
+            converged=converged,
+            status=str(st.get("return_status", "unknown")) if met or not converged else "Terminal_Miss",
             iterations=int(st.get("iter_count", -1)),
             solve_time=elapsed,
             control_energy=R,

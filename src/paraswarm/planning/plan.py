@@ -35,9 +35,13 @@ def price_row(ocp: LandingOCP, reference: LandingSolution, points) -> tuple[Poin
 def solve_assigned(ocp: LandingOCP, problem: LandingProblem, reference: LandingSolution,
                    pricing: PointPricing | None, k: int) -> LandingSolution:
     """Solve eq. 11 to the assigned point ``k``, warm-started from eq. 17's prediction
-    (eq. 21); a bad prediction falls back to the reference as the warm start."""
+    (eq. 21); a bad prediction falls back to the reference as the warm start, and a
+    solve that is still no success (IPOPT failed, or a terminal miss beyond
+    ``LandingSettings.terminal_tolerance_m``) to the neighbouring heading branches
+    (:meth:`LandingOCP.solve_branches`); the best of them is returned."""
     warm = pricing.predicted_primal(k) if pricing is not None else None
     sol = ocp.solve(problem, warm=warm, psi_target=reference.psi_target)
     if not sol.success and reference.success:
-        sol = ocp.solve(problem, warm=reference)
-    return sol
+        again = ocp.solve(problem, warm=reference)
+        sol = again if again.rank > sol.rank else sol
+    return ocp.solve_branches(problem, sol)

@@ -69,7 +69,7 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
         "mean_landing_error_m": float(np.nanmean(err)) if np.any(np.isfinite(err)) else None,
         "max_distance_to_center_m": float(np.nanmax(np.hypot(*(td - center).T))) if np.any(np.isfinite(td)) else None,
         **{k: v for k, v in separation_summary(res).items() if k in (
-            "min_separation_m", "min_separation_pair", "separation_violations")},
+            "min_separation_m", "min_separation_pair", "min_separation_time_s", "separation_violations")},
         "timing_s": {
             "pricing": plan.timing_s["pricing"] if plan else None,
             "allocation": plan.timing_s["allocation"] if plan else None,
@@ -92,6 +92,8 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
         "flight_time_s": flight,
         "solver_failures_by_kind": by_kind,
         "late_solves": int(sum(r.late_solves for r in reps)),
+        "agent_errors": int(sum(1 for e in res.events if e.get("type") == "agent_error")),
+        "terminal_misses": int(sum(1 for e in res.events if e.get("type") == "terminal_miss")),
         "transport": res.transport,
         "workers": res.workers,
         "d_s": res.d_s,
