@@ -1,6 +1,6 @@
 """Where the landing error is made: the last metres' gusts against the vehicle's authority.
 
-Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
+Run: python bench/error_budget.py [--scenario paper] [--samples 2000] [--heights 30,50,100,150,200]
                                   [--seeds 20] [--calm 0,30,60,100,150,200] [--no-correction]
                                   [--coordinated 0]
                                   [--level light] [--set SECTION.FIELD=VALUE ...]
@@ -13,7 +13,7 @@ Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
    window's estimate = model error + the window-mean Dryden gust as a Gauss-Markov
    process + misfit) this does not depend on the measured values: under that model it
    is what an estimator fed eq. 26's windows can know in that turbulence.
-1. Open loop (the one 6-DOF model, nominal vehicle, the paper scenario's wind): the
+1. Open loop (the one 6-DOF model, nominal vehicle, the scenario's wind): the
    vehicle glides at the planning trim into the wind (the landing heading) and, at
    height H above the landing area, either holds the trim in turbulence that blows only
    below H (``--samples`` realisations: where the gusts of the last H metres move the
@@ -29,7 +29,7 @@ Run: python bench/error_budget.py [--samples 2000] [--heights 30,50,100,150,200]
    seed k flies parafoil ((k - 1) mod 6) + 1 as ``bench/closed_loop.py``): the same flights
    with the turbulence switched off below H (``run.turbulence_band_m``): the
    landing error that the gusts met below H make in the loop (H = 0: the real flight).
-3. With ``--coordinated N``: the paper's coordinated loop over seeds 1..N, calm below H
+3. With ``--coordinated N``: the scenario's coordinated loop over seeds 1..N, calm below H
    likewise (``--calm`` sets the heights of 2 and 3).
 
 A gust met in the last seconds moves the touchdown by more than the controller can see
@@ -150,7 +150,7 @@ def closed_loop(sc, calm, seeds: int, tree) -> None:
 
 
 def coordinated(sc, calm, seeds: int, tree) -> None:
-    print(f"\n3. Coordinated loop: the paper scenario, default settings, seeds 1..{seeds}, {sc.wind.turbulence} "
+    print(f"\n3. Coordinated loop: {sc.name}, default settings, seeds 1..{seeds}, {sc.wind.turbulence} "
           "turbulence only above H: per-seed max landing error, m")
     for H in calm:
         worst, errs = [], []
@@ -171,11 +171,12 @@ def main() -> None:
     ap.add_argument("--calm", default="0,30,60,100,150,200", help="heights H below which the closed loop is calm, m")
     ap.add_argument("--no-correction", action="store_true", help="the closed loop of part 2 without eq. 26")
     ap.add_argument("--coordinated", type=int, default=0,
-                    help="also fly the coordinated paper loop over this many seeds with calm air below H (0: skip)")
+                    help="also fly the scenario's coordinated loop over this many seeds with calm air below H (0: skip)")
     ap.add_argument("--level", default=None, help="turbulence level (default: the scenario's)")
+    ap.add_argument("--scenario", default="paper", help="built-in name or scenario file (its wind, vehicles, release)")
     add_set_argument(ap)
     args = ap.parse_args()
-    sc = load_scenario("paper")
+    sc = load_scenario(args.scenario)
     tree = settings_from_args(args, sc.settings)
     level = args.level or str(sc.wind.turbulence)
     if args.level:

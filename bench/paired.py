@@ -6,8 +6,9 @@ Reads the campaign's Parquet parts (runs/, landings/) and prints per variant: ru
 runs with a pair within d_s (with the Wilson 95 % interval), t0 plans with a pair
 within d_s, the landing-error statistics (CEP50, CEP90, P99, max); then, against
 ``--base``, per seed paired differences of the mean and the max landing error (mean
-and a 95 % bootstrap interval) and the discordant unsafe runs (only base unsafe /
-only the variant unsafe). ``--seeds A-B`` restricts to those seeds.
+and a 95 % bootstrap interval), the discordant unsafe runs (only base unsafe / only
+the variant unsafe), and the differences of the landings' CEP50, P90 and P99 with a
+95 % interval from resampling seeds. ``--seeds A-B`` restricts to those seeds.
 """
 
 from __future__ import annotations
@@ -36,6 +37,21 @@ def boot(d: np.ndarray, rng, n: int = 10000) -> tuple[float, float]:
     return (float(np.quantile(m, 0.025)), float(np.quantile(m, 0.975)))
 
 
+def boot_quantile_diff(base: dict, other: dict, seeds, q: float, rng, n: int = 2000) -> tuple[float, float, float]:
+    """The difference of the ``q`` quantile of the landing errors (variant minus base) and
+    its 95 % interval, resampling seeds (each seed's landings together, both variants on
+    the same resample)."""
+    seeds = np.asarray(list(seeds))
+    d = np.quantile(np.concatenate([other[s] for s in seeds]), q) - np.quantile(
+        np.concatenate([base[s] for s in seeds]), q)
+    out = np.empty(n)
+    for k in range(n):
+        pick = rng.choice(seeds, seeds.size)
+        out[k] = np.quantile(np.concatenate([other[s] for s in pick]), q) - np.quantile(
+            np.concatenate([base[s] for s in pick]), q)
+    return float(d), float(np.quantile(out, 0.025)), float(np.quantile(out, 0.975))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("campaign", type=Path)
@@ -61,6 +77,17 @@ def main() -> None:
         print(f"{scn:<22} {var:<14} {len(ok):>4} {k:>6} [{100 * lo:5.1f},{100 * hi:5.1f}]% {plan:>8} "
               f"{q[0]:>6.1f} {q[1]:>6.1f} {q[2]:>6.1f} {e.max() if e.size else math.nan:>6.1f} "
               f"{ok.min_separation_m.min():>7.1f}")
+    if "separation_violations_healthy" in runs and (runs.noncooperative.fillna("") != "").any() | \
+            (runs.separation_violations_healthy != runs.separation_violations).any():
+        print(f"\n{'scenario':<22} {'variant':<14} among pairs with a healthy vehicle: runs within d_s, closest, "
+              f"healthy vehicles' worst landing; non-cooperative declared")
+        for (scn, var), g in runs[runs.status == "ok"].groupby(["scenario", "variant"]):
+            k = int((g.separation_violations_healthy > 0).sum())
+            lo, hi = wilson(k, len(g))
+            nc = int((g.noncooperative.fillna("") != "").sum())
+            print(f"{scn:<22} {var:<14} {k}/{len(g)} [{100 * lo:5.1f},{100 * hi:5.1f}]%, "
+                  f"{g.min_separation_healthy_m.min():.1f} m, {g.healthy_max_landing_error_m.max():.1f} m; "
+                  f"declared in {nc} runs")
     print(f"\npaired by seed against {args.base!r} (variant minus base)")
     for scn, g in runs[runs.status == "ok"].groupby("scenario"):
         base = g[g.variant == args.base].set_index("seed")
@@ -73,9 +100,21 @@ def main() -> None:
             dx = (other.loc[seeds, "max_landing_error_m"] - base.loc[seeds, "max_landing_error_m"]).to_numpy()
             ub, uo = base.loc[seeds, "separation_violations"] > 0, other.loc[seeds, "separation_violations"] > 0
             same = int((dm == 0).sum())
-            print(f"{scn:<22} {var:<14} {len(seeds):>3} seeds: mean error {dm.mean():+.2f} m {boot(dm, rng)}, "
-                  f"max error {dx.mean():+.2f} m {boot(dx, rng)}; unsafe only in base {int((ub & ~uo).sum())}, "
+            bm, bx = boot(dm, rng), boot(dx, rng)
+            print(f"{scn:<22} {var:<14} {len(seeds):>3} seeds: mean error {dm.mean():+.2f} m [{bm[0]:+.2f}, "
+                  f"{bm[1]:+.2f}], max error {dx.mean():+.2f} m [{bx[0]:+.2f}, {bx[1]:+.2f}]; unsafe only in base {int((ub & ~uo).sum())}, "
                   f"only in {var} {int((uo & ~ub).sum())}; identical mean error on {same}")
+            lb = lands[(lands.scenario == scn) & (lands.variant == args.base)].groupby("seed").landing_error_m
+            lo_ = lands[(lands.scenario == scn) & (lands.variant == var)].groupby("seed").landing_error_m
+            eb = {s: v.to_numpy() for s, v in lb}
+            eo = {s: v.to_numpy() for s, v in lo_}
+            both = [s for s in seeds if s in eb and s in eo]
+            if both:
+                parts = []
+                for name, q in (("CEP50", 0.5), ("P90", 0.9), ("P99", 0.99)):
+                    d, a, b = boot_quantile_diff(eb, eo, both, q, rng)
+                    parts.append(f"{name} {d:+.2f} m [{a:+.2f}, {b:+.2f}]")
+                print(f"{'':<22} {'':<14} landings, seeds resampled: " + ", ".join(parts))
         steps = base.escalation_steps if "escalation_steps" in base else None
         if steps is not None:
             used = steps[steps != ""]

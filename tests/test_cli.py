@@ -42,6 +42,13 @@ BAD = [
     ("point outside area", lambda t: _mutate(t, "[landing.points]\ncircle_radius = 100.0\nstart_deg = 0.0",
                                              "points = [[0, 0], [400, 0], [1, 1], [2, 2], [3, 3], [4, 4]]"),
      r"landing.points\[2\]"),
+    ("fault kind", lambda t: t + '\n[[fault]]\nkind = "stuck"\nparafoil = 2\nt_start_s = 4.0\n', r"fault\[1\].kind"),
+    ("fault id", lambda t: t + '\n[[fault]]\nkind = "agent-off"\nparafoil = 7\nt_start_s = 4.0\n',
+     r"fault\[1\].parafoil'?: expected a parafoil id in 1..6"),
+    ("fault time", lambda t: t + '\n[[fault]]\nkind = "agent-off"\nparafoil = 2\nt_start_s = -1.0\n',
+     r"fault\[1\].t_start_s"),
+    ("fault parameter", lambda t: t + '\n[[fault]]\nkind = "controls-stuck"\nparafoil = 2\nt_start_s = 4.0\n'
+                                    'delta_l = 0.5\n', r"fault\[1\].delta_r'?: is required"),
     ("released within d_s", lambda t: _mutate(t, "safety_distance = 50.0", "safety_distance = 80.0"),
      (r"parafoil\[\d\].position'?: parafoil \d \('parafoil \d'\) and \d \('parafoil \d'\) are released [\d.]+ m "
       r"apart, within the safety distance 80 m.*lower landing.safety_distance")),

@@ -196,11 +196,11 @@ def test_the_noise_aware_filter_is_built_from_the_dispersion_and_turbulence():
 
 
 # ------------------------------------------------------------ energy management
-@pytest.mark.parametrize("height, full", [(1000.0, True), (300.0, False), (150.0, None)])
+@pytest.mark.parametrize("height, full", [(1000.0, True), (600.0, False), (300.0, None)])
 @pytest.mark.parametrize("direction_deg", [0.0, 35.0])
 def test_headwind_margin_strengthens_the_wind_along_itself_by_k_sigma_u(height, full, direction_deg):
     """k sigma_u(h) (Dryden, light) along the wind's own direction: in full above
-    phases.reserve_full_m, tapered linearly down to phases.terminal_m, none below."""
+    phases.margin_full_m, tapered linearly down to phases.margin_zero_m, none below."""
     from paraswarm.coordination.guidance import headwind_margin
     from paraswarm.wind.dryden import intensities
 
@@ -209,7 +209,8 @@ def test_headwind_margin_strengthens_the_wind_along_itself_by_k_sigma_u(height, 
     a = math.radians(direction_deg)
     km = dataclasses.replace(KinematicModel.from_trim(None, 6.0, 0.25), w_x=6.0 * math.cos(a), w_y=6.0 * math.sin(a))
     out = headwind_margin(km, height, "light", tree)
-    taper = 1.0 if full else (0.0 if full is None else (height - ph.terminal_m) / (ph.reserve_full_m - ph.terminal_m))
+    taper = 1.0 if full else (0.0 if full is None else (height - ph.margin_zero_m) / (ph.margin_full_m
+                                                                                    - ph.margin_zero_m))
     expect = 6.0 + 1.5 * float(intensities(height, "light")[0]) * taper
     assert math.hypot(out.w_x, out.w_y) == pytest.approx(expect, rel=1e-12)
     assert math.atan2(out.w_y, out.w_x) == pytest.approx(a, abs=1e-12)

@@ -352,8 +352,8 @@ class GuidanceSettings:
                                          "phases.terminal_m)")
     range_reserve_alone: float = setting(0.0, "the same reserve for a parafoil flown alone")
     headwind_margin_sigma: float = setting(0.0, "every plan is made in the mean wind strengthened along itself "
-                                                "by this many sigma_u at the vehicle's height, tapered as "
-                                                "range_reserve (0: off)")
+                                                "by this many sigma_u at the vehicle's height (phases.margin_*; "
+                                                "0: off)")
     close_altitude: bool = setting(True, "spread a re-plan's terminal altitude miss over the NMPC's reference, "
                                          "so its glide-path term brakes or releases for it")
     altitude_sync: bool = setting(True, "sample the NMPC's reference where its altitude equals the vehicle's "
@@ -381,6 +381,10 @@ class PhaseSchedule:
                                                     "the known wind throughout)", "m", unbounded=True)
     reserve_full_m: float = setting(400.0, "the range reserve is full above this and tapers to 0 at "
                                            "terminal_m", "m", unbounded=True)
+    margin_full_m: float = setting(800.0, "the headwind margin is full above this and tapers to 0 at "
+                                          "margin_zero_m", "m", unbounded=True)
+    margin_zero_m: float = setting(400.0, "no headwind margin below this (the surplus is burnt above it)", "m",
+                                   unbounded=True)
     correction_floor_m: float = setting(400.0, "eq. 26 is frozen below this (the last correction is kept)", "m", unbounded=True)
     replan_floor_m: float = setting(150.0, "an agent below this no longer re-solves for separation; it stays "
                                            "a frozen obstacle for the others", "m", unbounded=True)
@@ -418,6 +422,10 @@ class RunSettings:
                                             "re-plans", "m")
     neighbour_radius_m: float = setting(400.0, "each agent's NMPC is told the others within this distance (0: "
                                                "none, no reactive separation)", "m")
+    silent_periods: float = setting(2.0, "an agent that sends no valid guidance reply for this many guidance "
+                                         "periods is declared non-cooperative (beyond the paper)")
+    departure_m: float = setting(150.0, "a vehicle measured this far from its plan is declared non-cooperative "
+                                        "(0: never)", "m")
     jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent")
     address: str = setting("", "a Ray cluster's address: the agents' workers (run.jobs of them, 0: one per "
                                "agent) are Ray actors there; empty: this machine's processes")
@@ -430,6 +438,8 @@ class RunSettings:
         _choice(self, "method", INITIAL_METHODS)
         _choice(self, "proximity_rule", PROXIMITY_RULES)
         _check(self.jobs >= 0, n, "jobs", "be >= 0 (0: one worker per agent)", self.jobs)
+        _positive(self, "silent_periods")
+        _nonneg(self, "departure_m")
         _nonneg(self, "proximity_horizon_s", "proximity_cooldown_s", "proximity_start_s", "proximity_distance_m",
                 "proximity_plan_margin_m", "proximity_floor_m", "neighbour_radius_m")
         _positive(self, "centralized_max_time_s")

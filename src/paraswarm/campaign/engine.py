@@ -35,9 +35,11 @@ from .spec import CampaignSpec, RunSpec
 
 __all__ = ["CampaignInterrupted", "CampaignResult", "ResultStore", "run_campaign"]
 
-_STR = {"run_id", "scenario", "variant", "status", "error", "escalation_steps", "min_separation_pair"}
+_STR = {"run_id", "scenario", "variant", "status", "error", "escalation_steps", "min_separation_pair",
+        "noncooperative"}
 _INT = {"seed", "attempts", "n_parafoils", "separation_violations", "solver_failures", "late_solves", "parafoil",
-        "plan_pairs_within_ds", "agent_errors", "terminal_misses"}
+        "plan_pairs_within_ds", "agent_errors", "terminal_misses", "rejected_messages", "lost_messages",
+        "separation_violations_healthy"}
 
 
 def _schema(columns) -> pa.Schema:

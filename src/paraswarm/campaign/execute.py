@@ -29,7 +29,8 @@ TIMING_KEYS = ("pricing", "allocation", "replanning_max", "guidance_max", "nmpc_
 RUN_COLUMNS = ("run_id", "scenario", "variant", "seed", "status", "error", "attempts", "n_parafoils",
                "max_landing_error_m", "mean_landing_error_m", "min_separation_m", "min_separation_pair",
                "min_separation_time_s", "separation_violations", "solver_failures", "late_solves", "agent_errors",
-               "terminal_misses", "flight_time_s", "wall_time_s", "real_time_factor", "d_s",
+               "terminal_misses", "noncooperative", "rejected_messages", "lost_messages", "min_separation_healthy_m",
+               "separation_violations_healthy", "healthy_max_landing_error_m", "flight_time_s", "wall_time_s", "real_time_factor", "d_s",
                "plan_min_separation_m", "plan_pairs_within_ds", "escalation_steps",
                *(f"timing_{k}_s" for k in TIMING_KEYS))
 
@@ -59,6 +60,11 @@ def _rows(spec: RunSpec, res, sc) -> tuple[dict, list[dict]]:
            "separation_violations": len(s["separation_violations"]),
            "solver_failures": int(s["solver_failures"]), "late_solves": int(s["late_solves"]),
            "agent_errors": int(s["agent_errors"]), "terminal_misses": int(s["terminal_misses"]),
+           "noncooperative": ",".join(str(v["id"]) for v in s["noncooperative"]),
+           "rejected_messages": int(s["rejected_messages"]), "lost_messages": int(s["lost_messages"]),
+           "min_separation_healthy_m": _num(s["min_separation_healthy_m"]),
+           "separation_violations_healthy": len(s["separation_violations_healthy"]),
+           "healthy_max_landing_error_m": _num(s["healthy_max_landing_error_m"]),
            "flight_time_s": _num(s["flight_time_s"]), "wall_time_s": _num(s["wall_time_s"]),
            "real_time_factor": _num(s["real_time_factor"]), "d_s": float(res.d_s),
            "plan_min_separation_m": _num(plan.min_separation_m) if plan is not None else math.nan,
@@ -83,7 +89,8 @@ def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
     row.update(run_id=spec.run_id, scenario=spec.scenario, variant=spec.variant, seed=spec.seed, status="failed",
                error=error, n_parafoils=0, separation_violations=0, solver_failures=0, late_solves=0,
                agent_errors=0, terminal_misses=0, attempts=attempts, plan_pairs_within_ds=0, escalation_steps="",
-               min_separation_pair="")
+               min_separation_pair="", noncooperative="", rejected_messages=0, lost_messages=0,
+               separation_violations_healthy=0)
     return row
 
 

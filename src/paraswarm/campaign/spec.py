@@ -14,6 +14,11 @@ A campaign file is TOML::
     name = "no-replan"
     set = { "run.replanning" = false }               # dotted SECTION.FIELD keys, as --set
 
+    [[variant]]
+    name = "stuck-3"
+    faults = [{ kind = "controls-stuck", parafoil = 3, t_start_s = 40.0, delta_l = 0.8, delta_r = 0.1 }]
+                                                     # [[fault]] tables added to each scenario's own
+
 One run is a (scenario, variant, seed): the flight ``paraswarm run SCENARIO --seed N
 --set ... --no-compare --no-verify-pricing`` makes. :func:`parse_campaign` validates the
 whole file at the boundary and raises :class:`CampaignError` with one line naming the
@@ -22,6 +27,7 @@ file, the key and the fix.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
 import json
@@ -31,13 +37,14 @@ from pathlib import Path
 
 from .. import __version__
 from ..scenario import Scenario, ScenarioError, load_scenario
+from ..scenario.faults import FaultError, parse_faults
 from ..scenario.io import dumps_scenario
 from ..settings import Settings, SettingsError
 
 __all__ = ["CampaignError", "CampaignSpec", "RunSpec", "Variant", "load_campaign", "parse_campaign"]
 
 _TOP = ("name", "scenarios", "seeds", "only", "variant")
-_VARIANT = ("name", "set")
+_VARIANT = ("name", "set", "faults")
 _SEEDS = ("first", "count")
 
 
@@ -54,10 +61,14 @@ class Variant:
     name : str
     set : dict
         ``{"SECTION.FIELD": value}``, validated.
+    faults : tuple of dict
+        ``[[fault]]`` tables (:mod:`~paraswarm.scenario.faults`) added to each scenario's
+        own faults, validated against each scenario.
     """
 
     name: str
     set: dict = field(default_factory=dict)
+    faults: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -121,10 +132,12 @@ class CampaignSpec:
         """Every run, by scenario, then variant, then seed."""
         out = []
         for label, sc in self.scenarios:
-            text = dumps_scenario(sc)
+            plain = dumps_scenario(sc)
             for v in self.variants:
                 tree = sc.settings.merged(v.set, self.source) if v.set else sc.settings
                 d = tree.to_dict()
+                text = plain if not v.faults else dumps_scenario(
+                    dataclasses.replace(sc, faults=sc.faults + parse_faults(list(v.faults), sc.n)))
                 for seed in self.seeds:
                     out.append(RunSpec(scenario=label, scenario_toml=text, variant=v.name, settings=d,
                                        seed=int(seed), only=self.only))
@@ -195,6 +208,10 @@ def parse_campaign(raw: dict, source: str = "<memory>", base: Path | None = None
                 sc.sim_config(tree.sim)
             except (SettingsError, ValueError) as exc:
                 raise CampaignError(f"{exc} (scenario {label!r})") from None
+            try:
+                parse_faults(list(v.faults), sc.n, f"variant '{v.name}'.faults")
+            except FaultError as exc:
+                raise CampaignError(f"{source}: {exc} (scenario {label!r})") from None
     return CampaignSpec(name=name, scenarios=tuple(scenarios), seeds=tuple(seeds), variants=tuple(variants),
                         only=only, source=source)
 
@@ -234,7 +251,11 @@ def _variants(spec, source: str) -> list[Variant]:
             Settings().merged(changes, f"{source}: variant '{name}'")
         except SettingsError as exc:
             raise CampaignError(str(exc)) from None
-        out.append(Variant(name=name, set=dict(changes)))
+        faults = v.get("faults", [])
+        if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
+            raise _fail(source, f"variant[{k + 1}].faults", "expected a list of fault tables "
+                        '[{ kind = "agent-off", parafoil = 3, t_start_s = 40.0 }, ...]')
+        out.append(Variant(name=name, set=dict(changes), faults=tuple(dict(f) for f in faults)))
     if len({v.name for v in out}) != len(out):
         raise _fail(source, "variant", "two variants have the same name")
     return out

@@ -342,6 +342,13 @@ class NMPCTracker:
         return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
                           solve_time_s=time.perf_counter() - t0, cost=cost)
 
+    def fallback(self) -> np.ndarray:
+        """The command a solve that is not used leaves in force next period: the first of
+        the shifted previous solution, or the trim command without one."""
+        if self._U is None:
+            return np.array([self.trim_brake, 0.0])
+        return np.asarray(self._U, dtype=float).reshape(-1, 2)[0].copy()
+
     def _failed(self, status: str, it: int, t0: float, cost: float, uref=None) -> NMPCResult:
         """A failed solve's result: the shifted previous solution (the trim command when
         there is none and no finite reference), the warm start shifted by one interval."""

@@ -388,14 +388,18 @@ class Agent:
             q = np.asarray(req.neighbours, dtype=float).reshape(-1, 6)
             lead = T * np.arange(2, N + 2)  # the horizon's times t + T + l T, from the measurement at t
             nb = q[:, None, :3] + lead[None, :, None] * q[:, None, 3:]
+        fallback = self.nmpc.fallback()
         res = self.nmpc.solve(x_pred, self.policy.reference_states(ref, times),
                               ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
                               landing=(*self.point, self.spec.z_f),
                               gust=None if fc is None else fc.gust, gust_tau_s=None if fc is None else fc.tau_s)
         self.applied[round(t, 6)] = float(u_now[0])
-        late = res.solve_time_s > T
+        late = res.solve_time_s + req.extra_s > T
         self.recorder.log("nmpc", t, solve_time_s=res.solve_time_s, success=bool(res.success), late=bool(late))
-        self.u_sa = res.u[0]
+        # A solve slowed by an injected fault that ends after the period is not used: the
+        # shifted previous solution flies (a solve merely slow on this machine is used, so
+        # that a seed's flight does not depend on the machine's load).
+        self.u_sa = fallback if (req.extra_s > 0 and late) else res.u[0]
         return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
                        success=res.success, late=late)
 

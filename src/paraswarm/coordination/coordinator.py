@@ -24,10 +24,10 @@ from ..planning.conflicts import ConflictReport, detect_conflicts, min_distances
 from ..planning.reallocation import conflict_clusters, reallocate
 from ..planning.landing import LandingSettings, LandingSolution
 from ..planning.replanning import PassResult, ReplanRecord, ReplanSettings, replan_order, replan_passes
-from ..planning.trajectory import KinematicTrajectory
+from ..planning.trajectory import KinematicTrajectory, straight_trajectory
 from .events import EventLog
-from .messages import (CostRow, GlideRequest, GuidanceRequest, LandingPointMsg, PriceRequest, ReplanRequest,
-                       TrajectoryMsg)
+from .messages import (FAULT_STATUSES, CostRow, GlideRequest, GuidanceRequest, LandingPointMsg, PriceRequest,
+                       ReplanRequest, TrajectoryMsg, corrupted, valid_reply)
 from .proximity import ProximityPolicy
 from .transport import AgentError, Transport
 
@@ -127,6 +127,17 @@ class Coordinator:
         #: vertical step), and each agent's current glide brake where it differs.
         self.trim_brake: float | None = None
         self.brakes: dict[int, float] = {}
+        #: Fault responses (beyond the paper): the agents declared non-cooperative and
+        #: when; when each agent's last valid guidance reply came; the replies that wait
+        #: for their delivery time ``(ready_s, message)``; ``link(agent, t)``, when set,
+        #: says what happens to a reply (``"ok"``, ``"dropped"``, ``"garbage"``) and
+        #: ``delay(agent, t)`` how late it arrives, s.
+        self.noncooperative: dict[int, float] = {}
+        self.last_heard: dict[int, float] = {}
+        self.pending: list[tuple[float, TrajectoryMsg]] = []
+        self.link = None
+        self.delay = None
+        self.counts = {"rejected_messages": 0, "lost_messages": 0}
 
     def proximity_replans(self, t: float, pos, vel, idx, flown, heights: dict, above, due) -> list[int]:
         """The agents to re-plan off schedule at control time ``t`` because their measured
@@ -167,9 +178,10 @@ class Coordinator:
                              obstacles=[agents[j] + 1 for j in obstacles], success=msg.success, status=msg.status,
                              solve_time_s=msg.solve_time_s, control_energy_before=before,
                              control_energy_after=msg.control_energy, separation_shortfall_m=shortfall)
-            if not msg.success:
+            if not msg.success and msg.status not in FAULT_STATUSES:
                 self.events.emit("solver_failure", t, agent=a + 1, solve="replan", status=msg.status)
-            self._take(msg)
+            if msg.status not in FAULT_STATUSES:
+                self._take(msg)
             rec = ReplanRecord(parafoil=a, pass_index=pass_index, obstacles=[agents[j] for j in obstacles],
                                success=msg.success, status=msg.status, iterations=msg.iterations,
                                solve_time_s=msg.solve_time_s, control_energy_before=before,
@@ -542,21 +554,82 @@ class Coordinator:
         """The airborne agents whose next guidance update is due at ``t``."""
         return [a for a in airborne if t >= self.next_guidance.get(a, 0.0) - 1e-9]
 
+    def _kept(self, a: int, t: float, method: str, status: str) -> TrajectoryMsg:
+        """The reply that stands for one not taken: the agent's previous reference kept."""
+        return TrajectoryMsg(agent=a, t=float(t), kind=method, solution=self.solutions[a], success=False,
+                             status=status, solve_time_s=0.0, next_guidance_s=self.next_guidance[a])
+
     def _map_in_flight(self, t: float, calls: list) -> list:
         """``transport.map`` for the loop's re-plans: an agent that raises is reported
         (an ``agent_error`` event) and answered for, so that the run goes on; the reply
         in its place keeps the agent's previous reference (``success`` False, status
-        ``agent_error``) and it is due again at the next control period."""
+        ``agent_error``) and it is due again at the next control period. With link faults
+        (:attr:`link`, :attr:`delay`) a reply may be lost (``message_lost``), corrupt and
+        rejected (:func:`valid_reply`, ``message_rejected``) or late (held in
+        :attr:`pending` until :meth:`deliver`); each stands as the previous reference."""
         replies = self.transport.map(calls, errors="return")
         out = []
         for (a, method, _), r in zip(calls, replies):
             if isinstance(r, AgentError):
                 self.events.emit("agent_error", t, agent=a + 1, method=method, error=str(r).splitlines()[0],
                                  fallback="previous reference kept")
-                r = TrajectoryMsg(agent=a, t=float(t), kind=method, solution=self.solutions[a], success=False,
-                                  status="agent_error", solve_time_s=0.0, next_guidance_s=self.next_guidance[a])
+                r = self._kept(a, t, method, "agent_error")
+            elif self.link is not None:
+                fate = self.link(a, t)
+                late = self.delay(a, t) if self.delay is not None else 0.0
+                if fate == "dropped":
+                    self.counts["lost_messages"] += 1
+                    self.events.emit("message_lost", t, agent=a + 1, method=method)
+                    r = self._kept(a, t, method, "message_lost")
+                else:
+                    if fate == "garbage":
+                        r = corrupted(r)
+                    why = valid_reply(r, t, self.solutions.get(a))
+                    if why:
+                        self.counts["rejected_messages"] += 1
+                        self.events.emit("message_rejected", t, agent=a + 1, method=method, reason=why)
+                        r = self._kept(a, t, method, "message_rejected")
+                    elif late > 0:
+                        self.pending.append((t + late, r))
+                        self.events.emit("message_delayed", t, agent=a + 1, method=method, delay_s=late)
+                        r = self._kept(a, t, method, "message_delayed")
+            if r.status not in FAULT_STATUSES:
+                self.last_heard[a] = float(t)
             out.append(r)
         return out
+
+    def deliver(self, t: float) -> list[int]:
+        """Take the delayed replies whose delivery time has come (the agents' plans they
+        carry become the coordinator's); returns their agents."""
+        ready = [m for when, m in self.pending if when <= t + 1e-9]
+        self.pending = [(when, m) for when, m in self.pending if when > t + 1e-9]
+        for m in ready:
+            if m.agent not in self.noncooperative:
+                self._take(m)
+                self.last_heard[m.agent] = float(t)
+        return [m.agent for m in ready]
+
+    # ---------------------------------------------------------------- faults
+    def declare_noncooperative(self, a: int, t: float, reason: str) -> None:
+        """From ``t`` agent ``a`` is non-cooperative: its plan is its beacon's prediction
+        (:meth:`beacon`), frozen for the others, and it never re-solves for separation."""
+        if a in self.noncooperative:
+            return
+        self.noncooperative[a] = float(t)
+        self.events.emit("noncooperative", t, agent=a + 1, reason=reason)
+
+    def beacon(self, a: int, t: float, position, velocity, z_f: float) -> None:
+        """A non-cooperative vehicle's plan from its beacon at ``t``: the straight glide at
+        its measured ground ``velocity`` from its measured ``position`` down to ``z_f``
+        (a sink of at least 0.5 m/s is assumed)."""
+        v = np.array(velocity, dtype=float)
+        v[2] = min(v[2], -0.5)
+        basis = self.trajs[a].basis
+        self.trajs[a] = straight_trajectory(t, position, v, z_f, basis, elements=4)
+
+    def silent_for(self, a: int, t: float) -> float:
+        """How long agent ``a`` has sent no valid guidance reply, s (since its plan at t0)."""
+        return float(t - self.last_heard.get(a, 0.0))
 
     def guidance_round(self, t: float, states: dict[int, np.ndarray], due: list[int], airborne: list[int],
                        replanning: bool = True, extra: list[int] = (), frozen=()) -> RoundRecord:
@@ -571,6 +644,8 @@ class Coordinator:
                                                                        scheduled=a not in extra)) for a in due])
         failures = []
         for m in msgs:
+            if m.agent in self.noncooperative or m.status in FAULT_STATUSES:  # a beacon, or the plan kept
+                continue
             self._take(m)
             if m.status == "Terminal_Miss":  # adopted: the closest approach the model has
                 miss = m.solution.terminal_miss
@@ -583,7 +658,7 @@ class Coordinator:
                                  fallback="previous reference kept")
         conflicts, replanned, elapsed, clean = 0, [], 0.0, True
         if replanning and len(airborne) > 1:
-            fresh = set(due) - set(failures) - set(frozen)
+            fresh = set(due) - set(failures) - set(frozen) - set(self.noncooperative)
             res, elapsed = self._replan(sorted(airborne), t, fresh)
             conflicts = len(res.conflicts_before.conflicts)
             replanned = [sorted(airborne)[b] for b in res.replanned]

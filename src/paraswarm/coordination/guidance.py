@@ -44,7 +44,8 @@ from ..wind.dryden import intensities
 
 __all__ = ["CorrectionStep", "GuidancePolicy", "ModelCorrection", "brake_offsets", "correction_window",
            "fixed_filter", "glide_table", "held_brakes", "next_guidance_time", "planning_model", "planning_wind",
-           "reference_states", "reference_time", "reserve_taper", "terminal_phase"]
+           "reference_states", "reference_time", "reserve_taper", "margin_taper", "headwind_margin",
+           "terminal_phase"]
 
 
 # ---------------------------------------------------------------------------- phases
@@ -86,18 +87,26 @@ def reserve_taper(height_m: float, phases: PhaseSchedule) -> float:
     return float(np.clip(above / max(phases.reserve_full_m - phases.terminal_m, 1e-9), 0.0, 1.0))
 
 
+def margin_taper(height_m: float, phases: PhaseSchedule) -> float:
+    """The fraction of the headwind margin in force at ``height_m`` (m above the landing
+    area): 1 above ``margin_full_m``, 0 below ``margin_zero_m``, linear in between."""
+    above = height_m - phases.margin_zero_m
+    return float(np.clip(above / max(phases.margin_full_m - phases.margin_zero_m, 1e-9), 0.0, 1.0))
+
+
 def headwind_margin(model: KinematicModel, height_m: float, turbulence: str, settings: Settings) -> KinematicModel:
     """``model`` in a wind strengthened along its own direction by
     ``guidance.headwind_margin_sigma`` times Dryden's ``sigma_u`` at ``height_m`` (m above
-    the landing area; level ``turbulence``), times :func:`reserve_taper` (beyond the
+    the landing area; level ``turbulence``), times :func:`margin_taper` (beyond the
     paper: energy management).
 
     A plan that is feasible in that wind keeps, at every state, the landing point within
     reach against a headwind that much stronger than the one planned for (the reachable
     set of eq. 10 in a constant wind ``w`` from height ``h`` is the disc of radius
     ``v_h tau`` about ``p + w tau``, ``tau = h / v_d``), so a gust on the final leg finds
-    range to spare, which the re-plans burn near the point. ``model`` itself without a
-    wind or without the margin.
+    range to spare, which the re-plans burn where the margin tapers off, high above the
+    point (burning it low, in the terminal phase, overshoots downwind). ``model`` itself
+    without a wind or without the margin.
     """
     k = settings.guidance.headwind_margin_sigma
     w = np.array([model.w_x, model.w_y], dtype=float)
@@ -105,7 +114,7 @@ def headwind_margin(model: KinematicModel, height_m: float, turbulence: str, set
     if not k > 0 or speed < 1e-9 or str(turbulence) == "none":
         return model
     sigma_u = float(np.asarray(intensities(max(height_m, 0.0), turbulence)[0]))
-    dw = k * sigma_u * reserve_taper(height_m, settings.phases) * w / speed
+    dw = k * sigma_u * margin_taper(height_m, settings.phases) * w / speed
     return dataclasses.replace(model, w_x=float(w[0] + dw[0]), w_y=float(w[1] + dw[1]))
 
 

@@ -17,6 +17,7 @@ Agent -> coordinator: :class:`CostRow` (Algorithm 2 line 1), :class:`TrajectoryM
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,8 +26,17 @@ from ..planning.landing import LandingSolution
 from ..planning.trajectory import KinematicTrajectory
 from .recorder import Recorder
 
-__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "GlideRequest",
-           "GuidanceRequest", "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg"]
+__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "FAULT_STATUSES", "GlideRequest",
+           "GuidanceRequest", "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg", "corrupted",
+           "valid_reply"]
+
+#: Statuses of a reply that the coordinator stands in for (the agent's previous
+#: reference kept) because of a fault rather than a solver: an exception in the agent, a
+#: message lost, rejected or not yet delivered.
+FAULT_STATUSES = ("agent_error", "message_lost", "message_rejected", "message_delayed")
+#: A reply's trajectory may start this far from where the previous plan had the vehicle
+#: at the same time before it is taken for a jump (garbage), m.
+JUMP_M = 500.0
 
 
 @dataclass(frozen=True)
@@ -145,12 +155,15 @@ class ControlRequest:
 
     ``neighbours``: the other airborne vehicles' measured positions and ground
     velocities at ``t``, (K, 6) ``(x, y, h, x', y', h')`` (m, m/s), for the NMPC's
-    separation term; ``None``: none near.
+    separation term; ``None``: none near. ``extra_s``: the solve takes this much longer
+    on the loop's clock (an injected ``solver-slow`` fault): a solve that then ends after
+    the control period is not used.
     """
 
     t: float
     x: np.ndarray
     neighbours: np.ndarray | None = None
+    extra_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -245,3 +258,32 @@ class AgentReport:
     late_solves = property(lambda self: int(sum(bool(v) for v in self._col("nmpc", "late"))))
     guidance_failures = property(lambda self: self._failures("guidance"))
     replan_failures = property(lambda self: self._failures("replan"))
+
+
+def valid_reply(msg, t: float, previous: LandingSolution | None = None) -> str:
+    """Why the coordinator rejects a reply at time ``t`` (``""``: it does not): not a
+    trajectory message, a trajectory of the wrong shape or with non-finite values, times
+    out of order (from the future, or no duration), or a start more than :data:`JUMP_M`
+    from the ``previous`` plan's position at that time (beyond the paper)."""
+    if not isinstance(msg, TrajectoryMsg) or not isinstance(getattr(msg, "solution", None), LandingSolution):
+        return "not a trajectory message"
+    tr = msg.solution.trajectory
+    nodes = np.asarray(getattr(tr, "nodes", None), dtype=float)
+    if nodes.ndim != 2 or nodes.shape[1] != 4:
+        return f"trajectory nodes of shape {nodes.shape}, expected (K, 4)"
+    if not (np.all(np.isfinite(nodes)) and np.isfinite(tr.t0) and np.isfinite(tr.duration)):
+        return "non-finite trajectory"
+    if not tr.duration > 0 or tr.t0 > t + 1e-6 or msg.t > t + 1e-6:
+        return "times out of order"
+    if previous is not None:
+        jump = float(np.linalg.norm(tr.state(tr.t0)[0, :3] - previous.trajectory.state(tr.t0)[0, :3]))
+        if jump > JUMP_M:
+            return f"the trajectory jumps {jump:.0f} m from the previous plan"
+    return ""
+
+
+def corrupted(msg: TrajectoryMsg) -> TrajectoryMsg:
+    """``msg`` with its trajectory's values replaced by NaN (a garbage message)."""
+    tr = msg.solution.trajectory
+    bad = dataclasses.replace(tr, nodes=np.full_like(np.asarray(tr.nodes, dtype=float), np.nan))
+    return dataclasses.replace(msg, solution=dataclasses.replace(msg.solution, trajectory=bad))

@@ -32,6 +32,7 @@ from ..coordination.events import EventLog
 from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.proximity import ProximityPolicy
 from ..coordination.transport import AgentError, make_transport
+from .faults import FaultInjector
 from ..models.sixdof import ground_velocity
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
@@ -61,6 +62,14 @@ class RunResult:
     wall_time_s: float
     complete: bool = True
     codegen_build_s: float = 0.0  # C generated and compiled in this process (cache misses), part of wall_time_s
+    faults: tuple = ()  # the scenario's FaultSpec
+    noncooperative: dict = dataclasses.field(default_factory=dict)  # agent -> declared at, s
+    fault_counts: dict = dataclasses.field(default_factory=dict)  # rejected_messages, lost_messages
+
+    @property
+    def unhealthy(self) -> set[int]:
+        """Agents hit by a vehicle fault (``agent-off``, ``controls-stuck``, ``canopy``)."""
+        return {f.agent for f in self.faults if f.unhealthy and f.agent is not None}
 
     @property
     def assignment(self) -> list[int]:
@@ -147,10 +156,13 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     setup = time.perf_counter() - wall0
     coord = coordinator(sc, tree, transport, events)
     replan = coord.replan
+    faults = FaultInjector(sc.faults, seed, events, sc.vehicle.trim_brake)
+    if faults:
+        coord.link, coord.delay = faults.fate, faults.delay_s
     plan, reports, complete = None, [], True
     try:
         plan = _initial_plan(coord, sc, tree)
-        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress)
+        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults)
     except KeyboardInterrupt:
         complete = False
         events.emit("interrupted", sim.t)
@@ -164,7 +176,8 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
                      plan=plan, reports=reports, rounds=coord.rounds, events=events.events, sim=sim,
                      d_s=replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
                      workers=transport.workers, setup_time_s=setup, wall_time_s=time.perf_counter() - wall0,
-                     complete=complete, codegen_build_s=build_time_s() - build0)
+                     complete=complete, codegen_build_s=build_time_s() - build0, faults=tuple(sc.faults),
+                     noncooperative=dict(coord.noncooperative), fault_counts=dict(coord.counts))
 
 
 def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
@@ -220,29 +233,43 @@ def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tupl
 
 
 def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,
-          phases, progress) -> None:
-    """The two-rate loop until every flown vehicle has landed."""
+          phases, progress, faults: FaultInjector | None = None) -> None:
+    """The two-rate loop until every flown vehicle has landed (with ``faults`` injected)."""
     z_f = sc.landing.altitude
+    Tg = 1.0 / sc.rates.guidance_hz
+    faults = faults or FaultInjector((), 0, events)
     t = 0.0
     while sim.airborne.any():
+        faults.tick(t, sim, flown)
+        if coord.pending:
+            coord.deliver(t)
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
         states = {flown[k]: sim.x[k].copy() for k in idx}
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
-        due = coord.due(t, above) if t > 0 else []
+        silent = {a for a in airborne if faults.silent(a, t)}
+        if t > 0:
+            _declare(coord, t, airborne, above, idx, flown, pos, settings, Tg)
+            for k, a in zip(idx, airborne):  # the beacons of the non-cooperative
+                if a in coord.noncooperative and a in above:
+                    coord.beacon(a, t, pos[list(idx).index(k)], vel[list(idx).index(k)], z_f)
+        due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
         heights = {a: states[a][2] - z_f for a in airborne}
         extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
+        extra = [a for a in extra if a not in silent]
         info = {}
         if due or extra:
             low = {a for a in airborne if heights[a] < phases.replan_floor_m}
-            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low)
+            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low | silent)
             info["guidance_max_s"] = rec.guidance_max_s
         near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
-        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a)))
-                              for a in airborne], errors="return")
+        asked = [(k, a) for k, a in zip(idx, airborne) if a not in silent]  # a dead computer answers nothing
+        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a),
+                                                            extra_s=faults.extra_solve_s(a, t)))
+                              for _, a in asked], errors="return")
         U = sim.u.copy()
-        for k, c in zip(idx, cmds):
+        for (k, _), c in zip(asked, cmds):
             if isinstance(c, AgentError):  # the vehicle flies on with the command in force
                 events.emit("agent_error", t, agent=flown[k] + 1, method="control", error=str(c).splitlines()[0],
                             fallback="last command held")
@@ -255,6 +282,9 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                 events.emit("solver_failure", t, agent=c.agent + 1, solve="nmpc",
                             fallback="shifted previous solution applied")
         info["nmpc_max_s"] = max((c.solve_time_s for c in cmds if not isinstance(c, AgentError)), default=0.0)
+        if faults:
+            for k, a in zip(idx, airborne):
+                U[k] = faults.controls(a, t, U[k])
         sim.advance(T, U)
         for k in idx[~sim.airborne[idx]]:  # landed during this period
             a = flown[k]
@@ -266,6 +296,25 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         if progress is not None:
             info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
             progress(t, int(sim.airborne.sum()), info)
+
+
+def _declare(coord: Coordinator, t: float, airborne, above, idx, flown, pos, settings: RunSettings,
+             Tg: float) -> None:
+    """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
+    agent has sent no valid guidance reply for ``run.silent_periods`` guidance periods,
+    or which is measured more than ``run.departure_m`` from its plan."""
+    for k, a in zip(idx, airborne):
+        if a in coord.noncooperative or a not in above or a not in coord.trajs:
+            continue
+        quiet = coord.silent_for(a, t)
+        if quiet >= settings.silent_periods * Tg - 1e-9:
+            coord.declare_noncooperative(a, t, f"no valid guidance reply for {quiet:.0f} s")
+            continue
+        if settings.departure_m > 0:
+            p = pos[list(idx).index(k)]
+            off = float(np.linalg.norm(p - coord.trajs[a].state(t)[0, :3]))
+            if off > settings.departure_m:
+                coord.declare_noncooperative(a, t, f"{off:.0f} m from its plan")
 
 
 def _neighbours(pos, vel, idx, flown, radius: float) -> dict:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .collocation import RadauBasis
 
-__all__ = ["KinematicTrajectory"]
+__all__ = ["KinematicTrajectory", "straight_trajectory"]
 
 
 @dataclass
@@ -121,3 +121,33 @@ class KinematicTrajectory:
         u[-1] = self.controls[-1]
         return {"t": t.tolist(), "x": X[:, 0].tolist(), "y": X[:, 1].tolist(), "h": X[:, 2].tolist(),
                 "psi": X[:, 3].tolist(), "u_psi": u.tolist()}
+
+
+def straight_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBasis,
+                        elements: int = 1) -> KinematicTrajectory:
+    """A straight glide from ``position`` (x, y, h; m) at ``t0`` (s) with the constant
+    ground ``velocity`` (x, y, h rates; m/s, sinking) down to the altitude ``z_f``
+    (beyond the paper: the prediction of a vehicle known only by its position and
+    velocity). Exact on the collocation basis (a linear function is a polynomial of
+    every degree); the heading is the ground track's.
+
+    Raises
+    ------
+    ValueError
+        The velocity does not sink (it would never reach ``z_f``) or the position is
+        not above ``z_f``.
+    """
+    p0 = np.asarray(position, dtype=float).reshape(3)
+    v = np.asarray(velocity, dtype=float).reshape(3)
+    if not v[2] < 0:
+        raise ValueError(f"straight_trajectory: the velocity must sink (h rate < 0), got {v[2]} m/s")
+    if not p0[2] > z_f:
+        raise ValueError(f"straight_trajectory: the start altitude {p0[2]} m must be above z_f = {z_f} m")
+    duration = (p0[2] - z_f) / -v[2]
+    s = (np.arange(elements)[:, None] + basis.tau[None, 1:]).ravel() / elements
+    t = np.concatenate([[0.0], s]) * duration
+    pos = p0[None, :] + t[:, None] * v[None, :]
+    psi = np.full((t.size, 1), float(np.arctan2(v[1], v[0])))
+    nodes = np.hstack([pos, psi])
+    return KinematicTrajectory(t0=float(t0), duration=float(duration), nodes=nodes, controls=np.zeros(elements),
+                               basis=basis)

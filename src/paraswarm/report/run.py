@@ -36,6 +36,33 @@ def separation_summary(res: RunResult) -> dict:
     return out
 
 
+def fault_summary(res: RunResult) -> dict:
+    """The faults as given and the swarm's answer: the non-cooperative vehicles, the
+    messages rejected and lost, and separation and landing among the healthy vehicles
+    (pairs with at least one vehicle without a vehicle fault)."""
+    from ..scenario.faults import fault_table
+
+    t, pairs, d = flight_separation(res.sim)
+    bad = res.unhealthy
+    ids = res.flown
+    keep = [p for p, (i, j) in enumerate(pairs) if not (ids[i] in bad and ids[j] in bad)]
+    dmin = np.nanmin(np.where(np.isnan(d[keep]), np.inf, d[keep]), axis=1) if keep else np.array([])
+    healthy = [a for a in ids if a not in bad]
+    err = res.landing_error_m
+    herr = [float(err[k]) for k, a in enumerate(ids) if a not in bad and np.isfinite(err[k])]
+    return {
+        "faults": fault_table(res.faults),
+        "noncooperative": [{"id": a + 1, "declared_at_s": float(when)} for a, when in sorted(res.noncooperative.items())],
+        "rejected_messages": int(res.fault_counts.get("rejected_messages", 0)),
+        "lost_messages": int(res.fault_counts.get("lost_messages", 0)),
+        "healthy": [a + 1 for a in healthy],
+        "min_separation_healthy_m": float(dmin.min()) if dmin.size and np.isfinite(dmin.min()) else None,
+        "separation_violations_healthy": [[ids[pairs[p][0]] + 1, ids[pairs[p][1]] + 1]
+                                          for p, v in zip(keep, dmin) if v < res.d_s],
+        "healthy_max_landing_error_m": max(herr) if herr else None,
+    }
+
+
 def _times(reports, attr) -> np.ndarray:
     v = [x for r in reports for x in getattr(r, attr)]
     return np.array(v) if v else np.array([np.nan])
@@ -94,6 +121,7 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
         "late_solves": int(sum(r.late_solves for r in reps)),
         "agent_errors": int(sum(1 for e in res.events if e.get("type") == "agent_error")),
         "terminal_misses": int(sum(1 for e in res.events if e.get("type") == "terminal_miss")),
+        **fault_summary(res),
         "transport": res.transport,
         "workers": res.workers,
         "d_s": res.d_s,

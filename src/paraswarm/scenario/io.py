@@ -9,6 +9,7 @@ from pathlib import Path
 import tomli_w
 
 from .builtin import BUILTIN_NAMES, builtin_raw
+from .faults import fault_table
 from .schema import Scenario, ScenarioError, parse_scenario
 
 __all__ = ["load_scenario", "loads_scenario", "dumps_scenario", "scenario_toml"]
@@ -77,6 +78,7 @@ def dumps_scenario(scenario: Scenario) -> str:
             }
             for p in sc.parafoils
         ],
+        **({"fault": fault_table(sc.faults)} if sc.faults else {}),
     }
     header = (
         f"# paraswarm scenario '{sc.name}'. Units: m, m/s, deg, Hz, s. Ground frame: origin at the\n"

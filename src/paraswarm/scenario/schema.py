@@ -24,6 +24,8 @@ scenario, e.g. ``[settings.sim]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
 ``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``;
 no two release positions closer than d_s (3-D distance), or the scenario would start
 in conflict (the message names the closest pair)
+``[[fault]]`` injected faults (beyond the paper; :mod:`.faults`): ``kind``, ``parafoil``
+(1-based), ``t_start_s`` [s], ``duration_s`` [s, default inf] and the kind's parameters
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import numpy as np
 from ..models.params import ParafoilParams
 from ..settings import Settings, SettingsError, SimSettings
 from ..wind.dryden import Intensity
+from .faults import FaultError, FaultSpec, parse_faults
 
 __all__ = [
     "ScenarioError",
@@ -164,6 +167,7 @@ class Scenario:
     settings_raw: dict = field(default_factory=dict, compare=False, repr=False)
     source: str = "<memory>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    faults: tuple[FaultSpec, ...] = ()
 
     @property
     def n(self) -> int:
@@ -211,7 +215,7 @@ class Scenario:
 
 
 # ---------------------------------------------------------------------------- parsing
-_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil"}
+_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil", "fault"}
 _TABLES = {
     "wind": {"speed", "turbulence"},
     "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
@@ -398,9 +402,14 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         center=center, area_radius=d_f, safety_distance=d_s, altitude=z_f, heading_deg=heading,
         points=tuple(points), points_spec=spec,
     )
+    try:
+        faults = parse_faults(raw.get("fault"), len(parafoils))
+    except FaultError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     return Scenario(
         name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
+        faults=faults,
     )
 
 

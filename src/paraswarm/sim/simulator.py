@@ -168,6 +168,11 @@ class TruthSimulator:
         """True once every vehicle has touched down."""
         return not bool(np.any(self.airborne))
 
+    def set_params(self, k: int, params) -> None:
+        """Vehicle ``k`` (0-based) flies with ``params`` from now on (a degraded canopy)."""
+        self.params[k] = params
+        self.P[k] = params.to_vector()
+
     def set_controls(self, u_lr) -> None:
         """Deflections ``(N, 2)`` held from now on; bounds are checked, never clipped."""
         u = check_controls_lr(np.asarray(u_lr, dtype=float).reshape(self.n, 2), "simulator controls")

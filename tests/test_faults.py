@@ -1,0 +1,214 @@
+"""Injected faults (paraswarm.scenario.faults, paraswarm.loop.faults): the [[fault]] tables
+validated at the boundary and carried by campaigns, each kind acting where it acts, the
+coordinator's rejection of corrupt replies, and the closed loop's answers."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from paraswarm.coordination.events import EventLog
+from paraswarm.coordination.messages import TrajectoryMsg, corrupted, valid_reply
+from paraswarm.loop.faults import FaultInjector, canopy_params
+from paraswarm.models import ParafoilParams, glide
+from paraswarm.scenario import ScenarioError, load_scenario, loads_scenario
+from paraswarm.scenario.faults import FAULT_KINDS, FAULT_PARAMETERS, FaultError, parse_faults
+from paraswarm.scenario.io import dumps_scenario
+
+N = 6
+
+
+def _one(**kw):
+    return parse_faults([kw], N)[0]
+
+
+@pytest.mark.parametrize("table, field", [
+    ({"kind": "agent_off", "parafoil": 1, "t_start_s": 0.0}, r"fault\[1\].kind.*did you mean 'agent-off'"),
+    ({"kind": "agent-off", "parafoil": 0, "t_start_s": 0.0}, r"fault\[1\].parafoil.*1..6"),
+    ({"kind": "agent-off", "parafoil": True, "t_start_s": 0.0}, r"fault\[1\].parafoil"),
+    ({"kind": "agent-off", "t_start_s": 0.0}, r"fault\[1\].parafoil.*needs the parafoil"),
+    ({"kind": "agent-off", "parafoil": 1}, r"fault\[1\].t_start_s.*required"),
+    ({"kind": "agent-off", "parafoil": 1, "t_start_s": math.inf}, r"fault\[1\].t_start_s.*finite"),
+    ({"kind": "agent-off", "parafoil": 1, "t_start_s": 1.0, "duration_s": -2.0}, r"fault\[1\].duration_s"),
+    ({"kind": "agent-off", "parafoil": 1, "t_start_s": 1.0, "delta_l": 0.2}, r"fault\[1\].delta_l.*not a field"),
+    ({"kind": "controls-stuck", "parafoil": 1, "t_start_s": 1.0, "delta_l": 1.2, "delta_r": 0.0},
+     r"fault\[1\].delta_l.*\[0, 1\]"),
+    ({"kind": "canopy", "parafoil": 1, "t_start_s": 1.0, "sink_factor": 0.8}, r"fault\[1\].sink_factor"),
+    ({"kind": "link-drop", "t_start_s": 1.0, "drop_probability": "high"}, r"fault\[1\].drop_probability"),
+    ({"kind": "link-delay", "t_start_s": 1.0}, r"fault\[1\].delay_s.*required"),
+    ({"kind": "solver-slow", "parafoil": 2, "t_start_s": 1.0, "extra_s": -1.0}, r"fault\[1\].extra_s"),
+])
+def test_bad_fault_tables_name_the_field(table, field):
+    with pytest.raises(FaultError, match=field):
+        parse_faults([table], N)
+
+
+def test_every_kind_parses_with_its_defaults_and_round_trips_through_the_scenario_file():
+    tables = []
+    for kind in FAULT_KINDS:
+        t = {"kind": kind, "parafoil": 2, "t_start_s": 30.0, "duration_s": 12.0}
+        for name, (default, lo, hi, _) in FAULT_PARAMETERS[kind].items():
+            if default is None:
+                t[name] = lo + 0.5 * (min(hi, lo + 2.0) - lo)
+        tables.append(t)
+    tables.append({"kind": "link-drop", "t_start_s": 0.0, "drop_probability": 0.3})  # every parafoil
+    faults = parse_faults(tables, N)
+    assert [f.kind for f in faults] == list(FAULT_KINDS) + ["link-drop"]
+    assert faults[2].param("sink_factor") == 1.3 and faults[-1].agent is None and faults[-1].hits(4)
+    assert faults[0].active(30.0) and faults[0].active(41.9) and not faults[0].active(42.0)
+    assert {f.kind for f in faults if f.unhealthy} == {"agent-off", "controls-stuck", "canopy"}
+    sc = dataclasses.replace(load_scenario("paper"), faults=faults)
+    again = loads_scenario(dumps_scenario(sc))
+    assert again.faults == faults
+
+
+def test_a_scenario_file_with_a_bad_fault_is_refused_at_load():
+    text = dumps_scenario(load_scenario("paper")) + '\n[[fault]]\nkind = "canopy"\nparafoil = 9\nt_start_s = 1.0\n'
+    with pytest.raises(ScenarioError, match=r"fault\[1\].parafoil"):
+        loads_scenario(text)
+
+
+def test_a_campaign_variant_carries_its_faults_into_every_run_validated_per_scenario(tmp_path):
+    from paraswarm.campaign.spec import CampaignError, parse_campaign
+
+    raw = {"name": "f", "scenarios": ["paper"], "seeds": [1, 2],
+           "variant": [{"name": "clean"},
+                       {"name": "stuck", "faults": [{"kind": "controls-stuck", "parafoil": 3, "t_start_s": 40.0,
+                                                      "delta_l": 0.8, "delta_r": 0.1}]}]}
+    spec = parse_campaign(raw)
+    runs = spec.runs()
+    stuck = [r for r in runs if r.variant == "stuck"]
+    assert len(stuck) == 2 and all("controls-stuck" in r.scenario_toml for r in stuck)
+    assert not any("[[fault]]" in r.scenario_toml for r in runs if r.variant == "clean")
+    assert loads_scenario(stuck[0].scenario_toml).faults[0].param("delta_l") == 0.8
+    assert len({r.run_id for r in runs}) == 4
+    raw["variant"][1]["faults"][0]["parafoil"] = 9
+    with pytest.raises(CampaignError, match=r"variant 'stuck'.faults\[1\].parafoil.*1..6"):
+        parse_campaign(raw)
+
+
+def test_stuck_lines_and_a_partly_open_canopy_act_on_the_vehicle():
+    ev = EventLog(None)
+    inj = FaultInjector(parse_faults([
+        {"kind": "controls-stuck", "parafoil": 1, "t_start_s": 10.0, "duration_s": 5.0, "delta_l": 0.9,
+         "delta_r": 0.2},
+        {"kind": "canopy", "parafoil": 2, "t_start_s": 3.0}], N), 1, ev)
+    cmd = np.array([0.3, 0.6])
+    assert np.array_equal(inj.controls(0, 9.0, cmd), cmd)
+    assert np.array_equal(inj.controls(0, 10.0, cmd), [0.9, 0.2]) and np.array_equal(inj.controls(0, 15.0, cmd), cmd)
+    assert np.array_equal(inj.controls(1, 4.0, cmd), [0.3, 0.3])  # no asymmetric deflection
+    # the degraded canopy sinks sink_factor times faster in the trim glide, and its
+    # asymmetric deflection turns it no more
+    nominal = ParafoilParams()
+    bad = canopy_params(nominal, 1.3)
+    assert glide(bad, 0.25).sink_rate / glide(nominal, 0.25).sink_rate == pytest.approx(1.3, rel=1e-4)
+    assert bad.S_p < nominal.S_p and bad.C_ldeltaa == 0.0 and bad.C_ndeltaa == 0.0
+
+
+def test_link_drop_draws_from_the_seed_and_garbage_is_rejected_by_the_coordinator():
+    ev = EventLog(None)
+    faults = parse_faults([{"kind": "link-drop", "t_start_s": 0.0, "drop_probability": 0.3},
+                           {"kind": "garbage", "parafoil": 2, "t_start_s": 5.0}], N)
+    a = FaultInjector(faults, 7, ev)
+    b = FaultInjector(faults, 7, ev)
+    fates = [a.fate(0, float(t)) for t in range(400)]
+    assert fates == [b.fate(0, float(t)) for t in range(400)]
+    assert 0.22 < fates.count("dropped") / 400 < 0.38
+    assert a.fate(1, 10.0) in ("garbage", "dropped") and a.fate(1, 1.0) in ("ok", "dropped")
+
+
+@pytest.fixture(scope="module")
+def paper_reply():
+    from paraswarm.models import KinematicModel
+    from paraswarm.planning.landing import LandingOCP, LandingProblem
+
+    sc = load_scenario("paper")
+    x = sc.initial_states()[0]
+    sol = LandingOCP().solve_best_branch(LandingProblem(x0=(x[0], x[1], x[2], x[5]),
+                                                        model=KinematicModel.from_trim(None, 3.0, 0.25),
+                                                        target=(0.0, 0.0)))
+    return TrajectoryMsg(agent=0, t=0.0, kind="guidance", solution=sol, success=True, status="ok", solve_time_s=0.1)
+
+
+def test_valid_replies_pass_and_garbage_is_named(paper_reply):
+    msg = paper_reply
+    assert valid_reply(msg, 0.0, msg.solution) == ""
+    assert valid_reply(corrupted(msg), 0.0, msg.solution) == "non-finite trajectory"
+    assert valid_reply(msg, -5.0) == "times out of order"  # a reply from the future
+    tr = msg.solution.trajectory
+    moved = dataclasses.replace(tr, nodes=tr.nodes + np.array([800.0, 0.0, 0.0, 0.0]))
+    jump = dataclasses.replace(msg, solution=dataclasses.replace(msg.solution, trajectory=moved))
+    assert "jumps 800 m" in valid_reply(jump, 0.0, msg.solution)
+    assert valid_reply("not a message", 0.0) == "not a trajectory message"
+
+
+def _fly_with(sc, faults, seed=4):
+    from paraswarm.loop.coordinated import fly
+    from paraswarm.report.run import run_summary
+    from paraswarm.settings import Settings
+
+    sc = dataclasses.replace(sc, faults=parse_faults(faults, sc.n))
+    r = fly(sc, seed, Settings().replace(run={"verify_pricing": False}), only=(0, 3))
+    return r, run_summary(r, sc)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_scenario("paper")
+
+
+@pytest.mark.slow
+def test_a_dead_computer_a_slow_solver_and_a_bad_link_are_answered_and_counted(paper):
+    """Parafoil 1's computer dies at 20 s; parafoil 4's solves take 5 s longer over
+    [10, 30) s, its reply at 40 s is garbage and those over [45, 55) s 3 s late. Parafoil 1 holds its
+    last command and is declared non-cooperative once silent for two guidance periods;
+    every fault and answer is an event and counted; both land."""
+    r, s = _fly_with(paper, [
+        {"kind": "agent-off", "parafoil": 1, "t_start_s": 20.0},
+        {"kind": "solver-slow", "parafoil": 4, "t_start_s": 10.0, "duration_s": 20.0, "extra_s": 5.0},
+        {"kind": "garbage", "parafoil": 4, "t_start_s": 40.0, "duration_s": 1.0},
+        {"kind": "link-delay", "parafoil": 4, "t_start_s": 45.0, "duration_s": 10.0, "delay_s": 3.0}])
+    assert r.complete and np.all(np.isfinite(r.touchdown_time_s))
+    ev = r.events
+    starts = sorted((e["t"], e["kind"]) for e in ev if e["type"] == "fault" and e["phase"] == "start")
+    assert starts == [(10.0, "solver-slow"), (20.0, "agent-off"), (40.0, "garbage"), (45.0, "link-delay")]
+    rep1, rep4 = r.reports[0], r.reports[3]
+    assert max(rep1.nmpc_t) < 20.0  # asked nothing once off
+    t, _, u, _ = r.sim.log.arrays()
+    after = (t >= 20.0) & np.isfinite(r.sim.log.arrays()[1][:, 0, 0])
+    assert np.all(u[after, 0] == u[np.flatnonzero(t >= 20.0)[0], 0])  # the last command held
+    (nc,) = [e for e in ev if e["type"] == "noncooperative"]
+    assert nc["agent"] == 1 and 20.0 < nc["t"] <= 41.0 and "no valid guidance reply" in nc["reason"]
+    assert s["noncooperative"] == [{"id": 1, "declared_at_s": nc["t"]}]
+    late = [tt for tt, lt in zip(rep4.nmpc_t, rep4.recorder.column("nmpc", "late")) if lt]
+    assert set(range(10, 30)) <= {round(x) for x in late}
+    assert [e["t"] for e in ev if e["type"] == "message_rejected"] == [40.0] and s["rejected_messages"] == 1
+    delayed = [e["t"] for e in ev if e["type"] == "message_delayed"]
+    assert delayed and all(45.0 <= d < 55.0 for d in delayed)
+    assert s["healthy"] == [4] and s["faults"][0]["kind"] == "agent-off"
+    assert s["min_separation_healthy_m"] == pytest.approx(s["min_separation_m"])
+    assert s["healthy_max_landing_error_m"] == pytest.approx(float(r.landing_error_m[1]))
+
+
+@pytest.mark.slow
+def test_stuck_lines_and_a_torn_canopy_are_flown_by_the_truth(paper):
+    """Parafoil 4's lines stick at (0.6, 0.3) from 30 s: the simulator flies exactly that;
+    parafoil 1's canopy opens partly at 30 s: it flies no asymmetric deflection and sinks
+    faster than before."""
+    r, s = _fly_with(paper, [
+        {"kind": "canopy", "parafoil": 1, "t_start_s": 30.0, "sink_factor": 1.3},
+        {"kind": "controls-stuck", "parafoil": 4, "t_start_s": 30.0, "delta_l": 0.6, "delta_r": 0.3}])
+    assert r.complete and np.all(np.isfinite(r.touchdown_time_s))
+    t, x, u, _ = r.sim.log.arrays()
+    up = np.isfinite(x[:, 1, 0]) & (t >= 30.0)
+    assert np.all(u[up, 1] == [0.6, 0.3])
+    c = np.isfinite(x[:, 0, 0]) & (t >= 30.0)
+    assert np.all(u[c, 0, 0] == u[c, 0, 1])
+    def sink(a, b):
+        k = (t >= a) & (t <= b)
+        return -(x[k, 0, 2][-1] - x[k, 0, 2][0]) / (t[k][-1] - t[k][0])
+    assert sink(40.0, 60.0) > 1.15 * sink(10.0, 28.0)
+    assert s["healthy"] == [] and s["min_separation_healthy_m"] is None
