@@ -212,3 +212,27 @@ def test_stuck_lines_and_a_torn_canopy_are_flown_by_the_truth(paper):
         return -(x[k, 0, 2][-1] - x[k, 0, 2][0]) / (t[k][-1] - t[k][0])
     assert sink(40.0, 60.0) > 1.15 * sink(10.0, 28.0)
     assert s["healthy"] == [] and s["min_separation_healthy_m"] is None
+
+
+@pytest.mark.parametrize("turn_rate", [0.0, 0.05, -0.08])
+def test_the_beacon_prediction_is_the_glide_of_a_vehicle_holding_its_controls(turn_rate):
+    """A vehicle holding its controls: its air velocity turning at a constant rate,
+    carried by the wind, sinking at a constant rate; the trajectory matches an
+    independent high-accuracy integration and ends at z_f."""
+    from scipy.integrate import solve_ivp
+
+    from paraswarm.planning.collocation import radau_basis
+    from paraswarm.planning.trajectory import turning_trajectory
+
+    w, v = np.array([3.0, -1.0]), np.array([14.0, 5.0, -9.5])
+    tr = turning_trajectory(12.0, (50.0, -20.0, 900.0), v, 10.0, radau_basis(3), wind=w, turn_rate=turn_rate)
+    va = v[:2] - w
+
+    def rhs(t, p):
+        c, s = math.cos(turn_rate * t), math.sin(turn_rate * t)
+        return [w[0] + c * va[0] - s * va[1], w[1] + s * va[0] + c * va[1], v[2]]
+
+    ref = solve_ivp(rhs, (0.0, 100.0), [50.0, -20.0, 900.0], rtol=1e-11, atol=1e-11, dense_output=True)
+    ts = np.linspace(0.0, tr.duration, 41)
+    np.testing.assert_allclose(tr.state(12.0 + ts)[:, :3], ref.sol(ts).T, atol=1e-2)
+    assert tr.duration == pytest.approx(890.0 / 9.5) and tr.state(tr.t_final)[0, 2] == pytest.approx(10.0)

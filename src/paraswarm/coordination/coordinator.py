@@ -24,7 +24,7 @@ from ..planning.conflicts import ConflictReport, detect_conflicts, min_distances
 from ..planning.reallocation import conflict_clusters, reallocate
 from ..planning.landing import LandingSettings, LandingSolution
 from ..planning.replanning import PassResult, ReplanRecord, ReplanSettings, replan_order, replan_passes
-from ..planning.trajectory import KinematicTrajectory, straight_trajectory
+from ..planning.trajectory import KinematicTrajectory, turning_trajectory
 from .events import EventLog
 from .messages import (FAULT_STATUSES, CostRow, GlideRequest, GuidanceRequest, LandingPointMsg, PriceRequest,
                        ReplanRequest, TrajectoryMsg, corrupted, valid_reply)
@@ -618,14 +618,18 @@ class Coordinator:
         self.noncooperative[a] = float(t)
         self.events.emit("noncooperative", t, agent=a + 1, reason=reason)
 
-    def beacon(self, a: int, t: float, position, velocity, z_f: float) -> None:
-        """A non-cooperative vehicle's plan from its beacon at ``t``: the straight glide at
-        its measured ground ``velocity`` from its measured ``position`` down to ``z_f``
-        (a sink of at least 0.5 m/s is assumed)."""
+    def beacon(self, a: int, t: float, position, velocity, z_f: float, wind=(0.0, 0.0),
+               turn_rate: float = 0.0) -> None:
+        """A non-cooperative vehicle's plan from its beacon at ``t``: the glide of a vehicle
+        holding its controls (:func:`~paraswarm.planning.trajectory.turning_trajectory`)
+        from its measured ``position`` and ground ``velocity``, its velocity over the air
+        (less the known horizontal ``wind``) turning at ``turn_rate`` (rad/s, as the
+        beacon's last seconds show), down to ``z_f`` (a sink of at least 0.5 m/s is
+        assumed)."""
         v = np.array(velocity, dtype=float)
         v[2] = min(v[2], -0.5)
         basis = self.trajs[a].basis
-        self.trajs[a] = straight_trajectory(t, position, v, z_f, basis, elements=4)
+        self.trajs[a] = turning_trajectory(t, position, v, z_f, basis, wind=wind, turn_rate=turn_rate)
 
     def silent_for(self, a: int, t: float) -> float:
         """How long agent ``a`` has sent no valid guidance reply, s (since its plan at t0)."""

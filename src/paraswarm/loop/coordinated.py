@@ -238,6 +238,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     z_f = sc.landing.altitude
     Tg = 1.0 / sc.rates.guidance_hz
     faults = faults or FaultInjector((), 0, events)
+    wind = np.array([sc.wind.speed, 0.0])  # the known mean wind
+    headings: dict[int, list[float]] = {}  # each vehicle's beacon track over the air, last periods
     t = 0.0
     while sim.airborne.any():
         faults.tick(t, sim, flown)
@@ -249,11 +251,17 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
         silent = {a for a in airborne if faults.silent(a, t)}
+        for j, a in enumerate(airborne):  # the beacon's air track, for its turn rate
+            track = headings.setdefault(a, [])
+            track.append(float(np.arctan2(vel[j, 1] - wind[1], vel[j, 0] - wind[0])))
+            del track[:-(BEACON_PERIODS + 1)]
         if t > 0:
             _declare(coord, t, airborne, above, idx, flown, pos, settings, Tg)
-            for k, a in zip(idx, airborne):  # the beacons of the non-cooperative
+            for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
-                    coord.beacon(a, t, pos[list(idx).index(k)], vel[list(idx).index(k)], z_f)
+                    tr = headings[a]
+                    turn = float(np.sum(np.angle(np.exp(1j * np.diff(tr))))) / (T * max(len(tr) - 1, 1))
+                    coord.beacon(a, t, pos[j], vel[j], z_f, wind, turn)
         due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
         heights = {a: states[a][2] - z_f for a in airborne}
         extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
@@ -296,6 +304,10 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         if progress is not None:
             info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
             progress(t, int(sim.airborne.sum()), info)
+
+
+#: The beacon's turn rate is its air track's mean over this many control periods.
+BEACON_PERIODS = 5
 
 
 def _declare(coord: Coordinator, t: float, airborne, above, idx, flown, pos, settings: RunSettings,

@@ -7,13 +7,16 @@ where they act: the truth simulator's controls and canopy (``controls-stuck``,
 coordinator (``link-drop``, ``link-delay``, ``garbage``) and the solve times on the
 loop's clock (``solver-slow``). Every start and end is a ``fault`` event.
 
-:class:`Beacons` is the coordinator's answer: every vehicle's measured position and
-velocity reach it independently of its agent (as ADS-B does), so a vehicle whose agent
-has been silent for ``faults.silent_periods`` guidance periods, or whose measured
-position departs from its plan by more than ``faults.departure_m``, is declared
-non-cooperative: from then on its plan is the straight glide its beacon predicts,
-refreshed every control period, frozen for the others' replanning, and it is never
-asked to re-solve.
+The coordinator's answer (:meth:`Coordinator.declare_noncooperative
+<paraswarm.coordination.coordinator.Coordinator.declare_noncooperative>`, driven by the
+loop): every vehicle's measured position and velocity reach it independently of its
+agent (as ADS-B does), so a vehicle whose agent has been silent for
+``run.silent_periods`` guidance periods, or whose measured position departs from its
+plan by more than ``run.departure_m``, is declared
+non-cooperative: from then on its plan is the glide its beacon predicts (holding its
+controls: its air track turning at the beacon's recent rate,
+:func:`~paraswarm.planning.trajectory.turning_trajectory`), refreshed every control
+period, frozen for the others' replanning, and it is never asked to re-solve.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ import numpy as np
 
 from .collocation import RadauBasis
 
-__all__ = ["KinematicTrajectory", "straight_trajectory"]
+__all__ = ["KinematicTrajectory", "straight_trajectory", "turning_trajectory"]
 
 
 @dataclass
@@ -121,6 +121,46 @@ class KinematicTrajectory:
         u[-1] = self.controls[-1]
         return {"t": t.tolist(), "x": X[:, 0].tolist(), "y": X[:, 1].tolist(), "h": X[:, 2].tolist(),
                 "psi": X[:, 3].tolist(), "u_psi": u.tolist()}
+
+
+def turning_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBasis, wind=(0.0, 0.0),
+                       turn_rate: float = 0.0, elements: int = 24) -> KinematicTrajectory:
+    """The glide of a vehicle that holds its controls (beyond the paper: the prediction of
+    a vehicle known only by its beacon): from ``position`` (x, y, h; m) at ``t0`` (s), its
+    velocity over the air (the ground ``velocity`` less the horizontal ``wind``, m/s)
+    turning at the constant ``turn_rate`` (rad/s), carried by the wind, sinking at the
+    ground velocity's constant rate, down to the altitude ``z_f``. With ``turn_rate`` 0 it
+    is :func:`straight_trajectory`; a circle is sampled at the collocation nodes of
+    ``elements`` elements (interpolated between them).
+
+    Raises
+    ------
+    ValueError
+        The velocity does not sink or the position is not above ``z_f``.
+    """
+    p0 = np.asarray(position, dtype=float).reshape(3)
+    v = np.asarray(velocity, dtype=float).reshape(3)
+    w = np.asarray(wind, dtype=float).reshape(2)
+    if not v[2] < 0:
+        raise ValueError(f"turning_trajectory: the velocity must sink (h rate < 0), got {v[2]} m/s")
+    if not p0[2] > z_f:
+        raise ValueError(f"turning_trajectory: the start altitude {p0[2]} m must be above z_f = {z_f} m")
+    omega = float(turn_rate)
+    if abs(omega) < 1e-9:
+        return straight_trajectory(t0, p0, v, z_f, basis, elements=1)
+    duration = (p0[2] - z_f) / -v[2]
+    s = (np.arange(elements)[:, None] + basis.tau[None, 1:]).ravel() / elements
+    t = np.concatenate([[0.0], s]) * duration
+    va = v[:2] - w
+    c, sn = np.cos(omega * t), np.sin(omega * t)
+    # integral of R(omega tau) va over [0, t]
+    ix = (sn * va[0] - (1.0 - c) * va[1]) / omega
+    iy = ((1.0 - c) * va[0] + sn * va[1]) / omega
+    pos = np.column_stack([p0[0] + w[0] * t + ix, p0[1] + w[1] * t + iy, p0[2] + v[2] * t])
+    psi = np.arctan2(va[1], va[0]) + omega * t
+    nodes = np.column_stack([pos, psi])
+    return KinematicTrajectory(t0=float(t0), duration=float(duration), nodes=nodes,
+                               controls=np.full(elements, omega), basis=basis)
 
 
 def straight_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBasis,
