@@ -251,12 +251,13 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
         silent = {a for a in airborne if faults.silent(a, t)}
-        for j, a in enumerate(airborne):  # the beacon's air track, for its turn rate
+        air_track = np.arctan2(vel[:, 1] - wind[1], vel[:, 0] - wind[0])  # the beacons', for their turn rates
+        for j, a in enumerate(airborne):
             track = headings.setdefault(a, [])
-            track.append(float(np.arctan2(vel[j, 1] - wind[1], vel[j, 0] - wind[0])))
+            track.append(float(air_track[j]))
             del track[:-(BEACON_PERIODS + 1)]
         if t > 0:
-            _declare(coord, t, airborne, above, idx, flown, pos, settings, Tg)
+            _declare(coord, t, airborne, above, pos, settings, Tg)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
                     tr = headings[a]
@@ -310,12 +311,12 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
 BEACON_PERIODS = 5
 
 
-def _declare(coord: Coordinator, t: float, airborne, above, idx, flown, pos, settings: RunSettings,
-             Tg: float) -> None:
+def _declare(coord: Coordinator, t: float, airborne, above, pos, settings: RunSettings, Tg: float) -> None:
     """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
     agent has sent no valid guidance reply for ``run.silent_periods`` guidance periods,
-    or which is measured more than ``run.departure_m`` from its plan."""
-    for k, a in zip(idx, airborne):
+    or which is measured (``pos``, row per ``airborne`` agent) more than
+    ``run.departure_m`` from its plan."""
+    for j, a in enumerate(airborne):
         if a in coord.noncooperative or a not in above or a not in coord.trajs:
             continue
         quiet = coord.silent_for(a, t)
@@ -323,8 +324,7 @@ def _declare(coord: Coordinator, t: float, airborne, above, idx, flown, pos, set
             coord.declare_noncooperative(a, t, f"no valid guidance reply for {quiet:.0f} s")
             continue
         if settings.departure_m > 0:
-            p = pos[list(idx).index(k)]
-            off = float(np.linalg.norm(p - coord.trajs[a].state(t)[0, :3]))
+            off = float(np.linalg.norm(pos[j] - coord.trajs[a].state(t)[0, :3]))
             if off > settings.departure_m:
                 coord.declare_noncooperative(a, t, f"{off:.0f} m from its plan")
 

@@ -30,7 +30,7 @@ from ..coordination.events import EventLog
 from ..models.params import ParafoilParams
 from ..scenario.faults import FaultSpec
 
-__all__ = ["FaultInjector", "canopy_params", "reply_is_garbage"]
+__all__ = ["FaultInjector", "canopy_params"]
 
 
 def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.25) -> ParafoilParams:
@@ -50,12 +50,6 @@ def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.2
             return glide(dataclasses.replace(params, S_p=params.S_p * scale), brake).sink_rate - sink_factor * base
         area = params.S_p * brentq(excess, 0.5 / sink_factor ** 2, 1.0, xtol=1e-6)
     return dataclasses.replace(params, S_p=area, C_ldeltaa=0.0, C_ndeltaa=0.0)
-
-
-def reply_is_garbage(u_lr) -> bool:
-    """A command the coordinator rejects: not two finite deflections in [0, 1]."""
-    u = np.asarray(u_lr, dtype=float)
-    return u.shape != (2,) or not np.all(np.isfinite(u)) or bool(np.any((u < 0.0) | (u > 1.0)))
 
 
 class FaultInjector:
@@ -78,18 +72,13 @@ class FaultInjector:
         self.events = events
         self._started: set[int] = set()
         self._ended: set[int] = set()
-        self.dropped = 0
-        self.rejected = 0
+        self._healthy_params: dict[int, object] = {}  # a torn canopy's vehicle: its parameters before
 
     def __bool__(self) -> bool:
         return bool(self.faults)
 
     def _active(self, kind: str, agent: int, t: float) -> list[FaultSpec]:
         return [f for f in self.faults if f.kind == kind and f.hits(agent) and f.active(t)]
-
-    def unhealthy(self) -> set[int]:
-        """The agents (0-based) hit by a vehicle fault at some time of the run."""
-        return {f.agent for f in self.faults if f.unhealthy and f.agent is not None}
 
     def tick(self, t: float, sim, flown) -> None:
         """At control time ``t``: emit the ``fault`` events of the faults starting or
@@ -101,10 +90,8 @@ class FaultInjector:
                 self.events.emit("fault", t, **f.to_dict(), phase="start")
                 if f.kind == "canopy" and f.agent in flown:
                     i = flown.index(f.agent)
-                    f_params = canopy_params(sim.params[i], f.param("sink_factor"), self.brake)
-                    self._healthy_params = getattr(self, "_healthy_params", {})
                     self._healthy_params[i] = sim.params[i]
-                    sim.set_params(i, f_params)
+                    sim.set_params(i, canopy_params(sim.params[i], f.param("sink_factor"), self.brake))
             if k in self._started and k not in self._ended and t >= f.t_end_s - 1e-9:
                 self._ended.add(k)
                 self.events.emit("fault", t, **f.to_dict(), phase="end")
@@ -139,7 +126,6 @@ class FaultInjector:
         (``link-drop``, one draw per message from the run's seed) or ``"garbage"``."""
         p = [f.param("drop_probability") for f in self._active("link-drop", agent, t)]
         if p and self.rng.random() < 1.0 - math.prod(1.0 - q for q in p):
-            self.dropped += 1
             return "dropped"
         if self._active("garbage", agent, t):
             return "garbage"

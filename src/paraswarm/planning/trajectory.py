@@ -123,6 +123,27 @@ class KinematicTrajectory:
                 "psi": X[:, 3].tolist(), "u_psi": u.tolist()}
 
 
+def _descent_nodes(name: str, position, velocity, z_f: float, basis: RadauBasis, elements: int):
+    """``(p0, v, duration, t)`` of a descent at the constant sink of ``velocity`` from
+    ``position`` down to ``z_f``: the start, the velocity, the time to ``z_f`` and the
+    times (from the start) of the collocation nodes of ``elements`` equal elements.
+
+    Raises
+    ------
+    ValueError
+        The velocity does not sink or the position is not above ``z_f`` (named ``name``).
+    """
+    p0 = np.asarray(position, dtype=float).reshape(3)
+    v = np.asarray(velocity, dtype=float).reshape(3)
+    if not v[2] < 0:
+        raise ValueError(f"{name}: the velocity must sink (h rate < 0), got {v[2]} m/s")
+    if not p0[2] > z_f:
+        raise ValueError(f"{name}: the start altitude {p0[2]} m must be above z_f = {z_f} m")
+    duration = (p0[2] - z_f) / -v[2]
+    s = (np.arange(elements)[:, None] + basis.tau[None, 1:]).ravel() / elements
+    return p0, v, duration, np.concatenate([[0.0], s]) * duration
+
+
 def turning_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBasis, wind=(0.0, 0.0),
                        turn_rate: float = 0.0, elements: int = 24) -> KinematicTrajectory:
     """The glide of a vehicle that holds its controls (beyond the paper: the prediction of
@@ -138,19 +159,11 @@ def turning_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBa
     ValueError
         The velocity does not sink or the position is not above ``z_f``.
     """
-    p0 = np.asarray(position, dtype=float).reshape(3)
-    v = np.asarray(velocity, dtype=float).reshape(3)
-    w = np.asarray(wind, dtype=float).reshape(2)
-    if not v[2] < 0:
-        raise ValueError(f"turning_trajectory: the velocity must sink (h rate < 0), got {v[2]} m/s")
-    if not p0[2] > z_f:
-        raise ValueError(f"turning_trajectory: the start altitude {p0[2]} m must be above z_f = {z_f} m")
     omega = float(turn_rate)
     if abs(omega) < 1e-9:
-        return straight_trajectory(t0, p0, v, z_f, basis, elements=1)
-    duration = (p0[2] - z_f) / -v[2]
-    s = (np.arange(elements)[:, None] + basis.tau[None, 1:]).ravel() / elements
-    t = np.concatenate([[0.0], s]) * duration
+        return straight_trajectory(t0, position, velocity, z_f, basis, elements=1)
+    p0, v, duration, t = _descent_nodes("turning_trajectory", position, velocity, z_f, basis, elements)
+    w = np.asarray(wind, dtype=float).reshape(2)
     va = v[:2] - w
     c, sn = np.cos(omega * t), np.sin(omega * t)
     # integral of R(omega tau) va over [0, t]
@@ -177,15 +190,7 @@ def straight_trajectory(t0: float, position, velocity, z_f: float, basis: RadauB
         The velocity does not sink (it would never reach ``z_f``) or the position is
         not above ``z_f``.
     """
-    p0 = np.asarray(position, dtype=float).reshape(3)
-    v = np.asarray(velocity, dtype=float).reshape(3)
-    if not v[2] < 0:
-        raise ValueError(f"straight_trajectory: the velocity must sink (h rate < 0), got {v[2]} m/s")
-    if not p0[2] > z_f:
-        raise ValueError(f"straight_trajectory: the start altitude {p0[2]} m must be above z_f = {z_f} m")
-    duration = (p0[2] - z_f) / -v[2]
-    s = (np.arange(elements)[:, None] + basis.tau[None, 1:]).ravel() / elements
-    t = np.concatenate([[0.0], s]) * duration
+    p0, v, duration, t = _descent_nodes("straight_trajectory", position, velocity, z_f, basis, elements)
     pos = p0[None, :] + t[:, None] * v[None, :]
     psi = np.full((t.size, 1), float(np.arctan2(v[1], v[0])))
     nodes = np.hstack([pos, psi])
