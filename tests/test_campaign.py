@@ -18,6 +18,7 @@ from paraswarm.campaign import (CampaignError, ResultStore, build_report, load_c
                                 radial_percentiles, run_campaign, wilson_interval)
 from paraswarm.campaign.stats import bootstrap_mean_interval, group_stats
 from paraswarm.cli import main
+from paraswarm.scenario import loads_scenario
 
 Z95 = 1.959963984540054
 
@@ -131,6 +132,10 @@ def _spec(path, body):
     ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\nsett = {}\n',
      "unknown field 'variant[1].sett' (did you mean 'variant[1].set'?)"),
     ('name = "x"\nscenario = ["low-pair.toml"]\n', "unknown field 'scenario' (did you mean 'scenarios'?)"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\n'
+     'wind = { turbulence_field = "common" }\n', "variant 'v'.wind: field 'wind.turbulence_field': expected one of"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\nwind = 3\n',
+     "field 'variant[1].wind': expected a table of [wind] fields"),
 ])
 def test_bad_campaign_files_exit_2_naming_the_key(scenario_file, body, message):
     spec = _spec(scenario_file.parent / "bad.toml", body)
@@ -152,6 +157,16 @@ def test_runs_and_their_ids(scenario_file):
     assert runs[2].settings["nmpc"]["q_landing"] == 40.0 and runs[0].settings["nmpc"]["q_landing"] == 20.0
     again = load_campaign(scenario_file.parent / "ids.toml").runs()
     assert [r.run_id for r in again] == [r.run_id for r in runs]  # the same inputs, the same ids
+
+
+def test_a_wind_variant_replaces_the_scenarios_wind_fields(scenario_file):
+    spec = load_campaign(_spec(scenario_file.parent / "air.toml",
+                               'name = "air"\nscenarios = ["low-pair.toml"]\nseeds = [3]\n[[variant]]\nname = "own"\n'
+                               '[[variant]]\nname = "shared"\nwind = { turbulence_field = "shared", speed = 5.0 }\n'))
+    own, shared = (loads_scenario(r.scenario_toml) for r in spec.runs())
+    assert own.wind.turbulence_field == "per-vehicle" and own.wind.speed == 3.0
+    assert shared.wind.turbulence_field == "shared" and shared.wind.speed == 5.0
+    assert shared.wind.turbulence == own.wind.turbulence and shared.parafoils == own.parafoils
 
 
 # ------------------------------------------------------------------ on Ray

@@ -37,6 +37,8 @@ BAD = [
     ("body speed", lambda t: _mutate(t, "velocity_body = [15.06, 0.24, 7.87]", "velocity_body = [45.0, 0.0, 8.0]"),
      r"parafoil\[1\].velocity_body"),
     ("turbulence typo", lambda t: _mutate(t, 'turbulence = "light"', 'turbulence = "lite"'), "wind.turbulence"),
+    ("turbulence field", lambda t: _mutate(t, 'turbulence = "light"', 'turbulence = "light"\nturbulence_field = "one"'),
+     r"wind.turbulence_field'?: expected one of per-vehicle, shared"),
     ("bad vector", lambda t: _mutate(t, "position = [-264.0, -818.96, 1201.99]", "position = [-264.0, 1201.99]"),
      r"parafoil\[1\].position"),
     ("point outside area", lambda t: _mutate(t, "[landing.points]\ncircle_radius = 100.0\nstart_deg = 0.0",

@@ -19,6 +19,10 @@ A campaign file is TOML::
     faults = [{ kind = "controls-stuck", parafoil = 3, t_start_s = 40.0, delta_l = 0.8, delta_r = 0.1 }]
                                                      # [[fault]] tables added to each scenario's own
 
+    [[variant]]
+    name = "shared-air"
+    wind = { turbulence_field = "shared" }           # [wind] fields replaced in each scenario
+
 One run is a (scenario, variant, seed): the flight ``paraswarm run SCENARIO --seed N
 --set ... --no-compare --no-verify-pricing`` makes. :func:`parse_campaign` validates the
 whole file at the boundary and raises :class:`CampaignError` with one line naming the
@@ -37,6 +41,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..scenario import Scenario, ScenarioError, load_scenario
+from ..scenario.schema import parse_scenario
 from ..scenario.faults import FaultError, parse_faults
 from ..scenario.io import dumps_scenario
 from ..settings import Settings, SettingsError
@@ -44,7 +49,7 @@ from ..settings import Settings, SettingsError
 __all__ = ["CampaignError", "CampaignSpec", "RunSpec", "Variant", "load_campaign", "parse_campaign"]
 
 _TOP = ("name", "scenarios", "seeds", "only", "variant")
-_VARIANT = ("name", "set", "faults")
+_VARIANT = ("name", "set", "faults", "wind")
 _SEEDS = ("first", "count")
 
 
@@ -64,11 +69,25 @@ class Variant:
     faults : tuple of dict
         ``[[fault]]`` tables (:mod:`~paraswarm.scenario.faults`) added to each scenario's
         own faults, validated against each scenario.
+    wind : dict
+        ``[wind]`` fields (``speed``, ``turbulence``, ``turbulence_field``) that replace each
+        scenario's own, validated against each scenario.
     """
 
     name: str
     set: dict = field(default_factory=dict)
     faults: tuple = ()
+    wind: dict = field(default_factory=dict)
+
+    def scenario(self, sc: Scenario, source: str = "<memory>") -> Scenario:
+        """``sc`` with this variant's wind fields and faults applied (validated)."""
+        if self.wind:
+            raw = tomllib.loads(dumps_scenario(sc))
+            raw["wind"] = {**raw["wind"], **self.wind}
+            sc = parse_scenario(raw, f"{source}: variant '{self.name}'.wind")
+        if self.faults:
+            sc = dataclasses.replace(sc, faults=sc.faults + parse_faults(list(self.faults), sc.n))
+        return sc
 
 
 @dataclass(frozen=True)
@@ -136,8 +155,7 @@ class CampaignSpec:
             for v in self.variants:
                 tree = sc.settings.merged(v.set, self.source) if v.set else sc.settings
                 d = tree.to_dict()
-                text = plain if not v.faults else dumps_scenario(
-                    dataclasses.replace(sc, faults=sc.faults + parse_faults(list(v.faults), sc.n)))
+                text = plain if not (v.faults or v.wind) else dumps_scenario(v.scenario(sc, self.source))
                 for seed in self.seeds:
                     out.append(RunSpec(scenario=label, scenario_toml=text, variant=v.name, settings=d,
                                        seed=int(seed), only=self.only))
@@ -212,6 +230,10 @@ def parse_campaign(raw: dict, source: str = "<memory>", base: Path | None = None
                 parse_faults(list(v.faults), sc.n, f"variant '{v.name}'.faults")
             except FaultError as exc:
                 raise CampaignError(f"{source}: {exc} (scenario {label!r})") from None
+            try:
+                v.scenario(sc, source)
+            except ScenarioError as exc:
+                raise CampaignError(f"{exc} (scenario {label!r})") from None
     return CampaignSpec(name=name, scenarios=tuple(scenarios), seeds=tuple(seeds), variants=tuple(variants),
                         only=only, source=source)
 
@@ -255,7 +277,11 @@ def _variants(spec, source: str) -> list[Variant]:
         if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
             raise _fail(source, f"variant[{k + 1}].faults", "expected a list of fault tables "
                         '[{ kind = "agent-off", parafoil = 3, t_start_s = 40.0 }, ...]')
-        out.append(Variant(name=name, set=dict(changes), faults=tuple(dict(f) for f in faults)))
+        wind = v.get("wind", {})
+        if not isinstance(wind, dict):
+            raise _fail(source, f"variant[{k + 1}].wind", 'expected a table of [wind] fields, e.g. '
+                        '{ turbulence_field = "shared" }')
+        out.append(Variant(name=name, set=dict(changes), faults=tuple(dict(f) for f in faults), wind=dict(wind)))
     if len({v.name for v in out}) != len(out):
         raise _fail(source, "variant", "two variants have the same name")
     return out

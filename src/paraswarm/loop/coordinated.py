@@ -147,7 +147,7 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     x_all = sc.initial_states()
     params = sc.vehicle_params(seed)
     wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
-                     turbulence_band_m=settings.turbulence_band_m)
+                     turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field)
     sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim))
     if wind.banded:  # a diagnostic run: say so in its record
         lo, hi = wind.band

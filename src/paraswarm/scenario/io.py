@@ -55,7 +55,9 @@ def dumps_scenario(scenario: Scenario) -> str:
     raw = {
         "name": sc.name,
         "seed": sc.seed,
-        "wind": {"speed": sc.wind.speed, "turbulence": sc.wind.turbulence},
+        "wind": {"speed": sc.wind.speed, "turbulence": sc.wind.turbulence,
+                 **({"turbulence_field": sc.wind.turbulence_field}
+                    if sc.wind.turbulence_field != "per-vehicle" else {})},
         "landing": {
             "center": list(sc.landing.center),
             "area_radius": sc.landing.area_radius,

@@ -8,7 +8,9 @@ used (plain floats and tuples, SI units, angles in the ``_deg`` fields converted
 Fields (units in brackets; defaults are the seed paper's setup):
 
 ``name``, ``seed``
-``[wind]`` ``speed`` [m/s, along +x], ``turbulence`` (none | light | moderate | severe)
+``[wind]`` ``speed`` [m/s, along +x], ``turbulence`` (none | light | moderate | severe),
+``turbulence_field`` (per-vehicle, the seed's: every vehicle its own realisation | shared:
+one frozen field every vehicle flies through, beyond the paper)
 ``[landing]`` ``center`` [[x, y] m], ``area_radius`` (d_f) [m], ``safety_distance``
 (d_s) [m], ``altitude`` (z_f) [m], ``heading_deg`` (psi_f, default 180 = into the wind),
 ``points``: a list of [x, y] [m, ground frame] or ``{ circle_radius = R, start_deg = 0,
@@ -40,6 +42,7 @@ import numpy as np
 from ..models.params import ParafoilParams
 from ..settings import Settings, SettingsError, SimSettings
 from ..wind.dryden import Intensity
+from ..wind.field import TURBULENCE_FIELDS
 from .faults import FaultError, FaultSpec, parse_faults
 
 __all__ = [
@@ -67,10 +70,11 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class WindSpec:
-    """Known constant wind along +x (m/s) and the turbulence level."""
+    """Known constant wind along +x (m/s), the turbulence level and its field."""
 
     speed: float = 3.0
     turbulence: str = "light"
+    turbulence_field: str = "per-vehicle"
 
 
 @dataclass(frozen=True)
@@ -188,11 +192,11 @@ class Scenario:
         ]
 
     def wind_field(self, seed: int | None = None):
-        """The wind: constant along +x plus one Dryden realisation per parafoil."""
+        """The wind: constant along +x plus Dryden turbulence (per parafoil or shared)."""
         from ..wind.field import WindField
 
         s = self.seed if seed is None else int(seed)
-        return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s)
+        return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s, field=self.wind.turbulence_field)
 
     def sim_config(self, sim: SimSettings | None = None):
         """The truth simulator's configuration: the integration settings ``sim``
@@ -217,7 +221,7 @@ class Scenario:
 # ---------------------------------------------------------------------------- parsing
 _TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil", "fault"}
 _TABLES = {
-    "wind": {"speed", "turbulence"},
+    "wind": {"speed", "turbulence", "turbulence_field"},
     "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
     "vehicle": {"aero_dispersion", "trim_brake", "turn_fraction"},
     "rates": {"guidance_hz", "control_hz"},
@@ -316,7 +320,10 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         close = difflib.get_close_matches(turb.lower(), [i.value for i in Intensity], n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         raise c.fail("wind.turbulence", f"expected one of none, light, moderate, severe; got {turb!r}{hint}") from None
-    wind = WindSpec(speed=speed, turbulence=turb)
+    field = tw.get("turbulence_field", "per-vehicle")
+    if field not in TURBULENCE_FIELDS:
+        raise c.fail("wind.turbulence_field", f"expected one of {', '.join(TURBULENCE_FIELDS)}; got {field!r}")
+    wind = WindSpec(speed=speed, turbulence=turb, turbulence_field=field)
 
     tv = c.table(raw, "vehicle")
     disp = c.number(tv, "aero_dispersion", "vehicle.aero_dispersion", 0.05, nonneg=True,

@@ -238,7 +238,8 @@ class TruthSimulator:
         Vfull = np.zeros(self.n)
         Vfull[idx] = V
         # Dryden's scale lengths and intensities are functions of the height above the ground.
-        w = self.wind.step(self.x[:, 2] - cfg.landing_altitude, Vfull, tau, active=self.airborne)
+        w = self.wind.step(self.x[:, 2] - cfg.landing_altitude, Vfull, tau, active=self.airborne,
+                           position=self.x[:, :2])
         self.last_wind[idx] = w[idx]
         self._record()
         U = self.u[idx].T

@@ -3,6 +3,11 @@
 The ground frame's x axis points along the known constant wind (seed paper, Sec. II.A),
 so the constant wind is ``(speed, 0, 0)``; the turbulence is generated in mean-wind axes,
 which here coincide with the ground axes (x along the wind, y, z down).
+
+Two turbulence worlds: ``per-vehicle`` (the seed's: every vehicle its own Dryden
+realisation, :class:`.dryden.DrydenTurbulence`) and ``shared`` (beyond the paper: one
+frozen field carried by the mean wind that every vehicle samples at its position,
+:class:`.shared.SharedTurbulence`).
 """
 
 from __future__ import annotations
@@ -10,12 +15,15 @@ from __future__ import annotations
 import numpy as np
 
 from .dryden import DrydenTurbulence, Intensity
+from .shared import SharedTurbulence
 
-__all__ = ["WindField", "check_band"]
+__all__ = ["WindField", "check_band", "TURBULENCE_FIELDS"]
+
+TURBULENCE_FIELDS = ("per-vehicle", "shared")  #: the turbulence worlds
 
 
 class WindField:
-    """Constant wind along +x plus independent Dryden turbulence per vehicle.
+    """Constant wind along +x plus Dryden turbulence, per vehicle or shared.
 
     Parameters
     ----------
@@ -37,18 +45,29 @@ class WindField:
         gusts of the last metres make): the turbulence filters step at every altitude,
         so inside the band a vehicle meets exactly the realisation it meets without a
         band. Default: every altitude.
+    field : str
+        ``per-vehicle`` (the seed's independent realisations; ``ids`` selects them) or
+        ``shared`` (one frozen field carried by the mean wind; :meth:`step` then needs the
+        vehicles' ground positions, and a vehicle meets the same air whoever else flies).
     """
 
     def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0, ids=None,
-                 turbulence_band_m: tuple[float, float] = (0.0, np.inf)):
+                 turbulence_band_m: tuple[float, float] = (0.0, np.inf), field: str = "per-vehicle"):
         if not np.isfinite(speed):
             raise ValueError(f"wind speed must be finite, got {speed!r}")
+        if field not in TURBULENCE_FIELDS:
+            raise ValueError(f"turbulence field must be one of {', '.join(TURBULENCE_FIELDS)}; got {field!r}")
         lo, hi = check_band(turbulence_band_m, "turbulence_band_m")
         self.speed = float(speed)
         self.level = Intensity.parse(turbulence)
         self.n = int(n)
-        self.turbulence = DrydenTurbulence(self.level, self.n, seed, ids)
+        self.field = field
+        if field == "shared":
+            self.turbulence = SharedTurbulence(self.level, self.n, seed)
+        else:
+            self.turbulence = DrydenTurbulence(self.level, self.n, seed, ids)
         self.band = (lo, hi)
+        self.t = 0.0  # the shared field's clock: how far the mean wind has carried it, s
 
     @property
     def banded(self) -> bool:
@@ -60,10 +79,27 @@ class WindField:
         """Known constant wind in ground axes, m/s."""
         return np.array([self.speed, 0.0, 0.0])
 
-    def step(self, altitude_m, airspeed, dt: float, active=None) -> np.ndarray:
-        """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds
-        (``altitude_m``: each vehicle's height above the landing area, m)."""
-        gust = self.turbulence.step(altitude_m, airspeed, dt, active)
+    def step(self, altitude_m, airspeed, dt: float, active=None, position=None) -> np.ndarray:
+        """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds.
+
+        ``altitude_m``: each vehicle's height above the landing area, m; ``position``
+        ``(n, 2)``: ground positions ``(x, y)``, m (needed by the shared field).
+        """
+        if self.field == "shared":
+            if position is None:
+                raise ValueError("the shared turbulence field needs the vehicles' ground positions (position=)")
+            if not dt > 0:
+                raise ValueError(f"turbulence step dt must be positive, got {dt}")
+            pos = np.asarray(position, dtype=float).reshape(self.n, -1)
+            h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
+            xi = np.column_stack([pos[:, 0] - self.speed * self.t, pos[:, 1], -h])
+            gust = np.zeros((self.n, 3))
+            act = np.ones(self.n, bool) if active is None else np.asarray(active, bool)
+            if np.any(act):
+                gust[act] = self.turbulence.at(xi[act], h[act])
+            self.t += float(dt)
+        else:
+            gust = self.turbulence.step(altitude_m, airspeed, dt, active)
         if self.banded:
             h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
             gust = np.where(((h >= self.band[0]) & (h < self.band[1]))[:, None], gust, 0.0)
