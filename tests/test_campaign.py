@@ -136,6 +136,8 @@ def _spec(path, body):
      'wind = { turbulence_field = "common" }\n', "variant 'v'.wind: field 'wind.turbulence_field': expected one of"),
     ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\nwind = 3\n',
      "field 'variant[1].wind': expected a table of [wind] fields"),
+    ('name = "x"\nscenarios = ["low-pair.toml"]\nseeds = [1]\n[[variant]]\nname = "v"\n'
+     'navigation = { latency_s = 0.15 }\n', "variant 'v'.navigation: field 'navigation.latency_s': must be a multiple"),
 ])
 def test_bad_campaign_files_exit_2_naming_the_key(scenario_file, body, message):
     spec = _spec(scenario_file.parent / "bad.toml", body)
@@ -167,6 +169,14 @@ def test_a_wind_variant_replaces_the_scenarios_wind_fields(scenario_file):
     assert own.wind.turbulence_field == "per-vehicle" and own.wind.speed == 3.0
     assert shared.wind.turbulence_field == "shared" and shared.wind.speed == 5.0
     assert shared.wind.turbulence == own.wind.turbulence and shared.parafoils == own.parafoils
+
+
+def test_a_navigation_variant_replaces_the_scenarios_navigation(scenario_file):
+    spec = load_campaign(_spec(scenario_file.parent / "nav.toml",
+                               'name = "nav"\nscenarios = ["low-pair.toml"]\nseeds = [3]\n[[variant]]\nname = "exact"\n'
+                               '[[variant]]\nname = "noisy"\nnavigation = { position_std_m = 2.0, latency_s = 0.2 }\n'))
+    exact, noisy = (loads_scenario(r.scenario_toml) for r in spec.runs())
+    assert exact.navigation.exact and (noisy.navigation.position_std_m, noisy.navigation.latency_s) == (2.0, 0.2)
 
 
 # ------------------------------------------------------------------ on Ray

@@ -68,6 +68,10 @@ def _synthetic() -> dict:
                   "closest_without": distance.min(axis=0) - 8.0},
         "fig15": {**_wind_log(), "estimates": {0: np.column_stack([*_series(6, 3.0), _series(6)[1], _series(6)[1]]),
                                                3: np.column_stack([*_series(5, 2.0), _series(5)[1], _series(5)[1]])}},
+        "fig16": {"heights": np.linspace(0.0, 600.0, 7), "truth": np.column_stack([np.linspace(2, 5, 7), np.ones(7)]),
+                  "forecast": np.column_stack([np.full(7, 3.0), np.zeros(7)]),
+                  "samples": {0: np.column_stack([np.linspace(600, 0, 9), np.linspace(4, 2, 9), np.zeros(9)])},
+                  "estimate": np.column_stack([np.linspace(0, 600, 4), np.linspace(2.5, 4.5, 4), np.ones(4)])},
     }
 
 
@@ -75,7 +79,7 @@ SYNTHETIC = _synthetic()
 
 # --------------------------------------------------------------------------- checks
 N_AXES = {"fig4": 1, "fig5": 3, "fig6": 2, "fig7": 1, "fig8": 2, "fig9": 2, "fig10": 2, "fig11": 1, "fig12": 2,
-          "fig13": 1, "fig14": 1, "fig15": 2}
+          "fig13": 1, "fig14": 1, "fig15": 2, "fig16": 2}
 UNITLESS = {"landing point", "control energy R", "parafoil"}
 UNIT = re.compile(r"(\[[^\]]+\]|\(m[^)]*\))$")  # "t [s]", "x (m)"
 
@@ -265,6 +269,22 @@ def check_fig15(fig, kw):
     assert _legend(fig.axes[0]) == [f"{a + 1}" for a in kw["estimates"]]
 
 
+def check_fig16(fig, kw):
+    for c, ax in enumerate(fig.axes):
+        lines = ax.get_lines()
+        sent = kw["estimate"] is not None
+        ns = len(kw["samples"])
+        assert len(lines) == ns + 2 + sent
+        for n, e in enumerate(kw["samples"].values()):
+            _eq(_xy(lines[n]), e[:, [1 + c, 0]])
+        _eq(_xy(lines[ns]), np.column_stack([kw["truth"][:, c], kw["heights"]]))
+        _eq(_xy(lines[ns + 1]), np.column_stack([kw["forecast"][:, c], kw["heights"]]))
+        if sent:
+            _eq(_xy(lines[ns + 2]), kw["estimate"][:, [1 + c, 0]])
+    assert _legend(fig.axes[0]) == ([f"{a + 1}" for a in kw["samples"]] + ["truth mean", "forecast"]
+                                    + (["estimate sent last"] if kw["estimate"] is not None else []))
+
+
 CHECKS = {key: globals()[f"check_{key}"] for key in BY_KEY}
 
 
@@ -294,7 +314,7 @@ def _check(spec, fig, kw) -> None:
 # --------------------------------------------------------------------------- the registry
 def test_registry_keys_files_and_docstrings():
     keys = [s.key for s in RUN_FIGURES]
-    assert keys == [f"fig{n}" for n in range(4, 16)]
+    assert keys == [f"fig{n}" for n in range(4, 17)]
     assert set(SYNTHETIC) == set(CHECKS) == set(N_AXES) == set(keys)
     for spec in RUN_FIGURES:
         n = int(spec.key[3:])
@@ -303,8 +323,8 @@ def test_registry_keys_files_and_docstrings():
         doc = spec.draw.__doc__
         assert "Parameters\n    ----------" in doc and "Returns\n    -------" in doc
         first = doc.strip().splitlines()[0]
-        if n == 15:
-            assert first.startswith("Fig. 15, beyond the seed paper: ")
+        if n >= 15:
+            assert first.startswith(f"Fig. {n}, beyond the seed paper: ")
         else:
             assert first.startswith(f"Fig. {n} of the seed paper: ")
 
@@ -370,6 +390,6 @@ def test_run_figures_writes_exactly_the_registry_files(flight, tmp_path):
     bare = dataclasses.replace(flight["res"], plan=dataclasses.replace(flight["res"].plan, cost_matrix_resolved=None))
     (tmp_path / "bare").mkdir()
     names = run_figures(tmp_path / "bare", bare, flight["sc"], flight["rows"])
-    assert list(names) == ["fig4", "fig5", "fig8", "fig10", "fig12", "fig13", "fig14", "fig15"]
+    assert list(names) == ["fig4", "fig5", "fig8", "fig10", "fig12", "fig13", "fig14", "fig15", "fig16"]
     assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == sorted(BY_KEY[k].filename for k in names)
     assert not plt.get_fignums()

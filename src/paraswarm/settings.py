@@ -10,6 +10,7 @@ One frozen dataclass per section, gathered in :class:`Settings`:
 ``guidance``   the agent's guidance policy between re-plans
 ``phases``     the altitude schedule: every height threshold of the flight, in one place
 ``run``        the coordinated closed loop: replanning, proximity re-plans, execution
+``estimation`` the wind the guidance and NMPC fly in: the forecast, or estimated by height
 ``sim``        the truth simulator's integration
 =============  =======================================================================
 
@@ -37,10 +38,10 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 __all__ = [
-    "ORDERS", "INITIAL_METHODS", "PROXIMITY_RULES", "CORRECTION_FILTERS", "SECTIONS",
+    "ORDERS", "INITIAL_METHODS", "PROXIMITY_RULES", "CORRECTION_FILTERS", "WIND_ESTIMATES", "SECTIONS",
     "SettingsError", "setting", "field_doc",
     "LandingSettings", "ReplanSettings", "NMPCSettings", "CorrectionSettings", "GuidanceSettings",
-    "PhaseSchedule", "RunSettings", "SimSettings", "Settings", "parse_assignment",
+    "PhaseSchedule", "RunSettings", "EstimationSettings", "SimSettings", "Settings", "parse_assignment",
 ]
 
 #: Replanning orders (eq. 23): the paper's ascending control energy, and alternatives.
@@ -51,6 +52,8 @@ INITIAL_METHODS = ("sequential", "centralized", "centralized-aligned")
 PROXIMITY_RULES = ("distance", "plan")
 #: How eq. 26's windows are combined (``correction.filter``).
 CORRECTION_FILTERS = ("fixed", "noise-aware")
+#: The wind the guidance and NMPC fly in (``estimation.wind``).
+WIND_ESTIMATES = ("none", "own", "shared", "truth")
 
 
 class SettingsError(ValueError):
@@ -450,6 +453,35 @@ class RunSettings:
 
 @_document
 @dataclass(frozen=True)
+class EstimationSettings:
+    """The mean wind by height the guidance and NMPC fly in (beyond the paper;
+    :mod:`paraswarm.wind.estimation`)."""
+
+    wind: str = setting("none", "none: the forecast; own: each agent's estimate; shared: the coordinator's fusion "
+                                "of all; truth: the true mean profile (an oracle)", choices=WIND_ESTIMATES)
+    ground_station: bool = setting(False, "an anemometer at the landing area, 10 m up, reports every second "
+                                          "(shared)")
+    prior_std_mps: float = setting(1.5, "the estimate's prior: the forecast error's standard deviation per "
+                                        "component", "m/s")
+    layer_m: float = setting(300.0, "the prior's correlation height of the forecast error", "m")
+    bin_m: float = setting(25.0, "height bin the samples are pooled in", "m")
+    model_std_mps: float = setting(0.5, "a sample's noise beside the turbulence (the nominal model's error)",
+                                   "m/s")
+    state_filter: bool = setting(True, "with [navigation] errors, the agents fly on a filtered state (false: "
+                                       "on the measurements)")
+    position_process_m: float = setting(0.2, "the state filter's position prediction error per control period "
+                                             "beside the velocity's", "m")
+    attitude_process_deg: float = setting(0.5, "the state filter's attitude prediction error per control "
+                                               "period", "deg")
+
+    def __post_init__(self):
+        _choice(self, "wind", WIND_ESTIMATES)
+        _positive(self, "prior_std_mps", "layer_m", "bin_m", "model_std_mps")
+        _nonneg(self, "position_process_m", "attitude_process_deg")
+
+
+@_document
+@dataclass(frozen=True)
 class SimSettings:
     """The truth simulator's integration."""
 
@@ -468,7 +500,8 @@ class SimSettings:
 #: The sections of the tree, in order: name -> class.
 SECTIONS: dict[str, type] = {
     "landing": LandingSettings, "replan": ReplanSettings, "nmpc": NMPCSettings, "correction": CorrectionSettings,
-    "guidance": GuidanceSettings, "phases": PhaseSchedule, "run": RunSettings, "sim": SimSettings,
+    "guidance": GuidanceSettings, "phases": PhaseSchedule, "run": RunSettings, "estimation": EstimationSettings,
+    "sim": SimSettings,
 }
 
 
@@ -487,6 +520,7 @@ class Settings:
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     phases: PhaseSchedule = field(default_factory=PhaseSchedule)
     run: RunSettings = field(default_factory=RunSettings)
+    estimation: EstimationSettings = field(default_factory=EstimationSettings)
     sim: SimSettings = field(default_factory=SimSettings)
 
     # ------------------------------------------------------------------ plain data

@@ -22,6 +22,7 @@ A campaign file is TOML::
     [[variant]]
     name = "shared-air"
     wind = { turbulence_field = "shared" }           # [wind] fields replaced in each scenario
+    navigation = { position_std_m = 2.0 }            # and [navigation] fields
 
 One run is a (scenario, variant, seed): the flight ``paraswarm run SCENARIO --seed N
 --set ... --no-compare --no-verify-pricing`` makes. :func:`parse_campaign` validates the
@@ -49,7 +50,8 @@ from ..settings import Settings, SettingsError
 __all__ = ["CampaignError", "CampaignSpec", "RunSpec", "Variant", "load_campaign", "parse_campaign"]
 
 _TOP = ("name", "scenarios", "seeds", "only", "variant")
-_VARIANT = ("name", "set", "faults", "wind")
+_VARIANT = ("name", "set", "faults", "wind", "navigation")
+_TABLE_KEYS = ("wind", "navigation")  # scenario tables a variant replaces fields of
 _SEEDS = ("first", "count")
 
 
@@ -69,22 +71,25 @@ class Variant:
     faults : tuple of dict
         ``[[fault]]`` tables (:mod:`~paraswarm.scenario.faults`) added to each scenario's
         own faults, validated against each scenario.
-    wind : dict
-        ``[wind]`` fields (``speed``, ``turbulence``, ``turbulence_field``) that replace each
-        scenario's own, validated against each scenario.
+    wind, navigation : dict
+        ``[wind]`` and ``[navigation]`` fields that replace each scenario's own, validated
+        against each scenario.
     """
 
     name: str
     set: dict = field(default_factory=dict)
     faults: tuple = ()
     wind: dict = field(default_factory=dict)
+    navigation: dict = field(default_factory=dict)
 
     def scenario(self, sc: Scenario, source: str = "<memory>") -> Scenario:
-        """``sc`` with this variant's wind fields and faults applied (validated)."""
-        if self.wind:
-            raw = tomllib.loads(dumps_scenario(sc))
-            raw["wind"] = {**raw["wind"], **self.wind}
-            sc = parse_scenario(raw, f"{source}: variant '{self.name}'.wind")
+        """``sc`` with this variant's scenario fields and faults applied (validated)."""
+        for key in _TABLE_KEYS:
+            changes = getattr(self, key)
+            if changes:
+                raw = tomllib.loads(dumps_scenario(sc))
+                raw[key] = {**raw.get(key, {}), **changes}
+                sc = parse_scenario(raw, f"{source}: variant '{self.name}'.{key}")
         if self.faults:
             sc = dataclasses.replace(sc, faults=sc.faults + parse_faults(list(self.faults), sc.n))
         return sc
@@ -155,7 +160,7 @@ class CampaignSpec:
             for v in self.variants:
                 tree = sc.settings.merged(v.set, self.source) if v.set else sc.settings
                 d = tree.to_dict()
-                text = plain if not (v.faults or v.wind) else dumps_scenario(v.scenario(sc, self.source))
+                text = plain if not (v.faults or v.wind or v.navigation) else dumps_scenario(v.scenario(sc, self.source))
                 for seed in self.seeds:
                     out.append(RunSpec(scenario=label, scenario_toml=text, variant=v.name, settings=d,
                                        seed=int(seed), only=self.only))
@@ -277,11 +282,12 @@ def _variants(spec, source: str) -> list[Variant]:
         if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
             raise _fail(source, f"variant[{k + 1}].faults", "expected a list of fault tables "
                         '[{ kind = "agent-off", parafoil = 3, t_start_s = 40.0 }, ...]')
-        wind = v.get("wind", {})
-        if not isinstance(wind, dict):
-            raise _fail(source, f"variant[{k + 1}].wind", 'expected a table of [wind] fields, e.g. '
-                        '{ turbulence_field = "shared" }')
-        out.append(Variant(name=name, set=dict(changes), faults=tuple(dict(f) for f in faults), wind=dict(wind)))
+        tables = {}
+        for key, example in (("wind", '{ turbulence_field = "shared" }'), ("navigation", "{ position_std_m = 2.0 }")):
+            tables[key] = v.get(key, {})
+            if not isinstance(tables[key], dict):
+                raise _fail(source, f"variant[{k + 1}].{key}", f"expected a table of [{key}] fields, e.g. {example}")
+        out.append(Variant(name=name, set=dict(changes), faults=tuple(dict(f) for f in faults), **tables))
     if len({v.name for v in out}) != len(out):
         raise _fail(source, "variant", "two variants have the same name")
     return out

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.nmpc import NMPCTracker
+from ..control.navfilter import NavigationFilter
 from ..control.observer import WindForecast, WindObserver
 from ..models.kinematic import KinematicModel
 from ..models.params import ParafoilParams
@@ -42,7 +43,9 @@ from ..planning.landing import LandingOCP, LandingProblem, LandingSolution
 from ..planning.plan import price_row, solve_assigned
 from ..planning.replanning import AvoidanceSolver
 from ..settings import Settings
-from ..wind.dryden import Intensity
+from ..wind.dryden import Intensity, intensities
+from ..wind.estimation import EstimatedProfile, ProfileEstimator
+from ..wind.profile import WindProfile
 from .guidance import GuidancePolicy, ModelCorrection, reference_states
 from .messages import (AgentReport, Command, ControlRequest, CostRow, GlideRequest, GuidanceRequest, LandingPointMsg,
                        PriceRequest, ReplanRequest, TrajectoryMsg)
@@ -79,6 +82,12 @@ class AgentSpec:
     turbulence : str
         The turbulence level the flight is forecast to meet (the scenario's), for the
         noise-aware correction filter (``CorrectionSettings.filter``).
+    forecast : WindProfile or None
+        The forecast's wind by height (beyond the paper); ``None``: ``wind_speed`` along
+        ``+x`` at every height.
+    navigation : NavigationSpec or None
+        The navigation sensor's error levels and latency (the scenario's ``[navigation]``;
+        beyond the paper), for the state filter; ``None``: exact measurements.
     aero_dispersion : float
         The stated 3-sigma dispersion of the vehicle's aerodynamic coefficients (the
         scenario's), that filter's prior on the model error. The defaults (no
@@ -101,6 +110,8 @@ class AgentSpec:
     alone: bool = False
     turbulence: str = "none"
     aero_dispersion: float = 0.0
+    forecast: WindProfile | None = None
+    navigation: object = None
 
     def __post_init__(self):
         try:
@@ -183,7 +194,16 @@ class Agent:
         self.applied: dict[float, float] = {}
         self.next_guidance = self.Tg
         self.policy = GuidancePolicy(s, self.Tg, spec.alone, spec.turbulence)
+        self.forecast = spec.forecast or WindProfile(speed=spec.wind_speed)
+        #: The wind by height flown in: the forecast, or the forecast plus an estimated
+        #: deviation (the coordinator's, or this agent's own with ``estimation.wind = own``).
+        self.wind = EstimatedProfile(self.forecast)
+        e = s.estimation
+        self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m) if e.wind == "own" else None
         self._trim(spec)
+        nav = spec.navigation
+        self.nav_filter = None if nav is None or nav.exact or not e.state_filter else NavigationFilter(
+            nav, self.T, math.hypot(self.km0.v_h, self.km0.v_d), e.position_process_m, e.attitude_process_deg)
         self.report_data = AgentReport(agent=self.id)
         self.recorder = self.report_data.recorder
 
@@ -195,6 +215,11 @@ class Agent:
         self.model = self.km0
         self.ocp, self.avoidance, proto = _toolkit(spec)
         self.nmpc = proto.fresh()
+        w = self.wind.at(0.0)[0]
+        if self.wind.uniform and (float(w[0]), float(w[1])) != (float(spec.wind_speed), 0.0):  # a turned forecast
+            self.km0 = dataclasses.replace(self.km0, w_x=float(w[0]), w_y=float(w[1]))
+            self.model = self.km0
+            self.nmpc.wind = np.array([w[0], w[1], 0.0])
         s = self.settings
         self.correction = ModelCorrection(s, self.km0, self.T, spec.trim_brake, spec.turbulence,
                                           spec.aero_dispersion)
@@ -202,6 +227,12 @@ class Agent:
                                      spec.turbulence, s.phases.observer_ceiling_m)
 
     # ------------------------------------------------------------------ helpers
+    def _state(self, t: float, x) -> np.ndarray:
+        """The state flown on at ``t``: the measurement ``x``, or the state filter's
+        estimate from it (:class:`~paraswarm.control.navfilter.NavigationFilter`)."""
+        x = np.asarray(x, dtype=float)
+        return x if self.nav_filter is None else self.nav_filter.update(float(t), x)
+
     def _observe(self, t: float, x) -> np.ndarray:
         """The kinematic measurement of ``x``, kept in :attr:`meas` when later than the last."""
         z = _kin_state(x)
@@ -213,14 +244,40 @@ class Agent:
         """The measured height above the landing area, m."""
         return z[2] - self.spec.z_f
 
+    def _take_wind(self, table) -> None:
+        """Fly in the forecast plus the deviation ``table`` (rows ``(height, d_x, d_y)``)
+        the coordinator sent; ``None`` keeps the profile in use."""
+        if table is not None:
+            self.wind = EstimatedProfile(self.forecast, table)
+
+    def _planned(self, model: KinematicModel, height: float) -> KinematicModel:
+        """``model`` in the wind the profile in use averages below ``height`` (the drift of
+        a constant sink to the ground); ``model`` itself in a uniform forecast."""
+        if self.wind.uniform:
+            return model
+        w = self.wind.mean_between(0.0, max(height, 0.0))
+        return dataclasses.replace(model, w_x=float(w[0]), w_y=float(w[1]))
+
+    def _local(self, height: float) -> np.ndarray:
+        """The wind ``(3,)`` the profile in use has at ``height``, m/s (no vertical)."""
+        w = self.wind.at(max(height, 0.0))[0]
+        return np.array([w[0], w[1], 0.0])
+
     def _problem(self, z, t: float, target, model: KinematicModel | None = None) -> LandingProblem:
         """Eq. 11 from the kinematic state ``z`` at ``t`` to ``target``, with ``model`` or
-        the agent's model with the headwind margin (:func:`~.guidance.headwind_margin`)."""
+        the agent's model with the headwind margin (:func:`~.guidance.headwind_margin`);
+        in a wind that varies with height, its layers' deviations from their mean below
+        the vehicle (:meth:`LandingProblem.with_profile`)."""
         sp = self.spec
+        height = self._height(z)
         if model is None:
-            model = self.policy.headwind_margin(self.model, self._height(z))
-        return LandingProblem(x0=tuple(z), model=model, target=tuple(target), z_f=sp.z_f, psi_f=sp.psi_f,
-                              t0=float(t))
+            model = self.policy.headwind_margin(self._planned(self.model, height), height)
+        problem = LandingProblem(x0=tuple(z), model=model, target=tuple(target), z_f=sp.z_f, psi_f=sp.psi_f,
+                                 t0=float(t))
+        if self.wind.uniform:
+            return problem
+        # The wind by height about its mean below: the plan meets each layer's wind.
+        return problem.with_profile(self.wind.at, self.wind.mean_between(0.0, max(height, 0.0)))
 
     def _msg(self, t, kind, sol, success, status, solve_time, iterations=0) -> TrajectoryMsg:
         return TrajectoryMsg(agent=self.id, t=float(t), kind=kind, solution=sol, success=bool(success),
@@ -235,6 +292,7 @@ class Agent:
     def price(self, req: PriceRequest) -> CostRow:
         """Solve eq. 11 to the area centre and price every landing point (eq. 12-17)."""
         z = self._observe(req.t, req.x)
+        self._take_wind(req.wind)
         pts = np.asarray(req.points, dtype=float).reshape(-1, 2)
         t0 = time.perf_counter()
         ref = self.ocp.solve_best_branch(self._problem(z, req.t, self.spec.center))
@@ -309,15 +367,19 @@ class Agent:
         previous reference kept (``success`` False).
         """
         t = float(req.t)
-        z = self._observe(t, req.x)
+        z = self._observe(t, self._state(t, req.x))
         height = self._height(z)
+        self._take_wind(req.wind)
+        if self.own_wind is not None and self.own_wind.samples:
+            self.wind = EstimatedProfile(self.forecast, self.own_wind.table(height + 100.0))
         sink = self.model.v_d + self.model.lambda_d
         low = self.policy.terminal(height, sink)
         if req.scheduled:  # eq. 26 belongs to the guidance period (its filter's memory is in periods)
             self.next_guidance = self.policy.next_guidance_time(t, low)
             self._correct(z)
         t0 = time.perf_counter()
-        plan_model = self.policy.planning_model(self.model, height, low, self._planning_wind(height, sink))
+        plan_model = self.policy.planning_model(self._planned(self.model, height), height, low,
+                                                self._planning_wind(height, sink))
         rs = self.ref.trajectory.state(t)[0]
         branch = self.ref.psi_target + 2 * math.pi * round((z[3] - rs[3]) / (2 * math.pi))
         problem = self._problem(z, t, self.point, plan_model)
@@ -337,13 +399,18 @@ class Agent:
         observer's estimate (none before its first) at ``height`` (m above the landing
         area) and ``sink`` (m/s)."""
         obs = self.observer
+        base = None if self.wind.uniform else self.wind.mean_between(0.0, max(height, 0.0))
         return self.policy.planning_wind(height, sink, obs.known, obs.estimate if obs.updates else None,
-                                         obs.gust_times(height))
+                                         obs.gust_times(height), base)
 
     def _correct(self, z) -> None:
         """Eq. 26 (:meth:`ModelCorrection.correct`); the corrected model replaces the one
         in use and is recorded."""
-        step = self.correction.correct(self.model, self.meas, self._height(z), self.applied)
+        model = self.model
+        if not self.wind.uniform:  # the window just flown, in the wind at this height
+            w = self._local(self._height(z))
+            model = dataclasses.replace(model, w_x=float(w[0]), w_y=float(w[1]))
+        step = self.correction.correct(model, self.meas, self._height(z), self.applied)
         if step is None:
             return
         self.model = step.model
@@ -372,13 +439,15 @@ class Agent:
         """
         T, N = self.T, self.settings.nmpc.horizon
         t = float(req.t)
-        x = np.asarray(req.x, dtype=float)
+        x = self._state(t, req.x)
         z = self._observe(t, x)
         ref = self.ref
         rs = ref.trajectory.state(t)[0]
         cross = -(z[0] - rs[0]) * math.sin(rs[3]) + (z[1] - rs[1]) * math.cos(rs[3])
         self.recorder.log("tracking", t, cross_track_m=float(cross), altitude_m=float(z[2] - rs[2]))
         u_now = self.u_sa
+        if not self.wind.uniform:  # the NMPC and its observer start from the profile's wind here
+            self.nmpc.wind = self.observer.known = self._local(self._height(z))
         fc = self._observe_wind(t, x, u_now, z)
         x_pred = self.nmpc.predict(x, u_now, None if fc is None else fc.wind)
         t_ref = self.policy.reference_time(ref, t + T, x_pred[2])
@@ -401,7 +470,21 @@ class Agent:
         # that a seed's flight does not depend on the machine's load).
         self.u_sa = fallback if (req.extra_s > 0 and late) else res.u[0]
         return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
-                       success=res.success, late=late)
+                       success=res.success, late=late, wind_sample=self._wind_sample(z))
+
+    def _wind_sample(self, z):
+        """The observer's latest estimate as a sample of the wind by height ``(height m,
+        w_x, w_y, noise std m/s)`` (``estimation.wind`` own or shared; else ``None``);
+        ``own`` also pools it in this agent's estimator."""
+        e = self.settings.estimation
+        if e.wind not in ("own", "shared") or not self.observer.updates or self.observer.last is None:
+            return None
+        h = self._height(z)
+        w = self.observer.estimate
+        noise = math.hypot(float(np.asarray(intensities(max(h, 0.0), self.spec.turbulence)[0])), e.model_std_mps)
+        if self.own_wind is not None:
+            self.own_wind.add(self.id, h, w[:2] - self.forecast.at(h)[0], noise)
+        return (float(h), float(w[0]), float(w[1]), float(noise))
 
     def _observe_wind(self, t: float, x, u_now, z) -> WindForecast | None:
         """Update the wind observer with the measurement ``x`` at ``t`` and the command

@@ -138,6 +138,10 @@ class Coordinator:
         self.link = None
         self.delay = None
         self.counts = {"rejected_messages": 0, "lost_messages": 0}
+        #: The wind by height sent with every price and guidance request: the deviation
+        #: from the forecast, rows ``(height m, d_x, d_y)`` (:mod:`.sensing`); ``None``:
+        #: the agents fly in the forecast or their own estimate.
+        self.wind_table: np.ndarray | None = None
 
     def proximity_replans(self, t: float, pos, vel, idx, flown, heights: dict, above, due) -> list[int]:
         """The agents to re-plan off schedule at control time ``t`` because their measured
@@ -230,7 +234,8 @@ class Coordinator:
         ev = self.events
         t0 = time.perf_counter()
         rows: list[CostRow] = self.transport.map(
-            [(a, "price", PriceRequest(t=t, x=states[a], points=self.points, verify=verify)) for a in agents])
+            [(a, "price", PriceRequest(t=t, x=states[a], points=self.points, verify=verify, wind=self.wind_table))
+             for a in agents])
         t_rows = time.perf_counter() - t0
         for r in rows:
             if not r.reference_ok:
@@ -644,8 +649,8 @@ class Coordinator:
         never re-solve for separation."""
         extra = [a for a in extra if a not in due]
         due = list(due) + extra
-        msgs = self._map_in_flight(t, [(a, "guidance", GuidanceRequest(t=t, x=states[a],
-                                                                       scheduled=a not in extra)) for a in due])
+        msgs = self._map_in_flight(t, [(a, "guidance", GuidanceRequest(t=t, x=states[a], scheduled=a not in extra,
+                                                                       wind=self.wind_table)) for a in due])
         failures = []
         for m in msgs:
             if m.agent in self.noncooperative or m.status in FAULT_STATUSES:  # a beacon, or the plan kept

@@ -158,7 +158,7 @@ def planning_model(model: KinematicModel, height_m: float, terminal: bool, setti
 
 
 def planning_wind(height_m: float, sink_mps: float, known_wind, estimate, gust_tau_s,
-                  settings: Settings) -> np.ndarray | None:
+                  settings: Settings, base=None) -> np.ndarray | None:
     """The horizontal wind over the rest of the flight expected from the wind observer
     (beyond the paper).
 
@@ -182,22 +182,28 @@ def planning_wind(height_m: float, sink_mps: float, known_wind, estimate, gust_t
         Dryden's correlation times at ``height_m``, s
         (:func:`~paraswarm.control.observer.gust_times`).
     settings : Settings
+    base : (2,) array_like, optional
+        The known wind averaged over the rest of the descent, where it varies with height
+        (:class:`~paraswarm.wind.estimation.EstimatedProfile`); default ``known_wind``,
+        the known wind at ``height_m``.
 
     Returns
     -------
     (2,) ndarray or None
-        ``None`` (plan in the known wind) with the observer off, without an estimate, at
-        or above ``phases.planning_wind_ceiling_m``, or when eq. 26 estimates the wind
-        itself (``correction.estimate_wind``: its model carries that estimate).
+        ``None`` (plan in ``base``, the model's wind when it is not given) with the
+        observer off, without an estimate, at or above ``phases.planning_wind_ceiling_m``,
+        or when eq. 26 estimates the wind itself (``correction.estimate_wind``: its model
+        carries that estimate).
     """
+    rest = np.asarray(known_wind if base is None else base, dtype=float)[:2]
     if not settings.nmpc.wind_observer_s > 0 or height_m >= settings.phases.planning_wind_ceiling_m \
             or estimate is None or settings.correction.estimate_wind:
-        return None
+        return None if base is None else rest
     g = (estimate - known_wind)[:2]
     left = max(height_m, 0.0) / max(sink_mps, 1e-6)
     tau = gust_tau_s[:2]
     mean = g * tau / left * (1.0 - np.exp(-left / tau)) if left > 0 else g
-    return known_wind[:2] + mean
+    return rest + mean
 
 
 # ---------------------------------------------------------------------------- the NMPC's reference
@@ -439,9 +445,9 @@ class GuidancePolicy:
         """:func:`next_guidance_time`."""
         return next_guidance_time(t, terminal, self.period_s, self.settings.guidance)
 
-    def planning_wind(self, height_m: float, sink_mps: float, known_wind, estimate, gust_tau_s):
+    def planning_wind(self, height_m: float, sink_mps: float, known_wind, estimate, gust_tau_s, base=None):
         """:func:`planning_wind`."""
-        return planning_wind(height_m, sink_mps, known_wind, estimate, gust_tau_s, self.settings)
+        return planning_wind(height_m, sink_mps, known_wind, estimate, gust_tau_s, self.settings, base)
 
     def planning_model(self, model: KinematicModel, height_m: float, terminal: bool, wind=None) -> KinematicModel:
         """:func:`planning_model`."""

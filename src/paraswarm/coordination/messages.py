@@ -51,6 +51,7 @@ class PriceRequest:
     x: np.ndarray
     points: np.ndarray
     verify: bool = False
+    wind: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -112,12 +113,15 @@ class GuidanceRequest:
     """Re-plan from the measured state (Algorithm 2 lines 4 and 8: eq. 26, then eq. 11).
 
     ``scheduled`` False: an extra update the coordinator asked for (a pair closing in
-    between rounds); the agent's own schedule stays as it was.
+    between rounds); the agent's own schedule stays as it was. ``wind``: the estimated
+    deviation of the wind from the forecast by height, rows ``(height m, d_x, d_y)``
+    (``estimation.wind`` shared or truth; beyond the paper), or ``None``.
     """
 
     t: float
     x: np.ndarray
     scheduled: bool = True
+    wind: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -170,7 +174,9 @@ class ControlRequest:
 class Command:
     """Deflections ``(delta_l, delta_r)`` to hold over ``[t_apply, t_apply + T_track]``
     (eq. 3, 30-31): solved one period earlier from the predicted ``x(t_apply)``, as the
-    paper's timing has it (the solve made with this reply is for the next period)."""
+    paper's timing has it (the solve made with this reply is for the next period).
+    ``wind_sample``: the agent's observed wind ``(height m, w_x, w_y, noise std m/s)``
+    for the coordinator's wind profile (beyond the paper), or ``None``."""
 
     agent: int
     t_apply: float
@@ -178,6 +184,7 @@ class Command:
     solve_time_s: float
     success: bool
     late: bool
+    wind_sample: tuple | None = None
 
 
 #: The channels of an agent's :class:`~paraswarm.coordination.recorder.Recorder`

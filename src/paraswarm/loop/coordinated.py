@@ -31,8 +31,10 @@ from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
 from ..coordination.events import EventLog
 from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.proximity import ProximityPolicy
+from ..coordination.sensing import WindSensing
 from ..coordination.transport import AgentError, make_transport
 from .faults import FaultInjector
+from .navigation import Navigation
 from ..models.sixdof import ground_velocity
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
@@ -65,6 +67,7 @@ class RunResult:
     faults: tuple = ()  # the scenario's FaultSpec
     noncooperative: dict = dataclasses.field(default_factory=dict)  # agent -> declared at, s
     fault_counts: dict = dataclasses.field(default_factory=dict)  # rejected_messages, lost_messages
+    wind_profiles: list = dataclasses.field(default_factory=list)  # (t, (K, 3) table) sent (WindSensing.snapshots)
 
     @property
     def unhealthy(self) -> set[int]:
@@ -147,7 +150,8 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     x_all = sc.initial_states()
     params = sc.vehicle_params(seed)
     wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
-                     turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field)
+                     turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field,
+                     forecast_error=sc.wind.forecast_error, profile=sc.wind.forecast)
     sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim))
     if wind.banded:  # a diagnostic run: say so in its record
         lo, hi = wind.band
@@ -159,10 +163,16 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     faults = FaultInjector(sc.faults, seed, events, sc.vehicle.trim_brake)
     if faults:
         coord.link, coord.delay = faults.fate, faults.delay_s
+    sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence))
+    if sensing.mode == "truth":
+        sensing.set_truth(wind)
+    sensing.station(0.0, wind)
+    coord.wind_table = sensing.table(0.0, float(np.max(x_all[flown, 2])) - sc.landing.altitude + 100.0)
     plan, reports, complete = None, [], True
     try:
         plan = _initial_plan(coord, sc, tree)
-        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults)
+        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults, sensing,
+              Navigation(sc.navigation, seed))
     except KeyboardInterrupt:
         complete = False
         events.emit("interrupted", sim.t)
@@ -177,7 +187,8 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
                      d_s=replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
                      workers=transport.workers, setup_time_s=setup, wall_time_s=time.perf_counter() - wall0,
                      complete=complete, codegen_build_s=build_time_s() - build0, faults=tuple(sc.faults),
-                     noncooperative=dict(coord.noncooperative), fault_counts=dict(coord.counts))
+                     noncooperative=dict(coord.noncooperative), fault_counts=dict(coord.counts),
+                     wind_profiles=list(sensing.snapshots))
 
 
 def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
@@ -187,7 +198,9 @@ def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
                       guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
-                      alone=alone, turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion)
+                      alone=alone, turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion,
+                      forecast=None if sc.wind.forecast.uniform and sc.wind.direction_deg == 0.0
+                      else sc.wind.forecast, navigation=None if sc.navigation.exact else sc.navigation)
             for i in range(sc.n)]
 
 
@@ -233,12 +246,15 @@ def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tupl
 
 
 def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,
-          phases, progress, faults: FaultInjector | None = None) -> None:
-    """The two-rate loop until every flown vehicle has landed (with ``faults`` injected)."""
+          phases, progress, faults: FaultInjector | None = None, sensing: WindSensing | None = None,
+          nav: Navigation | None = None) -> None:
+    """The two-rate loop until every flown vehicle has landed (with ``faults`` injected,
+    the coordinator's wind profile from ``sensing`` and the states measured by ``nav``)."""
     z_f = sc.landing.altitude
     Tg = 1.0 / sc.rates.guidance_hz
     faults = faults or FaultInjector((), 0, events)
-    wind = np.array([sc.wind.speed, 0.0])  # the known mean wind
+    nav = nav or Navigation(sc.navigation, 0)
+    forecast = sc.wind.forecast
     headings: dict[int, list[float]] = {}  # each vehicle's beacon track over the air, last periods
     t = 0.0
     while sim.airborne.any():
@@ -247,11 +263,16 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             coord.deliver(t)
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
-        states = {flown[k]: sim.x[k].copy() for k in idx}
+        measured = nav.measure(sim, idx)
+        states = {a: measured[j] for j, a in enumerate(airborne)}
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
-        pos, vel = sim.x[idx, :3], ground_velocity(sim.x[idx])  # measured, for the separation checks
+        pos, vel = measured[:, :3], ground_velocity(measured)  # measured, for the separation checks
         silent = {a for a in airborne if faults.silent(a, t)}
-        air_track = np.arctan2(vel[:, 1] - wind[1], vel[:, 0] - wind[0])  # the beacons', for their turn rates
+        if forecast.uniform:
+            w_here = np.broadcast_to(forecast.at(0.0)[0], (len(airborne), 2))
+        else:
+            w_here = forecast.at(pos[:, 2] - z_f)
+        air_track = np.arctan2(vel[:, 1] - w_here[:, 1], vel[:, 0] - w_here[:, 0])  # the beacons', for turn rates
         for j, a in enumerate(airborne):
             track = headings.setdefault(a, [])
             track.append(float(air_track[j]))
@@ -262,12 +283,17 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                 if a in coord.noncooperative and a in above:
                     tr = headings[a]
                     turn = float(np.sum(np.angle(np.exp(1j * np.diff(tr))))) / (T * max(len(tr) - 1, 1))
-                    coord.beacon(a, t, pos[j], vel[j], z_f, wind, turn)
+                    w_rest = forecast.at(0.0)[0] if forecast.uniform else forecast.mean_between(0.0, pos[j, 2] - z_f)
+                    coord.beacon(a, t, pos[j], vel[j], z_f, w_rest, turn)
         due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
         heights = {a: states[a][2] - z_f for a in airborne}
         extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
         extra = [a for a in extra if a not in silent]
         info = {}
+        if sensing is not None:
+            sensing.station(t, sim.wind)
+        if (due or extra) and sensing is not None and sensing.sends:
+            coord.wind_table = sensing.table(t, max(heights.values(), default=0.0) + 100.0)
         if due or extra:
             low = {a for a in airborne if heights[a] < phases.replan_floor_m}
             rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low | silent)
@@ -284,6 +310,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                             fallback="last command held")
                 continue
             U[k] = c.u_lr
+            if sensing is not None:
+                sensing.take(c.agent, c.wind_sample)
             if c.late:
                 events.emit("late_solve", t, agent=c.agent + 1, solve="nmpc", solve_time_s=c.solve_time_s,
                             slot_s=T)

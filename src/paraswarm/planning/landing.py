@@ -28,6 +28,7 @@ branch ``k`` nearest to the initial heading unless told otherwise, and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -44,14 +45,24 @@ from .obstacles import CheckPoints, MovingObstacles
 from .sensitivity import KKTSensitivity
 from .trajectory import KinematicTrajectory
 
-__all__ = ["LANDING_PARAMETERS", "LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP"]
+__all__ = ["LANDING_PARAMETERS", "WIND_KNOTS", "LandingSettings", "LandingProblem", "LandingSolution", "LandingOCP"]
+
+#: Heights at which a wind varying with height enters eq. 10 (beyond the paper).
+WIND_KNOTS = 16
 
 #: The parameters ``P`` of eq. 11: the landing point ``theta = (x_f, y_f)`` (m), the
 #: initial state ``x0 = (x, y, h, psi)``, the kinematic parameters ``kin`` (ordered as
 #: :data:`~paraswarm.models.kinematic.KIN_PARAM_NAMES`), the landing altitude ``z_f``
-#: (m) and the terminal heading ``psi_f`` (rad, the branch targeted).
+#: (m), the terminal heading ``psi_f`` (rad, the branch targeted) and, beyond the paper,
+#: the wind's deviation from ``kin``'s ``(w_x, w_y)`` at :data:`WIND_KNOTS` heights
+#: (:attr:`LandingProblem.wind`; zero: the paper's constant wind).
 LANDING_PARAMETERS = VectorLayout([("theta", (2,)), ("x0", (4,)), ("kin", (len(KIN_PARAM_NAMES),)),
-                                   ("z_f", ()), ("psi_f", ())])
+                                   ("z_f", ()), ("psi_f", ()), ("wind", (WIND_KNOTS, 2))])
+
+
+def knot_fractions() -> np.ndarray:
+    """The wind knots' height fractions of the descent, ``(j / (WIND_KNOTS - 1))^2``."""
+    return (np.arange(WIND_KNOTS) / (WIND_KNOTS - 1)) ** 2
 
 
 @dataclass(frozen=True)
@@ -72,6 +83,12 @@ class LandingProblem:
         Terminal heading, rad (pi = into the wind).
     t0 : float
         Absolute time of ``x0``, s (the trajectory is expressed on that clock).
+    wind : tuple of (float, float)
+        Beyond the paper: the wind's deviation from the model's ``(w_x, w_y)`` at the
+        :attr:`knot_heights` (m/s), :data:`WIND_KNOTS` rows; empty: none (the paper's
+        constant wind). The collocation meets it linearly interpolated at each node's
+        height on the descent at the model's constant sink (node time ``t`` at
+        ``h0 - (h0 - z_f) t / t_f``).
     """
 
     x0: tuple[float, float, float, float]
@@ -80,10 +97,31 @@ class LandingProblem:
     z_f: float = 0.0
     psi_f: float = math.pi
     t0: float = 0.0
+    wind: tuple = ()
 
     def __post_init__(self):
         if not self.x0[2] > self.z_f:
             raise ValueError(f"LandingProblem: start altitude {self.x0[2]} m must be above z_f = {self.z_f} m")
+        if self.wind and np.shape(self.wind) != (WIND_KNOTS, 2):
+            raise ValueError(f"LandingProblem: wind must be {WIND_KNOTS} rows (d_x, d_y), got shape "
+                             f"{np.shape(self.wind)}")
+
+    @property
+    def knot_heights(self) -> np.ndarray:
+        """The :data:`WIND_KNOTS` heights of :attr:`wind`, from ``z_f`` to the start's,
+        m: at the height fractions :func:`knot_fractions` (denser near the ground, where
+        the wind changes fastest with height)."""
+        return self.z_f + (self.x0[2] - self.z_f) * knot_fractions()
+
+    def with_profile(self, wind_at, base=None) -> "LandingProblem":
+        """This problem in the wind ``wind_at(heights) -> (m, 2)`` (m/s; heights above
+        ``z_f``) less ``base`` (2,) about the model's ``(w_x, w_y)``: the wind at a knot
+        is ``(w_x, w_y) + wind_at(h) - base``; default ``base`` the model's wind (the
+        profile itself)."""
+        h = self.knot_heights
+        ref = [self.model.w_x, self.model.w_y] if base is None else np.asarray(base, dtype=float)[:2]
+        dev = np.asarray(wind_at(h - self.z_f), dtype=float) - ref
+        return dataclasses.replace(self, wind=tuple(tuple(float(v) for v in row) for row in dev))
 
     @property
     def nearest_branch(self) -> int:
@@ -96,7 +134,8 @@ class LandingProblem:
 
     def parameter_blocks(self, psi_target: float) -> dict:
         """The blocks of :data:`LANDING_PARAMETERS` for the terminal heading ``psi_target``."""
-        return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target}
+        return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target,
+                "wind": self.wind if self.wind else 0.0}
 
     def parameters(self, psi_target: float) -> np.ndarray:
         """The parameters ``P`` of eq. 11 (:data:`LANDING_PARAMETERS`) for the terminal
@@ -277,14 +316,21 @@ class LandingOCP:
         us = ca.MX.sym("us")
         hs = ca.MX.sym("hs")
         ths = ca.MX.sym("ths", len(KIN_PARAM_NAMES))
+        dws = ca.MX.sym("dws", 2, d + 1)  # the wind's deviation at the element's nodes
+        iw = [KIN_PARAM_NAMES.index("w_x"), KIN_PARAM_NAMES.index("w_y")]
         res = []
         for j in range(1, d + 1):
             xp = sum(C[r, j] * xs[:, r] for r in range(d + 1))
-            res.append(xp - hs * f(xs[:, j], us, ths))
-        elem = ca.Function("elem", [xs, us, hs, ths], [ca.vertcat(*res)])
+            th_j = ca.vertcat(*[ths[i] + dws[iw.index(i), j] if i in iw else ths[i] for i in range(ths.numel())])
+            res.append(xp - hs * f(xs[:, j], us, th_j))
+        elem = ca.Function("elem", [xs, us, hs, ths, dws], [ca.vertcat(*res)])
         elem_map = elem.map(K)
         Xe = ca.horzcat(*[X[:, self.basis.element_nodes(k)] for k in range(K)])  # 4 x K(d+1)
-        g.append(ca.vec(elem_map(Xe, U.T, h, ca.repmat(th, 1, K))))
+        # Node winds: the knots (2 x WIND_KNOTS) interpolated at each node's height fraction.
+        knots = ca.reshape(P[pl.slice("wind")], 2, WIND_KNOTS)
+        node_w = ca.mtimes(knots, ca.DM(self.knot_weights.T))  # 2 x n_nodes
+        We = ca.horzcat(*[node_w[:, self.basis.element_nodes(k)] for k in range(K)])
+        g.append(ca.vec(elem_map(Xe, U.T, h, ca.repmat(th, 1, K), We)))
         x_end = X[:, -1]
         target = ca.vertcat(P[pl.slice("theta")], P[pl.index("z_f")], P[pl.index("psi_f")])
         g.append(x_end - target - sp + sn)
@@ -309,6 +355,22 @@ class LandingOCP:
         self.R_fun = ca.Function("R", [self._w], [R])
         self.R_grad = ca.Function("R_grad", [self._w], [ca.gradient(R, self._w)])
         self._nlp = {"x": self._w, "p": P, "f": J, "g": self._g}
+
+    @cached_property
+    def knot_weights(self) -> np.ndarray:
+        """``(n_nodes, WIND_KNOTS)``: each node's linear interpolation weights of the wind
+        knots, at the node's height fraction ``1 - t / t_f`` of the descent (beyond the
+        paper; :attr:`LandingProblem.wind`)."""
+        K, d = self.settings.elements, self.settings.degree
+        tau = np.concatenate([[0.0]] + [(k + self.basis.tau[1:]) / K for k in range(K)])
+        s = 1.0 - tau
+        q = knot_fractions()
+        j = np.clip(np.searchsorted(q, s, side="right") - 1, 0, WIND_KNOTS - 2)
+        f = (s - q[j]) / (q[j + 1] - q[j])
+        Wt = np.zeros((tau.size, WIND_KNOTS))
+        Wt[np.arange(tau.size), j] = 1.0 - f
+        Wt[np.arange(tau.size), j + 1] += f
+        return Wt
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)``: equalities, then the separation inequalities (>= 0)."""

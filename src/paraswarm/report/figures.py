@@ -4,8 +4,8 @@ Two kinds:
 
 - :func:`trajectories_3d` and :func:`relative_distances` write a PNG of trajectory
   rows or pair distances (``paraswarm simulate`` and ``paraswarm plan``);
-- ``fig04_initial`` ... ``fig15_wind_observer`` draw the seed paper's Fig. 4-14 (and
-  Fig. 15, beyond the paper) of a coordinated run, each from the arrays it plots, and
+- ``fig04_initial`` ... ``fig16_wind_profile`` draw the seed paper's Fig. 4-14 (and
+  Fig. 15-16, beyond the paper) of a coordinated run, each from the arrays it plots, and
   return the :class:`~matplotlib.figure.Figure` (pyplot-managed: the caller closes it).
   :data:`RUN_FIGURES` says which file each becomes, when it can be drawn and how its
   arrays are read from a run; :func:`run_figures` writes them.
@@ -29,7 +29,7 @@ from .plot import agent_color, axes3d, circle, landing_area, paths3d
 
 __all__ = ["RUN_FIGURES", "SOLVE_SERIES", "RunData", "RunFigure", "fig04_initial", "fig05_wind", "fig06_pricing",
            "fig07_pricing_time", "fig08_replanning", "fig09_centralized", "fig10_correction", "fig11_dispersion",
-           "fig12_closed_loop", "fig13_solve_times", "fig14_distances", "fig15_wind_observer",
+           "fig12_closed_loop", "fig13_solve_times", "fig14_distances", "fig15_wind_observer", "fig16_wind_profile",
            "relative_distances", "run_figures", "trajectories_3d"]
 
 
@@ -587,6 +587,49 @@ def fig15_wind_observer(t: np.ndarray, wind: np.ndarray, airborne: np.ndarray, f
     return f
 
 
+def fig16_wind_profile(heights: np.ndarray, truth: np.ndarray, forecast: np.ndarray,
+                       samples: Mapping[int, np.ndarray], estimate: np.ndarray | None = None) -> Figure:
+    """Fig. 16, beyond the seed paper: the mean wind by height, true, forecast and estimated.
+
+    Parameters
+    ----------
+    heights : (G,) array
+        Heights above the landing area, m.
+    truth, forecast : (G, 2) arrays
+        The truth's mean wind and the forecast there, ``(w_x, w_y)`` m/s.
+    samples : mapping of int to (E, 3) array
+        Each flown parafoil's observer estimates: rows ``height`` (m), ``w_x``, ``w_y``
+        (m/s).
+    estimate : (K, 3) array, optional
+        The profile the coordinator sent last (``estimation.wind`` shared or truth): rows
+        ``height`` (m), ``w_x``, ``w_y`` (m/s).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two axes sharing the height axis: ``w_x`` and ``w_y`` against height.
+    """
+    f, axs = plt.subplots(1, 2, figsize=(8, 5), sharey=True)
+    for c, ax in enumerate(axs):
+        for a, e in samples.items():
+            ax.plot(e[:, 1 + c], e[:, 0], ".", ms=2, alpha=0.5, color=agent_color(a),
+                    label=f"{a + 1}" if c == 0 else None)
+        ax.plot(truth[:, c], heights, "-", lw=1.6, color="k", label="truth mean" if c == 0 else None)
+        ax.plot(forecast[:, c], heights, "--", lw=1.2, color="0.4", label="forecast" if c == 0 else None)
+        if estimate is not None:
+            ax.plot(estimate[:, 1 + c], estimate[:, 0], ":", lw=1.6, color="tab:red",
+                    label="estimate sent last" if c == 0 else None)
+    axs[0].set_xlabel("w_x [m/s]")
+    axs[1].set_xlabel("w_y [m/s]")
+    for ax in axs:
+        ax.set_ylabel("height [m]")
+    axs[0].legend(fontsize=7, ncol=2)
+    axs[0].set_title("Fig. 16: the mean wind by height: truth, forecast,\nthe observers' winds (dots), the estimate",
+                     fontsize=9)
+    f.tight_layout()
+    return f
+
+
 # ---------------------------------------------------------------------- reading a run
 class RunData(NamedTuple):
     """A coordinated run as :func:`run_figures` reads it.
@@ -753,6 +796,27 @@ def _fig15(run: RunData) -> dict:
     return {**_flown_wind(run), "estimates": _wind_estimates(run)}
 
 
+def _fig16(run: RunData) -> dict:
+    res = run.result
+    t, x, _, _ = res.sim.log.arrays()
+    top = float(np.nanmax(x[:, :, 2])) - run.scenario.landing.altitude if x.size else 0.0
+    heights = np.linspace(0.0, max(top, 1.0), 121)
+    truth = res.sim.wind.mean_at(heights)[:, :2]
+    forecast = run.scenario.wind.forecast.at(heights)
+    flown = list(res.flown)
+    samples = {}
+    for a, e in _wind_estimates(run).items():
+        k = flown.index(a)
+        air = np.isfinite(x[:, k, 2])
+        h = np.interp(e[:, 0], t[air], x[air, k, 2]) - run.scenario.landing.altitude
+        samples[a] = np.column_stack([h, e[:, 1], e[:, 2]])
+    estimate = None
+    if res.wind_profiles:
+        tb = res.wind_profiles[-1][1]
+        estimate = np.column_stack([tb[:, 0], run.scenario.wind.forecast.at(tb[:, 0]) + tb[:, 1:3]])
+    return {"heights": heights, "truth": truth, "forecast": forecast, "samples": samples, "estimate": estimate}
+
+
 def _always(run: RunData) -> bool:
     return True
 
@@ -794,6 +858,7 @@ RUN_FIGURES: tuple[RunFigure, ...] = (
     RunFigure("fig13", "fig13_solve_times.png", fig13_solve_times, _fig13, _always),
     RunFigure("fig14", "fig14_distances.png", fig14_distances, _fig14, _always),
     RunFigure("fig15", "fig15_wind_observer.png", fig15_wind_observer, _fig15, _wind_observed),
+    RunFigure("fig16", "fig16_wind_profile.png", fig16_wind_profile, _fig16, _always),
 )
 
 
@@ -817,7 +882,7 @@ def run_figures(out: str | Path, res, sc, rows: np.ndarray, companions: dict | N
     Returns
     -------
     dict
-        ``{key: file name}`` of the figures written (keys ``"fig4"`` ... ``"fig15"``), in
+        ``{key: file name}`` of the figures written (keys ``"fig4"`` ... ``"fig16"``), in
         figure order.
     """
     out = Path(out)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import tomllib
 from pathlib import Path
@@ -49,6 +50,20 @@ def load_scenario(name_or_path: "str | Path") -> Scenario:
     )
 
 
+def _profile_fields(wind) -> dict:
+    """The ``[wind]`` profile fields that differ from the paper's constant wind along +x."""
+    out = {}
+    if wind.profile != "constant":
+        out["profile"] = wind.profile
+    if wind.direction_deg != 0.0:
+        out["direction_deg"] = wind.direction_deg
+    if wind.profile == "power":
+        out.update(shear_exponent=wind.shear_exponent, reference_height_m=wind.reference_height_m)
+    if wind.profile == "table":
+        out["table"] = [list(r) for r in wind.table]
+    return out
+
+
 def dumps_scenario(scenario: Scenario) -> str:
     """The scenario as TOML text (its fields as written, defaults filled in)."""
     sc = scenario
@@ -57,7 +72,10 @@ def dumps_scenario(scenario: Scenario) -> str:
         "seed": sc.seed,
         "wind": {"speed": sc.wind.speed, "turbulence": sc.wind.turbulence,
                  **({"turbulence_field": sc.wind.turbulence_field}
-                    if sc.wind.turbulence_field != "per-vehicle" else {})},
+                    if sc.wind.turbulence_field != "per-vehicle" else {}),
+                 **({"forecast_error": dataclasses.asdict(sc.wind.forecast_error)}
+                    if not sc.wind.forecast_error.zero else {}),
+                 **_profile_fields(sc.wind)},
         "landing": {
             "center": list(sc.landing.center),
             "area_radius": sc.landing.area_radius,
@@ -80,6 +98,7 @@ def dumps_scenario(scenario: Scenario) -> str:
             }
             for p in sc.parafoils
         ],
+        **({"navigation": dataclasses.asdict(sc.navigation)} if not sc.navigation.exact else {}),
         **({"fault": fault_table(sc.faults)} if sc.faults else {}),
     }
     header = (
@@ -89,12 +108,16 @@ def dumps_scenario(scenario: Scenario) -> str:
     return header + _inline_arrays(tomli_w.dumps(raw))
 
 
-_ARRAY = re.compile(r"\[\n((?:[ ]+[^\[\]\n{}]+,\n)+)\]")
+_ARRAY = re.compile(r"\[\n((?:[ ]+[^\[\]\n{}]+,\n)+)[ ]*\]")
+_ARRAY_OF_ARRAYS = re.compile(r"\[\n((?:[ ]+\[[^\[\]\n{}]*\],\n)+)\]")
 
 
 def _inline_arrays(text: str) -> str:
-    """Put tomli-w's one-element-per-line arrays of scalars on one line (readability)."""
-    return _ARRAY.sub(lambda m: "[" + ", ".join(e.strip().rstrip(",") for e in m.group(1).splitlines()) + "]", text)
+    """Put tomli-w's one-element-per-line arrays of scalars, and arrays of those, on one
+    line (readability)."""
+    def join(m):
+        return "[" + ", ".join(e.strip().rstrip(",") for e in m.group(1).splitlines()) + "]"
+    return _ARRAY_OF_ARRAYS.sub(join, _ARRAY.sub(join, text))
 
 
 def scenario_toml(name: str) -> str:

@@ -11,6 +11,13 @@ Fields (units in brackets; defaults are the seed paper's setup):
 ``[wind]`` ``speed`` [m/s, along +x], ``turbulence`` (none | light | moderate | severe),
 ``turbulence_field`` (per-vehicle, the seed's: every vehicle its own realisation | shared:
 one frozen field every vehicle flies through, beyond the paper)
+``profile`` (constant | power | table; beyond the paper: the forecast's wind by height,
+:mod:`paraswarm.wind.profile`), ``direction_deg`` [deg, the direction the wind blows
+toward, from +x], ``shear_exponent`` and ``reference_height_m`` [m] (power: ``speed`` is the
+wind at the reference height), ``table`` (rows [height m, speed m/s, direction deg])
+``[wind.forecast_error]`` ``speed_std`` [m/s], ``direction_std_deg`` [deg], ``layer_m`` [m]:
+the truth's mean wind departs from the known one by errors that vary with height, drawn
+per drop from the seed (beyond the paper; :mod:`paraswarm.wind.forecast`)
 ``[landing]`` ``center`` [[x, y] m], ``area_radius`` (d_f) [m], ``safety_distance``
 (d_s) [m], ``altitude`` (z_f) [m], ``heading_deg`` (psi_f, default 180 = into the wind),
 ``points``: a list of [x, y] [m, ground frame] or ``{ circle_radius = R, start_deg = 0,
@@ -26,6 +33,10 @@ scenario, e.g. ``[settings.sim]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
 ``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``;
 no two release positions closer than d_s (3-D distance), or the scenario would start
 in conflict (the message names the closest pair)
+``[navigation]`` what the agents measure (beyond the paper; default exact):
+``position_std_m`` [m], ``velocity_std_mps`` [m/s], ``attitude_std_deg`` [deg] (white
+Gaussian per measurement and axis, seeded), ``latency_s`` [s, a multiple of
+``settings.sim.wind_dt``]
 ``[[fault]]`` injected faults (beyond the paper; :mod:`.faults`): ``kind``, ``parafoil``
 (1-based), ``t_start_s`` [s], ``duration_s`` [s, default inf] and the kind's parameters
 """
@@ -43,6 +54,8 @@ from ..models.params import ParafoilParams
 from ..settings import Settings, SettingsError, SimSettings
 from ..wind.dryden import Intensity
 from ..wind.field import TURBULENCE_FIELDS
+from ..wind.forecast import ForecastError
+from ..wind.profile import PROFILES, WindProfile
 from .faults import FaultError, FaultSpec, parse_faults
 
 __all__ = [
@@ -70,11 +83,25 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class WindSpec:
-    """Known constant wind along +x (m/s), the turbulence level and its field."""
+    """The forecast's mean wind (by default constant along +x, m/s), the turbulence
+    level and field, and the forecast's error."""
 
     speed: float = 3.0
     turbulence: str = "light"
     turbulence_field: str = "per-vehicle"
+    forecast_error: ForecastError = ForecastError()
+    profile: str = "constant"
+    direction_deg: float = 0.0
+    shear_exponent: float = 0.14
+    reference_height_m: float = 10.0
+    table: tuple = ()
+
+    @property
+    def forecast(self) -> WindProfile:
+        """The forecast's wind by height (what the guidance knows)."""
+        return WindProfile(kind=self.profile, speed=self.speed, direction_deg=self.direction_deg,
+                           shear_exponent=self.shear_exponent, reference_height_m=self.reference_height_m,
+                           table=self.table)
 
 
 @dataclass(frozen=True)
@@ -153,6 +180,34 @@ class ParafoilSpec:
 
 
 @dataclass(frozen=True)
+class NavigationSpec:
+    """What the agents measure of their vehicle's state (``[navigation]``; beyond the
+    paper, whose agents know their state exactly). The truth simulator is unchanged.
+
+    Attributes
+    ----------
+    position_std_m : float
+        Standard deviation of each position component's error, m.
+    velocity_std_mps : float
+        Of each velocity component's, m/s.
+    attitude_std_deg : float
+        Of each Euler angle's, deg.
+    latency_s : float
+        Age of a measurement when it is used, s.
+    """
+
+    position_std_m: float = 0.0
+    velocity_std_mps: float = 0.0
+    attitude_std_deg: float = 0.0
+    latency_s: float = 0.0
+
+    @property
+    def exact(self) -> bool:
+        """The agents know their state exactly (the paper's)."""
+        return not (self.position_std_m or self.velocity_std_mps or self.attitude_std_deg or self.latency_s)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario.
 
@@ -172,6 +227,7 @@ class Scenario:
     source: str = "<memory>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
     faults: tuple[FaultSpec, ...] = ()
+    navigation: NavigationSpec = NavigationSpec()
 
     @property
     def n(self) -> int:
@@ -196,7 +252,8 @@ class Scenario:
         from ..wind.field import WindField
 
         s = self.seed if seed is None else int(seed)
-        return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s, field=self.wind.turbulence_field)
+        return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s, field=self.wind.turbulence_field,
+                         forecast_error=self.wind.forecast_error, profile=self.wind.forecast)
 
     def sim_config(self, sim: SimSettings | None = None):
         """The truth simulator's configuration: the integration settings ``sim``
@@ -219,15 +276,18 @@ class Scenario:
 
 
 # ---------------------------------------------------------------------------- parsing
-_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil", "fault"}
+_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil", "fault", "navigation"}
 _TABLES = {
-    "wind": {"speed", "turbulence", "turbulence_field"},
+    "wind": {"speed", "turbulence", "turbulence_field", "forecast_error", "profile", "direction_deg",
+             "shear_exponent", "reference_height_m", "table"},
     "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
     "vehicle": {"aero_dispersion", "trim_brake", "turn_fraction"},
     "rates": {"guidance_hz", "control_hz"},
+    "navigation": {"position_std_m", "velocity_std_mps", "attitude_std_deg", "latency_s"},
 }
 _PARAFOIL_KEYS = {"position", "attitude_deg", "velocity_body", "rates_deg", "label"}
 _CIRCLE_KEYS = {"circle_radius", "start_deg", "count"}
+_FORECAST_KEYS = {"speed_std", "direction_std_deg", "layer_m"}
 
 
 class _Ctx:
@@ -323,7 +383,44 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     field = tw.get("turbulence_field", "per-vehicle")
     if field not in TURBULENCE_FIELDS:
         raise c.fail("wind.turbulence_field", f"expected one of {', '.join(TURBULENCE_FIELDS)}; got {field!r}")
-    wind = WindSpec(speed=speed, turbulence=turb, turbulence_field=field)
+    fe = tw.get("forecast_error", {})
+    if not isinstance(fe, dict):
+        raise c.fail("wind.forecast_error", "expected a table { speed_std = 1.5, direction_std_deg = 20.0, "
+                     "layer_m = 300.0 }")
+    c.unknown(fe, _FORECAST_KEYS, "wind.forecast_error.")
+    error = ForecastError(
+        speed_std=c.number(fe, "speed_std", "wind.forecast_error.speed_std", 0.0, nonneg=True, unit=" (m/s)"),
+        direction_std_deg=c.number(fe, "direction_std_deg", "wind.forecast_error.direction_std_deg", 0.0,
+                                   nonneg=True, unit=" (deg)"),
+        layer_m=c.number(fe, "layer_m", "wind.forecast_error.layer_m", 300.0, positive=True, unit=" (m)"))
+    kind = tw.get("profile", "constant")
+    if kind not in PROFILES:
+        raise c.fail("wind.profile", f"expected one of {', '.join(PROFILES)}; got {kind!r}")
+    direction = c.number(tw, "direction_deg", "wind.direction_deg", 0.0, unit=" (deg from +x)")
+    shear = c.number(tw, "shear_exponent", "wind.shear_exponent", 0.14, nonneg=True)
+    ref_h = c.number(tw, "reference_height_m", "wind.reference_height_m", 10.0, positive=True, unit=" (m)")
+    rows = ()
+    if kind == "table":
+        table = tw.get("table")
+        if not isinstance(table, list) or not table:
+            raise c.fail("wind.table", "is required with profile = \"table\": rows [height m, speed m/s, "
+                         "direction deg], e.g. [[0.0, 2.0, 0.0], [1500.0, 8.0, 30.0]]")
+        for i, row in enumerate(table):
+            if not isinstance(row, list) or len(row) != 3 or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in row):
+                raise c.fail(f"wind.table[{i}]", f"expected [height m, speed m/s, direction deg], got {row!r}")
+            if row[1] < 0 or row[0] < 0:
+                raise c.fail(f"wind.table[{i}]", f"height and speed must be >= 0, got {row!r}")
+            if i and row[0] <= table[i - 1][0]:
+                raise c.fail(f"wind.table[{i}]", f"heights must increase, got {row[0]!r} after {table[i - 1][0]!r}")
+        rows = tuple(tuple(float(v) for v in row) for row in table)
+        if "direction_deg" in tw:
+            raise c.fail("wind.direction_deg", "the table's rows give the directions with profile = \"table\"; "
+                         "remove direction_deg")
+    elif "table" in tw:
+        raise c.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
+    wind = WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
+                    direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows)
 
     tv = c.table(raw, "vehicle")
     disp = c.number(tv, "aero_dispersion", "vehicle.aero_dispersion", 0.05, nonneg=True,
@@ -413,10 +510,21 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         faults = parse_faults(raw.get("fault"), len(parafoils))
     except FaultError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+    tn = c.table(raw, "navigation")
+    nav = NavigationSpec(**{k: c.number(tn, k, f"navigation.{k}", 0.0, nonneg=True, unit=u) for k, u in (
+        ("position_std_m", " (m)"), ("velocity_std_mps", " (m/s)"), ("attitude_std_deg", " (deg)"),
+        ("latency_s", " (s)"))})
+    steps = nav.latency_s / settings.sim.wind_dt
+    if abs(steps - round(steps)) > 1e-6:
+        raise c.fail("navigation.latency_s", f"must be a multiple of settings.sim.wind_dt ({settings.sim.wind_dt} s), "
+                     f"got {nav.latency_s}")
+    if nav.latency_s > 1.0 / rates.control_hz + 1e-9:
+        raise c.fail("navigation.latency_s", f"must not exceed the control period ({1.0 / rates.control_hz} s), "
+                     f"got {nav.latency_s}")
     return Scenario(
         name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
-        faults=faults,
+        faults=faults, navigation=nav,
     )
 
 

@@ -150,7 +150,7 @@ class TruthSimulator:
         self.t = 0.0
         self.x = x0.copy()
         self.u = np.zeros((self.n, 2))
-        self.last_wind = np.tile(wind.mean, (self.n, 1))
+        self.last_wind = wind.mean_at(x0[:, 2] - self.config.landing_altitude)
         self.airborne = x0[:, 2] > self.config.landing_altitude
         self.touchdown_time = np.full(self.n, np.nan)
         self.touchdown_state = np.full((self.n, N_STATE), np.nan)

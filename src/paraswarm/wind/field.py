@@ -15,11 +15,14 @@ from __future__ import annotations
 import numpy as np
 
 from .dryden import DrydenTurbulence, Intensity
+from .forecast import ForecastError
+from .profile import WindProfile
 from .shared import SharedTurbulence
 
 __all__ = ["WindField", "check_band", "TURBULENCE_FIELDS"]
 
 TURBULENCE_FIELDS = ("per-vehicle", "shared")  #: the turbulence worlds
+STATION_STREAM = 1_000_000  #: the per-vehicle world's stream index of a ground station's gusts
 
 
 class WindField:
@@ -52,13 +55,15 @@ class WindField:
     """
 
     def __init__(self, speed: float, turbulence: "str | Intensity", n: int, seed: int = 0, ids=None,
-                 turbulence_band_m: tuple[float, float] = (0.0, np.inf), field: str = "per-vehicle"):
+                 turbulence_band_m: tuple[float, float] = (0.0, np.inf), field: str = "per-vehicle",
+                 forecast_error: ForecastError | None = None, profile: WindProfile | None = None):
         if not np.isfinite(speed):
             raise ValueError(f"wind speed must be finite, got {speed!r}")
         if field not in TURBULENCE_FIELDS:
             raise ValueError(f"turbulence field must be one of {', '.join(TURBULENCE_FIELDS)}; got {field!r}")
         lo, hi = check_band(turbulence_band_m, "turbulence_band_m")
         self.speed = float(speed)
+        self.profile = WindProfile(speed=self.speed) if profile is None else profile
         self.level = Intensity.parse(turbulence)
         self.n = int(n)
         self.field = field
@@ -68,6 +73,24 @@ class WindField:
             self.turbulence = DrydenTurbulence(self.level, self.n, seed, ids)
         self.band = (lo, hi)
         self.t = 0.0  # the shared field's clock: how far the mean wind has carried it, s
+        err = forecast_error if forecast_error is not None and not forecast_error.zero else None
+        self.error = None if err is None else err.draw(seed)
+
+    def station(self, height_m: float, dt: float, position=(0.0, 0.0)) -> np.ndarray:
+        """The total wind ``(3,)`` a fixed anemometer ``height_m`` up at ground
+        ``position`` measures now, then ``dt`` s on (its own Dryden stream in the
+        per-vehicle world, the frozen field blowing past it in the shared one; beyond
+        the paper)."""
+        h = float(height_m)
+        mean = self.mean_at(h)[0]
+        if self.field == "shared":
+            carried = mean[:2] * self.t
+            gust = self.turbulence.at([[position[0] - carried[0], position[1] - carried[1], -h]], [h])[0]
+        else:
+            if not hasattr(self, "_station"):
+                self._station = DrydenTurbulence(self.level, 1, self.turbulence.seed, ids=[STATION_STREAM])
+            gust = self._station.step(h, max(float(np.hypot(*mean[:2])), 0.5), dt)[0]
+        return mean + gust
 
     @property
     def banded(self) -> bool:
@@ -76,8 +99,20 @@ class WindField:
 
     @property
     def mean(self) -> np.ndarray:
-        """Known constant wind in ground axes, m/s."""
-        return np.array([self.speed, 0.0, 0.0])
+        """Known constant wind in ground axes, m/s (the profile's at the ground)."""
+        if self.profile.uniform:
+            w = self.profile.at(0.0)[0]
+            return np.array([w[0], w[1], 0.0])
+        return self.mean_at(0.0)[0]
+
+    def mean_at(self, altitude_m) -> np.ndarray:
+        """The truth's mean wind ``(m, 3)`` in ground axes at heights ``altitude_m`` (m
+        above the landing area): the forecast profile, with the forecast error if any."""
+        h = np.atleast_1d(np.asarray(altitude_m, dtype=float))
+        if self.error is None:
+            w = self.profile.at(h)
+            return np.column_stack([w, np.zeros(h.size)])
+        return self.error.mean(self.profile, h)
 
     def step(self, altitude_m, airspeed, dt: float, active=None, position=None) -> np.ndarray:
         """Total wind ``(n, 3)`` in ground axes held over the next ``dt`` seconds.
@@ -92,7 +127,8 @@ class WindField:
                 raise ValueError(f"turbulence step dt must be positive, got {dt}")
             pos = np.asarray(position, dtype=float).reshape(self.n, -1)
             h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
-            xi = np.column_stack([pos[:, 0] - self.speed * self.t, pos[:, 1], -h])
+            carried = self.mean_at(h)[:, :2] * self.t  # each height's air moved with its mean wind
+            xi = np.column_stack([pos[:, 0] - carried[:, 0], pos[:, 1] - carried[:, 1], -h])
             gust = np.zeros((self.n, 3))
             act = np.ones(self.n, bool) if active is None else np.asarray(active, bool)
             if np.any(act):
@@ -103,7 +139,9 @@ class WindField:
         if self.banded:
             h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
             gust = np.where(((h >= self.band[0]) & (h < self.band[1]))[:, None], gust, 0.0)
-        return self.mean[None, :] + gust
+        if self.error is None and self.profile.uniform:
+            return self.mean[None, :] + gust
+        return self.mean_at(np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))) + gust
 
 
 def check_band(band, name: str) -> tuple[float, float]:

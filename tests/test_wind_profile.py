@@ -1,0 +1,248 @@
+"""The wind by height: forecast profiles, the forecast error, its estimation, and eq. 11
+in a wind that varies with height (against integration of eq. 10)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from paraswarm.coordination.sensing import WindSensing
+from paraswarm.models.kinematic import KinematicModel
+from paraswarm.planning.landing import WIND_KNOTS, LandingOCP, LandingProblem
+from paraswarm.scenario import load_scenario, loads_scenario
+from paraswarm.scenario.io import dumps_scenario
+from paraswarm.settings import EstimationSettings
+from paraswarm.wind import WindField
+from paraswarm.wind.estimation import EstimatedProfile, ProfileEstimator
+from paraswarm.wind.forecast import ForecastError
+from paraswarm.wind.profile import WindProfile
+
+
+# ------------------------------------------------------------------ profiles
+@pytest.mark.parametrize("h", [0.0, 37.0, 400.0, 1234.5])
+def test_power_law_and_its_height_average_in_closed_form(h):
+    p = WindProfile(kind="power", speed=3.0, direction_deg=30.0, shear_exponent=0.14, reference_height_m=10.0)
+    s = 3.0 * (h / 10.0) ** 0.14
+    np.testing.assert_allclose(p.at(h)[0], s * np.array([math.cos(math.radians(30)), math.sin(math.radians(30))]))
+    if h > 0:  # mean of s (h'/10)^a over [0, h] = s(h) / (1 + a)
+        np.testing.assert_allclose(np.hypot(*p.mean_between(0.0, h)), s / 1.14, rtol=2e-3)
+
+
+def test_table_profile_is_linear_in_speed_and_direction_and_held_beyond():
+    p = WindProfile(kind="table", table=((100.0, 2.0, 0.0), (500.0, 6.0, 40.0)))
+    np.testing.assert_allclose(p.at(300.0)[0], 4.0 * np.array([math.cos(math.radians(20)), math.sin(math.radians(20))]))
+    np.testing.assert_allclose(p.at(0.0)[0], [2.0, 0.0])
+    np.testing.assert_allclose(p.at(900.0)[0], p.at(500.0)[0])
+    # Exact height average of a piecewise-linear x component (speed 2 -> 6 at direction 0).
+    q = WindProfile(kind="table", table=((0.0, 2.0, 0.0), (400.0, 6.0, 0.0)))
+    np.testing.assert_allclose(q.mean_between(0.0, 400.0), [4.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [dict(kind="spiral"), dict(speed=-1.0),
+                                 dict(kind="table", table=((0.0, 2.0, 0.0), (0.0, 3.0, 0.0)))])
+def test_bad_profiles_are_refused(bad):
+    with pytest.raises(ValueError):
+        WindProfile(**bad)
+
+
+def _with_wind(text: str, wind: str) -> str:
+    return text.replace('turbulence = "light"\n', 'turbulence = "light"\n' + wind, 1)
+
+
+@pytest.mark.parametrize("wind", [
+    'profile = "power"\nshear_exponent = 0.2\nreference_height_m = 20.0\ndirection_deg = 15.0\n',
+    'profile = "table"\ntable = [[0.0, 2.0, 0.0], [500.0, 5.0, 15.0], [1500.0, 8.0, 30.0]]\n',
+    'turbulence_field = "shared"\n\n[wind.forecast_error]\nspeed_std = 1.5\ndirection_std_deg = 20.0\n',
+])
+def test_wind_fields_round_trip_through_the_scenario_file(wind):
+    sc = loads_scenario(_with_wind(dumps_scenario(load_scenario("paper")), wind))
+    again = loads_scenario(dumps_scenario(sc))
+    assert again.wind == sc.wind and sc.wind != load_scenario("paper").wind
+
+
+@pytest.mark.parametrize("wind, field", [
+    ('profile = "log"\n', "wind.profile"),
+    ('profile = "table"\n', "wind.table"),
+    ('profile = "table"\ntable = [[0.0, 2.0, 0.0], [0.0, 3.0, 0.0]]\n', r"wind.table\[1\]"),
+    ('profile = "table"\ntable = [[0.0, 2.0]]\n', r"wind.table\[0\]"),
+    ('profile = "table"\ntable = [[0.0, 2.0, 0.0]]\ndirection_deg = 5.0\n', "wind.direction_deg"),
+    ('table = [[0.0, 2.0, 0.0]]\n', "wind.table"),
+    ('reference_height_m = 0.0\n', "wind.reference_height_m"),
+    ('\n[wind.forecast_error]\nspeed_std = -1.0\n', "wind.forecast_error.speed_std"),
+    ('\n[wind.forecast_error]\nlayer_m = 0.0\n', "wind.forecast_error.layer_m"),
+    ('\n[wind.forecast_error]\nspeed_sd = 1.0\n', "wind.forecast_error.speed_sd"),
+])
+def test_bad_wind_fields_name_the_field(wind, field):
+    from paraswarm.scenario import ScenarioError
+    with pytest.raises(ScenarioError, match=field):
+        loads_scenario(_with_wind(dumps_scenario(load_scenario("paper")), wind), "s.toml")
+
+
+# ------------------------------------------------------------------ forecast error
+def test_forecast_error_has_its_standard_deviations_and_correlation_height():
+    spec = ForecastError(speed_std=1.5, direction_std_deg=20.0, layer_m=300.0)
+    draws = [spec.draw(s) for s in range(400)]
+    ds = np.array([d.errors([100.0, 400.0, 1600.0])[0] for d in draws])
+    dd = np.array([d.errors([100.0, 400.0])[1] for d in draws])
+    np.testing.assert_allclose(ds.std(axis=0), 1.5, rtol=0.12)
+    np.testing.assert_allclose(np.degrees(dd.std(axis=0)), 20.0, rtol=0.12)
+    rho = np.corrcoef(ds[:, 0], ds[:, 1])[0, 1]
+    assert rho == pytest.approx(math.exp(-1.0), abs=0.1)  # 300 m apart: e^-1
+    assert abs(np.corrcoef(ds[:, 0], ds[:, 2])[0, 1]) < 0.15  # 1500 m apart: e^-5
+
+
+def test_the_truth_mean_is_the_forecast_turned_and_stretched():
+    fc = WindProfile(kind="power", speed=3.0)
+    wf = WindField(3.0, "none", 1, seed=4, forecast_error=ForecastError(1.0, 10.0, 200.0), profile=fc)
+    h = np.array([50.0, 700.0])
+    ds, dd = wf.error.errors(h)
+    w = wf.mean_at(h)
+    np.testing.assert_allclose(np.hypot(w[:, 0], w[:, 1]), np.hypot(*fc.at(h).T) + ds)
+    np.testing.assert_allclose(np.arctan2(w[:, 1], w[:, 0]), dd)
+    exact = WindField(3.0, "none", 1, seed=4, forecast_error=ForecastError(), profile=fc)
+    np.testing.assert_allclose(exact.mean_at(h)[:, :2], fc.at(h))
+
+
+# ------------------------------------------------------------------ estimation
+def test_estimator_without_samples_is_the_forecast():
+    est = ProfileEstimator(1.5, 300.0)
+    np.testing.assert_array_equal(est.deviation([0.0, 500.0]), 0.0)
+
+
+def test_estimator_is_the_gauss_markov_conditional_mean():
+    """One nearly noise-free sample d at h0: the mean at h is d exp(-|h - h0| / layer)."""
+    est = ProfileEstimator(1.5, 300.0, bin_m=10.0)
+    est.add(1, 605.0, [2.0, -1.0], 1e-4)
+    h = np.array([605.0, 305.0, 5.0, 905.0])
+    expect = np.exp(-np.abs(h - 605.0) / 300.0)[:, None] * [2.0, -1.0]
+    np.testing.assert_allclose(est.deviation(h), expect, rtol=1e-6)
+
+
+def test_estimator_recovers_a_sampled_profile_and_pools_vehicles():
+    rng = np.random.default_rng(1)
+    truth = lambda h: np.column_stack([np.sin(h / 400.0), 0.5 * np.cos(h / 300.0)])  # noqa: E731
+    est = ProfileEstimator(1.5, 300.0)
+    for v in range(6):
+        for h in np.arange(1200.0, 0.0, -5.0):
+            est.add(v, h, truth(np.array([h]))[0] + rng.normal(0, 1.0, 2), 1.0)
+    grid = np.arange(50.0, 1150.0, 50.0)
+    assert np.abs(est.deviation(grid) - truth(grid)).max() < 0.35
+    h, _, var = est.observations()
+    assert h.size == 49 and np.allclose(var, 1.0 / 6)  # 25 m bins from 0 to 1200 m, six vehicles each
+
+
+def test_estimated_profile_is_the_forecast_plus_the_deviation():
+    fc = WindProfile(kind="power", speed=3.0)
+    table = np.array([[0.0, 1.0, 0.0], [1000.0, -1.0, 2.0]])
+    p = EstimatedProfile(fc, table)
+    np.testing.assert_allclose(p.at(500.0), fc.at(500.0) + [[0.0, 1.0]])
+    np.testing.assert_allclose(p.mean_between(0.0, 1000.0), fc.mean_between(0.0, 1000.0) + [0.0, 1.0], atol=1e-6)
+    assert EstimatedProfile(WindProfile()).uniform and not p.uniform
+
+
+def test_sensing_sends_the_truth_or_its_estimate():
+    fc = WindProfile(speed=3.0)
+    wf = WindField(3.0, "light", 1, seed=2, forecast_error=ForecastError(1.5, 20.0, 300.0), profile=fc)
+    truth = WindSensing(EstimationSettings(wind="truth"), fc, "light")
+    truth.set_truth(wf)
+    tb = truth.table(0.0, 1000.0)
+    np.testing.assert_allclose(tb[tb[:, 0] == 600.0, 1:][0], wf.mean_at(600.0)[0, :2] - fc.at(600.0)[0])
+    shared = WindSensing(EstimationSettings(wind="shared", ground_station=True), fc, "light")
+    assert shared.table(0.0, 1000.0) is None
+    shared.station(2.5, wf)  # readings at t = 0, 1, 2 s
+    assert shared.estimator.samples == 3 and shared.table(2.5, 1000.0) is not None
+    none = WindSensing(EstimationSettings(), fc, "light")
+    none.take(0, (500.0, 3.0, 0.0, 1.0))
+    assert not none.sends and none.table(0.0, 1000.0) is None
+
+
+# ------------------------------------------------------------------ eq. 11 in a sheared wind
+def _paper_start():
+    sc = load_scenario("paper")
+    x = sc.initial_states()[0]
+    km = KinematicModel.from_trim(None, 0.0, sc.vehicle.trim_brake, sc.vehicle.turn_fraction)
+    return km, (float(x[0]), float(x[1]), float(x[2]), float(x[5]))
+
+
+@pytest.fixture(scope="module")
+def sheared():
+    """Eq. 11 from paper parafoil 1's release in a power-law wind turned 30 deg, solved with
+    the wind by height and with its height average only."""
+    prof = WindProfile(kind="power", speed=2.0, direction_deg=30.0, shear_exponent=0.3, reference_height_m=10.0)
+    km, x0 = _paper_start()
+    mean = prof.mean_between(0.0, x0[2])
+    base = LandingProblem(x0=x0, model=KinematicModel(**{**km.__dict__, "w_x": mean[0], "w_y": mean[1]}),
+                          target=(50.0, 20.0))
+    ocp = LandingOCP()
+    layered = ocp.solve_best_branch(base.with_profile(prof.at))
+    flat = ocp.solve_best_branch(base)
+    return prof, km, layered, flat
+
+
+def _fly(sol, prof, km):
+    """Eq. 10 integrated (DOP853) with the plan's heading rates in the profile's wind at the
+    vehicle's height."""
+    tr = sol.trajectory
+
+    def rhs(t, x):
+        w = prof.at(max(x[2], 0.0))[0]
+        return [km.v_h * math.cos(x[3]) + w[0], km.v_h * math.sin(x[3]) + w[1], -km.v_d,
+                float(tr.control(np.array([t]))[0])]
+
+    bp = tr.breakpoints
+    x = np.array(sol.problem.x0, float)
+    out = [x]
+    for a, b in zip(bp[:-1], bp[1:]):
+        x = solve_ivp(rhs, (a, b), x, method="DOP853", rtol=1e-10, atol=1e-8).y[:, -1]
+        out.append(x)
+    return bp, np.array(out)
+
+
+def test_a_plan_in_the_wind_by_height_is_flown_by_eq_10_in_that_wind(sheared):
+    prof, km, layered, _ = sheared
+    assert layered.success and np.shape(layered.problem.wind) == (WIND_KNOTS, 2)
+    bp, xs = _fly(layered, prof, km)
+    planned = layered.trajectory.state(bp)
+    assert np.abs(xs[:, :2] - planned[:, :2]).max() < 3.0  # every element boundary, m
+    assert np.hypot(*(xs[-1, :2] - layered.problem.target)) < 3.0
+
+
+def test_a_plan_in_the_mean_wind_lands_there_too_but_its_path_is_elsewhere(sheared):
+    """The drift of a constant sink depends on the height only, so the mean's plan has the
+    same end; on the way its reference is far from where the vehicle is."""
+    prof, km, layered, flat = sheared
+    bp, xs = _fly(flat, prof, km)
+    assert np.hypot(*(xs[-1, :2] - flat.problem.target)) < 3.0
+    assert np.abs(xs[:, :2] - flat.trajectory.state(bp)[:, :2]).max() > 40.0
+
+
+def test_a_uniform_deviation_is_the_same_as_a_stronger_model_wind():
+    km, x0 = _paper_start()
+    km = KinematicModel(**{**km.__dict__, "w_x": 2.0})
+    target = (50.0, 20.0)
+    shifted = LandingProblem(x0=x0, model=KinematicModel(**{**km.__dict__, "w_x": 3.0, "w_y": 0.5}), target=target)
+    knots = LandingProblem(x0=x0, model=km, target=target, wind=((1.0, 0.5),) * WIND_KNOTS)
+    ocp = LandingOCP()
+    a, b = ocp.solve_best_branch(shifted), ocp.solve_best_branch(knots)
+    assert a.success and b.success
+    np.testing.assert_allclose(b.w, a.w, atol=1e-6)
+
+
+def test_an_agent_plans_in_its_profile_by_height_and_takes_the_coordinators():
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.loop.coordinated import agent_specs
+
+    sc = load_scenario("campaigns/days/real-air.toml")
+    agent = Agent(agent_specs(sc, sc.settings)[0])
+    z = np.array([-264.0, -818.96, 1201.99, -0.1])
+    prob = agent._problem(z, 0.0, (100.0, 0.0))
+    fc = sc.wind.forecast
+    np.testing.assert_allclose([prob.model.w_x, prob.model.w_y], fc.mean_between(0.0, 1201.99))
+    np.testing.assert_allclose(np.array(prob.wind), fc.at(prob.knot_heights) - fc.mean_between(0.0, 1201.99))
+    table = np.array([[0.0, 1.0, -1.0], [2000.0, 1.0, -1.0]])  # the coordinator's: 1 m/s more, 1 m/s across
+    agent._take_wind(table)
+    prob = agent._problem(z, 0.0, (100.0, 0.0))
+    np.testing.assert_allclose([prob.model.w_x, prob.model.w_y], fc.mean_between(0.0, 1201.99) + [1.0, -1.0],
+                               atol=1e-9)
+    np.testing.assert_allclose(agent._local(500.0)[:2], fc.at(500.0)[0] + [1.0, -1.0])
