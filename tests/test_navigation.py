@@ -30,21 +30,29 @@ def test_exact_navigation_is_the_truth(sim):
 
 
 def test_latency_takes_the_state_that_many_samples_back(sim):
-    nav = Navigation(NavigationSpec(latency_s=0.2), 3)
+    nav = Navigation(NavigationSpec(latency_s=0.2), 3, [0, 1])
     np.testing.assert_array_equal(nav.measure(sim, np.arange(2)), sim.log.x[-2])
 
 
 def test_measurement_errors_have_their_standard_deviations(sim):
     spec = NavigationSpec(position_std_m=2.0, velocity_std_mps=0.2, attitude_std_deg=1.0)
-    nav = Navigation(spec, 3)
+    nav = Navigation(spec, 3, [0, 1])
     err = np.array([nav.measure(sim, np.arange(2)) - sim.x for _ in range(2000)]).reshape(-1, 12)
     std = err.std(axis=0)
     np.testing.assert_allclose(std[0:3], 2.0, rtol=0.06)
     np.testing.assert_allclose(std[3:6], math.radians(1.0), rtol=0.06)
     np.testing.assert_allclose(std[6:9], 0.2, rtol=0.06)
     assert np.all(std[9:] == 0.0)
-    again = Navigation(spec, 3).measure(sim, np.arange(2))
-    np.testing.assert_array_equal(again, Navigation(spec, 3).measure(sim, np.arange(2)))  # seeded
+    again = Navigation(spec, 3, [0, 1]).measure(sim, np.arange(2))
+    np.testing.assert_array_equal(again, Navigation(spec, 3, [0, 1]).measure(sim, np.arange(2)))  # seeded
+    # Each vehicle its own stream: vehicle 1 flown alone meets the errors it meets beside vehicle 0.
+    alone = Navigation(spec, 3, [1]).measure(sim, np.array([0]))  # (the first vehicle's truth stands in)
+    np.testing.assert_allclose(alone[0] - sim.x[0], again[1] - sim.x[1], rtol=0, atol=1e-9)
+
+
+def test_a_latency_off_the_log_period_is_refused_naming_both():
+    with pytest.raises(ValueError, match="navigation.latency_s.*sim.wind_dt"):
+        Navigation(NavigationSpec(latency_s=0.1), 3, [0], wind_dt=0.2)
 
 
 @pytest.mark.parametrize("q, r", [(0.5, 2.0), (1.0, 1.0), (3.0, 0.5)])
@@ -70,7 +78,7 @@ def _straight(n=200, T=1.0, yaw_rate=0.05):
     for k in range(1, n):
         s = np.linspace((k - 1) * T, k * T, 201)
         v = ground_velocity(np.array([np.r_[0, 0, 0, 0, 0, yaw_rate * t, 15.0, 0, 8.0, 0, 0, yaw_rate] for t in s]))
-        xs[k, :3] = xs[k - 1, :3] + np.trapezoid(v, s, axis=0)
+        xs[k, :3] = xs[k - 1, :3] + np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(s)[:, None], axis=0)
     return xs
 
 
@@ -91,7 +99,8 @@ def test_the_filter_removes_most_of_the_position_and_attitude_noise():
             err_est.append(est[:6] - x[:6])
     rm, re = np.sqrt(np.mean(np.square(err_meas), axis=0)), np.sqrt(np.mean(np.square(err_est), axis=0))
     assert np.all(re[:3] < 0.6 * rm[:3]) and np.all(re[3:6] < 0.8 * rm[3:6])
-    assert f.update(float(len(truth) - 1), truth[-1]) is not None  # the same time again: the same estimate
+    last = est.copy()
+    np.testing.assert_array_equal(f.update(float(len(truth) - 1), truth[-1]), last)  # the same time: the same estimate
 
 
 def test_latency_is_carried_forward_along_the_measured_motion():

@@ -39,6 +39,11 @@ def test_table_profile_is_linear_in_speed_and_direction_and_held_beyond():
     np.testing.assert_allclose(q.mean_between(0.0, 400.0), [4.0, 0.0], atol=1e-9)
 
 
+def test_table_directions_turn_the_shorter_way():
+    p = WindProfile(kind="table", table=((0.0, 4.0, 350.0), (100.0, 4.0, 10.0)))
+    np.testing.assert_allclose(p.at(50.0)[0], [4.0, 0.0], atol=1e-12)
+
+
 @pytest.mark.parametrize("bad", [dict(kind="spiral"), dict(speed=-1.0),
                                  dict(kind="table", table=((0.0, 2.0, 0.0), (0.0, 3.0, 0.0)))])
 def test_bad_profiles_are_refused(bad):
@@ -56,7 +61,10 @@ def _with_wind(text: str, wind: str) -> str:
     'turbulence_field = "shared"\n\n[wind.forecast_error]\nspeed_std = 1.5\ndirection_std_deg = 20.0\n',
 ])
 def test_wind_fields_round_trip_through_the_scenario_file(wind):
-    sc = loads_scenario(_with_wind(dumps_scenario(load_scenario("paper")), wind))
+    text = _with_wind(dumps_scenario(load_scenario("paper")), wind)
+    if "table" in wind:  # the table gives the speeds
+        text = text.replace("speed = 3.0\n", "", 1)
+    sc = loads_scenario(text)
     again = loads_scenario(dumps_scenario(sc))
     assert again.wind == sc.wind and sc.wind != load_scenario("paper").wind
 
@@ -72,11 +80,23 @@ def test_wind_fields_round_trip_through_the_scenario_file(wind):
     ('\n[wind.forecast_error]\nspeed_std = -1.0\n', "wind.forecast_error.speed_std"),
     ('\n[wind.forecast_error]\nlayer_m = 0.0\n', "wind.forecast_error.layer_m"),
     ('\n[wind.forecast_error]\nspeed_sd = 1.0\n', "wind.forecast_error.speed_sd"),
+    ('shear_exponent = 0.2\n', "wind.shear_exponent'?: is used with profile = \"power\" only"),
+    ('profile = "table"\ntable = [[0.0, 2.0, 0.0]]\n', None),
 ])
 def test_bad_wind_fields_name_the_field(wind, field):
     from paraswarm.scenario import ScenarioError
+    text = _with_wind(dumps_scenario(load_scenario("paper")), wind)
+    if field is None:  # a table with the paper's speed line left in: speed is the table's
+        field = "wind.speed'?: the table's rows give the speeds"
     with pytest.raises(ScenarioError, match=field):
-        loads_scenario(_with_wind(dumps_scenario(load_scenario("paper")), wind), "s.toml")
+        loads_scenario(text, "s.toml")
+
+
+@pytest.mark.parametrize("direction, heading", [(0.0, 180.0), (90.0, 270.0), (-30.0, 150.0)])
+def test_the_default_landing_heading_is_into_the_forecasts_wind(direction, heading):
+    text = _with_wind(dumps_scenario(load_scenario("paper")), f"direction_deg = {direction}\n")
+    text = text.replace("heading_deg = 180.0\n", "")
+    assert loads_scenario(text).landing.heading_deg == pytest.approx(heading)
 
 
 # ------------------------------------------------------------------ forecast error
@@ -102,6 +122,17 @@ def test_the_truth_mean_is_the_forecast_turned_and_stretched():
     np.testing.assert_allclose(np.arctan2(w[:, 1], w[:, 0]), dd)
     exact = WindField(3.0, "none", 1, seed=4, forecast_error=ForecastError(), profile=fc)
     np.testing.assert_allclose(exact.mean_at(h)[:, :2], fc.at(h))
+
+
+def test_a_speed_error_larger_than_the_speed_leaves_calm():
+    fc = WindProfile(kind="power", speed=0.5)
+    wf = WindField(0.5, "none", 1, seed=4, forecast_error=ForecastError(5.0, 0.0, 200.0), profile=fc)
+    h = np.linspace(0.0, 2000.0, 401)
+    ds, _ = wf.error.errors(h)
+    w = wf.mean_at(h)
+    assert np.any(np.hypot(*fc.at(h).T) + ds < 0)  # the draw has such heights
+    np.testing.assert_allclose(np.hypot(w[:, 0], w[:, 1]), np.maximum(np.hypot(*fc.at(h).T) + ds, 0.0))
+    assert np.all(w[:, 0] >= -1e-12)  # never reversed
 
 
 # ------------------------------------------------------------------ estimation
@@ -246,3 +277,21 @@ def test_an_agent_plans_in_its_profile_by_height_and_takes_the_coordinators():
     np.testing.assert_allclose([prob.model.w_x, prob.model.w_y], fc.mean_between(0.0, 1201.99) + [1.0, -1.0],
                                atol=1e-9)
     np.testing.assert_allclose(agent._local(500.0)[:2], fc.at(500.0)[0] + [1.0, -1.0])
+
+
+def test_in_a_profile_eq_26_and_the_observer_start_from_the_wind_at_the_vehicles_height():
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.loop.coordinated import agent_specs
+
+    sc = load_scenario("campaigns/days/real-air.toml")
+    agent = Agent(agent_specs(sc, sc.settings)[0])
+    seen = {}
+    agent.correction.correct = lambda model, meas, h, applied, wind=None: seen.update(wind=wind)
+    z = np.array([0.0, 0.0, 800.0, 0.0])
+    agent.meas = [(0.0, z)]
+    agent._correct(z)
+    np.testing.assert_allclose(seen["wind"][:2], sc.wind.forecast.at(800.0)[0])
+    # A glide rebuilt in flight (the escalation) starts its NMPC and observer there too.
+    agent._trim(agent.spec)
+    for w in (agent.nmpc.wind, agent.observer.known, agent.observer.estimate):
+        np.testing.assert_allclose(w[:2], sc.wind.forecast.at(800.0)[0])

@@ -146,6 +146,10 @@ class NMPCTracker:
         self.period_s, self.trim_brake, self.separation_m = float(period_s), float(trim_brake), separation_m
         self.params = params or ParafoilParams()
         self.wind = np.asarray(wind, dtype=float)
+        #: The known wind on each interval of the next solve's horizon, (3, N) m/s, where
+        #: it varies along the descent (beyond the paper: a wind by height); ``None``:
+        #: :attr:`wind` on every interval.
+        self.known_winds: np.ndarray | None = None
         self.turn_map = TurnRateMap(self.params, self.trim_brake)
         N = s.horizon
         f = dynamics_functions().f_sa
@@ -516,7 +520,7 @@ class NMPCTracker:
         """The wind on each interval, (3, N), and the gust's part of the touchdown
         term's extension (:attr:`SolveContext.drift`; ``None`` without a gust)."""
         N, T = self.settings.horizon, self.period_s
-        W = np.tile(self.wind[:, None], (1, N))
+        W = np.tile(self.wind[:, None], (1, N)) if self.known_winds is None else np.array(self.known_winds, float)
         if gust is None:
             return W, None
         if tau is None:

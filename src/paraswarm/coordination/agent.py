@@ -200,6 +200,8 @@ class Agent:
         self.wind = EstimatedProfile(self.forecast)
         e = s.estimation
         self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m) if e.wind == "own" else None
+        #: Eq. 26's wind estimate (``correction.estimate_wind``) about the profile's wind, m/s.
+        self.wind_correction = np.zeros(2)
         self._trim(spec)
         nav = spec.navigation
         self.nav_filter = None if nav is None or nav.exact or not e.state_filter else NavigationFilter(
@@ -215,8 +217,8 @@ class Agent:
         self.model = self.km0
         self.ocp, self.avoidance, proto = _toolkit(spec)
         self.nmpc = proto.fresh()
-        w = self.wind.at(0.0)[0]
-        if self.wind.uniform and (float(w[0]), float(w[1])) != (float(spec.wind_speed), 0.0):  # a turned forecast
+        w = self.forecast.at(0.0)[0]
+        if self.forecast.uniform and (float(w[0]), float(w[1])) != (float(spec.wind_speed), 0.0):  # a turned forecast
             self.km0 = dataclasses.replace(self.km0, w_x=float(w[0]), w_y=float(w[1]))
             self.model = self.km0
             self.nmpc.wind = np.array([w[0], w[1], 0.0])
@@ -225,6 +227,10 @@ class Agent:
                                           spec.aero_dispersion)
         self.observer = WindObserver(s.nmpc, self.nmpc.wind, self.T, math.hypot(self.km0.v_h, self.km0.v_d),
                                      spec.turbulence, s.phases.observer_ceiling_m)
+        if not self.wind.uniform and self.meas:  # a glide rebuilt in flight: start from the wind here
+            self.nmpc.wind = self._local(self._height(self.meas[-1][1]))
+            self.observer.known = self.nmpc.wind.copy()
+            self.observer.estimate = self.nmpc.wind.copy()
 
     # ------------------------------------------------------------------ helpers
     def _state(self, t: float, x) -> np.ndarray:
@@ -255,7 +261,7 @@ class Agent:
         a constant sink to the ground); ``model`` itself in a uniform forecast."""
         if self.wind.uniform:
             return model
-        w = self.wind.mean_between(0.0, max(height, 0.0))
+        w = self.wind.mean_between(0.0, max(height, 0.0)) + self.wind_correction
         return dataclasses.replace(model, w_x=float(w[0]), w_y=float(w[1]))
 
     def _local(self, height: float) -> np.ndarray:
@@ -399,20 +405,19 @@ class Agent:
         observer's estimate (none before its first) at ``height`` (m above the landing
         area) and ``sink`` (m/s)."""
         obs = self.observer
-        base = None if self.wind.uniform else self.wind.mean_between(0.0, max(height, 0.0))
+        base = None if self.wind.uniform else self.wind.mean_between(0.0, max(height, 0.0)) + self.wind_correction
         return self.policy.planning_wind(height, sink, obs.known, obs.estimate if obs.updates else None,
                                          obs.gust_times(height), base)
 
     def _correct(self, z) -> None:
         """Eq. 26 (:meth:`ModelCorrection.correct`); the corrected model replaces the one
         in use and is recorded."""
-        model = self.model
-        if not self.wind.uniform:  # the window just flown, in the wind at this height
-            w = self._local(self._height(z))
-            model = dataclasses.replace(model, w_x=float(w[0]), w_y=float(w[1]))
-        step = self.correction.correct(model, self.meas, self._height(z), self.applied)
+        wind = None if self.wind.uniform else self._local(self._height(z))  # the window just flown
+        step = self.correction.correct(self.model, self.meas, self._height(z), self.applied, wind)
         if step is None:
             return
+        if wind is not None and self.settings.correction.estimate_wind:  # eq. 26's wind about the profile's
+            self.wind_correction = np.array([step.model.w_x - wind[0], step.model.w_y - wind[1]])
         self.model = step.model
         self.recorder.log("correction", step.t, solve_time_s=step.solve_time_s, lambda_h=step.lambda_h,
                           lambda_d=step.lambda_d)
@@ -447,7 +452,13 @@ class Agent:
         self.recorder.log("tracking", t, cross_track_m=float(cross), altitude_m=float(z[2] - rs[2]))
         u_now = self.u_sa
         if not self.wind.uniform:  # the NMPC and its observer start from the profile's wind here
-            self.nmpc.wind = self.observer.known = self._local(self._height(z))
+            h = self._height(z)
+            self.nmpc.wind = self.observer.known = self._local(h)
+            if not self.observer.updates:  # the observer starts from the profile's wind here
+                self.observer.estimate = self.observer.known.copy()
+            sink = self.model.v_d + self.model.lambda_d  # the horizon's intervals at their heights
+            hs = np.maximum(h - sink * T * (1.5 + np.arange(N)), 0.0)
+            self.nmpc.known_winds = np.vstack([self.wind.at(hs).T, np.zeros(N)])
         fc = self._observe_wind(t, x, u_now, z)
         x_pred = self.nmpc.predict(x, u_now, None if fc is None else fc.wind)
         t_ref = self.policy.reference_time(ref, t + T, x_pred[2])

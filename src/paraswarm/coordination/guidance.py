@@ -373,7 +373,8 @@ class ModelCorrection:
                                             math.hypot(nominal.v_h, nominal.v_d), c.horizon * period_s,
                                             c.misfit_std)
 
-    def correct(self, model: KinematicModel, meas, height_m: float, applied: dict) -> CorrectionStep | None:
+    def correct(self, model: KinematicModel, meas, height_m: float, applied: dict,
+                wind=None) -> CorrectionStep | None:
         """Eq. 26 on the last window of measurements, filtered across windows.
 
         Parameters
@@ -386,6 +387,9 @@ class ModelCorrection:
             The last measurement's height above the landing area, m.
         applied : dict
             Symmetric brake held from each control time (``round(t, 6)``).
+        wind : (2,) array_like, optional
+            The known wind over the window where it varies with height (beyond the paper),
+            m/s; default the nominal model's.
 
         Returns
         -------
@@ -404,7 +408,9 @@ class ModelCorrection:
         if c.brake_aware:
             offsets = brake_offsets(held_brakes([tm for tm, _ in recent[:-1]], applied, self.trim_brake),
                                     self.nominal)
-        corr = correct_model(self.nominal, window, self.period_s, c, speed_offsets=offsets)
+        nominal = self.nominal if wind is None else dataclasses.replace(self.nominal, w_x=float(wind[0]),
+                                                                        w_y=float(wind[1]))
+        corr = correct_model(nominal, window, self.period_s, c, speed_offsets=offsets)
         t = meas[-1][0]
         if self.speed_filter is not None:  # the windows weighed against the gust they average
             lam_h, lam_d = self.speed_filter.update(t, height_m, corr.lambda_h, corr.lambda_d,

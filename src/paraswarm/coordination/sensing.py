@@ -37,6 +37,8 @@ class WindSensing:
         What the guidance knows before any measurement.
     turbulence : str
         The Dryden level (a station sample's noise).
+    center : (float, float)
+        The landing-area centre, where the ground station stands, m.
 
     Attributes
     ----------
@@ -45,8 +47,10 @@ class WindSensing:
         (rows ``(height m, d_x, d_y)``).
     """
 
-    def __init__(self, settings: EstimationSettings, forecast: WindProfile, turbulence: str = "none"):
+    def __init__(self, settings: EstimationSettings, forecast: WindProfile, turbulence: str = "none",
+                 center=(0.0, 0.0)):
         self.settings = settings
+        self.center = tuple(float(c) for c in center)
         self.forecast = forecast
         self.turbulence = turbulence
         self.mode = settings.wind
@@ -80,7 +84,7 @@ class WindSensing:
         if self.estimator is None or not self.settings.ground_station:
             return
         while self._next_station <= t + 1e-9:
-            w = wind_field.station(STATION_HEIGHT_M, STATION_PERIOD_S)
+            w = wind_field.station(STATION_HEIGHT_M, STATION_PERIOD_S, self.center)
             sigma = float(np.asarray(intensities(STATION_HEIGHT_M, self.turbulence)[0]))
             noise = float(np.hypot(sigma, self.settings.model_std_mps))
             self.estimator.add("station", STATION_HEIGHT_M, w[:2] - self.forecast.at(STATION_HEIGHT_M)[0], noise)

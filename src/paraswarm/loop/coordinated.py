@@ -163,7 +163,8 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     faults = FaultInjector(sc.faults, seed, events, sc.vehicle.trim_brake)
     if faults:
         coord.link, coord.delay = faults.fate, faults.delay_s
-    sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence))
+    nav = Navigation(sc.navigation, seed, flown, sim.config.wind_dt)
+    sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence), tuple(sc.landing.center))
     if sensing.mode == "truth":
         sensing.set_truth(wind)
     sensing.station(0.0, wind)
@@ -171,8 +172,7 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     plan, reports, complete = None, [], True
     try:
         plan = _initial_plan(coord, sc, tree)
-        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults, sensing,
-              Navigation(sc.navigation, seed))
+        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults, sensing, nav)
     except KeyboardInterrupt:
         complete = False
         events.emit("interrupted", sim.t)
@@ -253,7 +253,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     z_f = sc.landing.altitude
     Tg = 1.0 / sc.rates.guidance_hz
     faults = faults or FaultInjector((), 0, events)
-    nav = nav or Navigation(sc.navigation, 0)
+    nav = nav or Navigation(sc.navigation, 0, flown, sim.config.wind_dt)
     forecast = sc.wind.forecast
     headings: dict[int, list[float]] = {}  # each vehicle's beacon track over the air, last periods
     t = 0.0

@@ -7,8 +7,9 @@ Each control period every airborne vehicle's measured 12-state is its truth stat
 independent errors: ``position_std_m`` on ``x, y, h``, ``attitude_std_deg`` on the Euler
 angles and ``velocity_std_mps`` on the body velocity (an isotropic ground-velocity
 error has the same distribution in body axes); the body rates are exact. The errors are
-drawn from the stream ``(seed, 13)``, one draw per vehicle per period in id order, so
-a run is reproducible. The separation reported is always the truth's.
+drawn from each vehicle's own stream ``(seed, 13, id)``, so a vehicle meets the same
+errors whoever else flies (as the turbulence's streams). The separation reported is
+always the truth's.
 """
 
 from __future__ import annotations
@@ -28,12 +29,21 @@ class Navigation:
     spec : NavigationSpec
     seed : int
         The run's seed.
+    ids : sequence of int
+        The flown vehicles' ids, in the simulator's order (each its own error stream).
+    wind_dt : float
+        The simulator's log period, s (``latency_s`` must be a multiple).
     """
 
-    def __init__(self, spec, seed: int):
+    def __init__(self, spec, seed: int, ids=(), wind_dt: float = 0.1):
         self.spec = spec
         self.exact = spec.exact
-        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 13]))
+        lag = spec.latency_s / wind_dt
+        if abs(lag - round(lag)) > 1e-6:
+            raise ValueError(f"navigation.latency_s ({spec.latency_s} s) must be a multiple of sim.wind_dt "
+                             f"({wind_dt} s); change either")
+        self.rngs = {int(i): np.random.default_rng(np.random.SeedSequence([int(seed), 13, int(i)])) for i in ids}
+        self.seed = int(seed)
         self.std = np.zeros(12)
         self.std[0:3] = spec.position_std_m
         self.std[3:6] = math.radians(spec.attitude_std_deg)
@@ -49,4 +59,7 @@ class Navigation:
             old = sim.log.x[-lag][idx]
             ok = np.all(np.isfinite(old), axis=1)
             x[ok] = old[ok]
-        return x + self.rng.standard_normal(x.shape) * self.std
+        ids = list(self.rngs)
+        for j, k in enumerate(idx):
+            x[j] += self.rngs[ids[k]].standard_normal(12) * self.std
+        return x

@@ -154,8 +154,9 @@ def fig05_wind(t: np.ndarray, wind: np.ndarray, airborne: np.ndarray, flown: Seq
         Where each flown parafoil is in the air; only those samples are drawn.
     flown : sequence of int
         The flown parafoils' ids (0-based), one per column of ``wind``.
-    mean_wind : (3,) array_like
-        The mean wind, m/s, subtracted from ``wind``.
+    mean_wind : (3,) or (K, F, 3) array_like
+        The mean wind, m/s, subtracted from ``wind`` (one for all, or each sample's where
+        it varies with height).
     turbulence : str
         Turbulence level, for the title.
 
@@ -165,11 +166,11 @@ def fig05_wind(t: np.ndarray, wind: np.ndarray, airborne: np.ndarray, flown: Seq
         Three axes sharing the time axis: ``w - mean_wind`` along x, y and z.
     """
     f, axs = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
-    mean = np.asarray(mean_wind, dtype=float)
+    mean = np.broadcast_to(np.asarray(mean_wind, dtype=float), wind.shape)
     for k, a in enumerate(flown):
         ok = airborne[:, k]
         for c in range(3):
-            axs[c].plot(t[ok], wind[ok, k, c] - mean[c], lw=0.7, color=agent_color(k),
+            axs[c].plot(t[ok], wind[ok, k, c] - mean[ok, k, c], lw=0.7, color=agent_color(k),
                         label=f"{a + 1}" if c == 0 else None)
     for c, lab in enumerate(("w_dx", "w_dy", "w_dz")):
         axs[c].set_ylabel(f"{lab} [m/s]")
@@ -710,7 +711,14 @@ def _fig04(run: RunData) -> dict:
 
 def _fig05(run: RunData) -> dict:
     wind = run.scenario.wind
-    return {**_flown_wind(run), "mean_wind": (wind.speed, 0.0, 0.0), "turbulence": wind.turbulence}
+    flown = _flown_wind(run)
+    sim = run.result.sim
+    if sim.wind.error is None and sim.wind.profile.uniform:
+        return {**flown, "mean_wind": tuple(sim.wind.mean), "turbulence": wind.turbulence}
+    _, x, _, _ = sim.log.arrays()
+    h = np.nan_to_num(x[:, :, 2] - run.scenario.landing.altitude)
+    mean = sim.wind.mean_at(h.ravel()).reshape(*h.shape, 3)
+    return {**flown, "mean_wind": mean, "turbulence": wind.turbulence}
 
 
 def _fig06(run: RunData) -> dict:

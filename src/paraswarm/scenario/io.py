@@ -70,7 +70,7 @@ def dumps_scenario(scenario: Scenario) -> str:
     raw = {
         "name": sc.name,
         "seed": sc.seed,
-        "wind": {"speed": sc.wind.speed, "turbulence": sc.wind.turbulence,
+        "wind": {**({"speed": sc.wind.speed} if sc.wind.profile != "table" else {}), "turbulence": sc.wind.turbulence,
                  **({"turbulence_field": sc.wind.turbulence_field}
                     if sc.wind.turbulence_field != "per-vehicle" else {}),
                  **({"forecast_error": dataclasses.asdict(sc.wind.forecast_error)}

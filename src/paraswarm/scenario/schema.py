@@ -19,7 +19,8 @@ wind at the reference height), ``table`` (rows [height m, speed m/s, direction d
 the truth's mean wind departs from the known one by errors that vary with height, drawn
 per drop from the seed (beyond the paper; :mod:`paraswarm.wind.forecast`)
 ``[landing]`` ``center`` [[x, y] m], ``area_radius`` (d_f) [m], ``safety_distance``
-(d_s) [m], ``altitude`` (z_f) [m], ``heading_deg`` (psi_f, default 180 = into the wind),
+(d_s) [m], ``altitude`` (z_f) [m], ``heading_deg`` (psi_f, default into the forecast's wind at
+the ground: 180 for the paper's wind along +x),
 ``points``: a list of [x, y] [m, ground frame] or ``{ circle_radius = R, start_deg = 0,
 count = N }`` for ``count`` (default: one per parafoil) evenly spaced points on a circle
 about the centre
@@ -396,6 +397,9 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     kind = tw.get("profile", "constant")
     if kind not in PROFILES:
         raise c.fail("wind.profile", f"expected one of {', '.join(PROFILES)}; got {kind!r}")
+    for key in ("shear_exponent", "reference_height_m"):
+        if key in tw and kind != "power":
+            raise c.fail(f"wind.{key}", f"is used with profile = \"power\" only (profile is {kind!r}); remove it")
     direction = c.number(tw, "direction_deg", "wind.direction_deg", 0.0, unit=" (deg from +x)")
     shear = c.number(tw, "shear_exponent", "wind.shear_exponent", 0.14, nonneg=True)
     ref_h = c.number(tw, "reference_height_m", "wind.reference_height_m", 10.0, positive=True, unit=" (m)")
@@ -417,6 +421,9 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         if "direction_deg" in tw:
             raise c.fail("wind.direction_deg", "the table's rows give the directions with profile = \"table\"; "
                          "remove direction_deg")
+        if "speed" in tw:
+            raise c.fail("wind.speed", "the table's rows give the speeds with profile = \"table\"; remove speed")
+        speed = rows[0][1]  # the table's wind at its lowest row stands for the scenario's speed
     elif "table" in tw:
         raise c.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
     wind = WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
@@ -493,7 +500,8 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     center = c.vector(tl, "center", "landing.center", 2, (0.0, 0.0), " ([x, y] in m)")
     d_f = c.number(tl, "area_radius", "landing.area_radius", 300.0, positive=True, unit=" (m)")
     d_s = c.number(tl, "safety_distance", "landing.safety_distance", 50.0, positive=True, unit=" (m)")
-    heading = c.number(tl, "heading_deg", "landing.heading_deg", 180.0, unit=" (deg)")
+    into_wind = 180.0 + math.degrees(float(wind.forecast.direction(0.0)[0]))  # the forecast's, at the ground
+    heading = c.number(tl, "heading_deg", "landing.heading_deg", into_wind, unit=" (deg)")
     _check_release(c, parafoils, d_s)
     spec = tl.get("points", {"circle_radius": 100.0})
     points = _points(c, spec, center, d_f, len(parafoils))

@@ -75,7 +75,8 @@ class EstimatedProfile:
             return base + self.deviation(lo)[0]
         grid = np.linspace(lo, hi, max(int(np.ceil((hi - lo) / 2.0)) + 1, 2))
         d = self.deviation(grid)
-        return base + np.trapezoid(d, grid, axis=0) / (hi - lo)
+        area = np.sum(0.5 * (d[1:] + d[:-1]) * np.diff(grid)[:, None], axis=0)  # trapezoidal
+        return base + area / (hi - lo)
 
 
 class ProfileEstimator:

@@ -4,7 +4,7 @@ The seed's mean wind is known exactly. Here the truth's mean wind at height ``h`
 known (forecast) wind turned by a direction error and stretched by a speed error that
 both vary with height::
 
-    w(h) = (U(h) + e_s(h)) (cos(a(h) + e_d(h)), sin(a(h) + e_d(h)))
+    w(h) = max(U(h) + e_s(h), 0) (cos(a(h) + e_d(h)), sin(a(h) + e_d(h)))
 
 with ``U(h)``, ``a(h)`` the forecast's speed and direction at ``h``
 (:class:`.profile.WindProfile`).
@@ -94,6 +94,6 @@ class ErrorProfile:
         f = forecast.at(h)
         ds, dd = self.errors(h)
         s = np.hypot(f[:, 0], f[:, 1])
-        a = np.where(s > 0, np.arctan2(f[:, 1], f[:, 0]), np.deg2rad(forecast.direction_deg)) + dd
-        s = s + ds
+        a = np.where(s > 0, np.arctan2(f[:, 1], f[:, 0]), forecast.direction(h)) + dd
+        s = np.maximum(s + ds, 0.0)  # a speed error larger than the speed leaves calm, not a reversed wind
         return np.column_stack([s * np.cos(a), s * np.sin(a), np.zeros_like(s)])

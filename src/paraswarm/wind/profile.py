@@ -7,7 +7,8 @@ Three shapes (``[wind] profile``):
 * ``power``: the power law ``speed(h) = speed (h / reference_height_m) ** shear_exponent``
   toward ``direction_deg``;
 * ``table``: rows ``(height m, speed m/s, direction deg)``, speed and direction linear in
-  height between rows and held beyond the first and the last.
+  height between rows (the direction the shorter way round) and held beyond the first
+  and the last.
 
 Directions are the direction the wind blows toward, counter-clockwise from ``+x`` in the
 ground frame. :meth:`WindProfile.mean_between` is the height average of the wind vector:
@@ -87,8 +88,17 @@ class WindProfile:
             return np.column_stack([s * math.cos(a), s * math.sin(a)])
         rows = np.asarray(self.table, dtype=float)
         s = np.interp(h, rows[:, 0], rows[:, 1])
-        a = np.deg2rad(np.interp(h, rows[:, 0], rows[:, 2]))
+        a = np.interp(h, rows[:, 0], np.unwrap(np.deg2rad(rows[:, 2])))  # the shorter way round
         return np.column_stack([s * np.cos(a), s * np.sin(a)])
+
+    def direction(self, altitude_m) -> np.ndarray:
+        """The direction the forecast blows toward at heights ``altitude_m``, rad from ``+x``
+        (a table's where its speed is zero too)."""
+        h = np.atleast_1d(np.asarray(altitude_m, dtype=float))
+        if self.kind != "table":
+            return np.full(h.size, math.radians(self.direction_deg))
+        rows = np.asarray(self.table, dtype=float)
+        return np.interp(h, rows[:, 0], np.unwrap(np.deg2rad(rows[:, 2])))
 
     @cached_property
     def _cumulative(self):
