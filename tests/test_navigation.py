@@ -136,3 +136,15 @@ def test_navigation_round_trips_through_the_scenario_file():
 def test_bad_navigation_fields_name_the_field(text, field):
     with pytest.raises(ScenarioError, match=field):
         loads_scenario(_nav(text), "s.toml")
+
+
+def test_a_set_that_breaks_the_latency_exits_2_naming_both(tmp_path):
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    path = tmp_path / "nav.toml"
+    path.write_text(_nav("latency_s = 0.2\n"))
+    res = CliRunner().invoke(main, ["run", str(path), "--set", "sim.wind_dt=0.25", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and len(res.stderr.strip().splitlines()) == 1
+    assert "navigation.latency_s" in res.stderr and "sim.wind_dt" in res.stderr

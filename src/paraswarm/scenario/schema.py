@@ -263,7 +263,8 @@ class Scenario:
         Raises
         ------
         ValueError
-            ``sim.wind_dt`` longer than the scenario's control period.
+            ``sim.wind_dt`` longer than the scenario's control period, or not a divisor
+            of ``navigation.latency_s``.
         """
         from ..sim.simulator import SimConfig
 
@@ -272,6 +273,10 @@ class Scenario:
         if sim.wind_dt > period + 1e-12:
             raise ValueError(f"sim.wind_dt ({sim.wind_dt} s) must not exceed the control period of scenario "
                              f"{self.name!r} ({period} s)")
+        lag = self.navigation.latency_s / sim.wind_dt
+        if abs(lag - round(lag)) > 1e-6:
+            raise ValueError(f"navigation.latency_s ({self.navigation.latency_s} s) of scenario {self.name!r} must "
+                             f"be a multiple of sim.wind_dt ({sim.wind_dt} s); change either")
         return SimConfig(dt=sim.dt, wind_dt=sim.wind_dt, landing_altitude=self.landing.altitude,
                          max_time=sim.max_time)
 
