@@ -236,3 +236,42 @@ def test_the_beacon_prediction_is_the_glide_of_a_vehicle_holding_its_controls(tu
     ts = np.linspace(0.0, tr.duration, 41)
     np.testing.assert_allclose(tr.state(12.0 + ts)[:, :3], ref.sol(ts).T, atol=1e-2)
     assert tr.duration == pytest.approx(890.0 / 9.5) and tr.state(tr.t_final)[0, 2] == pytest.approx(10.0)
+
+
+class _Plan:
+    """A plan whose heading rate is ``rate`` at every time."""
+
+    def __init__(self, rate):
+        self.rate = rate
+
+    def control(self, t):
+        return np.full(np.size(t), self.rate)
+
+
+class _Coord:
+    def __init__(self, rates):
+        self.trajs = {a: _Plan(r) for a, r in enumerate(rates)}
+        self.noncooperative = {}
+
+    def declare_noncooperative(self, a, t, reason):
+        self.noncooperative[a] = (t, reason)
+
+
+@pytest.mark.parametrize("turn, planned, declared", [(0.10, 0.0, True), (0.10, 0.10, False), (-0.02, 0.05, True),
+                                                     (0.03, 0.0, False)])
+def test_a_vehicle_that_does_not_turn_as_planned_is_declared(turn, planned, declared):
+    """The beacon's air track turns at ``turn`` while the plan commands ``planned``
+    (run.steering_mismatch_rad_s 0.05 over 20 s)."""
+    from paraswarm.loop.coordinated import _steering
+    from paraswarm.settings import RunSettings
+
+    settings = RunSettings(steering_mismatch_rad_s=0.05, steering_window_s=20.0)
+    coord, history = _Coord([planned]), {}
+    for k in range(40):
+        t = float(k)
+        _steering(coord, t, [0], [0], np.array([turn * t]), history, settings, 1.0)
+        if k < 20:  # not before a whole window
+            assert not coord.noncooperative
+    assert (0 in coord.noncooperative) is declared
+    if declared:
+        assert coord.noncooperative[0][0] == 20.0 and "rad/s off its plan" in coord.noncooperative[0][1]

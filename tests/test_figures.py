@@ -71,7 +71,8 @@ def _synthetic() -> dict:
         "fig16": {"heights": np.linspace(0.0, 600.0, 7), "truth": np.column_stack([np.linspace(2, 5, 7), np.ones(7)]),
                   "forecast": np.column_stack([np.full(7, 3.0), np.zeros(7)]),
                   "samples": {0: np.column_stack([np.linspace(600, 0, 9), np.linspace(4, 2, 9), np.zeros(9)])},
-                  "estimate": np.column_stack([np.linspace(0, 600, 4), np.linspace(2.5, 4.5, 4), np.ones(4)])},
+                  "estimates": [(30.0, np.column_stack([np.linspace(0, 600, 4), np.linspace(2.5, 4.5, 4), np.ones(4)])),
+                                (90.0, np.column_stack([np.linspace(0, 300, 3), np.full(3, 3.0), np.zeros(3)]))]},
     }
 
 
@@ -272,17 +273,16 @@ def check_fig15(fig, kw):
 def check_fig16(fig, kw):
     for c, ax in enumerate(fig.axes):
         lines = ax.get_lines()
-        sent = kw["estimate"] is not None
         ns = len(kw["samples"])
-        assert len(lines) == ns + 2 + sent
+        assert len(lines) == ns + 2 + len(kw["estimates"])
         for n, e in enumerate(kw["samples"].values()):
             _eq(_xy(lines[n]), e[:, [1 + c, 0]])
         _eq(_xy(lines[ns]), np.column_stack([kw["truth"][:, c], kw["heights"]]))
         _eq(_xy(lines[ns + 1]), np.column_stack([kw["forecast"][:, c], kw["heights"]]))
-        if sent:
-            _eq(_xy(lines[ns + 2]), kw["estimate"][:, [1 + c, 0]])
+        for n, (_, est) in enumerate(kw["estimates"]):
+            _eq(_xy(lines[ns + 2 + n]), est[:, [1 + c, 0]])
     assert _legend(fig.axes[0]) == ([f"{a + 1}" for a in kw["samples"]] + ["truth mean", "forecast"]
-                                    + (["estimate sent last"] if kw["estimate"] is not None else []))
+                                    + [f"estimate at {t:.0f} s" for t, _ in kw["estimates"]])
 
 
 CHECKS = {key: globals()[f"check_{key}"] for key in BY_KEY}

@@ -256,6 +256,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     nav = nav or Navigation(sc.navigation, 0, flown, sim.config.wind_dt)
     forecast = sc.wind.forecast
     headings: dict[int, list[float]] = {}  # each vehicle's beacon track over the air, last periods
+    steering: dict[int, list[tuple[float, float, float]]] = {}  # (t, air track, planned heading rate)
     t = 0.0
     while sim.airborne.any():
         faults.tick(t, sim, flown)
@@ -279,6 +280,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             del track[:-(BEACON_PERIODS + 1)]
         if t > 0:
             _declare(coord, t, airborne, above, pos, settings, Tg)
+            if settings.steering_mismatch_rad_s > 0:
+                _steering(coord, t, airborne, above, air_track, steering, settings, T)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
                     tr = headings[a]
@@ -337,6 +340,31 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
 
 #: The beacon's turn rate is its air track's mean over this many control periods.
 BEACON_PERIODS = 5
+
+
+def _steering(coord: Coordinator, t: float, airborne, above, air_track, history: dict, settings: RunSettings,
+              T: float) -> None:
+    """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
+    beacon's turn rate over the air has missed its plan's heading rate by more than
+    ``run.steering_mismatch_rad_s`` on average over the last ``run.steering_window_s``
+    (stuck lines, a canopy that does not steer: its agent still re-plans from where it
+    is, so its distance from its plan stays small)."""
+    n = max(int(round(settings.steering_window_s / T)), 1)
+    for j, a in enumerate(airborne):
+        if a in coord.noncooperative or a not in coord.trajs:
+            continue
+        h = history.setdefault(a, [])
+        h.append((t, float(air_track[j]), float(coord.trajs[a].control(np.array([t]))[0])))
+        del h[:-(n + 1)]
+        if a not in above or len(h) < n + 1:
+            continue
+        track = np.array([e[1] for e in h])
+        measured = np.angle(np.exp(1j * np.diff(track))) / T
+        planned = 0.5 * (np.array([e[2] for e in h[:-1]]) + np.array([e[2] for e in h[1:]]))
+        miss = float(np.mean(measured - planned))
+        if abs(miss) > settings.steering_mismatch_rad_s:
+            coord.declare_noncooperative(a, t, f"turning {miss:+.3f} rad/s off its plan over "
+                                               f"{settings.steering_window_s:.0f} s")
 
 
 def _declare(coord: Coordinator, t: float, airborne, above, pos, settings: RunSettings, Tg: float) -> None:

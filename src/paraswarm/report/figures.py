@@ -589,7 +589,7 @@ def fig15_wind_observer(t: np.ndarray, wind: np.ndarray, airborne: np.ndarray, f
 
 
 def fig16_wind_profile(heights: np.ndarray, truth: np.ndarray, forecast: np.ndarray,
-                       samples: Mapping[int, np.ndarray], estimate: np.ndarray | None = None) -> Figure:
+                       samples: Mapping[int, np.ndarray], estimates: Sequence = ()) -> Figure:
     """Fig. 16, beyond the seed paper: the mean wind by height, true, forecast and estimated.
 
     Parameters
@@ -601,9 +601,9 @@ def fig16_wind_profile(heights: np.ndarray, truth: np.ndarray, forecast: np.ndar
     samples : mapping of int to (E, 3) array
         Each flown parafoil's observer estimates: rows ``height`` (m), ``w_x``, ``w_y``
         (m/s).
-    estimate : (K, 3) array, optional
-        The profile the coordinator sent last (``estimation.wind`` shared or truth): rows
-        ``height`` (m), ``w_x``, ``w_y`` (m/s).
+    estimates : sequence of (float, (K, 3) array)
+        Profiles the coordinator sent over the drop (``estimation.wind`` shared or
+        truth), ``(t, rows)``: rows ``height`` (m), ``w_x``, ``w_y`` (m/s).
 
     Returns
     -------
@@ -617,16 +617,16 @@ def fig16_wind_profile(heights: np.ndarray, truth: np.ndarray, forecast: np.ndar
                     label=f"{a + 1}" if c == 0 else None)
         ax.plot(truth[:, c], heights, "-", lw=1.6, color="k", label="truth mean" if c == 0 else None)
         ax.plot(forecast[:, c], heights, "--", lw=1.2, color="0.4", label="forecast" if c == 0 else None)
-        if estimate is not None:
-            ax.plot(estimate[:, 1 + c], estimate[:, 0], ":", lw=1.6, color="tab:red",
-                    label="estimate sent last" if c == 0 else None)
+        for n, (t_sent, est) in enumerate(estimates):
+            ax.plot(est[:, 1 + c], est[:, 0], ":", lw=1.6, color=plt.cm.autumn(n / max(len(estimates), 1)),
+                    label=f"estimate at {t_sent:.0f} s" if c == 0 else None)
     axs[0].set_xlabel("w_x [m/s]")
     axs[1].set_xlabel("w_y [m/s]")
     for ax in axs:
         ax.set_ylabel("height [m]")
     axs[0].legend(fontsize=7, ncol=2)
-    axs[0].set_title("Fig. 16: the mean wind by height: truth, forecast,\nthe observers' winds (dots), the estimate",
-                     fontsize=9)
+    axs[0].set_title("Fig. 16: the mean wind by height: truth, forecast,\nthe observers' winds (dots), the "
+                     "estimates sent", fontsize=9)
     f.tight_layout()
     return f
 
@@ -818,11 +818,14 @@ def _fig16(run: RunData) -> dict:
         air = np.isfinite(x[:, k, 2])
         h = np.interp(e[:, 0], t[air], x[air, k, 2]) - run.scenario.landing.altitude
         samples[a] = np.column_stack([h, e[:, 1], e[:, 2]])
-    estimate = None
-    if res.wind_profiles:
-        tb = res.wind_profiles[-1][1]
-        estimate = np.column_stack([tb[:, 0], run.scenario.wind.forecast.at(tb[:, 0]) + tb[:, 1:3]])
-    return {"heights": heights, "truth": truth, "forecast": forecast, "samples": samples, "estimate": estimate}
+    sent = res.wind_profiles
+    picks = sorted({0, len(sent) // 3, (2 * len(sent)) // 3, len(sent) - 1}) if sent else []  # over the drop
+    estimates = []
+    for k in picks:
+        t_sent, tb = sent[k]
+        estimates.append((float(t_sent), np.column_stack([tb[:, 0], run.scenario.wind.forecast.at(tb[:, 0])
+                                                          + tb[:, 1:3]])))
+    return {"heights": heights, "truth": truth, "forecast": forecast, "samples": samples, "estimates": estimates}
 
 
 def _always(run: RunData) -> bool:
