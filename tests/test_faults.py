@@ -261,11 +261,11 @@ class _Coord:
                                                      (0.03, 0.0, False)])
 def test_a_vehicle_that_does_not_turn_as_planned_is_declared(turn, planned, declared):
     """The beacon's air track turns at ``turn`` while the plan commands ``planned``
-    (run.steering_mismatch_rad_s 0.05 over 20 s)."""
+    (run.steering_mismatch_radps 0.05 over 20 s)."""
     from paraswarm.loop.coordinated import _steering
     from paraswarm.settings import RunSettings
 
-    settings = RunSettings(steering_mismatch_rad_s=0.05, steering_window_s=20.0)
+    settings = RunSettings(steering_mismatch_radps=0.05, steering_window_s=20.0)
     coord, history = _Coord([planned]), {}
     for k in range(40):
         t = float(k)

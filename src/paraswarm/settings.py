@@ -429,7 +429,7 @@ class RunSettings:
                                          "periods is declared non-cooperative (beyond the paper)")
     departure_m: float = setting(150.0, "a vehicle measured this far from its plan is declared non-cooperative "
                                         "(0: never)", "m")
-    steering_mismatch_rad_s: float = setting(0.0, "a vehicle whose turn rate misses its plan's by this on average "
+    steering_mismatch_radps: float = setting(0.0, "a vehicle whose turn rate misses its plan's by this on average "
                                                   "over run.steering_window_s is non-cooperative (0: never)",
                                              "rad/s")
     steering_window_s: float = setting(20.0, "the window of that turn-rate comparison", "s")
@@ -446,7 +446,7 @@ class RunSettings:
         _choice(self, "proximity_rule", PROXIMITY_RULES)
         _check(self.jobs >= 0, n, "jobs", "be >= 0 (0: one worker per agent)", self.jobs)
         _positive(self, "silent_periods")
-        _nonneg(self, "departure_m", "steering_mismatch_rad_s")
+        _nonneg(self, "departure_m", "steering_mismatch_radps")
         _positive(self, "steering_window_s")
         _nonneg(self, "proximity_horizon_s", "proximity_cooldown_s", "proximity_start_s", "proximity_distance_m",
                 "proximity_plan_margin_m", "proximity_floor_m", "neighbour_radius_m")

@@ -280,7 +280,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             del track[:-(BEACON_PERIODS + 1)]
         if t > 0:
             _declare(coord, t, airborne, above, pos, settings, Tg)
-            if settings.steering_mismatch_rad_s > 0:
+            if settings.steering_mismatch_radps > 0:
                 _steering(coord, t, airborne, above, air_track, steering, settings, T)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
@@ -346,7 +346,7 @@ def _steering(coord: Coordinator, t: float, airborne, above, air_track, history:
               T: float) -> None:
     """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
     beacon's turn rate over the air has missed its plan's heading rate by more than
-    ``run.steering_mismatch_rad_s`` on average over the last ``run.steering_window_s``
+    ``run.steering_mismatch_radps`` on average over the last ``run.steering_window_s``
     (stuck lines, a canopy that does not steer: its agent still re-plans from where it
     is, so its distance from its plan stays small)."""
     n = max(int(round(settings.steering_window_s / T)), 1)
@@ -362,7 +362,7 @@ def _steering(coord: Coordinator, t: float, airborne, above, air_track, history:
         measured = np.angle(np.exp(1j * np.diff(track))) / T
         planned = 0.5 * (np.array([e[2] for e in h[:-1]]) + np.array([e[2] for e in h[1:]]))
         miss = float(np.mean(measured - planned))
-        if abs(miss) > settings.steering_mismatch_rad_s:
+        if abs(miss) > settings.steering_mismatch_radps:
             coord.declare_noncooperative(a, t, f"turning {miss:+.3f} rad/s off its plan over "
                                                f"{settings.steering_window_s:.0f} s")
 
