@@ -22,7 +22,9 @@ from paraswarm.scenario import loads_scenario
 
 Z95 = 1.959963984540054
 
-#: Two parafoils released 400 m up, 200 m apart: a flight of about 40 s.
+#: Two parafoils released 400 m up, 200 m apart: a flight of about 40 s. No wall-clock
+#: limit on the solves: the flights must not depend on the machine's load (the first run
+#: on a machine flies interpreted functions while their C compiles, several times slower).
 SCENARIO = """
 name = "low-pair"
 seed = 1
@@ -32,6 +34,10 @@ turbulence = "light"
 [landing]
 safety_distance = 50.0
 points = { circle_radius = 100.0 }
+[settings.nmpc]
+max_time_s = 1000.0
+[settings.landing]
+max_cpu_time = 1000.0
 [[parafoil]]
 position = [-350.0, -100.0, 400.0]
 [[parafoil]]
