@@ -160,7 +160,8 @@ class CampaignSpec:
             for v in self.variants:
                 tree = sc.settings.merged(v.set, self.source) if v.set else sc.settings
                 d = tree.to_dict()
-                text = plain if not (v.faults or v.wind or v.navigation) else dumps_scenario(v.scenario(sc, self.source))
+                changed = v.faults or v.wind or v.navigation
+                text = dumps_scenario(v.scenario(sc, self.source)) if changed else plain
                 for seed in self.seeds:
                     out.append(RunSpec(scenario=label, scenario_toml=text, variant=v.name, settings=d,
                                        seed=int(seed), only=self.only))

@@ -109,7 +109,8 @@ class _Ladder:
         out = np.zeros((xi.shape[0], len(self.comps)))
         for rung, wgt in ((b, np.sqrt(1.0 - f)), (b + 1, np.sqrt(f))):
             ph = np.matmul(self.K[rung], xi[:, :, None])[:, :, 0]
-            val = (np.matmul(np.cos(ph)[:, None, :], self.A[rung]) + np.matmul(np.sin(ph)[:, None, :], self.B[rung]))[:, 0]
+            val = (np.matmul(np.cos(ph)[:, None, :], self.A[rung])
+                   + np.matmul(np.sin(ph)[:, None, :], self.B[rung]))[:, 0]
             out += wgt[:, None] * val
         return out
 
