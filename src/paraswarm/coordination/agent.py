@@ -217,8 +217,8 @@ class Agent:
         self.model = self.km0
         self.ocp, self.avoidance, proto = _toolkit(spec)
         self.nmpc = proto.fresh()
-        w = self.forecast.at(0.0)[0]
-        if self.forecast.uniform and (float(w[0]), float(w[1])) != (float(spec.wind_speed), 0.0):  # a turned forecast
+        if self.forecast.uniform:  # its wind, turned or not
+            w = self.forecast.at(0.0)[0]
             self.km0 = dataclasses.replace(self.km0, w_x=float(w[0]), w_y=float(w[1]))
             self.model = self.km0
             self.nmpc.wind = np.array([w[0], w[1], 0.0])
@@ -256,12 +256,17 @@ class Agent:
         if table is not None:
             self.wind = EstimatedProfile(self.forecast, table)
 
+    def _mean_below(self, height: float) -> np.ndarray:
+        """The wind ``(2,)`` the profile in use averages below ``height`` (the drift of a
+        constant sink to the ground), m/s."""
+        return self.wind.mean_between(0.0, max(height, 0.0))
+
     def _planned(self, model: KinematicModel, height: float) -> KinematicModel:
-        """``model`` in the wind the profile in use averages below ``height`` (the drift of
-        a constant sink to the ground); ``model`` itself in a uniform forecast."""
+        """``model`` in :meth:`_mean_below` with eq. 26's wind estimate on top; ``model``
+        itself in a uniform forecast."""
         if self.wind.uniform:
             return model
-        w = self.wind.mean_between(0.0, max(height, 0.0)) + self.wind_correction
+        w = self._mean_below(height) + self.wind_correction
         return dataclasses.replace(model, w_x=float(w[0]), w_y=float(w[1]))
 
     def _local(self, height: float) -> np.ndarray:
@@ -283,7 +288,7 @@ class Agent:
         if self.wind.uniform:
             return problem
         # The wind by height about its mean below: the plan meets each layer's wind.
-        return problem.with_profile(self.wind.at, self.wind.mean_between(0.0, max(height, 0.0)))
+        return problem.with_profile(self.wind.at, self._mean_below(height))
 
     def _msg(self, t, kind, sol, success, status, solve_time, iterations=0) -> TrajectoryMsg:
         return TrajectoryMsg(agent=self.id, t=float(t), kind=kind, solution=sol, success=bool(success),
@@ -405,7 +410,7 @@ class Agent:
         observer's estimate (none before its first) at ``height`` (m above the landing
         area) and ``sink`` (m/s)."""
         obs = self.observer
-        base = None if self.wind.uniform else self.wind.mean_between(0.0, max(height, 0.0)) + self.wind_correction
+        base = None if self.wind.uniform else self._mean_below(height) + self.wind_correction
         return self.policy.planning_wind(height, sink, obs.known, obs.estimate if obs.updates else None,
                                          obs.gust_times(height), base)
 

@@ -199,8 +199,7 @@ def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
                       guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
                       alone=alone, turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion,
-                      forecast=None if sc.wind.forecast.uniform and sc.wind.direction_deg == 0.0
-                      else sc.wind.forecast, navigation=None if sc.navigation.exact else sc.navigation)
+                      forecast=sc.wind.forecast, navigation=sc.navigation)
             for i in range(sc.n)]
 
 
@@ -269,10 +268,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = measured[:, :3], ground_velocity(measured)  # measured, for the separation checks
         silent = {a for a in airborne if faults.silent(a, t)}
-        if forecast.uniform:
-            w_here = np.broadcast_to(forecast.at(0.0)[0], (len(airborne), 2))
-        else:
-            w_here = forecast.at(pos[:, 2] - z_f)
+        w_here = forecast.at(pos[:, 2] - z_f)
         air_track = np.arctan2(vel[:, 1] - w_here[:, 1], vel[:, 0] - w_here[:, 0])  # the beacons', for turn rates
         for j, a in enumerate(airborne):
             track = headings.setdefault(a, [])
@@ -284,10 +280,9 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                 _steering(coord, t, airborne, above, air_track, steering, settings, T)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
-                    tr = headings[a]
-                    turn = float(np.sum(np.angle(np.exp(1j * np.diff(tr))))) / (T * max(len(tr) - 1, 1))
-                    w_rest = forecast.at(0.0)[0] if forecast.uniform else forecast.mean_between(0.0, pos[j, 2] - z_f)
-                    coord.beacon(a, t, pos[j], vel[j], z_f, w_rest, turn)
+                    changes = _heading_changes(headings[a])
+                    turn = float(np.sum(changes)) / (T * max(changes.size, 1))
+                    coord.beacon(a, t, pos[j], vel[j], z_f, forecast.mean_between(0.0, pos[j, 2] - z_f), turn)
         due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
         heights = {a: states[a][2] - z_f for a in airborne}
         extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
@@ -342,6 +337,12 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
 BEACON_PERIODS = 5
 
 
+def _heading_changes(track) -> np.ndarray:
+    """The changes (rad) between consecutive headings ``track`` (rad), each the shorter
+    way round."""
+    return np.angle(np.exp(1j * np.diff(np.asarray(track, dtype=float))))
+
+
 def _steering(coord: Coordinator, t: float, airborne, above, air_track, history: dict, settings: RunSettings,
               T: float) -> None:
     """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
@@ -358,8 +359,7 @@ def _steering(coord: Coordinator, t: float, airborne, above, air_track, history:
         del h[:-(n + 1)]
         if a not in above or len(h) < n + 1:
             continue
-        track = np.array([e[1] for e in h])
-        measured = np.angle(np.exp(1j * np.diff(track))) / T
+        measured = _heading_changes([e[1] for e in h]) / T
         planned = 0.5 * (np.array([e[2] for e in h[:-1]]) + np.array([e[2] for e in h[1:]]))
         miss = float(np.mean(measured - planned))
         if abs(miss) > settings.steering_mismatch_radps:

@@ -32,18 +32,16 @@ class Navigation:
     ids : sequence of int
         The flown vehicles' ids, in the simulator's order (each its own error stream).
     wind_dt : float
-        The simulator's log period, s (``latency_s`` must be a multiple).
+        The simulator's log period, s (``latency_s`` must be a multiple:
+        :meth:`NavigationSpec.latency_steps <paraswarm.scenario.schema.NavigationSpec.latency_steps>`).
     """
 
     def __init__(self, spec, seed: int, ids=(), wind_dt: float = 0.1):
         self.spec = spec
         self.exact = spec.exact
-        lag = spec.latency_s / wind_dt
-        if abs(lag - round(lag)) > 1e-6:
-            raise ValueError(f"navigation.latency_s ({spec.latency_s} s) must be a multiple of sim.wind_dt "
-                             f"({wind_dt} s); change either")
-        self.rngs = {int(i): np.random.default_rng(np.random.SeedSequence([int(seed), 13, int(i)])) for i in ids}
-        self.seed = int(seed)
+        self.lag = spec.latency_steps(wind_dt)
+        self.ids = [int(i) for i in ids]
+        self.rngs = [np.random.default_rng(np.random.SeedSequence([int(seed), 13, i])) for i in self.ids]
         self.std = np.zeros(12)
         self.std[0:3] = spec.position_std_m
         self.std[3:6] = math.radians(spec.attitude_std_deg)
@@ -54,12 +52,11 @@ class Navigation:
         if self.exact:
             return sim.x[idx].copy()
         x = sim.x[idx].copy()
-        lag = int(round(self.spec.latency_s / sim.config.wind_dt))
+        lag = self.lag
         if lag > 0 and len(sim.log.x) >= lag:
             old = sim.log.x[-lag][idx]
             ok = np.all(np.isfinite(old), axis=1)
             x[ok] = old[ok]
-        ids = list(self.rngs)
         for j, k in enumerate(idx):
-            x[j] += self.rngs[ids[k]].standard_normal(12) * self.std
+            x[j] += self.rngs[k].standard_normal(12) * self.std
         return x

@@ -207,6 +207,20 @@ class NavigationSpec:
         """The agents know their state exactly (the paper's)."""
         return not (self.position_std_m or self.velocity_std_mps or self.attitude_std_deg or self.latency_s)
 
+    def latency_steps(self, wind_dt: float) -> int:
+        """``latency_s`` in samples of the simulator's log (period ``wind_dt``, s).
+
+        Raises
+        ------
+        ValueError
+            ``latency_s`` is not a multiple of ``wind_dt``.
+        """
+        lag = self.latency_s / wind_dt
+        if abs(lag - round(lag)) > 1e-6:
+            raise ValueError(f"navigation.latency_s ({self.latency_s} s) must be a multiple of sim.wind_dt "
+                             f"({wind_dt} s); change either")
+        return int(round(lag))
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -273,10 +287,7 @@ class Scenario:
         if sim.wind_dt > period + 1e-12:
             raise ValueError(f"sim.wind_dt ({sim.wind_dt} s) must not exceed the control period of scenario "
                              f"{self.name!r} ({period} s)")
-        lag = self.navigation.latency_s / sim.wind_dt
-        if abs(lag - round(lag)) > 1e-6:
-            raise ValueError(f"navigation.latency_s ({self.navigation.latency_s} s) of scenario {self.name!r} must "
-                             f"be a multiple of sim.wind_dt ({sim.wind_dt} s); change either")
+        self.navigation.latency_steps(sim.wind_dt)
         return SimConfig(dt=sim.dt, wind_dt=sim.wind_dt, landing_altitude=self.landing.altitude,
                          max_time=sim.max_time)
 
@@ -527,10 +538,11 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     nav = NavigationSpec(**{k: c.number(tn, k, f"navigation.{k}", 0.0, nonneg=True, unit=u) for k, u in (
         ("position_std_m", " (m)"), ("velocity_std_mps", " (m/s)"), ("attitude_std_deg", " (deg)"),
         ("latency_s", " (s)"))})
-    steps = nav.latency_s / settings.sim.wind_dt
-    if abs(steps - round(steps)) > 1e-6:
+    try:
+        nav.latency_steps(settings.sim.wind_dt)
+    except ValueError:
         raise c.fail("navigation.latency_s", f"must be a multiple of settings.sim.wind_dt ({settings.sim.wind_dt} s), "
-                     f"got {nav.latency_s}")
+                     f"got {nav.latency_s}") from None
     if nav.latency_s > 1.0 / rates.control_hz + 1e-9:
         raise c.fail("navigation.latency_s", f"must not exceed the control period ({1.0 / rates.control_hz} s), "
                      f"got {nav.latency_s}")

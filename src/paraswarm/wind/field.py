@@ -81,16 +81,22 @@ class WindField:
         ``position`` measures now, then ``dt`` s on (its own Dryden stream in the
         per-vehicle world, the frozen field blowing past it in the shared one; beyond
         the paper)."""
-        h = float(height_m)
-        mean = self.mean_at(h)[0]
+        h = np.array([float(height_m)])
+        mean = self.mean_at(h)
         if self.field == "shared":
-            carried = mean[:2] * self.t
-            gust = self.turbulence.at([[position[0] - carried[0], position[1] - carried[1], -h]], [h])[0]
+            gust = self.turbulence.at(self._air_mass(np.array([position], float), h, mean), h)[0]
         else:
             if not hasattr(self, "_station"):
                 self._station = DrydenTurbulence(self.level, 1, self.turbulence.seed, ids=[STATION_STREAM])
-            gust = self._station.step(h, max(float(np.hypot(*mean[:2])), 0.5), dt)[0]
-        return mean + gust
+            gust = self._station.step(h[0], max(float(np.hypot(*mean[0, :2])), 0.5), dt)[0]
+        return mean[0] + gust
+
+    def _air_mass(self, position, h, mean) -> np.ndarray:
+        """Air-mass coordinates ``(m, 3)`` (x, y, z down) of ground ``position`` ``(m, 2)`` at
+        heights ``h`` where the mean wind is ``mean`` ``(m, 3)``: each height's air has moved
+        with its mean wind since the field was frozen (:attr:`t`)."""
+        carried = mean[:, :2] * self.t
+        return np.column_stack([position[:, 0] - carried[:, 0], position[:, 1] - carried[:, 1], -h])
 
     @property
     def banded(self) -> bool:
@@ -120,15 +126,14 @@ class WindField:
         ``altitude_m``: each vehicle's height above the landing area, m; ``position``
         ``(n, 2)``: ground positions ``(x, y)``, m (needed by the shared field).
         """
+        h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
+        mean = self.mean_at(h)
         if self.field == "shared":
             if position is None:
                 raise ValueError("the shared turbulence field needs the vehicles' ground positions (position=)")
             if not dt > 0:
                 raise ValueError(f"turbulence step dt must be positive, got {dt}")
-            pos = np.asarray(position, dtype=float).reshape(self.n, -1)
-            h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
-            carried = self.mean_at(h)[:, :2] * self.t  # each height's air moved with its mean wind
-            xi = np.column_stack([pos[:, 0] - carried[:, 0], pos[:, 1] - carried[:, 1], -h])
+            xi = self._air_mass(np.asarray(position, dtype=float).reshape(self.n, -1), h, mean)
             gust = np.zeros((self.n, 3))
             act = np.ones(self.n, bool) if active is None else np.asarray(active, bool)
             if np.any(act):
@@ -137,11 +142,8 @@ class WindField:
         else:
             gust = self.turbulence.step(altitude_m, airspeed, dt, active)
         if self.banded:
-            h = np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))
             gust = np.where(((h >= self.band[0]) & (h < self.band[1]))[:, None], gust, 0.0)
-        if self.error is None and self.profile.uniform:
-            return self.mean[None, :] + gust
-        return self.mean_at(np.broadcast_to(np.asarray(altitude_m, dtype=float), (self.n,))) + gust
+        return mean + gust
 
 
 def check_band(band, name: str) -> tuple[float, float]:
