@@ -164,6 +164,10 @@ class LandingSettings:
                                                "is a failure and other heading branches are tried (beyond the "
                                                "paper)", "m")
     terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
+    reach_weight: float = setting(0.0, "cost of a metre by which a node leaves the point's reach disc less the "
+                                       "margin, per node (0: no reach rows; beyond the paper)", "1/m")
+    reach_smoothing_m: float = setting(1.0, "the reach rows' distance is sqrt(d^2 + this^2) (smooth at the point)",
+                                       "m")
 
     @property
     def vertical_closure(self) -> tuple[float, float]:
@@ -176,7 +180,8 @@ class LandingSettings:
         _check(self.elements >= 2, n, "elements", "be at least 2", self.elements)
         _check(1 <= self.degree <= 9, n, "degree", "lie in 1..9", self.degree)
         _positive(self, "beta", "tol", "avoidance_tol", "avoidance_window_s", "avoidance_recovery_mps2",
-                  "max_cpu_time", "terminal_tolerance_m", "terminal_tolerance_deg")
+                  "max_cpu_time", "terminal_tolerance_m", "terminal_tolerance_deg", "reach_smoothing_m")
+        _nonneg(self, "reach_weight")
         _check(self.max_iter >= 1, n, "max_iter", "be at least 1", self.max_iter)
         _check(self.avoidance_max_iter >= 1, n, "avoidance_max_iter", "be at least 1", self.avoidance_max_iter)
         _check(self.avoidance_checks_per_element >= 1, n, "avoidance_checks_per_element", "be at least 1",
@@ -357,6 +362,8 @@ class GuidanceSettings:
     headwind_margin_sigma: float = setting(0.0, "every plan is made in the mean wind strengthened along itself "
                                                 "by this many sigma_u at the vehicle's height (phases.margin_*; "
                                                 "0: off)")
+    reach_margin_sigma: float = setting(1.0, "with landing.reach_weight: plans keep in hand this many times the "
+                                             "integral of sigma_u from phases.reach_final_m over the sink rate")
     close_altitude: bool = setting(True, "spread a re-plan's terminal altitude miss over the NMPC's reference, "
                                          "so its glide-path term brakes or releases for it")
     altitude_sync: bool = setting(True, "sample the NMPC's reference where its altitude equals the vehicle's "
@@ -365,7 +372,7 @@ class GuidanceSettings:
     def __post_init__(self):
         n = "GuidanceSettings"
         _positive(self, "terminal_period_s", "terminal_turn_factor")
-        _nonneg(self, "headwind_margin_sigma")
+        _nonneg(self, "headwind_margin_sigma", "reach_margin_sigma")
         for name in ("range_reserve", "range_reserve_alone"):
             v = getattr(self, name)
             _check(0.0 <= v < 1.0, n, name, "lie in [0, 1)", v)
@@ -388,6 +395,8 @@ class PhaseSchedule:
                                           "margin_zero_m", "m", unbounded=True)
     margin_zero_m: float = setting(400.0, "no headwind margin below this (the surplus is burnt above it)", "m",
                                    unbounded=True)
+    reach_final_m: float = setting(200.0, "the reach margin grows from 0 at this height (the final below it "
+                                          "keeps none)", "m", unbounded=True)
     correction_floor_m: float = setting(400.0, "eq. 26 is frozen below this (the last correction is kept)", "m", unbounded=True)
     replan_floor_m: float = setting(150.0, "an agent below this no longer re-solves for separation; it stays "
                                            "a frozen obstacle for the others", "m", unbounded=True)

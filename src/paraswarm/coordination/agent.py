@@ -278,13 +278,17 @@ class Agent:
         """Eq. 11 from the kinematic state ``z`` at ``t`` to ``target``, with ``model`` or
         the agent's model with the headwind margin (:func:`~.guidance.headwind_margin`);
         in a wind that varies with height, its layers' deviations from their mean below
-        the vehicle (:meth:`LandingProblem.with_profile`)."""
+        the vehicle (:meth:`LandingProblem.with_profile`); with reach rows, the reach
+        margin (:func:`~.guidance.reach_margin`, :meth:`LandingProblem.with_reach`)."""
         sp = self.spec
         height = self._height(z)
         if model is None:
             model = self.policy.headwind_margin(self._planned(self.model, height), height)
         problem = LandingProblem(x0=tuple(z), model=model, target=tuple(target), z_f=sp.z_f, psi_f=sp.psi_f,
                                  t0=float(t))
+        if len(self.ocp.reach_nodes):
+            sink = model.v_d + model.lambda_d
+            problem = problem.with_reach(lambda h: self.policy.reach_margin(h, sink))
         if self.wind.uniform:
             return problem
         # The wind by height about its mean below: the plan meets each layer's wind.

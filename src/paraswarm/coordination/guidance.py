@@ -44,7 +44,7 @@ from ..wind.dryden import intensities
 
 __all__ = ["CorrectionStep", "GuidancePolicy", "ModelCorrection", "brake_offsets", "correction_window",
            "fixed_filter", "glide_table", "held_brakes", "next_guidance_time", "planning_model", "planning_wind",
-           "reference_states", "reference_time", "reserve_taper", "margin_taper", "headwind_margin",
+           "reference_states", "reference_time", "reserve_taper", "margin_taper", "headwind_margin", "reach_margin",
            "terminal_phase"]
 
 
@@ -116,6 +116,28 @@ def headwind_margin(model: KinematicModel, height_m: float, turbulence: str, set
     sigma_u = float(np.asarray(intensities(max(height_m, 0.0), turbulence)[0]))
     dw = k * sigma_u * margin_taper(height_m, settings.phases) * w / speed
     return dataclasses.replace(model, w_x=float(w[0] + dw[0]), w_y=float(w[1] + dw[1]))
+
+
+def reach_margin(heights_m, sink_mps: float, turbulence: str, settings: Settings) -> np.ndarray:
+    """The range a plan keeps in hand at each of ``heights_m`` (m above the landing area),
+    m (beyond the paper: energy management; :attr:`LandingProblem.reach
+    <paraswarm.planning.landing.LandingProblem.reach>`).
+
+    ``M(h) = k / v_d * integral_{h_f}^{h} sigma_u(h') dh'`` with ``k``
+    ``guidance.reach_margin_sigma``, ``h_f`` ``phases.reach_final_m`` (0 below it),
+    ``sigma_u`` Dryden's at level ``turbulence`` and ``v_d`` ``sink_mps``: ``k`` times the
+    along-wind distance a steady gust of one ``sigma_u`` at each height would cost over
+    the descent from ``h`` to ``h_f``. Zeros without turbulence or with ``k = 0``.
+    """
+    h = np.maximum(np.atleast_1d(np.asarray(heights_m, dtype=float)), 0.0)
+    k = settings.guidance.reach_margin_sigma
+    if not k > 0 or str(turbulence) == "none":
+        return np.zeros_like(h)
+    h_f = settings.phases.reach_final_m
+    grid = np.linspace(h_f, max(float(h.max()), h_f) + 1.0, 256)
+    sigma = np.asarray(intensities(grid, turbulence)[0], dtype=float)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(grid))])
+    return k * np.interp(h, grid, integral, left=0.0) / max(float(sink_mps), 1e-6)
 
 
 def planning_model(model: KinematicModel, height_m: float, terminal: bool, settings: Settings,
@@ -462,6 +484,10 @@ class GuidancePolicy:
     def headwind_margin(self, model: KinematicModel, height_m: float) -> KinematicModel:
         """:func:`headwind_margin`."""
         return headwind_margin(model, height_m, self.turbulence, self.settings)
+
+    def reach_margin(self, heights_m, sink_mps: float) -> np.ndarray:
+        """:func:`reach_margin`."""
+        return reach_margin(heights_m, sink_mps, self.turbulence, self.settings)
 
     def reference_time(self, sol: LandingSolution, t_next: float, h_pred: float) -> float:
         """:func:`reference_time`."""

@@ -55,9 +55,11 @@ WIND_KNOTS = 16
 #: :data:`~paraswarm.models.kinematic.KIN_PARAM_NAMES`), the landing altitude ``z_f``
 #: (m), the terminal heading ``psi_f`` (rad, the branch targeted) and, beyond the paper,
 #: the wind's deviation from ``kin``'s ``(w_x, w_y)`` at :data:`WIND_KNOTS` heights
-#: (:attr:`LandingProblem.wind`; zero: the paper's constant wind).
+#: (:attr:`LandingProblem.wind`; zero: the paper's constant wind) and the reach margin
+#: at the same heights (:attr:`LandingProblem.reach`, m; used by the reach rows only).
 LANDING_PARAMETERS = VectorLayout([("theta", (2,)), ("x0", (4,)), ("kin", (len(KIN_PARAM_NAMES),)),
-                                   ("z_f", ()), ("psi_f", ()), ("wind", (WIND_KNOTS, 2))])
+                                   ("z_f", ()), ("psi_f", ()), ("wind", (WIND_KNOTS, 2)),
+                                   ("reach", (WIND_KNOTS,))])
 
 
 def knot_fractions() -> np.ndarray:
@@ -89,6 +91,11 @@ class LandingProblem:
         constant wind). The collocation meets it linearly interpolated at each node's
         height on the descent at the model's constant sink (node time ``t`` at
         ``h0 - (h0 - z_f) t / t_f``).
+    reach : tuple of float
+        Beyond the paper (energy management): the range margin ``M`` (m) the plan keeps
+        at the :attr:`knot_heights`, :data:`WIND_KNOTS` values; empty: none. With the
+        reach rows of :class:`LandingOCP` (``LandingSettings.reach_weight``), the landing
+        point stays within the reach disc shrunk by ``M`` at every element boundary.
     """
 
     x0: tuple[float, float, float, float]
@@ -98,6 +105,7 @@ class LandingProblem:
     psi_f: float = math.pi
     t0: float = 0.0
     wind: tuple = ()
+    reach: tuple = ()
 
     def __post_init__(self):
         if not self.x0[2] > self.z_f:
@@ -105,6 +113,9 @@ class LandingProblem:
         if self.wind and np.shape(self.wind) != (WIND_KNOTS, 2):
             raise ValueError(f"LandingProblem: wind must be {WIND_KNOTS} rows (d_x, d_y), got shape "
                              f"{np.shape(self.wind)}")
+        if self.reach and np.shape(self.reach) != (WIND_KNOTS,):
+            raise ValueError(f"LandingProblem: reach must be {WIND_KNOTS} margins (m), got shape "
+                             f"{np.shape(self.reach)}")
 
     @property
     def knot_heights(self) -> np.ndarray:
@@ -123,6 +134,14 @@ class LandingProblem:
         dev = np.asarray(wind_at(h - self.z_f), dtype=float) - ref
         return dataclasses.replace(self, wind=tuple(tuple(float(v) for v in row) for row in dev))
 
+    def with_reach(self, margin_at) -> "LandingProblem":
+        """This problem with the reach margin ``margin_at(heights) -> (m,)`` (m; heights
+        above ``z_f``) at the :attr:`knot_heights` (beyond the paper)."""
+        m = np.asarray(margin_at(self.knot_heights - self.z_f), dtype=float).reshape(WIND_KNOTS)
+        if not np.all(np.isfinite(m) & (m >= 0)):
+            raise ValueError(f"LandingProblem.with_reach: margins must be finite and >= 0 m, got {m}")
+        return dataclasses.replace(self, reach=tuple(float(v) for v in m))
+
     @property
     def nearest_branch(self) -> int:
         """The branch ``k`` whose target ``psi_f + 2 pi k`` is nearest the start heading."""
@@ -135,7 +154,7 @@ class LandingProblem:
     def parameter_blocks(self, psi_target: float) -> dict:
         """The blocks of :data:`LANDING_PARAMETERS` for the terminal heading ``psi_target``."""
         return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target,
-                "wind": self.wind if self.wind else 0.0}
+                "wind": self.wind if self.wind else 0.0, "reach": self.reach if self.reach else 0.0}
 
     def parameters(self, psi_target: float) -> np.ndarray:
         """The parameters ``P`` of eq. 11 (:data:`LANDING_PARAMETERS`) for the terminal
@@ -160,6 +179,8 @@ class LandingSolution:
         penalty of eq. 11 lets IPOPT converge to a plan that misses them: a local
         optimum on the wrong heading branch, or an unreachable condition). For eq. 25,
         whose elastic rows may trade landing miss for separation, IPOPT's verdict.
+        Reach rows (beyond the paper) are elastic: their shortfall is reported
+        (``reach_shortfall_m``), not a failure.
     status : str
         IPOPT's return status; ``Terminal_Miss`` when it converged but missed.
     iterations : int
@@ -189,6 +210,9 @@ class LandingSolution:
         holds; always 0 for eq. 11).
     converged : bool
         IPOPT reported convergence (whatever the terminal miss).
+    reach_shortfall_m : float
+        With reach rows, the largest distance by which a node leaves the landing point's
+        reach disc shrunk by the margin, m (0: every node keeps its margin).
     """
 
     success: bool
@@ -209,6 +233,7 @@ class LandingSolution:
     problem: LandingProblem | None = field(default=None, repr=False)
     separation_shortfall_m: float = 0.0
     converged: bool = False
+    reach_shortfall_m: float = 0.0
 
     @property
     def rank(self) -> tuple:
@@ -238,15 +263,18 @@ class LandingOCP:
     * decision vector ``w`` (:attr:`w_layout`): the final time ``T``; the node states
       ``X`` ``(K d + 1, 4)`` (the start, then ``d`` Radau points per element); the
       heading rates ``U`` ``(K,)``; the terminal slacks ``p`` and ``n`` ``(4,)``
-      (x, y, h, psi); with elastic separation rows, their slacks ``elastic`` and
-      ``buffer`` (:class:`~.obstacles.MovingObstacles`);
+      (x, y, h, psi); with reach rows, their shortfall ``reach_excess`` and inequality
+      slack ``reach_slack`` (one per row); with elastic separation rows, their slacks
+      ``elastic`` and ``buffer`` (:class:`~.obstacles.MovingObstacles`);
     * parameters ``P`` (:attr:`p_layout`): :data:`LANDING_PARAMETERS`, then with
       obstacles ``obstacles`` (:attr:`MovingObstacles.parameters
       <.obstacles.MovingObstacles.parameters>`);
     * constraints ``g`` (:attr:`g_layout`): ``initial`` ``x(0) = x_init`` (4,);
       ``collocation`` ``(K, d, 4)``, element by element and Radau point by point;
       the terminal conditions ``terminal_xy`` (2,), ``terminal_h``, ``terminal_psi``
-      (equalities, ``= 0``); with obstacles, the eq. 24 rows ``separation`` (``>= 0``).
+      (equalities, ``= 0``); with reach rows, ``reach`` (:meth:`_reach_expr`, written
+      ``c - reach_excess + reach_slack = 0``); with obstacles, the eq. 24 rows
+      ``separation`` (``>= 0``).
 
     :attr:`landing_w_layout` and :attr:`landing_g_layout` are the eq. 11 blocks alone,
     the leading part of :attr:`w_layout` and :attr:`g_layout`.
@@ -271,10 +299,16 @@ class LandingOCP:
         self.checks = CheckPoints(self.basis, K, s.avoidance_checks_per_element)
         #: Eq. 24-25's moving obstacles (None for eq. 11).
         self.obstacles = MovingObstacles(s, self.n_obstacles, self.checks) if self.n_obstacles else None
+        #: Nodes of the reach rows (beyond the paper): the inner element boundaries, with
+        #: ``LandingSettings.reach_weight`` > 0; none otherwise (the paper's eq. 11).
+        self.reach_nodes = np.arange(1, K) * d if s.reach_weight > 0 else np.zeros(0, dtype=int)
+        nr = len(self.reach_nodes)
+        reach_w = [("reach_excess", (nr,)), ("reach_slack", (nr,))] if nr else []
         self.landing_w_layout = VectorLayout([("T", ()), ("X", (self.n_nodes, 4)), ("U", (K,)), ("p", (4,)),
-                                              ("n", (4,))])
+                                              ("n", (4,))] + reach_w)
         self.landing_g_layout = VectorLayout([("initial", (4,)), ("collocation", (K, d, 4)), ("terminal_xy", (2,)),
-                                              ("terminal_h", ()), ("terminal_psi", ())])
+                                              ("terminal_h", ()), ("terminal_psi", ())]
+                                             + ([("reach", (nr,))] if nr else []))
         obs = self.obstacles
         if obs is None:
             self.w_layout, self.p_layout, self.g_layout = self.landing_w_layout, LANDING_PARAMETERS, \
@@ -337,10 +371,18 @@ class LandingOCP:
         R = h * ca.sumsqr(U)
         J = R + s.beta * (ca.sum1(sp) + ca.sum1(sn))
         slacks = {}
+        if len(self.reach_nodes):
+            nr = len(self.reach_nodes)
+            excess, slack = ca.MX.sym("reach_excess", nr), ca.MX.sym("reach_slack", nr)
+            g.append(self._reach_expr(T, X, P[:LANDING_PARAMETERS.size]) - excess + slack)
+            J = J + s.reach_weight * ca.sum1(excess)
+            slacks.update(reach_excess=excess, reach_slack=slack)
+            Ts, Xs, Ps = ca.MX.sym("T"), ca.MX.sym("X", 4, self.n_nodes), ca.MX.sym("P", LANDING_PARAMETERS.size)
+            self._reach_rows = ca.Function("reach_rows", [Ts, Xs, Ps], [self._reach_expr(Ts, Xs, Ps)])
         rows = None
         if self.obstacles is not None:
             rows = self.obstacles.transcribe(X, T, P[pl.slice("obstacles")])
-            slacks = rows.slacks
+            slacks.update(rows.slacks)
             if rows.cost is not None:
                 J = J + rows.cost
             g.append(rows.constraints)
@@ -356,20 +398,78 @@ class LandingOCP:
         self.R_grad = ca.Function("R_grad", [self._w], [ca.gradient(R, self._w)])
         self._nlp = {"x": self._w, "p": P, "f": J, "g": self._g}
 
+    def _reach_expr(self, T, X, PL):
+        """The reach rows ``c_i <= 0`` at :attr:`reach_nodes` (beyond the paper: energy
+        management). From node ``i`` at height ``h_i``, ``tau_i = (h_i - z_f) / (v_d +
+        lambda_d)`` seconds above the ground, eq. 10 reaches exactly the disc of radius
+        ``(v_h + lambda_h) tau_i`` about the node drifted by the wind of the rest of the
+        descent, so the landing point ``theta`` is in reach with ``M_i`` metres to spare
+        when
+
+            c_i = sqrt(|theta - p_i - tau_i wbar_i|^2 + eps^2) - (v_h + lambda_h) tau_i + M_i <= 0,
+
+        ``wbar_i`` the mean wind of the descent below the node (the nodes' winds at their
+        heights, :attr:`knot_weights`, by the trapezoid rule), ``M_i`` the problem's
+        reach margin at the node's height (:attr:`LandingProblem.reach`), ``eps``
+        ``LandingSettings.reach_smoothing_m``. The time left comes from the height, not
+        from the plan's ``T``: a plan cannot buy reach by ending below ``z_f``."""
+        L = LANDING_PARAMETERS
+        kin = PL[L.slice("kin")]
+        names = KIN_PARAM_NAMES
+        v_h = kin[names.index("v_h")] + kin[names.index("lambda_h")]
+        v_d = kin[names.index("v_d")] + kin[names.index("lambda_d")]
+        wind = ca.vertcat(kin[names.index("w_x")], kin[names.index("w_y")])
+        knots = ca.reshape(PL[L.slice("wind")], 2, WIND_KNOTS)
+        node_w = ca.mtimes(knots, ca.DM(self.knot_weights.T)) + ca.repmat(wind, 1, self.n_nodes)
+        nodes = [int(i) for i in self.reach_nodes]
+        left = (X[2, nodes] - PL[L.index("z_f")]) / v_d  # 1 x rows
+        wbar = ca.mtimes(node_w, ca.DM(self._tail_weights.T / (1.0 - self.node_fractions[self.reach_nodes])))
+        D = ca.repmat(PL[L.slice("theta")], 1, len(nodes)) - X[0:2, nodes] - wbar * ca.repmat(left, 2, 1)
+        eps = self.settings.reach_smoothing_m
+        dist = ca.sqrt(ca.sum1(D ** 2) + eps ** 2).T
+        left = left.T
+        margin = ca.mtimes(ca.DM(self.knot_weights[self.reach_nodes]), PL[L.slice("reach")])
+        return dist - v_h * left + margin
+
+    @cached_property
+    def node_fractions(self) -> np.ndarray:
+        """``(n_nodes,)``: each collocation node's time as a fraction of the plan's ``T``."""
+        K = self.settings.elements
+        return np.concatenate([[0.0]] + [(k + self.basis.tau[1:]) / K for k in range(K)])
+
+    @cached_property
+    def _tail_weights(self) -> np.ndarray:
+        """``(rows, n_nodes)``: the trapezoid weights of ``int_{tau_i}^1 f dtau`` over the
+        node fractions, for each reach row's node ``i``."""
+        tau = self.node_fractions
+        Q = np.zeros((len(self.reach_nodes), tau.size))
+        for r, i in enumerate(self.reach_nodes):
+            dt = np.diff(tau[i:])
+            Q[r, i:-1] += 0.5 * dt
+            Q[r, i + 1:] += 0.5 * dt
+        return Q
+
+    def reach_rows(self, w: np.ndarray, problem: LandingProblem, psi_target: float) -> np.ndarray:
+        """The reach rows' values ``c_i`` (m; :meth:`_reach_expr`) of the primal vector
+        ``w`` (positive: the point is out of the shrunk disc by that much); empty
+        without reach rows."""
+        if not len(self.reach_nodes):
+            return np.zeros(0)
+        parts = self._core_layout.unpack(np.asarray(w, dtype=float).ravel()[:self._core_layout.size])
+        return np.asarray(self._reach_rows(parts["T"], parts["X"].T, problem.parameters(psi_target))).ravel()
+
     @cached_property
     def knot_weights(self) -> np.ndarray:
         """``(n_nodes, WIND_KNOTS)``: each node's linear interpolation weights of the wind
         knots, at the node's height fraction ``1 - t / t_f`` of the descent (beyond the
         paper; :attr:`LandingProblem.wind`)."""
-        K, d = self.settings.elements, self.settings.degree
-        tau = np.concatenate([[0.0]] + [(k + self.basis.tau[1:]) / K for k in range(K)])
-        s = 1.0 - tau
+        s = 1.0 - self.node_fractions
         q = knot_fractions()
         j = np.clip(np.searchsorted(q, s, side="right") - 1, 0, WIND_KNOTS - 2)
         f = (s - q[j]) / (q[j + 1] - q[j])
-        Wt = np.zeros((tau.size, WIND_KNOTS))
-        Wt[np.arange(tau.size), j] = 1.0 - f
-        Wt[np.arange(tau.size), j + 1] += f
+        Wt = np.zeros((s.size, WIND_KNOTS))
+        Wt[np.arange(s.size), j] = 1.0 - f
+        Wt[np.arange(s.size), j + 1] += f
         return Wt
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -453,8 +553,8 @@ class LandingOCP:
         if self.n_obstacles:
             raise ValueError("sensitivity pricing is defined on the landing problem without obstacles (eq. 11)")
         g = self.g_layout
-        # theta enters the terminal x, y rows; T and the terminal h row couple globally.
-        return KKTSensitivity(self, theta_rows=g.indices("terminal_xy"), border_vars=(self.w_layout.index("T"),),
+        # T and the terminal h row couple globally.
+        return KKTSensitivity(self, theta=self.p_layout.slice("theta"), border_vars=(self.w_layout.index("T"),),
                               border_rows=(g.index("terminal_h"),))
 
     def solve_best_branch(self, problem: LandingProblem, branches=(-1, 0, 1)) -> LandingSolution:
@@ -493,6 +593,8 @@ class LandingOCP:
         T0 = problem.nominal_duration
         umax = problem.model.psi_dot_max
         lower = {"T": 0.25 * T0, "U": -umax, "p": 0.0, "n": 0.0}
+        if len(self.reach_nodes):
+            lower.update(reach_excess=0.0, reach_slack=0.0)
         upper = {"T": 4.0 * T0, "U": umax}
         if self.obstacles is not None:
             for name, (lo, hi) in self.obstacles.slack_bounds(soft_m).items():
@@ -504,7 +606,11 @@ class LandingOCP:
         """The primal vector of final time ``T``, node states ``X`` (nodes, 4) and heading
         rates ``U``, its terminal slacks the miss of ``X``'s end (other slacks zero)."""
         miss = X[-1] - np.array([*problem.target, problem.z_f, psi_target])
-        return self.w_layout.pack(T=T, X=X, U=U, p=np.maximum(miss, 0), n=np.maximum(-miss, 0))
+        parts = dict(T=T, X=X, U=U, p=np.maximum(miss, 0), n=np.maximum(-miss, 0))
+        if len(self.reach_nodes):  # the reach slacks at the rows' values: a feasible start
+            c = np.asarray(self._reach_rows(T, np.asarray(X).T, problem.parameters(psi_target))).ravel()
+            parts.update(reach_excess=np.maximum(c, 0.0), reach_slack=np.maximum(-c, 0.0))
+        return self.w_layout.pack(parts)
 
     def initial_guess(self, problem: LandingProblem, psi_target: float) -> np.ndarray:
         """A dynamically consistent guess: constant turn toward the target heading."""
@@ -584,10 +690,10 @@ class LandingOCP:
         if isinstance(warm, LandingSolution) and warm.lam_g.size not in (self.n_g, self.landing_g_layout.size):
             warm = warm.w  # a solution of another problem: primal start only
         if isinstance(warm, LandingSolution):
-            args = dict(x0=self._fit(warm.w), lam_x0=self._fit(warm.lam_w),
+            args = dict(x0=self._fit(warm.w, problem, psi_target), lam_x0=self._fit(warm.lam_w),
                         lam_g0=self._fit_constraint_duals(warm.lam_g))
         elif warm is not None:
-            args = dict(x0=self._fit(np.asarray(warm, dtype=float)))
+            args = dict(x0=self._fit(np.asarray(warm, dtype=float), problem, psi_target))
         else:
             args = dict(x0=self.initial_guess(problem, psi_target))
         solver = self.warm_solver if isinstance(warm, LandingSolution) else self.solver
@@ -649,14 +755,26 @@ class LandingOCP:
             raise ValueError("LandingOCP.shortfall_m: the problem has no obstacles")
         return self.obstacles.shortfall_m(self._separation_rows(w, P), P[self.p_layout.slice("obstacles")])
 
-    def _fit(self, v: np.ndarray) -> np.ndarray:
+    def _fit(self, v: np.ndarray, problem: LandingProblem | None = None, psi_target: float = 0.0) -> np.ndarray:
         """A primal (or bound-multiplier) vector of this problem from one of another
-        problem of this family: its eq. 11 blocks kept, the others zero."""
+        problem of this family: the blocks of eq. 11 as the paper poses it (``T``,
+        ``X``, ``U``, ``p``, ``n``) kept; with reach rows and a ``problem`` (a primal
+        vector), the reach slacks at the rows' values; the others zero."""
         v = np.asarray(v, dtype=float).ravel()
         if v.size == self.n_w:
             return v.copy()
-        base = self.landing_w_layout
-        return self.w_layout.pack(base.unpack(v[:base.size]))
+        core = self._core_layout
+        parts = core.unpack(v[:core.size])
+        if problem is not None and len(self.reach_nodes):
+            c = np.asarray(self._reach_rows(parts["T"], parts["X"].T, problem.parameters(psi_target))).ravel()
+            parts.update(reach_excess=np.maximum(c, 0.0), reach_slack=np.maximum(-c, 0.0))
+        return self.w_layout.pack(parts)
+
+    @cached_property
+    def _core_layout(self) -> VectorLayout:
+        """The leading blocks of every primal vector of this family: eq. 11 as the
+        paper poses it."""
+        return VectorLayout([(b.name, b.shape) for b in self.landing_w_layout.blocks[:5]])
 
     def _fit_constraint_duals(self, lam_g: np.ndarray) -> np.ndarray:
         """Constraint multipliers of this problem from those of this problem or of eq. 11
@@ -683,7 +801,6 @@ class LandingOCP:
             and abs(miss[2]) <= ls.terminal_tolerance_m and abs(miss[3]) <= math.radians(ls.terminal_tolerance_deg))
         return LandingSolution(
             success=converged and met,
-            converged=converged,
             status=str(st.get("return_status", "unknown")) if met or not converged else "Terminal_Miss",
             iterations=int(st.get("iter_count", -1)),
             solve_time=elapsed,
@@ -703,6 +820,8 @@ class LandingOCP:
             lam_p=np.asarray(sol["lam_p"]).ravel(),
             psi_target=psi_target,
             problem=problem,
+            converged=converged,
+            reach_shortfall_m=float(np.max(parts["reach_excess"], initial=0.0)) if "reach_excess" in parts else 0.0,
         )
 
     def trajectory(self, w: np.ndarray, t0: float = 0.0) -> KinematicTrajectory:

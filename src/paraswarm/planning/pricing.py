@@ -101,7 +101,6 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: st
     t0 = time.perf_counter()
     prob = reference.problem
     P = prob.parameters(reference.psi_target)
-    xy = ocp.g_layout.slice("terminal_xy")
     dw = None
     if method == "kkt":
         try:
@@ -111,11 +110,9 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: st
     if dw is None:
         dw, dlam_g = _casadi_sensitivity(ocp, reference, P)
     gradR = ocp.R_grad(reference.w).full().ravel() @ dw
-    # Envelope theorem: theta enters only as g_xy = ... - theta, so dJ*/dtheta = -lambda_xy
-    # (CasADi's lam_p[theta] is the same lambda_xy), and its Hessian is -dlambda_xy/dtheta.
-    g_val = -reference.lam_g[xy]
-    H = -dlam_g[xy, :]
-    H = 0.5 * (H + H.T)
+    # Envelope theorem: dJ*/dtheta = dL/dtheta (-lambda_xy where theta enters only as
+    # g_xy = ... - theta), its Hessian the total derivative of that along eq. 17.
+    g_val, H = ocp.kkt_sensitivity.value_derivatives(reference.w, P, reference.lam_g, dw, dlam_g)
     dth = pts - np.asarray(prob.target)[None, :]
     first = reference.control_energy + dth @ gradR
     second = reference.objective + dth @ g_val + 0.5 * np.einsum("mi,ij,mj->m", dth, H, dth)

@@ -10,9 +10,11 @@ derivative with respect to the landing point ``theta`` (eq. 15-16) is the linear
 where ``H`` is the Hessian of the Lagrangian ``f + lambda_g' g``, ``J`` the constraint
 Jacobian, and ``f`` the variables not held at an active bound (those have ``dw = 0``).
 In eq. 11 ``theta`` enters only the terminal x, y conditions, linearly, so the right-hand
-side is two unit vectors. Its solution is eq. 17's first-order change of the primal-dual
-solution, and the change of the terminal multipliers gives the Hessian of the optimal
-value (envelope theorem: ``dJ*/dtheta = -lambda_xy``).
+side is two unit vectors; with the reach rows (beyond the paper) it enters them too, and
+the right-hand side is their derivative. Its solution is eq. 17's first-order change of
+the primal-dual solution, and from it the Hessian of the optimal value (envelope
+theorem: ``dJ*/dtheta = dL/dtheta``, ``-lambda_xy`` in eq. 11;
+:meth:`KKTSensitivity.value_derivatives`).
 
 The matrix has a fixed sparsity for a given discretisation: active bounds are applied by
 a numeric mask (rows and columns of held variables replaced by the identity), so its
@@ -51,9 +53,8 @@ class KKTSensitivity:
     ----------
     ocp : LandingOCP
         The discretised eq. 11 (its NLP expression graph is expanded to scalar form).
-    theta_rows : sequence of int
-        Constraint rows in which ``theta`` enters as ``g = ... - theta`` (the terminal
-        x and y conditions).
+    theta : slice
+        Where the landing point ``theta`` lies in the NLP's parameters.
     border_vars, border_rows : sequence of int
         Variables and constraint rows with global coupling, eliminated by a Schur
         complement instead of being put in the band (the final time ``T`` and the
@@ -66,7 +67,7 @@ class KKTSensitivity:
         ``dlambda_g`` (its constraint multipliers).
     """
 
-    def __init__(self, ocp, theta_rows, border_vars, border_rows):
+    def __init__(self, ocp, theta, border_vars, border_rows):
         nlp = ocp._nlp
         n_w, n_g = ocp.n_w, ocp.n_g
         self.n_w, self.n_g = n_w, n_g
@@ -78,9 +79,18 @@ class KKTSensitivity:
         lam = ca.SX.sym("lam_g", n_g)
         free = ca.SX.sym("free", n_w)
         f, g = fg(w, p)
-        H = ca.hessian(f + ca.dot(lam, g), w)[0]
+        lagrangian = f + ca.dot(lam, g)
+        H = ca.hessian(lagrangian, w)[0]
         J = ca.jacobian(g, w)
-        Df = ca.diag(free)
+        L_th = ca.jacobian(lagrangian, p)[:, theta].T  # dL/dtheta (2,)
+        L_th_w = ca.jacobian(L_th, w)
+        g_th = ca.jacobian(g, p)[:, theta]
+        L_th_th = ca.jacobian(L_th, p)[:, theta]
+        # Eq. 16's right-hand side, -d(grad L, g)/dtheta (rows of held variables zero).
+        self._rhs = ca.Function("landing_kkt_rhs", [w, p, lam, free],
+                                [-ca.vertcat(ca.mtimes(Df_of(free), L_th_w.T), g_th)])
+        self._value = ca.Function("landing_value_terms", [w, p, lam], [L_th, L_th_w, L_th_th, g_th])
+        Df = Df_of(free)
         K = ca.blockcat([[ca.mtimes([Df, H, Df]) + ca.diag(1 - free), ca.mtimes(Df, J.T)],
                          [ca.mtimes(J, Df), ca.SX(n_g, n_g)]])
         self._sparsity = K.sparsity()
@@ -114,10 +124,6 @@ class KKTSensitivity:
         self._C_sel, self._C_idx = np.flatnonzero(sel), (bpos[rows[sel]], pos[cols[sel]])
         sel = (bpos[rows] >= 0) & (bpos[cols] >= 0)
         self._D_sel, self._D_idx = np.flatnonzero(sel), (bpos[rows[sel]], bpos[cols[sel]])
-        self._rhs = np.zeros((n, len(theta_rows)))
-        for j, r in enumerate(theta_rows):
-            # g = ... - theta_j: d g/d theta_j = -e_r, so the right-hand side is +e_r.
-            self._rhs[dual0 + r, j] = 1.0
 
     @staticmethod
     def active_bounds(lam_w: np.ndarray) -> np.ndarray:
@@ -148,18 +154,36 @@ class KKTSensitivity:
         D = np.zeros((nb, nb))
         D[self._D_idx] = nz[self._D_sel]
         kl = self._kl
+        rhs = np.asarray(self._rhs(w, p, lam_g, free))
         lu, piv, info = sla.lapack.dgbtrf(ab, kl, kl)
         if info != 0:
             raise SensitivityError(f"KKT matrix singular at pivot {info} (weakly active bound or degenerate solution)")
-        k = self._rhs.shape[1]
-        Y, info = sla.lapack.dgbtrs(lu, kl, kl, np.column_stack([self._rhs[self._order], Bm]), piv)
+        k = rhs.shape[1]
+        Y, info = sla.lapack.dgbtrs(lu, kl, kl, np.column_stack([rhs[self._order], Bm]), piv)
         y, Z = Y[:, :k], Y[:, k:]
         S = D - Cm @ Z
         try:
-            xb = np.linalg.solve(S, self._rhs[self._border] - Cm @ y)
+            xb = np.linalg.solve(S, rhs[self._border] - Cm @ y)
         except np.linalg.LinAlgError as exc:
             raise SensitivityError(f"KKT border singular: {exc}") from None
         out = np.empty((self.n, k))
         out[self._order] = y - Z @ xb
         out[self._border] = xb
         return out[self.layout.slice("dw")], out[self.layout.slice("dlambda_g")]
+
+    def value_derivatives(self, w, p, lam_g, dw, dlam_g) -> tuple[np.ndarray, np.ndarray]:
+        """The optimal value's gradient and Hessian in ``theta`` at a solution, from the
+        solution sensitivities ``dw``, ``dlam_g`` (:meth:`solve`, or CasADi's).
+
+        Envelope theorem: ``dJ*/dtheta = dL/dtheta``; its total derivative
+        ``d2L/dtheta2 + d2L/dtheta dw . dw + (dg/dtheta)' dlambda_g`` is the Hessian
+        (in eq. 11, ``-lambda_xy`` and ``-dlambda_xy/dtheta``), symmetrised.
+        """
+        L_th, L_th_w, L_th_th, g_th = (np.asarray(v) for v in self._value(w, p, lam_g))
+        H = L_th_th + L_th_w @ np.asarray(dw) + g_th.T @ np.asarray(dlam_g)
+        return L_th.ravel(), 0.5 * (H + H.T)
+
+
+def Df_of(free):
+    """The diagonal mask of the variables not held at a bound."""
+    return ca.diag(free)
