@@ -188,6 +188,48 @@ def test_sensing_sends_the_truth_or_its_estimate():
     assert not none.sends and none.table(0.0, 1000.0) is None
 
 
+@pytest.mark.parametrize("field,level,ratio", [("shared", "none", 0.25), ("shared", "light", 0.9),
+                                               ("per-vehicle", "light", 0.9)])
+def test_a_dropsonde_profile_corrects_the_forecast_error(field, level, ratio):
+    """Before any vehicle has flown, the fusion of a dropsonde's column (one reading per
+    bin from 1100 m down) estimates the true mean profile: over 20 drops with a 1.5 m/s,
+    20 deg forecast error, its RMS error below 1000 m is within ``ratio`` of the
+    forecast's. In still air the readings are the mean itself (only the model-error
+    floor of the fusion is left); in light turbulence (sigma_u 0.9-2.2 m/s, as large as
+    the forecast error and correlated over hundreds of metres) one column is a weaker
+    sensor."""
+    fc = WindProfile(kind="power", speed=3.0)
+    grid = np.arange(25.0, 1000.0, 25.0)
+    err_fc, err_est = [], []
+    for seed in range(20):
+        wf = WindField(3.0, level, 1, seed=seed, forecast_error=ForecastError(1.5, 20.0, 300.0), profile=fc,
+                       field=field)
+        sensing = WindSensing(EstimationSettings(wind="shared", dropsonde=True), fc, level)
+        sensing.sonde(wf, 1100.0)
+        assert sensing.estimator.samples == 44
+        truth = wf.mean_at(grid)[:, :2] - fc.at(grid)
+        tb = sensing.table(0.0, 1100.0)
+        est = np.column_stack([np.interp(grid, tb[:, 0], tb[:, k]) for k in (1, 2)])
+        err_fc.append(np.mean(truth ** 2))
+        err_est.append(np.mean((est - truth) ** 2))
+    assert math.sqrt(np.mean(err_est)) < ratio * math.sqrt(np.mean(err_fc))
+
+
+def test_a_dropsonde_reads_the_shared_fields_column():
+    wf = WindField(3.0, "light", 1, seed=3, field="shared")
+    h = np.array([800.0, 300.0])
+    mean = wf.mean_at(h)
+    np.testing.assert_allclose(wf.sonde(h), mean + wf.turbulence.at(wf._air_mass(np.zeros((2, 2)), h, mean), h))
+
+
+@pytest.mark.parametrize("settings", [EstimationSettings(wind="shared"), EstimationSettings(wind="none", dropsonde=True)])
+def test_no_dropsonde_without_it_or_without_shared_estimation(settings):
+    wf = WindField(3.0, "light", 1, seed=1)
+    sensing = WindSensing(settings, WindProfile(speed=3.0), "light")
+    sensing.sonde(wf, 1000.0)
+    assert sensing.table(0.0, 1000.0) is None
+
+
 # ------------------------------------------------------------------ eq. 11 in a sheared wind
 def _paper_start():
     sc = load_scenario("paper")

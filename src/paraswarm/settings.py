@@ -362,7 +362,7 @@ class GuidanceSettings:
     headwind_margin_sigma: float = setting(0.0, "every plan is made in the mean wind strengthened along itself "
                                                 "by this many sigma_u at the vehicle's height (phases.margin_*; "
                                                 "0: off)")
-    reach_margin_sigma: float = setting(1.0, "with landing.reach_weight: plans keep in hand this many times the "
+    reach_margin_sigma: float = setting(2.0, "with landing.reach_weight: plans keep in hand this many times the "
                                              "integral of sigma_u from phases.reach_final_m over the sink rate")
     close_altitude: bool = setting(True, "spread a re-plan's terminal altitude miss over the NMPC's reference, "
                                          "so its glide-path term brakes or releases for it")
@@ -475,6 +475,8 @@ class EstimationSettings:
                                 "of all; truth: the true mean profile (an oracle)", choices=WIND_ESTIMATES)
     ground_station: bool = setting(False, "an anemometer at the landing area, 10 m up, reports every second "
                                           "(shared)")
+    dropsonde: bool = setting(False, "a dropsonde over the landing area before the drop reports the wind every "
+                                     "bin_m from above the highest release to the ground (shared)")
     prior_std_mps: float = setting(1.5, "the estimate's prior: the forecast error's standard deviation per "
                                         "component", "m/s")
     layer_m: float = setting(300.0, "the prior's correlation height of the forecast error", "m")

@@ -3,7 +3,8 @@ seed paper).
 
 With ``estimation.wind = "shared"`` every agent's control reply carries its observer's
 wind at its height (:attr:`~.messages.Command.wind_sample`); :class:`WindSensing` pools
-them, and a ground station's readings with ``estimation.ground_station``, in one
+them, a ground station's readings with ``estimation.ground_station`` and a dropsonde's
+profile before the drop with ``estimation.dropsonde``, in one
 :class:`~paraswarm.wind.estimation.ProfileEstimator`, and the coordinator sends the
 estimated deviation from the forecast with each guidance request, so the vehicles that
 come later fly in what the earlier ones measured below them. With ``"truth"`` it sends
@@ -90,6 +91,23 @@ class WindSensing:
             self.estimator.add("station", STATION_HEIGHT_M, w[:2] - self.forecast.at(STATION_HEIGHT_M)[0], noise)
             self._next_station += STATION_PERIOD_S
             self._dirty = True
+
+    def sonde(self, wind_field, top_m: float) -> None:
+        """A dropsonde's profile over the landing area before the drop
+        (``estimation.dropsonde``): one reading per ``bin_m`` from ``top_m`` down to the
+        ground (:meth:`WindField.sonde <paraswarm.wind.field.WindField.sonde>`), each a
+        sample of the mean wind with the turbulence at its point and the model error as
+        its noise."""
+        if self.estimator is None or not self.settings.dropsonde:
+            return
+        step = self.settings.bin_m
+        heights = np.arange(max(float(top_m), step), 0.0, -step) - 0.5 * step
+        w = wind_field.sonde(heights, self.center)
+        sigma = np.asarray(intensities(heights, self.turbulence)[0], dtype=float) * np.ones_like(heights)
+        dev = w[:, :2] - self.forecast.at(heights)
+        for h, d, s in zip(heights, dev, sigma):
+            self.estimator.add("sonde", float(h), d, float(np.hypot(s, self.settings.model_std_mps)))
+        self._dirty = True
 
     def table(self, t: float, top_m: float) -> np.ndarray | None:
         """The deviation table to send at ``t`` for vehicles up to ``top_m``; ``None``

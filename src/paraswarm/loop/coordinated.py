@@ -168,7 +168,9 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     if sensing.mode == "truth":
         sensing.set_truth(wind)
     sensing.station(0.0, wind)
-    coord.wind_table = sensing.table(0.0, float(np.max(x_all[flown, 2])) - sc.landing.altitude + 100.0)
+    top = float(np.max(x_all[flown, 2])) - sc.landing.altitude + 100.0
+    sensing.sonde(wind, top)
+    coord.wind_table = sensing.table(0.0, top)
     plan, reports, complete = None, [], True
     try:
         plan = _initial_plan(coord, sc, tree)

@@ -23,6 +23,8 @@ __all__ = ["WindField", "check_band", "TURBULENCE_FIELDS"]
 
 TURBULENCE_FIELDS = ("per-vehicle", "shared")  #: the turbulence worlds
 STATION_STREAM = 1_000_000  #: the per-vehicle world's stream index of a ground station's gusts
+SONDE_STREAM = 1_000_001  #: the per-vehicle world's stream index of a dropsonde's gusts
+SONDE_FALL_MPS = 11.0  #: a dropsonde's fall speed under its parachute, m/s
 
 
 class WindField:
@@ -90,6 +92,26 @@ class WindField:
                 self._station = DrydenTurbulence(self.level, 1, self.turbulence.seed, ids=[STATION_STREAM])
             gust = self._station.step(h[0], max(float(np.hypot(*mean[0, :2])), 0.5), dt)[0]
         return mean[0] + gust
+
+    def sonde(self, heights_m, position=(0.0, 0.0)) -> np.ndarray:
+        """The total wind ``(m, 3)`` a dropsonde falling at :data:`SONDE_FALL_MPS` over
+        ground ``position`` measures at ``heights_m`` (descending) from now (beyond the
+        paper): in the shared world the frozen field in the column above ``position``
+        (the fall is short against the field's advection), in the per-vehicle world a
+        Dryden stream of its own stepped down the column."""
+        h = np.asarray(heights_m, dtype=float).ravel()
+        mean = self.mean_at(h)
+        if self.field == "shared":
+            pos = np.tile(np.asarray(position, dtype=float)[:2], (h.size, 1))
+            return mean + self.turbulence.at(self._air_mass(pos, h, mean), h)
+        stream = DrydenTurbulence(self.level, 1, self.turbulence.seed, ids=[SONDE_STREAM])
+        gusts = np.zeros((h.size, 3))
+        prev = h[0] if h.size else 0.0
+        for i, hi in enumerate(h):
+            dt = max(abs(prev - hi) / SONDE_FALL_MPS, 1e-3)
+            gusts[i] = stream.step(hi, SONDE_FALL_MPS, dt)[0]
+            prev = hi
+        return mean + gusts
 
     def _air_mass(self, position, h, mean) -> np.ndarray:
         """Air-mass coordinates ``(m, 3)`` (x, y, z down) of ground ``position`` ``(m, 2)`` at
