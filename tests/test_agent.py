@@ -248,3 +248,25 @@ def test_pricing_and_the_assigned_plan_see_the_headwind_margin(sc, k):
     for sol in (agent.center_ref, agent.ref):
         assert sol.problem.model.w_x == pytest.approx(expect, rel=1e-12)
         assert sol.problem.model.w_y == 0.0
+
+
+@pytest.mark.parametrize("weight", [0.0, 0.03])
+def test_pricing_and_the_assigned_plan_carry_the_reach_margin_with_reach_rows(sc, weight):
+    """With reach rows every problem the agent poses carries the reach margin at its wind
+    knots' heights (guidance.reach_margin at the model's sink, moderate turbulence);
+    without them none, and its plan keeps every node within the shrunk reach disc."""
+    from paraswarm.coordination.guidance import reach_margin
+
+    tree = Settings().replace(landing={"reach_weight": weight}, guidance={"reach_margin_sigma": 1.0})
+    agent, x = _assigned_agent(sc, tree, turbulence="moderate")
+    for sol in (agent.center_ref, agent.ref):
+        prob = sol.problem
+        if weight == 0.0:
+            assert prob.reach == ()
+            continue
+        m = prob.model
+        want = reach_margin(prob.knot_heights - prob.z_f, m.v_d + m.lambda_d, "moderate", tree)
+        np.testing.assert_allclose(prob.reach, want, rtol=1e-12)
+        assert max(prob.reach) > 50.0  # released about 1 km up: a margin of more than 50 m there
+        rows = agent.ocp.reach_rows(sol.w, prob, sol.psi_target)
+        assert np.max(rows) <= sol.reach_shortfall_m + 1e-6

@@ -109,7 +109,8 @@ def test_vertcat_orders_casadi_blocks_like_pack():
 
 # ------------------------------------------------------- the landing NLP's layouts
 OCP_CASES = [(0, {}), (1, {}), (3, {}), (2, {"avoidance_buffer_slack": "obstacle"}),
-             (1, {"avoidance_form": "ball"}), (1, {"avoidance_elastic_weight": 0.0})]
+             (1, {"avoidance_form": "ball"}), (1, {"avoidance_elastic_weight": 0.0}), (0, {"reach_weight": 0.03}),
+             (2, {"reach_weight": 0.03})]
 
 
 @pytest.fixture(scope="module", params=OCP_CASES, ids=lambda c: f"{c[0]}-{'-'.join(map(str, c[1].values()))}")
@@ -132,9 +133,14 @@ def test_ocp_layouts_cover_the_nlp_exactly_once(ocp):
         assert all(full[b.name] == b for b in base)
     K, d = ocp.settings.elements, ocp.settings.degree
     assert ocp.w_layout["X"].shape == (K * d + 1, 4) and ocp.g_layout["collocation"].shape == (K, d, 4)
+    reach = ("reach_excess", "reach_slack") if ocp.settings.reach_weight > 0 else ()
+    assert ocp.landing_w_layout.names == ("T", "X", "U", "p", "n") + reach
+    if reach:  # one row, one shortfall and one slack per inner element boundary
+        assert ocp.g_layout["reach"].size == ocp.w_layout["reach_excess"].size == ocp.w_layout["reach_slack"].size \
+            == K - 1
     obs = ocp.obstacles
     if obs is None:
-        assert ocp.w_layout.names == ("T", "X", "U", "p", "n") and "separation" not in ocp.g_layout
+        assert ocp.w_layout.names == ocp.landing_w_layout.names and "separation" not in ocp.g_layout
     else:
         assert ocp.p_layout["obstacles"].size == obs.parameters.size
         assert ocp.g_layout["separation"].size == obs.n_rows == obs.n_obstacles * ocp.checks.size
@@ -148,7 +154,8 @@ def test_ocp_layouts_cover_the_nlp_exactly_once(ocp):
 
 def test_constraint_blocks_are_the_named_conditions(ocp):
     """At a vector with given node states and zero slacks, ``initial`` is ``x(0) - x_init``
-    and the terminal blocks are the end's miss; theta enters only ``terminal_xy``, as -I."""
+    and the terminal blocks are the end's miss; theta enters ``terminal_xy`` as -I, and
+    otherwise only the reach rows, as the unit direction from the drifted node to it."""
     km = KinematicModel(v_h=16.0, v_d=10.0, psi_dot_max=0.07)
     problem = LandingProblem(x0=(10.0, -20.0, 600.0, 0.3), model=km, target=(50.0, 70.0), z_f=5.0, psi_f=3.0)
     rng = np.random.default_rng(3)
@@ -165,7 +172,18 @@ def test_constraint_blocks_are_the_named_conditions(ocp):
                     [ca.jacobian(ocp._nlp["g"], ocp._nlp["p"])[:, ocp.p_layout.slice("theta")]])(w, P)
     expected = np.zeros((ocp.n_g, 2))
     expected[ocp.g_layout.slice("terminal_xy")] = -np.eye(2)
-    np.testing.assert_array_equal(np.asarray(J), expected)
+    J = np.asarray(J)
+    if "reach" in ocp.g_layout:
+        rows = ocp.g_layout.slice("reach")
+        left = (X[ocp.reach_nodes, 2] - 5.0) / km.v_d
+        D = np.asarray(problem.target)[None, :] - X[ocp.reach_nodes, :2]  # no wind: no drift
+        eps = ocp.settings.reach_smoothing_m
+        expected[rows] = D / np.sqrt(np.sum(D ** 2, axis=1) + eps ** 2)[:, None]
+        np.testing.assert_allclose(parts["reach"], np.sqrt(np.sum(D ** 2, axis=1) + eps ** 2) - km.v_h * left,
+                                   rtol=1e-12)
+        np.testing.assert_allclose(J, expected, rtol=1e-12, atol=1e-15)
+    else:
+        np.testing.assert_array_equal(J, expected)
 
 
 def test_problem_parameters_are_named():

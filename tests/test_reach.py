@@ -147,11 +147,14 @@ def test_prices_with_binding_reach_rows_match_resolves(reach_ocp, kept, method):
 
     h = 1.0
     fd = np.array([(value(np.array(e) * h) - value(-np.array(e) * h)) / (2 * h) for e in ([1, 0], [0, 1])])
-    g, _ = reach_ocp.kkt_sensitivity.value_derivatives(kept.w, kept.problem.parameters(kept.psi_target),
-                                                       kept.lam_g, pp.dw_dtheta, pp.dlam_g_dtheta)
+    g, _ = reach_ocp.value_derivatives(kept.w, kept.problem.parameters(kept.psi_target), kept.lam_g,
+                                       pp.dw_dtheta, pp.dlam_g_dtheta)
     np.testing.assert_allclose(g, fd, rtol=2e-3, atol=1e-6)
     resolved = np.array([value(p) for p in pts])
-    np.testing.assert_allclose(pp.second_order, resolved, rtol=3e-3)
+    np.testing.assert_allclose(pp.second_order, resolved, rtol=3e-4)
+    # the quadratic term is what brings them there: the first-order value misses by more
+    first = kept.objective + (pts - np.asarray(kept.problem.target)) @ g
+    assert np.max(np.abs(first / resolved - 1)) > 3 * np.max(np.abs(pp.second_order / resolved - 1))
 
 
 def test_the_paper_prices_are_the_terminal_multipliers(plain_ocp):
@@ -160,8 +163,8 @@ def test_the_paper_prices_are_the_terminal_multipliers(plain_ocp):
     sol = plain_ocp.solve_best_branch(LandingProblem(x0=(-300.0, 200.0, 800.0, 0.0), model=km, target=(0.0, 0.0)))
     pp = price_points(plain_ocp, sol, [[10.0, 0.0]])
     xy = plain_ocp.g_layout.slice("terminal_xy")
-    g, H = plain_ocp.kkt_sensitivity.value_derivatives(sol.w, sol.problem.parameters(sol.psi_target), sol.lam_g,
-                                                       pp.dw_dtheta, pp.dlam_g_dtheta)
+    g, H = plain_ocp.value_derivatives(sol.w, sol.problem.parameters(sol.psi_target), sol.lam_g,
+                                       pp.dw_dtheta, pp.dlam_g_dtheta)
     np.testing.assert_allclose(g, -sol.lam_g[xy], rtol=1e-12, atol=1e-14)
     H_paper = -pp.dlam_g_dtheta[xy, :]
     np.testing.assert_allclose(H, 0.5 * (H_paper + H_paper.T), rtol=1e-10, atol=1e-14)

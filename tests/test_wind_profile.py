@@ -215,11 +215,18 @@ def test_a_dropsonde_profile_corrects_the_forecast_error(field, level, ratio):
     assert math.sqrt(np.mean(err_est)) < ratio * math.sqrt(np.mean(err_fc))
 
 
-def test_a_dropsonde_reads_the_shared_fields_column():
-    wf = WindField(3.0, "light", 1, seed=3, field="shared")
+@pytest.mark.parametrize("top", [1100.0, 1130.0, 10.0])
+def test_a_dropsonde_reads_the_shared_fields_column_at_bin_centres(top):
+    """Its readings are what two vehicles at the landing-area centre at those heights
+    meet in the same field at the same time; one per bin, all above the ground."""
+    wf = WindField(3.0, "light", 2, seed=3, field="shared")
     h = np.array([800.0, 300.0])
-    mean = wf.mean_at(h)
-    np.testing.assert_allclose(wf.sonde(h), mean + wf.turbulence.at(wf._air_mass(np.zeros((2, 2)), h, mean), h))
+    np.testing.assert_allclose(wf.sonde(h), WindField(3.0, "light", 2, seed=3, field="shared").step(
+        h, 12.0, 0.1, position=np.zeros((2, 2))), atol=1e-12)
+    sensing = WindSensing(EstimationSettings(wind="shared", dropsonde=True), WindProfile(speed=3.0), "light")
+    sensing.sonde(wf, top)
+    heights, _, _ = sensing.estimator.observations()
+    assert np.all(heights > 0.0) and sensing.estimator.samples == max(math.ceil(top / 25.0), 1)
 
 
 @pytest.mark.parametrize("settings", [EstimationSettings(wind="shared"), EstimationSettings(wind="none", dropsonde=True)])

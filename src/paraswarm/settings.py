@@ -442,6 +442,8 @@ class RunSettings:
                                                   "over run.steering_window_s is non-cooperative (0: never)",
                                              "rad/s")
     steering_window_s: float = setting(20.0, "the window of that turn-rate comparison", "s")
+    beacon_spread_mps: float = setting(0.0, "a non-cooperative vehicle's predicted path is kept d_s plus this "
+                                            "much per second of the prediction's horizon away (0: d_s)", "m/s")
     jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent")
     address: str = setting("", "a Ray cluster's address: the agents' workers (run.jobs of them, 0: one per "
                                "agent) are Ray actors there; empty: this machine's processes")
@@ -455,7 +457,7 @@ class RunSettings:
         _choice(self, "proximity_rule", PROXIMITY_RULES)
         _check(self.jobs >= 0, n, "jobs", "be >= 0 (0: one worker per agent)", self.jobs)
         _positive(self, "silent_periods")
-        _nonneg(self, "departure_m", "steering_mismatch_radps")
+        _nonneg(self, "departure_m", "steering_mismatch_radps", "beacon_spread_mps")
         _positive(self, "steering_window_s")
         _nonneg(self, "proximity_horizon_s", "proximity_cooldown_s", "proximity_start_s", "proximity_distance_m",
                 "proximity_plan_margin_m", "proximity_floor_m", "neighbour_radius_m")

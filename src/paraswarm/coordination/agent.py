@@ -321,7 +321,7 @@ class Agent:
             resolved, trajs = np.full(len(pts), np.nan), []
             for k, p in enumerate(pts):
                 sol = self.ocp.solve(self._problem(z, req.t, p), warm=ref, psi_target=ref.psi_target)
-                resolved[k] = sol.control_energy if sol.success else np.nan
+                resolved[k] = sol.objective if sol.success else np.nan  # the optimal value priced
                 trajs.append(sol.trajectory)
             t_res = time.perf_counter() - t1
         return CostRow(agent=self.id, second_order=np.asarray(r2), first_order=np.asarray(r1), resolved=resolved,

@@ -101,7 +101,7 @@ class WindSensing:
         if self.estimator is None or not self.settings.dropsonde:
             return
         step = self.settings.bin_m
-        heights = np.arange(max(float(top_m), step), 0.0, -step) - 0.5 * step
+        heights = (np.arange(max(int(np.ceil(float(top_m) / step)), 1), 0, -1) - 0.5) * step  # bin centres
         w = wind_field.sonde(heights, self.center)
         sigma = np.asarray(intensities(heights, self.turbulence)[0], dtype=float) * np.ones_like(heights)
         dev = w[:, :2] - self.forecast.at(heights)

@@ -164,7 +164,8 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     bounds = [ocp.bounds(s.problem) for s in solutions]
     lbw = w_layout.pack({name: lb for name, (lb, _) in zip(vehicles, bounds)})
     ubw = w_layout.pack({name: ub for name, (_, ub) in zip(vehicles, bounds)})
-    x0 = w_layout.pack({name: ocp._fit(s.w) for name, s in zip(vehicles, solutions)})  # eq. 11 blocks
+    x0 = w_layout.pack({name: ocp._fit(s.w, s.problem, s.psi_target)  # eq. 11 blocks
+                        for name, s in zip(vehicles, solutions)})
     build = time.perf_counter() - t_build
     t0 = time.perf_counter()
     res = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)

@@ -167,7 +167,10 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
     smallest distance and the clock time of it (the first such tick).
 
     Distances are :func:`effective_distance` with ``vertical_closure`` (rate m/s, cap
-    m) from the clock's first time (the 3-D distance by default).
+    m) from the clock's first time (the 3-D distance by default), less both
+    trajectories' uncertainty tubes at that time (:meth:`KinematicTrajectory.tube
+    <.trajectory.KinematicTrajectory.tube>`, beyond the paper; zero for plans), at
+    least 0.
 
     Exact on the clock ``k dt`` without testing every pair at every tick: a broad
     phase bounds each trajectory per window of ``window`` ticks by an axis-aligned box
@@ -201,6 +204,13 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         hi = np.nanmax(blocks, axis=2)
     a = float(vertical_closure[0]) if float(vertical_closure[1]) > 0 else 0.0
     t_ref = float(t[0])
+    spread = np.array([tr.spread_mps for tr in trajectories], dtype=float)
+    tubes = None
+    if np.any(spread > 0):  # (n, n_w, window): each trajectory's tube radius at each tick
+        ticks_all = t_ref + np.arange(n_w * window) * dt
+        t0s = np.array([tr.t0 for tr in trajectories])
+        tubes = (spread[:, None] * np.maximum(ticks_all[None, :] - t0s[:, None], 0.0)).reshape(n, n_w, window)
+        reach = tubes[:, :, -1]  # the largest in each window
     # the vertical gap may shrink by up to min(a (t - t_ref), cap) by each window's last tick
     shrink = np.minimum(a * ((np.arange(n_w) + 1) * window - 1) * dt, float(vertical_closure[1])) if a > 0 \
         else np.zeros(n_w)
@@ -211,8 +221,9 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
             continue
         order = ids[np.argsort(lo[ids, w, 0], kind="stable")]
         xlo, xhi = lo[order, w, 0], hi[order, w, 0]
-        # box q (after p in x order) can be within radius of p only if xlo_q < xhi_p + radius
-        end = np.searchsorted(xlo, xhi + radius, side="left")
+        # box q (after p in x order) can be within radius (and both tubes) of p only if xlo_q < xhi_p + sweep
+        sweep = radius if tubes is None else radius + 2.0 * float(np.max(reach[ids, w]))
+        end = np.searchsorted(xlo, xhi + sweep, side="left")
         start = np.arange(order.size) + 1
         count = np.maximum(end - start, 0)
         if not count.any():
@@ -223,7 +234,8 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         gap = np.maximum(np.maximum(lo[pa, w] - hi[pb, w], lo[pb, w] - hi[pa, w]), 0.0)
         if shrink[w] > 0:
             gap[:, 2] = np.maximum(gap[:, 2] - shrink[w], 0.0)
-        keep = np.einsum("ij,ij->i", gap, gap) < radius * radius
+        wide = radius if tubes is None else radius + reach[pa, w] + reach[pb, w]
+        keep = np.einsum("ij,ij->i", gap, gap) < wide * wide
         if keep.any():
             pa, pb = pa[keep], pb[keep]
             cand_i.append(np.minimum(pa, pb))
@@ -237,6 +249,8 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         d = effective_distance(blocks[I, W] - blocks[J, W], ticks, t_ref, vertical_closure)  # NaN unless both airborne
     else:
         d = np.linalg.norm(blocks[I, W] - blocks[J, W], axis=2)  # (K, window), NaN unless both airborne
+    if tubes is not None:
+        d = np.maximum(d - tubes[I, W] - tubes[J, W], 0.0)
     with np.errstate(invalid="ignore"):
         d_fill = np.where(np.isnan(d), np.inf, d)
     k_min = np.argmin(d_fill, axis=1)

@@ -360,9 +360,7 @@ class LandingOCP:
         elem = ca.Function("elem", [xs, us, hs, ths, dws], [ca.vertcat(*res)])
         elem_map = elem.map(K)
         Xe = ca.horzcat(*[X[:, self.basis.element_nodes(k)] for k in range(K)])  # 4 x K(d+1)
-        # Node winds: the knots (2 x WIND_KNOTS) interpolated at each node's height fraction.
-        knots = ca.reshape(P[pl.slice("wind")], 2, WIND_KNOTS)
-        node_w = ca.mtimes(knots, ca.DM(self.knot_weights.T))  # 2 x n_nodes
+        node_w = self._node_deviation(P)  # 2 x n_nodes
         We = ca.horzcat(*[node_w[:, self.basis.element_nodes(k)] for k in range(K)])
         g.append(ca.vec(elem_map(Xe, U.T, h, ca.repmat(th, 1, K), We)))
         x_end = X[:, -1]
@@ -374,11 +372,11 @@ class LandingOCP:
         if len(self.reach_nodes):
             nr = len(self.reach_nodes)
             excess, slack = ca.MX.sym("reach_excess", nr), ca.MX.sym("reach_slack", nr)
-            g.append(self._reach_expr(T, X, P[:LANDING_PARAMETERS.size]) - excess + slack)
-            J = J + s.reach_weight * ca.sum1(excess)
-            slacks.update(reach_excess=excess, reach_slack=slack)
             Ts, Xs, Ps = ca.MX.sym("T"), ca.MX.sym("X", 4, self.n_nodes), ca.MX.sym("P", LANDING_PARAMETERS.size)
             self._reach_rows = ca.Function("reach_rows", [Ts, Xs, Ps], [self._reach_expr(Ts, Xs, Ps)])
+            g.append(self._reach_rows(T, X, P[:LANDING_PARAMETERS.size]) - excess + slack)
+            J = J + s.reach_weight * ca.sum1(excess)
+            slacks.update(reach_excess=excess, reach_slack=slack)
         rows = None
         if self.obstacles is not None:
             rows = self.obstacles.transcribe(X, T, P[pl.slice("obstacles")])
@@ -398,13 +396,20 @@ class LandingOCP:
         self.R_grad = ca.Function("R_grad", [self._w], [ca.gradient(R, self._w)])
         self._nlp = {"x": self._w, "p": P, "f": J, "g": self._g}
 
+    def _node_deviation(self, P):
+        """The wind's deviation ``(2, n_nodes)`` at the nodes: the knots of ``P``'s block
+        ``wind`` interpolated at each node's height fraction (:attr:`knot_weights`)."""
+        knots = ca.reshape(P[LANDING_PARAMETERS.slice("wind")], 2, WIND_KNOTS)
+        return ca.mtimes(knots, ca.DM(self.knot_weights.T))
+
     def _reach_expr(self, T, X, PL):
         """The reach rows ``c_i <= 0`` at :attr:`reach_nodes` (beyond the paper: energy
         management). From node ``i`` at height ``h_i``, ``tau_i = (h_i - z_f) / (v_d +
-        lambda_d)`` seconds above the ground, eq. 10 reaches exactly the disc of radius
+        lambda_d)`` seconds above the ground, eq. 10 reaches at most the disc of radius
         ``(v_h + lambda_h) tau_i`` about the node drifted by the wind of the rest of the
-        descent, so the landing point ``theta`` is in reach with ``M_i`` metres to spare
-        when
+        descent (less, with the turn-rate limit and the terminal heading; every plan
+        that meets its terminal conditions is inside its own), so the landing point
+        ``theta`` keeps ``M_i`` metres to spare only if
 
             c_i = sqrt(|theta - p_i - tau_i wbar_i|^2 + eps^2) - (v_h + lambda_h) tau_i + M_i <= 0,
 
@@ -419,8 +424,7 @@ class LandingOCP:
         v_h = kin[names.index("v_h")] + kin[names.index("lambda_h")]
         v_d = kin[names.index("v_d")] + kin[names.index("lambda_d")]
         wind = ca.vertcat(kin[names.index("w_x")], kin[names.index("w_y")])
-        knots = ca.reshape(PL[L.slice("wind")], 2, WIND_KNOTS)
-        node_w = ca.mtimes(knots, ca.DM(self.knot_weights.T)) + ca.repmat(wind, 1, self.n_nodes)
+        node_w = self._node_deviation(PL) + ca.repmat(wind, 1, self.n_nodes)
         nodes = [int(i) for i in self.reach_nodes]
         left = (X[2, nodes] - PL[L.index("z_f")]) / v_d  # 1 x rows
         wbar = ca.mtimes(node_w, ca.DM(self._tail_weights.T / (1.0 - self.node_fractions[self.reach_nodes])))
@@ -434,8 +438,7 @@ class LandingOCP:
     @cached_property
     def node_fractions(self) -> np.ndarray:
         """``(n_nodes,)``: each collocation node's time as a fraction of the plan's ``T``."""
-        K = self.settings.elements
-        return np.concatenate([[0.0]] + [(k + self.basis.tau[1:]) / K for k in range(K)])
+        return self.node_times(1.0)
 
     @cached_property
     def _tail_weights(self) -> np.ndarray:
@@ -548,6 +551,33 @@ class LandingOCP:
         return self.solver.forward(2)
 
     @cached_property
+    def _value_terms(self) -> ca.Function:
+        """``(w, P, lam_g) -> (dL/dtheta, d2L/dtheta dw, d2L/dtheta2, dg/dtheta)`` of the
+        NLP's Lagrangian ``L = f + lam_g' g`` (expanded to scalar form)."""
+        fg = ca.Function("landing_fg", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"], self._nlp["g"]]).expand()
+        w, p, lam = ca.SX.sym("w", self.n_w), ca.SX.sym("p", self.p_layout.size), ca.SX.sym("lam_g", self.n_g)
+        f, g = fg(w, p)
+        th = self.p_layout.slice("theta")
+        L_th = ca.jacobian(f + ca.dot(lam, g), p)[:, th].T
+        return ca.Function("landing_value_terms", [w, p, lam],
+                           [L_th, ca.jacobian(L_th, w), ca.jacobian(L_th, p)[:, th], ca.jacobian(g, p)[:, th]])
+
+    def value_derivatives(self, w, P, lam_g, dw, dlam_g) -> tuple[np.ndarray, np.ndarray]:
+        """The optimal value's gradient and Hessian in the landing point ``theta`` at a
+        solution ``(w, lam_g)`` with parameters ``P``, from the solution sensitivities
+        ``dw``, ``dlam_g`` (eq. 16-17, either method of the pricing).
+
+        Envelope theorem: ``dJ*/dtheta = dL/dtheta``; its total derivative
+        ``d2L/dtheta2 + d2L/dtheta dw . dw + (dg/dtheta)' dlambda_g`` is the Hessian,
+        symmetrised. In eq. 11, where ``theta`` enters only as ``g_xy = ... - theta``,
+        these are ``-lambda_xy`` and ``-dlambda_xy/dtheta``; with reach rows their terms
+        join.
+        """
+        L_th, L_th_w, L_th_th, g_th = (np.asarray(v) for v in self._value_terms(w, P, lam_g))
+        H = L_th_th + L_th_w @ np.asarray(dw) + g_th.T @ np.asarray(dlam_g)
+        return L_th.ravel(), 0.5 * (H + H.T)
+
+    @cached_property
     def kkt_sensitivity(self) -> KKTSensitivity:
         """The fast structured KKT sensitivity solve (eq. 14-17) for this discretisation."""
         if self.n_obstacles:
@@ -607,10 +637,15 @@ class LandingOCP:
         rates ``U``, its terminal slacks the miss of ``X``'s end (other slacks zero)."""
         miss = X[-1] - np.array([*problem.target, problem.z_f, psi_target])
         parts = dict(T=T, X=X, U=U, p=np.maximum(miss, 0), n=np.maximum(-miss, 0))
-        if len(self.reach_nodes):  # the reach slacks at the rows' values: a feasible start
-            c = np.asarray(self._reach_rows(T, np.asarray(X).T, problem.parameters(psi_target))).ravel()
-            parts.update(reach_excess=np.maximum(c, 0.0), reach_slack=np.maximum(-c, 0.0))
+        if len(self.reach_nodes):
+            parts.update(self._reach_slacks(T, X, problem, psi_target))
         return self.w_layout.pack(parts)
+
+    def _reach_slacks(self, T, X, problem: LandingProblem, psi_target: float) -> dict:
+        """The reach rows' slacks at their values for final time ``T`` and node states
+        ``X`` (nodes, 4): a start that meets the rows."""
+        c = np.asarray(self._reach_rows(T, np.asarray(X).T, problem.parameters(psi_target))).ravel()
+        return {"reach_excess": np.maximum(c, 0.0), "reach_slack": np.maximum(-c, 0.0)}
 
     def initial_guess(self, problem: LandingProblem, psi_target: float) -> np.ndarray:
         """A dynamically consistent guess: constant turn toward the target heading."""
@@ -758,23 +793,23 @@ class LandingOCP:
     def _fit(self, v: np.ndarray, problem: LandingProblem | None = None, psi_target: float = 0.0) -> np.ndarray:
         """A primal (or bound-multiplier) vector of this problem from one of another
         problem of this family: the blocks of eq. 11 as the paper poses it (``T``,
-        ``X``, ``U``, ``p``, ``n``) kept; with reach rows and a ``problem`` (a primal
-        vector), the reach slacks at the rows' values; the others zero."""
+        ``X``, ``U``, ``p``, ``n``) kept (a vector of this problem whole); with reach
+        rows and a ``problem`` (a primal vector), the reach slacks at the rows' values for
+        that problem; the others zero."""
         v = np.asarray(v, dtype=float).ravel()
-        if v.size == self.n_w:
-            return v.copy()
         core = self._core_layout
-        parts = core.unpack(v[:core.size])
+        out = v.copy() if v.size == self.n_w else self.w_layout.pack(core.unpack(v[:core.size]))
         if problem is not None and len(self.reach_nodes):
-            c = np.asarray(self._reach_rows(parts["T"], parts["X"].T, problem.parameters(psi_target))).ravel()
-            parts.update(reach_excess=np.maximum(c, 0.0), reach_slack=np.maximum(-c, 0.0))
-        return self.w_layout.pack(parts)
+            parts = core.unpack(out[:core.size])
+            for name, value in self._reach_slacks(parts["T"], parts["X"], problem, psi_target).items():
+                out[self.w_layout.slice(name)] = value
+        return out
 
     @cached_property
     def _core_layout(self) -> VectorLayout:
         """The leading blocks of every primal vector of this family: eq. 11 as the
         paper poses it."""
-        return VectorLayout([(b.name, b.shape) for b in self.landing_w_layout.blocks[:5]])
+        return VectorLayout([(name, self.landing_w_layout[name].shape) for name in ("T", "X", "U", "p", "n")])
 
     def _fit_constraint_duals(self, lam_g: np.ndarray) -> np.ndarray:
         """Constraint multipliers of this problem from those of this problem or of eq. 11

@@ -9,7 +9,8 @@ primal-dual solution (eq. 17). From it, for every landing point ``theta_k``:
 * ``second_order``: ``J*(theta_0) + g . dtheta + 1/2 dtheta' H dtheta`` where the
   value-function gradient ``g`` is the parameter multiplier (envelope theorem; CasADi's
   ``lam_p`` is ``-g``) and its Hessian ``H = dg / dtheta`` comes from the same sensitivity solve; this is
-  the optimal control energy whenever the terminal slacks stay zero;
+  the optimal control energy whenever the terminal slacks (and, with reach rows, their
+  shortfalls) stay zero, and otherwise eq. 11's optimal value with those penalties;
 * the predicted primal-dual solution ``s_0 + ds`` (eq. 17), used as the warm start of
   the solve to the assigned point.
 
@@ -39,7 +40,8 @@ class PointPricing:
     ----------
     points : ndarray (M, 2)
     first_order, second_order : ndarray (M,)
-        Estimates of the control energy ``R`` to each point.
+        Estimates of the cost to each point: ``first_order`` of the control energy
+        ``R``, ``second_order`` of eq. 11's optimal value (``R`` where no penalty acts).
     gradient : ndarray (2,)
         ``dR*/dtheta`` at the reference point.
     hessian : ndarray (2, 2)
@@ -112,7 +114,7 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: st
     gradR = ocp.R_grad(reference.w).full().ravel() @ dw
     # Envelope theorem: dJ*/dtheta = dL/dtheta (-lambda_xy where theta enters only as
     # g_xy = ... - theta), its Hessian the total derivative of that along eq. 17.
-    g_val, H = ocp.kkt_sensitivity.value_derivatives(reference.w, P, reference.lam_g, dw, dlam_g)
+    g_val, H = ocp.value_derivatives(reference.w, P, reference.lam_g, dw, dlam_g)
     dth = pts - np.asarray(prob.target)[None, :]
     first = reference.control_energy + dth @ gradR
     second = reference.objective + dth @ g_val + 0.5 * np.einsum("mi,ij,mj->m", dth, H, dth)

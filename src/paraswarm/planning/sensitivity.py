@@ -14,7 +14,7 @@ side is two unit vectors; with the reach rows (beyond the paper) it enters them 
 the right-hand side is their derivative. Its solution is eq. 17's first-order change of
 the primal-dual solution, and from it the Hessian of the optimal value (envelope
 theorem: ``dJ*/dtheta = dL/dtheta``, ``-lambda_xy`` in eq. 11;
-:meth:`KKTSensitivity.value_derivatives`).
+:meth:`LandingOCP.value_derivatives <paraswarm.planning.landing.LandingOCP.value_derivatives>`).
 
 The matrix has a fixed sparsity for a given discretisation: active bounds are applied by
 a numeric mask (rows and columns of held variables replaced by the identity), so its
@@ -82,15 +82,11 @@ class KKTSensitivity:
         lagrangian = f + ca.dot(lam, g)
         H = ca.hessian(lagrangian, w)[0]
         J = ca.jacobian(g, w)
-        L_th = ca.jacobian(lagrangian, p)[:, theta].T  # dL/dtheta (2,)
-        L_th_w = ca.jacobian(L_th, w)
+        L_th_w = ca.jacobian(ca.jacobian(lagrangian, p)[:, theta].T, w)  # d2L / dtheta dw
         g_th = ca.jacobian(g, p)[:, theta]
-        L_th_th = ca.jacobian(L_th, p)[:, theta]
+        Df = ca.diag(free)
         # Eq. 16's right-hand side, -d(grad L, g)/dtheta (rows of held variables zero).
-        self._rhs = ca.Function("landing_kkt_rhs", [w, p, lam, free],
-                                [-ca.vertcat(ca.mtimes(Df_of(free), L_th_w.T), g_th)])
-        self._value = ca.Function("landing_value_terms", [w, p, lam], [L_th, L_th_w, L_th_th, g_th])
-        Df = Df_of(free)
+        self._rhs = ca.Function("landing_kkt_rhs", [w, p, lam, free], [-ca.vertcat(ca.mtimes(Df, L_th_w.T), g_th)])
         K = ca.blockcat([[ca.mtimes([Df, H, Df]) + ca.diag(1 - free), ca.mtimes(Df, J.T)],
                          [ca.mtimes(J, Df), ca.SX(n_g, n_g)]])
         self._sparsity = K.sparsity()
@@ -170,20 +166,3 @@ class KKTSensitivity:
         out[self._order] = y - Z @ xb
         out[self._border] = xb
         return out[self.layout.slice("dw")], out[self.layout.slice("dlambda_g")]
-
-    def value_derivatives(self, w, p, lam_g, dw, dlam_g) -> tuple[np.ndarray, np.ndarray]:
-        """The optimal value's gradient and Hessian in ``theta`` at a solution, from the
-        solution sensitivities ``dw``, ``dlam_g`` (:meth:`solve`, or CasADi's).
-
-        Envelope theorem: ``dJ*/dtheta = dL/dtheta``; its total derivative
-        ``d2L/dtheta2 + d2L/dtheta dw . dw + (dg/dtheta)' dlambda_g`` is the Hessian
-        (in eq. 11, ``-lambda_xy`` and ``-dlambda_xy/dtheta``), symmetrised.
-        """
-        L_th, L_th_w, L_th_th, g_th = (np.asarray(v) for v in self._value(w, p, lam_g))
-        H = L_th_th + L_th_w @ np.asarray(dw) + g_th.T @ np.asarray(dlam_g)
-        return L_th.ravel(), 0.5 * (H + H.T)
-
-
-def Df_of(free):
-    """The diagonal mask of the variables not held at a bound."""
-    return ca.diag(free)
