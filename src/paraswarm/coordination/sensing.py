@@ -86,8 +86,7 @@ class WindSensing:
             return
         while self._next_station <= t + 1e-9:
             w = wind_field.station(STATION_HEIGHT_M, STATION_PERIOD_S, self.center)
-            sigma = float(np.asarray(intensities(STATION_HEIGHT_M, self.turbulence)[0]))
-            noise = float(np.hypot(sigma, self.settings.model_std_mps))
+            noise = float(self._reading_noise(STATION_HEIGHT_M)[0])
             self.estimator.add("station", STATION_HEIGHT_M, w[:2] - self.forecast.at(STATION_HEIGHT_M)[0], noise)
             self._next_station += STATION_PERIOD_S
             self._dirty = True
@@ -103,11 +102,17 @@ class WindSensing:
         step = self.settings.bin_m
         heights = (np.arange(max(int(np.ceil(float(top_m) / step)), 1), 0, -1) - 0.5) * step  # bin centres
         w = wind_field.sonde(heights, self.center)
-        sigma = np.asarray(intensities(heights, self.turbulence)[0], dtype=float) * np.ones_like(heights)
         dev = w[:, :2] - self.forecast.at(heights)
-        for h, d, s in zip(heights, dev, sigma):
-            self.estimator.add("sonde", float(h), d, float(np.hypot(s, self.settings.model_std_mps)))
+        for h, d, noise in zip(heights, dev, self._reading_noise(heights)):
+            self.estimator.add("sonde", float(h), d, float(noise))
         self._dirty = True
+
+    def _reading_noise(self, heights) -> np.ndarray:
+        """A fixed sensor's reading noise at ``heights`` (m): the turbulence there (Dryden's
+        sigma_u) and the model error, m/s."""
+        h = np.atleast_1d(np.asarray(heights, dtype=float))
+        sigma = np.asarray(intensities(h, self.turbulence)[0], dtype=float) * np.ones_like(h)
+        return np.hypot(sigma, self.settings.model_std_mps)
 
     def table(self, t: float, top_m: float) -> np.ndarray | None:
         """The deviation table to send at ``t`` for vehicles up to ``top_m``; ``None``

@@ -431,9 +431,8 @@ class LandingOCP:
         D = ca.repmat(PL[L.slice("theta")], 1, len(nodes)) - X[0:2, nodes] - wbar * ca.repmat(left, 2, 1)
         eps = self.settings.reach_smoothing_m
         dist = ca.sqrt(ca.sum1(D ** 2) + eps ** 2).T
-        left = left.T
         margin = ca.mtimes(ca.DM(self.knot_weights[self.reach_nodes]), PL[L.slice("reach")])
-        return dist - v_h * left + margin
+        return dist - v_h * left.T + margin
 
     @cached_property
     def node_fractions(self) -> np.ndarray:
@@ -551,7 +550,7 @@ class LandingOCP:
         return self.solver.forward(2)
 
     @cached_property
-    def _value_terms(self) -> ca.Function:
+    def value_terms(self) -> ca.Function:
         """``(w, P, lam_g) -> (dL/dtheta, d2L/dtheta dw, d2L/dtheta2, dg/dtheta)`` of the
         NLP's Lagrangian ``L = f + lam_g' g`` (expanded to scalar form)."""
         fg = ca.Function("landing_fg", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"], self._nlp["g"]]).expand()
@@ -573,7 +572,7 @@ class LandingOCP:
         these are ``-lambda_xy`` and ``-dlambda_xy/dtheta``; with reach rows their terms
         join.
         """
-        L_th, L_th_w, L_th_th, g_th = (np.asarray(v) for v in self._value_terms(w, P, lam_g))
+        L_th, L_th_w, L_th_th, g_th = (np.asarray(v) for v in self.value_terms(w, P, lam_g))
         H = L_th_th + L_th_w @ np.asarray(dw) + g_th.T @ np.asarray(dlam_g)
         return L_th.ravel(), 0.5 * (H + H.T)
 
@@ -584,8 +583,7 @@ class LandingOCP:
             raise ValueError("sensitivity pricing is defined on the landing problem without obstacles (eq. 11)")
         g = self.g_layout
         # T and the terminal h row couple globally.
-        return KKTSensitivity(self, theta=self.p_layout.slice("theta"), border_vars=(self.w_layout.index("T"),),
-                              border_rows=(g.index("terminal_h"),))
+        return KKTSensitivity(self, border_vars=(self.w_layout.index("T"),), border_rows=(g.index("terminal_h"),))
 
     def solve_best_branch(self, problem: LandingProblem, branches=(-1, 0, 1)) -> LandingSolution:
         """Solve for the terminal-heading branches ``k0 + b`` and keep the best objective.

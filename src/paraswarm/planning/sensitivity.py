@@ -52,9 +52,8 @@ class KKTSensitivity:
     Parameters
     ----------
     ocp : LandingOCP
-        The discretised eq. 11 (its NLP expression graph is expanded to scalar form).
-    theta : slice
-        Where the landing point ``theta`` lies in the NLP's parameters.
+        The discretised eq. 11 (its NLP expression graph is expanded to scalar form; the
+        right-hand side comes from its :attr:`~paraswarm.planning.landing.LandingOCP.value_terms`).
     border_vars, border_rows : sequence of int
         Variables and constraint rows with global coupling, eliminated by a Schur
         complement instead of being put in the band (the final time ``T`` and the
@@ -67,7 +66,7 @@ class KKTSensitivity:
         ``dlambda_g`` (its constraint multipliers).
     """
 
-    def __init__(self, ocp, theta, border_vars, border_rows):
+    def __init__(self, ocp, border_vars, border_rows):
         nlp = ocp._nlp
         n_w, n_g = ocp.n_w, ocp.n_g
         self.n_w, self.n_g = n_w, n_g
@@ -79,14 +78,10 @@ class KKTSensitivity:
         lam = ca.SX.sym("lam_g", n_g)
         free = ca.SX.sym("free", n_w)
         f, g = fg(w, p)
-        lagrangian = f + ca.dot(lam, g)
-        H = ca.hessian(lagrangian, w)[0]
+        H = ca.hessian(f + ca.dot(lam, g), w)[0]
         J = ca.jacobian(g, w)
-        L_th_w = ca.jacobian(ca.jacobian(lagrangian, p)[:, theta].T, w)  # d2L / dtheta dw
-        g_th = ca.jacobian(g, p)[:, theta]
         Df = ca.diag(free)
-        # Eq. 16's right-hand side, -d(grad L, g)/dtheta (rows of held variables zero).
-        self._rhs = ca.Function("landing_kkt_rhs", [w, p, lam, free], [-ca.vertcat(ca.mtimes(Df, L_th_w.T), g_th)])
+        self._value_terms = ocp.value_terms
         K = ca.blockcat([[ca.mtimes([Df, H, Df]) + ca.diag(1 - free), ca.mtimes(Df, J.T)],
                          [ca.mtimes(J, Df), ca.SX(n_g, n_g)]])
         self._sparsity = K.sparsity()
@@ -150,7 +145,9 @@ class KKTSensitivity:
         D = np.zeros((nb, nb))
         D[self._D_idx] = nz[self._D_sel]
         kl = self._kl
-        rhs = np.asarray(self._rhs(w, p, lam_g, free))
+        # Eq. 16's right-hand side, -d(grad L, g)/dtheta (rows of held variables zero).
+        _, L_th_w, _, g_th = (np.asarray(v) for v in self._value_terms(w, p, lam_g))
+        rhs = -np.vstack([free[:, None] * L_th_w.T, g_th])
         lu, piv, info = sla.lapack.dgbtrf(ab, kl, kl)
         if info != 0:
             raise SensitivityError(f"KKT matrix singular at pivot {info} (weakly active bound or degenerate solution)")
