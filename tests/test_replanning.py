@@ -464,6 +464,39 @@ def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):
         assert a.control_energy == pytest.approx(b.control_energy, rel=1e-4)
 
 
+def test_restart_from_the_plain_plans_finds_the_other_side_of_a_neighbour():
+    """Our point lies across the path of a neighbour gliding beside us 45 m to the left.
+    Started from the current plan (the left turn into it), eq. 25 in either form
+    crosses within 10 m of it to land; started again from the plans without obstacles
+    (landing.avoidance_restart), the right turn round keeps d_s once the recovery has
+    opened it and gives up the landing, at a lower cost. A solve that keeps d_s is
+    not started again."""
+    from paraswarm.planning.landing import LandingProblem
+    from paraswarm.planning.replanning import AvoidanceSolver
+    problem = LandingProblem(x0=(0.0, 0.0, 700.0, 0.0), model=KinematicModel(v_h=16.0, v_d=10.0, psi_dot_max=0.07),
+                             target=(-300.0, 300.0), z_f=0.0, psi_f=math.pi / 2)
+    plain = LandingOCP().solve_best_branch(problem)
+    t = np.linspace(0.0, 70.0, 3501)
+    out = {}
+    for restart in (False, True):
+        solver = AvoidanceSolver(LandingSettings(avoidance_restart=restart))
+        beside = _straight(solver.ocp(1), (0.0, 45.0, 700.0), 0.0, 80.0)
+        sol, _, _ = solver.solve(plain, [beside], 50.0, 0.0)
+        dist = np.linalg.norm(sol.trajectory.state(t)[:, :3] - beside.state(t)[:, :3], axis=1)
+        out[restart] = sol, dist
+        far = _straight(solver.ocp(1), (0.0, -400.0, 700.0), 0.0, 80.0)  # never near: nothing to restart
+        kept, _, _ = solver.solve(plain, [far], 50.0, 0.0)
+        assert kept.separation_shortfall_m < 1e-6
+        np.testing.assert_array_equal(kept.w, out.setdefault("far", kept).w)
+    (old, d_old), (new, d_new) = out[False], out[True]
+    assert old.success and old.separation_shortfall_m > 30.0 and d_old.min() < 10.0
+    assert np.max(np.abs(old.terminal_miss[:3])) < 1.0
+    assert new.success and new.separation_shortfall_m < 2.0
+    assert d_new.min() >= 45.0 - 1e-6 and d_new[t >= 5.0].min() > 50.0
+    assert new.psi_target == pytest.approx(old.psi_target - 2 * math.pi)
+    assert new.objective < 0.5 * old.objective
+
+
 @pytest.mark.parametrize("form", ["ball", "halfspace"])
 def test_separation_shortfall_is_in_metres_for_both_forms(form):
     """The reported shortfall of a plan, computed directly from the trajectories: for the

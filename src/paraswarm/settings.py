@@ -154,6 +154,8 @@ class LandingSettings:
     avoidance_form: str = setting("halfspace", "eq. 24 as written (ball) or its convex half-space linearisation "
                                                "about the current trajectory (halfspace; a failed solve retries "
                                                "the ball)", choices=("halfspace", "ball"))
+    avoidance_restart: bool = setting(False, "where eq. 25 still falls short of d_s, solve it again from the plans "
+                                             "without obstacles on three heading branches (beyond the paper)")
     avoidance_elastic_weight: float = setting(100.0, "cost of a metre of separation shortfall of the elastic "
                                                      "half-space rows (0: hard rows; beyond the paper)", "1/m")
     avoidance_buffer_weight: float = setting(5.0, "cost of a metre of shortfall within the planning buffer "

@@ -21,6 +21,7 @@ IPOPT status, and the pass goes on.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -166,7 +167,43 @@ class AvoidanceSolver:
             if retry.success and (not sol.success
                                   or retry.separation_shortfall_m < sol.separation_shortfall_m - 1.0):
                 sol = retry
+        if self.landing.avoidance_restart and (not sol.success or sol.separation_shortfall_m > soft_m + 1.0):
+            # Both starts so far are the current plan, which fixes on which side of each
+            # obstacle the vehicle passes (a vehicle beside a non-cooperative one keeps
+            # fleeing along its path). Start again from the plan that ignores the
+            # obstacles: its encounters pick the sides anew.
+            for start in self._restarts(prev, frozen, d_s, soft_m):
+                time_s += start.solve_time
+                iters += start.iterations
+                if start.success and (not sol.success or start.separation_shortfall_m < sol.separation_shortfall_m - 1.0
+                                      or (start.separation_shortfall_m <= sol.separation_shortfall_m + 1.0
+                                          and start.objective < sol.objective)):
+                    sol = start
         return sol, time_s, iters
+
+    def _restarts(self, prev: LandingSolution, frozen: list[KinematicTrajectory], d_s: float, soft_m: float):
+        """Eq. 25 solved from the plan without obstacles on the current terminal-heading
+        branch and its two neighbours (turning the other way round), in the half-space
+        form and, where that falls short, the ball form (a generator of solutions; the
+        plain plan's own solve counted with the first solution from it)."""
+        n = len(frozen)
+        for dk in (0, -1, 1):
+            psi = prev.psi_target + 2 * math.pi * dk
+            plain = self.ocp(n).solve(prev.problem, warm=prev.w if dk == 0 else None, psi_target=psi, frozen=[],
+                                      d_s=d_s, soft_m=soft_m)
+            if not plain.success:
+                yield plain  # its time counted, never kept
+                continue
+            extra_t, extra_i = plain.solve_time, plain.iterations
+            for form in ("halfspace", "ball"):
+                sol = self.ocp(n, form).solve(prev.problem, warm=plain.w, psi_target=psi, frozen=frozen, d_s=d_s,
+                                              soft_m=soft_m)
+                sol.solve_time += extra_t
+                sol.iterations += extra_i
+                extra_t, extra_i = 0.0, 0
+                yield sol
+                if sol.success and sol.separation_shortfall_m <= soft_m + 1.0:
+                    break
 
 
 #: ``solve_one(b, obstacles, pass_index)`` of :func:`replan_passes`: re-solve parafoil
