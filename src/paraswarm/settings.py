@@ -166,6 +166,8 @@ class LandingSettings:
                                                "is a failure and other heading branches are tried (beyond the "
                                                "paper)", "m")
     terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
+    final_leg_m: float = setting(0.0, "plans from twice this height fly their last this-many metres of descent "
+                                      "straight on the terminal heading (0: off; beyond the paper)", "m")
     reach_weight: float = setting(0.0, "cost of a metre by which a node leaves the point's reach disc less the "
                                        "margin, per node (0: no reach rows; beyond the paper)", "1/m")
     reach_smoothing_m: float = setting(1.0, "the reach rows' distance is sqrt(d^2 + this^2) (smooth at the point)",
@@ -194,7 +196,7 @@ class LandingSettings:
                 "avoidance_mu_init")
         _choice(self, "avoidance_buffer_slack", ("row", "obstacle"))
         _choice(self, "avoidance_form", ("ball", "halfspace"))
-        _nonneg(self, "vertical_closure_mps", "vertical_closure_max_m")
+        _nonneg(self, "vertical_closure_mps", "vertical_closure_max_m", "final_leg_m")
 
 
 @_document

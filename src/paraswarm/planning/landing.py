@@ -613,13 +613,33 @@ class LandingOCP:
                 best = sol
         return best
 
+    def final_leg(self, problem: LandingProblem) -> np.ndarray:
+        """The elements of ``problem``'s plan flown straight: the final leg (beyond the
+        paper; ``landing.final_leg_m``).
+
+        The kinematic model sinks at one rate (eq. 10), so the height of every element's
+        start is known from the problem alone (the nominal descent to ``z_f``); the
+        elements that start within ``final_leg_m`` of ``z_f`` get zero heading rate, and
+        the plan ends with a straight glide on the terminal heading (into the wind) that
+        the brake and the turn can correct on. Only in plans that start at least twice
+        that high: the re-plans from within reach of the leg steer freely to the point.
+        """
+        leg = self.settings.final_leg_m
+        height = problem.x0[2] - problem.z_f
+        K = self.settings.elements
+        if not leg > 0 or height < 2.0 * leg:
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(height * (1.0 - np.arange(K) / K) <= leg + 1e-9)
+
     def bounds(self, problem: LandingProblem, soft_m: float = 0.0):
         """Variable bounds ``(lbw, ubw)`` for a problem: the final time within a factor 4
-        of the sink time, the heading rate within ``psi_dot_max``, nonnegative slacks;
+        of the sink time, the heading rate within ``psi_dot_max`` (zero on the final leg,
+        :meth:`final_leg`), nonnegative slacks;
         with elastic separation rows, a planning buffer of ``soft_m`` metres
         (:meth:`MovingObstacles.slack_bounds <.obstacles.MovingObstacles.slack_bounds>`)."""
         T0 = problem.nominal_duration
-        umax = problem.model.psi_dot_max
+        umax = np.full(self.settings.elements, problem.model.psi_dot_max)
+        umax[self.final_leg(problem)] = 0.0
         lower = {"T": 0.25 * T0, "U": -umax, "p": 0.0, "n": 0.0}
         if len(self.reach_nodes):
             lower.update(reach_excess=0.0, reach_slack=0.0)
