@@ -469,32 +469,47 @@ def test_restart_from_the_plain_plans_finds_the_other_side_of_a_neighbour():
     Started from the current plan (the left turn into it), eq. 25 in either form
     crosses within 10 m of it to land; started again from the plans without obstacles
     (landing.avoidance_restart), the right turn round keeps d_s once the recovery has
-    opened it and gives up the landing, at a lower cost. A solve that keeps d_s is
-    not started again."""
+    opened it and gives up the landing: the plan kept is the one with the least
+    intrusion into d_s on the dense clock. A solve that keeps d_s is not started
+    again (the same plan, the same iterations)."""
     from paraswarm.planning.landing import LandingProblem
-    from paraswarm.planning.replanning import AvoidanceSolver
+    from paraswarm.planning.replanning import AvoidanceSolver, intrusion_ms
     problem = LandingProblem(x0=(0.0, 0.0, 700.0, 0.0), model=KinematicModel(v_h=16.0, v_d=10.0, psi_dot_max=0.07),
                              target=(-300.0, 300.0), z_f=0.0, psi_f=math.pi / 2)
     plain = LandingOCP().solve_best_branch(problem)
     t = np.linspace(0.0, 70.0, 3501)
-    out = {}
+    out, far_runs = {}, []
     for restart in (False, True):
         solver = AvoidanceSolver(LandingSettings(avoidance_restart=restart))
         beside = _straight(solver.ocp(1), (0.0, 45.0, 700.0), 0.0, 80.0)
         sol, _, _ = solver.solve(plain, [beside], 50.0, 0.0)
         dist = np.linalg.norm(sol.trajectory.state(t)[:, :3] - beside.state(t)[:, :3], axis=1)
-        out[restart] = sol, dist
+        out[restart] = sol, dist, intrusion_ms(sol.trajectory, [beside], 50.0)
         far = _straight(solver.ocp(1), (0.0, -400.0, 700.0), 0.0, 80.0)  # never near: nothing to restart
-        kept, _, _ = solver.solve(plain, [far], 50.0, 0.0)
-        assert kept.separation_shortfall_m < 1e-6
-        np.testing.assert_array_equal(kept.w, out.setdefault("far", kept).w)
-    (old, d_old), (new, d_new) = out[False], out[True]
+        far_runs.append(solver.solve(plain, [far], 50.0, 0.0))
+    (old, d_old, i_old), (new, d_new, i_new) = out[False], out[True]
     assert old.success and old.separation_shortfall_m > 30.0 and d_old.min() < 10.0
     assert np.max(np.abs(old.terminal_miss[:3])) < 1.0
     assert new.success and new.separation_shortfall_m < 2.0
     assert d_new.min() >= 45.0 - 1e-6 and d_new[t >= 5.0].min() > 50.0
     assert new.psi_target == pytest.approx(old.psi_target - 2 * math.pi)
-    assert new.objective < 0.5 * old.objective
+    assert i_old > 200.0 and i_new < 0.05 * i_old
+    (a, _, it_a), (b, _, it_b) = far_runs
+    assert a.separation_shortfall_m < 1e-6 and it_a == it_b
+    np.testing.assert_array_equal(a.w, b.w)
+
+
+@pytest.mark.parametrize("gap, expected", [(40.0, 10.0 * 10.0), (50.0, 0.0), (20.0, 30.0 * 10.0)])
+def test_intrusion_is_the_time_integral_of_the_shortfall(gap, expected):
+    """Two parallel straight glides ``gap`` apart for 10 s against d = 50 m: the
+    intrusion is (50 - gap) m for 10 s (the clock's end points: one extra tick)."""
+    from paraswarm.planning.replanning import intrusion_ms
+    ocp = LandingOCP(n_obstacles=1)
+    a = _straight(ocp, (0.0, 0.0, 500.0), 0.0, 10.0)
+    b = _straight(ocp, (0.0, gap, 500.0), 0.0, 10.0)
+    got = intrusion_ms(a, [b], 50.0, dt=0.25)
+    assert got == pytest.approx(expected + (50.0 - gap) * 0.25 * (gap < 50.0), rel=1e-9)
+    assert intrusion_ms(a, [], 50.0) == 0.0
 
 
 @pytest.mark.parametrize("form", ["ball", "halfspace"])

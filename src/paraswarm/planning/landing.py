@@ -617,19 +617,31 @@ class LandingOCP:
         """The elements of ``problem``'s plan flown straight: the final leg (beyond the
         paper; ``landing.final_leg_m``).
 
-        The kinematic model sinks at one rate (eq. 10), so the height of every element's
-        start is known from the problem alone (the nominal descent to ``z_f``); the
-        elements that start within ``final_leg_m`` of ``z_f`` get zero heading rate, and
-        the plan ends with a straight glide on the terminal heading (into the wind) that
-        the brake and the turn can correct on. Only in plans that start at least twice
-        that high: the re-plans from within reach of the leg steer freely to the point.
+        The kinematic model sinks at one rate (eq. 10), so the height of every element is
+        known from the problem alone (the nominal descent to ``z_f``): every element that
+        ends less than ``final_leg_m`` above ``z_f`` gets zero heading rate, so that the
+        plan ends with a straight glide on the terminal heading (into the wind), at
+        least ``final_leg_m`` of descent long, that the brake and the turn can correct
+        on. The leg is fixed in height, so every re-plan that starts above it keeps it;
+        only where the leg leaves less height above it than a quarter turn takes at the
+        model's turn rate and sink (the turn onto the leg) is there none, and the
+        re-plans from there steer freely to the point.
         """
         leg = self.settings.final_leg_m
         height = problem.x0[2] - problem.z_f
-        K = self.settings.elements
-        if not leg > 0 or height < 2.0 * leg:
+        m = problem.model
+        turn_m = (m.v_d + m.lambda_d) * (0.5 * math.pi) / max(m.psi_dot_max, 1e-9)
+        if not leg > 0 or height < leg + turn_m:
             return np.zeros(0, dtype=int)
-        return np.flatnonzero(height * (1.0 - np.arange(K) / K) <= leg + 1e-9)
+        K = self.settings.elements
+        ends = height * (1.0 - (np.arange(K) + 1.0) / K)
+        return np.flatnonzero(ends < leg - 1e-9)
+
+    def _heading_rate_bound(self, problem: LandingProblem) -> np.ndarray:
+        """The bound on each element's heading rate: ``psi_dot_max``, 0 on the final leg."""
+        umax = np.full(self.settings.elements, problem.model.psi_dot_max)
+        umax[self.final_leg(problem)] = 0.0
+        return umax
 
     def bounds(self, problem: LandingProblem, soft_m: float = 0.0):
         """Variable bounds ``(lbw, ubw)`` for a problem: the final time within a factor 4
@@ -638,8 +650,7 @@ class LandingOCP:
         with elastic separation rows, a planning buffer of ``soft_m`` metres
         (:meth:`MovingObstacles.slack_bounds <.obstacles.MovingObstacles.slack_bounds>`)."""
         T0 = problem.nominal_duration
-        umax = np.full(self.settings.elements, problem.model.psi_dot_max)
-        umax[self.final_leg(problem)] = 0.0
+        umax = self._heading_rate_bound(problem)
         lower = {"T": 0.25 * T0, "U": -umax, "p": 0.0, "n": 0.0}
         if len(self.reach_nodes):
             lower.update(reach_excess=0.0, reach_slack=0.0)
@@ -666,12 +677,20 @@ class LandingOCP:
         return {"reach_excess": np.maximum(c, 0.0), "reach_slack": np.maximum(-c, 0.0)}
 
     def initial_guess(self, problem: LandingProblem, psi_target: float) -> np.ndarray:
-        """A dynamically consistent guess: constant turn toward the target heading."""
+        """A dynamically consistent guess: constant turn toward the target heading (over
+        the elements before the final leg, straight on it)."""
         T = problem.nominal_duration
         umax = problem.model.psi_dot_max
-        u = float(np.clip((psi_target - problem.x0[3]) / T, -umax, umax))
-        X = np.array([problem.model.propagate(problem.x0, u, t) for t in self.node_times(T)])
-        return self._guess(problem, psi_target, T, X, u)
+        K = self.settings.elements
+        leg = self.final_leg(problem)
+        t_turn = T * (K - leg.size) / K
+        u = float(np.clip((psi_target - problem.x0[3]) / t_turn, -umax, umax))
+        end = problem.model.propagate(problem.x0, u, t_turn)
+        X = np.array([problem.model.propagate(problem.x0, u, t) if t <= t_turn
+                      else problem.model.propagate(end, 0.0, t - t_turn) for t in self.node_times(T)])
+        U = np.full(K, u)
+        U[leg] = 0.0
+        return self._guess(problem, psi_target, T, X, U)
 
     def shifted_guess(self, previous: LandingSolution, problem: LandingProblem, psi_target: float) -> np.ndarray:
         """The rest of a previous plan as the primal start of a re-plan from ``problem``
@@ -688,8 +707,8 @@ class LandingOCP:
         offset = np.asarray(problem.x0) - X[0]
         X = X + offset[None, :] * (1.0 - times / T)[:, None]
         K = self.settings.elements
-        U = np.clip(tr.control(problem.t0 + T * (np.arange(K) + 0.5) / K), -problem.model.psi_dot_max,
-                    problem.model.psi_dot_max)
+        umax = self._heading_rate_bound(problem)
+        U = np.clip(tr.control(problem.t0 + T * (np.arange(K) + 0.5) / K), -umax, umax)
         return self._guess(problem, psi_target, T, X, U)
 
     def node_times(self, T: float) -> np.ndarray:

@@ -120,6 +120,7 @@ class AvoidanceSolver:
     def __init__(self, landing: LandingSettings | None = None):
         self.landing = landing or LandingSettings()
         self._ocps: dict[tuple[int, str], LandingOCP] = {}
+        self._plain: LandingOCP | None = None
         self.setup_time_s = 0.0
 
     def ocp(self, n_obstacles: int, form: str | None = None) -> LandingOCP:
@@ -170,40 +171,79 @@ class AvoidanceSolver:
         if self.landing.avoidance_restart and (not sol.success or sol.separation_shortfall_m > soft_m + 1.0):
             # Both starts so far are the current plan, which fixes on which side of each
             # obstacle the vehicle passes (a vehicle beside a non-cooperative one keeps
-            # fleeing along its path). Start again from the plan that ignores the
-            # obstacles: its encounters pick the sides anew.
-            for start in self._restarts(prev, frozen, d_s, soft_m):
-                time_s += start.solve_time
-                iters += start.iterations
-                if start.success and (not sol.success or start.separation_shortfall_m < sol.separation_shortfall_m - 1.0
-                                      or (start.separation_shortfall_m <= sol.separation_shortfall_m + 1.0
-                                          and start.objective < sol.objective)):
-                    sol = start
+            # fleeing along its path). Start again from the plans that ignore the
+            # obstacles, whose encounters pick the sides anew; every candidate is scored
+            # on one yardstick, its intrusion into d_s on the dense clock.
+            safety = d_s - soft_m
+            scored = [(intrusion_ms(sol.trajectory, frozen, safety), sol)] if sol.success else []
+            for start, cost_s, cost_iters in self._restarts(prev, frozen, d_s, soft_m):
+                time_s += cost_s
+                iters += cost_iters
+                if start is not None and start.success:
+                    scored.append((intrusion_ms(start.trajectory, frozen, safety), start))
+                    if scored[-1][0] == 0.0:
+                        break
+            if scored:
+                least = min(score for score, _ in scored)
+                sol = min((c for score, c in scored if score <= least + RESTART_TOLERANCE_MS),
+                          key=lambda c: landing_cost(c, self.landing.beta))
         return sol, time_s, iters
 
+    def plain_ocp(self) -> LandingOCP:
+        """Eq. 11 (no obstacles), the restarts' start plans."""
+        if self._plain is None:
+            t0 = time.perf_counter()
+            self._plain = LandingOCP(self.landing)
+            self._plain.solver  # noqa: B018
+            self.setup_time_s += time.perf_counter() - t0
+        return self._plain
+
     def _restarts(self, prev: LandingSolution, frozen: list[KinematicTrajectory], d_s: float, soft_m: float):
-        """Eq. 25 solved from the plan without obstacles on the current terminal-heading
-        branch and its two neighbours (turning the other way round), in the half-space
-        form and, where that falls short, the ball form (a generator of solutions; the
-        plain plan's own solve counted with the first solution from it)."""
+        """Eq. 25 solved from the plans of eq. 11 (no obstacles) on the current
+        terminal-heading branch and its two neighbours (turning the other way round), in
+        the half-space form and the ball form: a generator of ``(solution, time_s,
+        iterations)``, the time and iterations it cost (its start plan's counted with
+        the first from it; ``solution`` None where the start plan did not converge)."""
         n = len(frozen)
         for dk in (0, -1, 1):
             psi = prev.psi_target + 2 * math.pi * dk
-            plain = self.ocp(n).solve(prev.problem, warm=prev.w if dk == 0 else None, psi_target=psi, frozen=[],
-                                      d_s=d_s, soft_m=soft_m)
-            if not plain.success:
-                yield plain  # its time counted, never kept
+            plain = self.plain_ocp().solve(prev.problem, warm=prev.w if dk == 0 else None, psi_target=psi)
+            extra = (plain.solve_time, plain.iterations)
+            if not plain.converged:
+                yield None, *extra
                 continue
-            extra_t, extra_i = plain.solve_time, plain.iterations
             for form in ("halfspace", "ball"):
                 sol = self.ocp(n, form).solve(prev.problem, warm=plain.w, psi_target=psi, frozen=frozen, d_s=d_s,
                                               soft_m=soft_m)
-                sol.solve_time += extra_t
-                sol.iterations += extra_i
-                extra_t, extra_i = 0.0, 0
-                yield sol
-                if sol.success and sol.separation_shortfall_m <= soft_m + 1.0:
-                    break
+                yield sol, sol.solve_time + extra[0], sol.iterations + extra[1]
+                extra = (0.0, 0)
+
+
+#: Intrusions into d_s (m s) within which two restarted eq. 25 plans count as equally
+#: safe, and the lower landing cost decides.
+RESTART_TOLERANCE_MS = 1.0
+
+
+def intrusion_ms(tr: KinematicTrajectory, frozen: list[KinematicTrajectory], d: float, dt: float = 0.25) -> float:
+    """The integral over ``tr``'s flight of its intrusion ``max(0, d - distance)`` into
+    the distance ``d`` of each of ``frozen`` while both are airborne, on the clock
+    ``k dt`` (m s; 0 where ``d`` holds throughout)."""
+    k0, r = tr.on_clock(dt)
+    total = 0.0
+    for other in frozen:
+        k1, q = other.on_clock(dt)
+        a, b = max(k0, k1), min(k0 + len(r), k1 + len(q))
+        if b > a:
+            dist = np.linalg.norm(r[a - k0:b - k0] - q[a - k1:b - k1], axis=1)
+            total += float(np.sum(np.maximum(d - dist, 0.0)) * dt)
+    return total
+
+
+def landing_cost(sol: LandingSolution, beta: float) -> float:
+    """Eq. 11's cost of a solution's plan: control energy plus ``beta`` times the
+    terminal misses (``sum(p + n)``; without eq. 25's separation terms, whose scale
+    depends on the form)."""
+    return float(sol.control_energy + beta * np.sum(np.abs(sol.terminal_miss)))
 
 
 #: ``solve_one(b, obstacles, pass_index)`` of :func:`replan_passes`: re-solve parafoil

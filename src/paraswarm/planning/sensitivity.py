@@ -123,8 +123,11 @@ class KKTSensitivity:
         scale = max(1.0, float(np.max(np.abs(lam_w), initial=0.0)))
         return np.abs(lam_w) > 1e-9 * scale
 
-    def solve(self, w, p, lam_g, lam_w):
+    def solve(self, w, p, lam_g, lam_w, fixed=None):
         """``(dw/dtheta, dlambda_g/dtheta)`` at a converged solution (eq. 16-17).
+
+        ``fixed`` (optional boolean mask) marks variables whose bounds coincide: held
+        whatever their multiplier (it may vanish where the bound would hold anyway).
 
         Raises
         ------
@@ -132,7 +135,10 @@ class KKTSensitivity:
             When the banded factorisation meets a singular pivot or the border's Schur
             complement is singular.
         """
-        free = (~self.active_bounds(lam_w)).astype(float)
+        held = self.active_bounds(lam_w)
+        if fixed is not None:
+            held = held | np.asarray(fixed, dtype=bool)
+        free = (~held).astype(float)
         nz = np.asarray(self._entries(w, p, lam_g, free)).ravel()
         ab = np.zeros(self._ab_shape)
         ab[self._ab_idx] = nz[self._band_sel]
