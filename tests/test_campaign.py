@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -316,3 +317,17 @@ def test_campaign_page_renders_in_headless_chromium(campaign, chromium, tmp_path
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
     assert 'data-errors="0"' in dom
     assert dom.count('data-drawn="1"') == 4 and "main-svg" in dom
+
+
+SHIPPED = sorted((Path(__file__).resolve().parents[1] / "campaigns").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_every_shipped_campaign_file_loads_and_says_how_to_run_it(path):
+    """The campaign files under campaigns/ validate, name themselves after their file,
+    fly distinct runs, and their header says the command that runs them."""
+    spec = load_campaign(path)
+    assert spec.name == path.stem
+    ids = [r.run_id for r in spec.runs()]
+    assert len(ids) == len(set(ids)) == len(spec.scenarios) * len(spec.variants) * len(spec.seeds)
+    assert f"# Run: paraswarm campaign run campaigns/{path.name} --out " in path.read_text()
