@@ -166,8 +166,8 @@ class LandingSettings:
                                                "is a failure and other heading branches are tried (beyond the "
                                                "paper)", "m")
     terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
-    final_leg_m: float = setting(0.0, "plans from twice this height fly their last this-many metres of descent "
-                                      "straight on the terminal heading (0: off; beyond the paper)", "m")
+    final_leg_m: float = setting(0.0, "plans end with a straight glide on the terminal heading over at least "
+                                      "their last this-many metres of descent (0: off; beyond the paper)", "m")
     reach_weight: float = setting(0.0, "cost of a metre by which a node leaves the point's reach disc less the "
                                        "margin, per node (0: no reach rows; beyond the paper)", "1/m")
     reach_smoothing_m: float = setting(1.0, "the reach rows' distance is sqrt(d^2 + this^2) (smooth at the point)",

@@ -685,10 +685,10 @@ class LandingOCP:
         leg = self.final_leg(problem)
         t_turn = T * (K - leg.size) / K if leg.size else T
         u = float(np.clip((psi_target - problem.x0[3]) / t_turn, -umax, umax))
-        X = np.array([problem.model.propagate(problem.x0, u, t) for t in self.node_times(T)])
+        times = self.node_times(T)
+        X = np.array([problem.model.propagate(problem.x0, u, t) for t in times])
         if leg.size:
             end = problem.model.propagate(problem.x0, u, t_turn)
-            times = self.node_times(T)
             X[times > t_turn] = [problem.model.propagate(end, 0.0, t - t_turn) for t in times[times > t_turn]]
         U = np.full(K, u)
         U[leg] = 0.0
