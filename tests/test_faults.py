@@ -145,13 +145,13 @@ def test_valid_replies_pass_and_garbage_is_named(paper_reply):
     assert valid_reply("not a message", 0.0) == "not a trajectory message"
 
 
-def _fly_with(sc, faults, seed=4):
+def _fly_with(sc, faults, seed=4, **run):
     from paraswarm.loop.coordinated import fly
     from paraswarm.report.run import run_summary
     from paraswarm.settings import Settings
 
     sc = dataclasses.replace(sc, faults=parse_faults(faults, sc.n))
-    r = fly(sc, seed, Settings().replace(run={"verify_pricing": False}), only=(0, 3))
+    r = fly(sc, seed, Settings().replace(run={"verify_pricing": False, **run}), only=(0, 3))
     return r, run_summary(r, sc)
 
 
@@ -194,13 +194,15 @@ def test_a_dead_computer_a_slow_solver_and_a_bad_link_are_answered_and_counted(p
 
 
 @pytest.mark.slow
-def test_stuck_lines_and_a_torn_canopy_are_flown_by_the_truth(paper):
+def test_stuck_lines_and_a_torn_canopy_are_flown_by_the_truth_and_declared(paper):
     """Parafoil 4's lines stick at (0.6, 0.3) from 30 s: the simulator flies exactly that;
     parafoil 1's canopy opens partly at 30 s: it flies no asymmetric deflection and sinks
-    faster than before."""
+    faster than before. The steering check (effectiveness below 0.5 over 20 s) declares
+    both after the fault and within a window of it."""
     r, s = _fly_with(paper, [
         {"kind": "canopy", "parafoil": 1, "t_start_s": 30.0, "sink_factor": 1.3},
-        {"kind": "controls-stuck", "parafoil": 4, "t_start_s": 30.0, "delta_l": 0.6, "delta_r": 0.3}])
+        {"kind": "controls-stuck", "parafoil": 4, "t_start_s": 30.0, "delta_l": 0.6, "delta_r": 0.3}],
+        steering_effectiveness_min=0.5)
     assert r.complete and np.all(np.isfinite(r.touchdown_time_s))
     t, x, u, _ = r.sim.log.arrays()
     up = np.isfinite(x[:, 1, 0]) & (t >= 30.0)
@@ -212,6 +214,10 @@ def test_stuck_lines_and_a_torn_canopy_are_flown_by_the_truth(paper):
         return -(x[k, 0, 2][-1] - x[k, 0, 2][0]) / (t[k][-1] - t[k][0])
     assert sink(40.0, 60.0) > 1.15 * sink(10.0, 28.0)
     assert s["healthy"] == [] and s["min_separation_healthy_m"] is None
+    declared = {e["agent"]: e for e in r.events if e["type"] == "noncooperative"}
+    assert sorted(declared) == [1, 4]
+    for e in declared.values():
+        assert 30.0 < e["t"] <= 50.0 and "yaw rate follows" in e["reason"]
 
 
 @pytest.mark.parametrize("turn_rate", [0.0, 0.05, -0.08])
@@ -244,40 +250,96 @@ def test_the_beacon_prediction_is_the_glide_of_a_vehicle_holding_its_controls(tu
     np.testing.assert_array_equal(wide.nodes, tr.nodes)
 
 
-class _Plan:
-    """A plan whose heading rate is ``rate`` at every time."""
-
-    def __init__(self, rate):
-        self.rate = rate
-
-    def control(self, t):
-        return np.full(np.size(t), self.rate)
-
-
 class _Coord:
-    def __init__(self, rates):
-        self.trajs = {a: _Plan(r) for a, r in enumerate(rates)}
+    def __init__(self, agents):
+        self.trajs = {a: None for a in agents}
         self.noncooperative = {}
 
     def declare_noncooperative(self, a, t, reason):
         self.noncooperative[a] = (t, reason)
 
 
-@pytest.mark.parametrize("turn, planned, declared", [(0.10, 0.0, True), (0.10, 0.10, False), (-0.02, 0.05, True),
-                                                     (0.03, 0.0, False)])
-def test_a_vehicle_that_does_not_turn_as_planned_is_declared(turn, planned, declared):
-    """The beacon's air track turns at ``turn`` while the plan commands ``planned``
-    (run.steering_mismatch_radps 0.05 over 20 s)."""
+@pytest.mark.parametrize("delta_s, delta_a", [(0.25, 0.3), (0.0, 0.6), (0.6, -0.2)])
+def test_the_yaw_rate_gain_is_the_steady_turn_of_the_six_dof_model(delta_s, delta_a):
+    """The gain times delta_a against the yaw rate the 6-DOF model settles to when
+    integrated (RK4, 0.01 s, 40 s) from the straight glide with the deflection held."""
+    from paraswarm.loop.faults import yaw_rate_gain
+    from paraswarm.models.sixdof import SixDOF, controls_sa_to_lr
+    from paraswarm.models.trim import glide
+
+    model, x, dt = SixDOF(), glide(None, delta_s).state.copy(), 0.01
+    u = controls_sa_to_lr((delta_s, abs(delta_a)))[::int(np.sign(delta_a))]  # mirrored for a left turn
+
+    def f(x):
+        return model.rhs(x, u)
+
+    for _ in range(4000):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    brakes, gains = yaw_rate_gain(None, [delta_s])
+    assert brakes.tolist() == [delta_s]
+    assert gains[0] * delta_a == pytest.approx(x[11], rel=2e-3)
+
+
+def _monitor_flight(effectiveness, amplitude, offset=0.0, noise=0.002, periods=60, window=20, mean=0.0):
+    """The monitor's verdicts over a flight whose commanded delta_a swings with
+    ``amplitude`` (period 15 s) about ``mean`` and the trim brake and whose vehicle
+    turns at ``effectiveness`` times the commanded rate plus ``offset`` and white
+    noise."""
+    from paraswarm.loop.faults import SteeringMonitor
+
+    mon = SteeringMonitor(None, window, 0.01)
+    rng = np.random.default_rng(3)
+    out = []
+    for k in range(periods):
+        da = mean + amplitude * np.sin(2 * np.pi * k / 15.0)
+        u = (0.25, 0.25 + da) if da >= 0 else (0.25 - da, 0.25)
+        mon.command(0, u)
+        r = effectiveness * mon.expected(u) + offset + noise * rng.standard_normal()
+        out.append(mon.measure(0, r))
+    return mon, out
+
+
+@pytest.mark.parametrize("effectiveness", [1.0, 0.6, 0.0, -0.5])
+def test_the_steering_effectiveness_is_the_measured_share_of_the_commanded_yaw_rate(effectiveness):
+    _, rho = _monitor_flight(effectiveness, 0.4)
+    assert all(r is None for r in rho[:19])  # not before a whole window
+    assert all(r == pytest.approx(effectiveness, abs=0.03) for r in rho[19:])
+
+
+def test_a_straight_glide_is_not_judged_and_stuck_lines_fought_read_negative():
+    _, rho = _monitor_flight(0.0, 0.05)  # commanded rates' RMS about 0.004 rad/s
+    assert all(r is None for r in rho)
+    # lines stuck in a left turn (-0.08 rad/s) that the commands fight with right turns
+    _, rho = _monitor_flight(0.0, 0.2, offset=-0.08, mean=0.4)
+    assert all(r < -1.0 for r in rho[19:])
+
+
+@pytest.mark.parametrize("effectiveness, declared", [(1.0, False), (0.6, False), (0.0, True), (-0.5, True)])
+def test_a_vehicle_that_does_not_steer_as_commanded_is_declared(effectiveness, declared):
+    """run.steering_effectiveness_min 0.5 over 20 s; the vehicle's yaw rate measured as
+    in :func:`_monitor_flight`, its agent silent (nothing judged) from 40 s."""
     from paraswarm.loop.coordinated import _steering
+    from paraswarm.loop.faults import SteeringMonitor
     from paraswarm.settings import RunSettings
 
-    settings = RunSettings(steering_mismatch_radps=0.05, steering_window_s=20.0)
-    coord, history = _Coord([planned]), {}
+    settings = RunSettings(steering_effectiveness_min=0.5, steering_window_s=20.0)
+    mon, coord = SteeringMonitor(None, 20, settings.steering_excitation_radps), _Coord([0])
     for k in range(40):
-        t = float(k)
-        _steering(coord, t, [0], [0], np.array([turn * t]), history, settings, 1.0)
-        if k < 20:  # not before a whole window
-            assert not coord.noncooperative
+        da = 0.4 * np.sin(2 * np.pi * k / 15.0)
+        u = (0.25, 0.25 + da) if da >= 0 else (0.25 - da, 0.25)
+        if k > 0:
+            r = effectiveness * mon.expected(prev)
+            _steering(coord, float(k), [0], [0], set(), {0: np.r_[np.zeros(11), r]}, 11, mon, settings)
+            if k < 20:
+                assert not coord.noncooperative
+        mon.command(0, u)
+        prev = u
     assert (0 in coord.noncooperative) is declared
     if declared:
-        assert coord.noncooperative[0][0] == 20.0 and "rad/s off its plan" in coord.noncooperative[0][1]
+        assert coord.noncooperative[0][0] == 20.0 and "yaw rate follows" in coord.noncooperative[0][1]
+    _steering(coord, 40.0, [0], [0], {0}, {0: np.zeros(12)}, 11, mon, settings)
+    assert mon.measure(0, 0.0) is None  # a silent agent's window starts again

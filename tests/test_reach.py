@@ -198,3 +198,36 @@ def test_with_reach_rejects_bad_margins(problem, margin, msg):
 def test_a_reach_of_the_wrong_shape_is_rejected():
     with pytest.raises(ValueError, match=f"{WIND_KNOTS} margins"):
         LandingProblem(x0=START, model=MODEL, target=(0.0, 0.0), reach=(1.0, 2.0))
+
+
+@pytest.mark.parametrize("weight", [10.0, 100.0])
+def test_a_detour_spends_range_only_from_the_surplus(kept, weight):
+    """A neighbour glides 200 m ahead of us on our line at our speed and sink. Eq. 25
+    with eq. 11's reach weight (0.03 per metre) detours out of the reach disc (a node
+    55 m beyond it) and misses the landing altitude by 17 m; with
+    landing.avoidance_reach_weight at ``weight`` the detour keeps every node within the
+    margin, keeps d_s and lands on the point."""
+    from paraswarm.planning.replanning import AvoidanceSolver
+    from paraswarm.planning.trajectory import straight_trajectory
+
+    t = np.linspace(0.0, 100.0, 2001)
+    out = {}
+    for w in (0.0, weight):
+        solver = AvoidanceSolver(LandingSettings(reach_weight=0.03, avoidance_reach_weight=w))
+        assert solver.reach_weight == (0.03 if w == 0.0 else w)
+        ocp = solver.ocp(1)
+        ahead = straight_trajectory(0.0, (-400.0, 330.0, 1000.0), (15.0, 0.0, -10.0), 0.0, ocp.basis, elements=4)
+        sol, _, _ = solver.solve(kept, [ahead], 50.0, 0.0)
+        dist = np.linalg.norm(sol.trajectory.state(t)[:, :3] - ahead.state(t)[:, :3], axis=1)
+        out[w] = sol, dist
+    (old, d_old), (new, d_new) = out[0.0], out[weight]
+    assert old.success and old.reach_shortfall_m > 30.0 and np.max(np.abs(old.terminal_miss[:3])) > 10.0
+    assert new.success and new.reach_shortfall_m < 1e-3 and np.max(np.abs(new.terminal_miss[:3])) < 1e-3
+    assert new.separation_shortfall_m < 1e-3 and d_new.min() > 50.0 and d_old.min() > 50.0
+
+
+def test_without_reach_rows_eq25_has_none_whatever_its_weight():
+    from paraswarm.planning.replanning import AvoidanceSolver
+
+    solver = AvoidanceSolver(LandingSettings(avoidance_reach_weight=10.0))
+    assert solver.reach_weight == 0.0 and not len(solver.ocp(1).reach_nodes)

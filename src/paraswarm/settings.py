@@ -170,6 +170,8 @@ class LandingSettings:
                                       "their last this-many metres of descent (0: off; beyond the paper)", "m")
     reach_weight: float = setting(0.0, "cost of a metre by which a node leaves the point's reach disc less the "
                                        "margin, per node (0: no reach rows; beyond the paper)", "1/m")
+    avoidance_reach_weight: float = setting(0.0, "eq. 25's cost of a metre by which a node leaves the reach disc "
+                                                 "less the margin (0: reach_weight; beyond the paper)", "1/m")
     reach_smoothing_m: float = setting(1.0, "the reach rows' distance is sqrt(d^2 + this^2) (smooth at the point)",
                                        "m")
 
@@ -185,7 +187,7 @@ class LandingSettings:
         _check(1 <= self.degree <= 9, n, "degree", "lie in 1..9", self.degree)
         _positive(self, "beta", "tol", "avoidance_tol", "avoidance_window_s", "avoidance_recovery_mps2",
                   "max_cpu_time", "terminal_tolerance_m", "terminal_tolerance_deg", "reach_smoothing_m")
-        _nonneg(self, "reach_weight")
+        _nonneg(self, "reach_weight", "avoidance_reach_weight")
         _check(self.max_iter >= 1, n, "max_iter", "be at least 1", self.max_iter)
         _check(self.avoidance_max_iter >= 1, n, "avoidance_max_iter", "be at least 1", self.avoidance_max_iter)
         _check(self.avoidance_checks_per_element >= 1, n, "avoidance_checks_per_element", "be at least 1",
@@ -442,10 +444,12 @@ class RunSettings:
                                          "periods is declared non-cooperative (beyond the paper)")
     departure_m: float = setting(150.0, "a vehicle measured this far from its plan is declared non-cooperative "
                                         "(0: never)", "m")
-    steering_mismatch_radps: float = setting(0.0, "a vehicle whose turn rate misses its plan's by this on average "
-                                                  "over run.steering_window_s is non-cooperative (0: never)",
-                                             "rad/s")
-    steering_window_s: float = setting(20.0, "the window of that turn-rate comparison", "s")
+    steering_effectiveness_min: float = setting(0.5, "a vehicle whose yaw rate follows less than this share "
+                                                     "of its commands' (run.steering_window_s) is "
+                                                     "non-cooperative (0: never; beyond the paper)")
+    steering_excitation_radps: float = setting(0.01, "a window is judged only where its commanded yaw rates' RMS "
+                                                     "is at least this", "rad/s")
+    steering_window_s: float = setting(20.0, "the window of that steering check", "s")
     beacon_spread_mps: float = setting(0.0, "a non-cooperative vehicle's predicted path is kept d_s plus this "
                                             "much per second of the prediction's horizon away (0: d_s)", "m/s")
     jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent")
@@ -461,8 +465,8 @@ class RunSettings:
         _choice(self, "proximity_rule", PROXIMITY_RULES)
         _check(self.jobs >= 0, n, "jobs", "be >= 0 (0: one worker per agent)", self.jobs)
         _positive(self, "silent_periods")
-        _nonneg(self, "departure_m", "steering_mismatch_radps", "beacon_spread_mps")
-        _positive(self, "steering_window_s")
+        _nonneg(self, "departure_m", "steering_effectiveness_min", "beacon_spread_mps")
+        _positive(self, "steering_window_s", "steering_excitation_radps")
         _nonneg(self, "proximity_horizon_s", "proximity_cooldown_s", "proximity_start_s", "proximity_distance_m",
                 "proximity_plan_margin_m", "proximity_floor_m", "neighbour_radius_m")
         _positive(self, "centralized_max_time_s")

@@ -33,9 +33,10 @@ from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.proximity import ProximityPolicy
 from ..coordination.sensing import WindSensing
 from ..coordination.transport import AgentError, make_transport
-from .faults import FaultInjector
+from .faults import FaultInjector, SteeringMonitor
 from .navigation import Navigation
-from ..models.sixdof import ground_velocity
+from ..models.params import ParafoilParams
+from ..models.sixdof import ground_velocity, state_index
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
 from ..wind.field import WindField
@@ -257,7 +258,10 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     nav = nav or Navigation(sc.navigation, 0, flown, sim.config.wind_dt)
     forecast = sc.wind.forecast
     headings: dict[int, list[float]] = {}  # each vehicle's beacon track over the air, last periods
-    steering: dict[int, list[tuple[float, float, float]]] = {}  # (t, air track, planned heading rate)
+    steering = (SteeringMonitor(ParafoilParams(), round(settings.steering_window_s / T),
+                                settings.steering_excitation_radps)
+                if settings.steering_effectiveness_min > 0 else None)
+    (r_index,) = state_index("r")
     t = 0.0
     while sim.airborne.any():
         faults.tick(t, sim, flown)
@@ -278,8 +282,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             del track[:-(BEACON_PERIODS + 1)]
         if t > 0:
             _declare(coord, t, airborne, above, pos, settings, Tg)
-            if settings.steering_mismatch_radps > 0:
-                _steering(coord, t, airborne, above, air_track, steering, settings, T)
+            if steering is not None:
+                _steering(coord, t, airborne, above, silent, states, r_index, steering, settings)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
                     changes = _heading_changes(headings[a])
@@ -311,6 +315,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                             fallback="last command held")
                 continue
             U[k] = c.u_lr
+            if steering is not None:
+                steering.command(c.agent, c.u_lr)
             if sensing is not None:
                 sensing.take(c.agent, c.wind_sample)
             if c.late:
@@ -346,27 +352,24 @@ def _heading_changes(track) -> np.ndarray:
     return np.angle(np.exp(1j * np.diff(np.asarray(track, dtype=float))))
 
 
-def _steering(coord: Coordinator, t: float, airborne, above, air_track, history: dict, settings: RunSettings,
-              T: float) -> None:
+def _steering(coord: Coordinator, t: float, airborne, above, silent, states, r_index: int,
+              monitor: SteeringMonitor, settings: RunSettings) -> None:
     """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
-    beacon's turn rate over the air has missed its plan's heading rate by more than
-    ``run.steering_mismatch_radps`` on average over the last ``run.steering_window_s``
-    (stuck lines, a canopy that does not steer: its agent still re-plans from where it
-    is, so its distance from its plan stays small)."""
-    n = max(int(round(settings.steering_window_s / T)), 1)
-    for j, a in enumerate(airborne):
-        if a in coord.noncooperative or a not in coord.trajs:
+    steering effectiveness over the last ``run.steering_window_s`` (its measured yaw
+    rates against those its commands give the nominal vehicle,
+    :class:`~paraswarm.loop.faults.SteeringMonitor`) is below
+    ``run.steering_effectiveness_min``: stuck lines, a canopy that does not steer. Its
+    agent still re-plans from where the vehicle is, so its distance from its plan
+    stays small and ``run.departure_m`` does not see it."""
+    for a in airborne:
+        if a in silent:
+            monitor.forget(a)
             continue
-        h = history.setdefault(a, [])
-        h.append((t, float(air_track[j]), float(coord.trajs[a].control(np.array([t]))[0])))
-        del h[:-(n + 1)]
-        if a not in above or len(h) < n + 1:
+        rho = monitor.measure(a, float(states[a][r_index]))
+        if rho is None or a in coord.noncooperative or a not in above or a not in coord.trajs:
             continue
-        measured = _heading_changes([e[1] for e in h]) / T
-        planned = 0.5 * (np.array([e[2] for e in h[:-1]]) + np.array([e[2] for e in h[1:]]))
-        miss = float(np.mean(measured - planned))
-        if abs(miss) > settings.steering_mismatch_radps:
-            coord.declare_noncooperative(a, t, f"turning {miss:+.3f} rad/s off its plan over "
+        if rho < settings.steering_effectiveness_min:
+            coord.declare_noncooperative(a, t, f"its yaw rate follows {rho:+.2f} of its commands' over "
                                                f"{settings.steering_window_s:.0f} s")
 
 

@@ -30,7 +30,7 @@ from ..coordination.events import EventLog
 from ..models.params import ParafoilParams
 from ..scenario.faults import FaultSpec
 
-__all__ = ["FaultInjector", "canopy_params"]
+__all__ = ["FaultInjector", "SteeringMonitor", "canopy_params", "yaw_rate_gain"]
 
 
 def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.25) -> ParafoilParams:
@@ -50,6 +50,87 @@ def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.2
             return glide(dataclasses.replace(params, S_p=params.S_p * scale), brake).sink_rate - sink_factor * base
         area = params.S_p * brentq(excess, 0.5 / sink_factor ** 2, 1.0, xtol=1e-6)
     return dataclasses.replace(params, S_p=area, C_ldeltaa=0.0, C_ndeltaa=0.0)
+
+
+def yaw_rate_gain(params: ParafoilParams | None = None, brakes=None) -> tuple[np.ndarray, np.ndarray]:
+    """The steady-turn yaw rate per unit asymmetric deflection, ``r / delta_a``
+    (rad/s), of the 6-DOF trim (:func:`~paraswarm.models.trim.trim`) at symmetric
+    deflections ``brakes`` (default ``0, 0.1, ..., 0.9``): ``(brakes, gains)``. The turn
+    is linear in ``delta_a`` over its admissible range (eq. 3) to a part in a thousand,
+    so one small deflection (0.05) gives the gain."""
+    from ..models.sixdof import state_index
+    from ..models.trim import trim
+
+    brakes = np.linspace(0.0, 0.9, 10) if brakes is None else np.asarray(brakes, dtype=float)
+    (r,) = state_index("r")
+    return brakes, np.array([trim(params, float(b), 0.05).state[r] / 0.05 for b in brakes])
+
+
+class SteeringMonitor:
+    """Each vehicle's steering, checked on board against its own commands (beyond the
+    paper).
+
+    The agent knows the deflections it commanded and its navigation measures the yaw
+    rate they produced one control period later (the paper vehicle's yaw rate settles
+    to within 5 % of a steady turn's in 0.4 s). Over a window of ``n`` periods the
+    vehicle's steering effectiveness is the least-squares ratio
+
+        rho = sum_k r_k rhat_k / sum_k rhat_k^2,   rhat_k = g(delta_s,k) delta_a,k,
+
+    ``g`` the nominal vehicle's steady-turn yaw rate per unit ``delta_a``
+    (:func:`yaw_rate_gain`), ``r_k`` the yaw rate measured at the end of period ``k``.
+    A vehicle that steers as modelled has ``rho`` near 1 whatever the turbulence; one
+    that does not steer (a torn canopy) near 0; one whose lines are stuck at a turn
+    its commands fight, negative. A window whose commanded rates' RMS is below
+    ``excitation`` (a straight glide) is not judged.
+
+    Parameters
+    ----------
+    params : ParafoilParams or None
+        The vehicle the agents believe they fly (nominal when None).
+    periods : int
+        The window, control periods.
+    excitation : float
+        Least RMS of ``rhat`` over a window that is judged, rad/s.
+    """
+
+    def __init__(self, params: ParafoilParams | None, periods: int, excitation: float):
+        self.brakes, self.gains = yaw_rate_gain(params)
+        self.periods = max(int(periods), 1)
+        self.excitation = float(excitation)
+        self._command: dict[int, float] = {}  # agent -> rhat of the command in force
+        self._pairs: dict[int, list[tuple[float, float]]] = {}  # agent -> (r measured, rhat), last periods
+
+    def expected(self, u_lr) -> float:
+        """The steady-turn yaw rate ``g(delta_s) delta_a`` of deflections ``u_lr =
+        (delta_l, delta_r)`` for the nominal vehicle, rad/s."""
+        dl, dr = float(u_lr[0]), float(u_lr[1])
+        return float(np.interp(min(dl, dr), self.brakes, self.gains)) * (dr - dl)
+
+    def command(self, agent: int, u_lr) -> None:
+        """The agent commands ``u_lr`` for the coming period."""
+        self._command[agent] = self.expected(u_lr)
+
+    def forget(self, agent: int) -> None:
+        """The agent is silent: nothing it commanded is known from now on."""
+        self._command.pop(agent, None)
+        self._pairs.pop(agent, None)
+
+    def measure(self, agent: int, r: float) -> float | None:
+        """The yaw rate ``r`` (rad/s) measured at the end of the period the agent's last
+        command was in force; returns ``rho`` over the window once it is full and
+        excited, else None."""
+        if agent not in self._command:
+            return None
+        pairs = self._pairs.setdefault(agent, [])
+        pairs.append((float(r), self._command.pop(agent)))
+        del pairs[:-self.periods]
+        if len(pairs) < self.periods:
+            return None
+        meas, exp = np.array(pairs).T
+        if np.sqrt(np.mean(exp ** 2)) < self.excitation:
+            return None
+        return float(np.dot(meas, exp) / np.dot(exp, exp))
 
 
 class FaultInjector:
