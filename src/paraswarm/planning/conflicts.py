@@ -16,8 +16,8 @@ import numpy as np
 
 from .trajectory import KinematicTrajectory
 
-__all__ = ["WINDOW_TICKS", "Conflict", "ConflictReport", "SeparationHistory", "close_pairs", "detect_conflicts", "effective_distance",
-           "min_distances_to", "separation_history"]
+__all__ = ["WINDOW_TICKS", "Conflict", "ConflictReport", "SeparationHistory", "close_pairs", "common_ticks",
+           "detect_conflicts", "effective_distance", "min_distances_to", "separation_history"]
 
 
 @dataclass(frozen=True)
@@ -334,6 +334,15 @@ def detect_conflicts(trajectories: list[KinematicTrajectory], d_s: float, dt: fl
                           d_s=float(d_s))
 
 
+def common_ticks(k0: int, r: np.ndarray, k1: int, q: np.ndarray) -> tuple[int, int, np.ndarray, np.ndarray]:
+    """Two trajectories' samples on one clock (first tick ``k0``, rows ``r``; ``k1``,
+    ``q``: as :meth:`KinematicTrajectory.on_clock` gives them) at the ticks both have:
+    ``(a, b, r[a - k0:b - k0], q[a - k1:b - k1])``, ticks ``a <= k < b`` (none where
+    ``b <= a``)."""
+    a, b = max(k0, k1), min(k0 + len(r), k1 + len(q))
+    return a, b, r[a - k0:b - k0], q[a - k1:b - k1]
+
+
 def min_distances_to(trajectories: list[KinematicTrajectory], i: int, dt: float = 0.1,
                      vertical_closure=(0.0, 0.0), t_ref: float | None = None) -> np.ndarray:
     """Smallest airborne distance of parafoil ``i`` to every other on the clock ``k dt``
@@ -353,10 +362,9 @@ def min_distances_to(trajectories: list[KinematicTrajectory], i: int, dt: float 
     for j, tr in enumerate(trajectories):
         if j == i:
             continue
-        kj, rj = tr.on_clock(dt)
-        a, b = max(ki, kj), min(ki + len(ri), kj + len(rj))
+        a, b, mine, theirs = common_ticks(ki, ri, *tr.on_clock(dt))
         if b > a:
-            diff = ri[a - ki:b - ki] - rj[a - kj:b - kj]
+            diff = mine - theirs
             if vertical_closure[0] > 0 and vertical_closure[1] > 0:
                 ref = trajectories[i].t0 if t_ref is None else t_ref
                 out[j] = float(np.min(effective_distance(diff, np.arange(a, b) * dt, ref, vertical_closure)))

@@ -29,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from ..settings import ORDERS, ReplanSettings
-from .conflicts import ConflictReport, detect_conflicts, min_distances_to
+from .conflicts import ConflictReport, common_ticks, detect_conflicts, min_distances_to
 from .landing import LandingOCP, LandingSettings, LandingSolution
 from .trajectory import KinematicTrajectory
 
@@ -240,10 +240,9 @@ def intrusion_ms(tr: KinematicTrajectory, frozen: list[KinematicTrajectory], d: 
     k0, r = tr.on_clock(dt)
     total = 0.0
     for other in frozen:
-        k1, q = other.on_clock(dt)
-        a, b = max(k0, k1), min(k0 + len(r), k1 + len(q))
+        a, b, mine, theirs = common_ticks(k0, r, *other.on_clock(dt))
         if b > a:
-            dist = np.linalg.norm(r[a - k0:b - k0] - q[a - k1:b - k1], axis=1)
+            dist = np.linalg.norm(mine - theirs, axis=1)
             total += float(np.sum(np.maximum(d - dist, 0.0)) * dt)
     return total
 
