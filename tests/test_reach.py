@@ -231,3 +231,73 @@ def test_without_reach_rows_eq25_has_none_whatever_its_weight():
 
     solver = AvoidanceSolver(LandingSettings(avoidance_reach_weight=10.0))
     assert solver.reach_weight == 0.0 and not len(solver.ocp(1).reach_nodes)
+
+
+def _dubins_to_point(D, psi, R):
+    """The shortest path (m) from the origin heading ``psi`` to the point ``D`` of a
+    vehicle turning on circles of radius at least ``R``, free final heading: a turn on
+    the left or the right circle to the tangent towards ``D``, then straight (the
+    shorter; a circle with ``D`` inside it is not used, inf if ``D`` is inside both)."""
+    best = np.inf
+    for side in (1.0, -1.0):
+        c = side * R * np.array([-np.sin(psi), np.cos(psi)])
+        dc = np.hypot(*(D - c))
+        if dc < R:
+            continue
+        start = np.arctan2(-c[1], -c[0])
+        tangent = np.arctan2(D[1] - c[1], D[0] - c[0]) - side * np.arccos(R / dc)
+        arc = (side * (tangent - start)) % (2 * np.pi)
+        best = min(best, R * arc + np.sqrt(dc ** 2 - R ** 2))
+    return best
+
+
+@pytest.fixture(scope="module")
+def turn_ocp():
+    return LandingOCP(LandingSettings(reach_weight=0.03, reach_turn=True))
+
+
+def test_the_turn_adds_the_bearing_term_to_the_rows(turn_ocp, reach_ocp, kept):
+    """With reach_turn the rows are the disc's plus R (A - sin A) at each node, A the
+    angle from the node's heading to the drifted point's bearing (its cosine over the
+    smoothed distance), R = v_h / psi_dot_max (recomputed from the plan's nodes)."""
+    tr, prob = kept.trajectory, kept.problem
+    times = tr.t0 + reach_ocp.node_times(tr.duration)
+    extra = []
+    for i in reach_ocp.reach_nodes:
+        x = tr.state(times[i])[0]
+        left = (x[2] - prob.z_f) / MODEL.v_d
+        D = np.asarray(prob.target) - x[:2] - np.array([MODEL.w_x, MODEL.w_y]) * left
+        eps = reach_ocp.settings.reach_smoothing_m
+        A = np.arccos((D[0] * np.cos(x[3]) + D[1] * np.sin(x[3])) / np.hypot(np.hypot(*D), eps))
+        extra.append(MODEL.v_h / MODEL.psi_dot_max * (A - np.sin(A)))
+    np.testing.assert_allclose(turn_ocp.reach_rows(kept.w, prob, kept.psi_target),
+                               _disc_rows(kept, reach_ocp) + np.array(extra), atol=1e-6)
+    assert max(extra) > 1.0  # the plan turns at some node: the term acts
+
+
+@pytest.mark.parametrize("distance_r", [1.0, 2.0, 5.0, 30.0])
+def test_the_turn_term_is_a_lower_bound_of_the_shortest_turning_path(distance_r):
+    """|D| + R (A - sin A) never exceeds the Dubins path to the point (closed form), and
+    approaches it as |D| / R grows (within 0.3 % at 30 R)."""
+    R = 75.0
+    gaps = []
+    for bearing in np.linspace(-np.pi, np.pi, 97):
+        D = distance_r * R * np.array([np.cos(bearing), np.sin(bearing)])
+        for psi in (0.0, 1.0):
+            exact = _dubins_to_point(np.array([np.cos(psi) * D[0] - np.sin(psi) * D[1],
+                                               np.sin(psi) * D[0] + np.cos(psi) * D[1]]), psi, R)
+            if not np.isfinite(exact):
+                continue
+            A = abs(bearing)
+            bound = np.hypot(*D) + R * (A - np.sin(A))
+            assert bound <= exact + 1e-9
+            gaps.append((exact - bound) / exact)
+    assert gaps
+    if distance_r >= 30.0:
+        assert max(gaps) < 3e-3
+
+
+def test_a_plan_with_the_turn_keeps_its_margin_and_lands(turn_ocp, problem):
+    sol = turn_ocp.solve_best_branch(problem)
+    assert sol.success and sol.reach_shortfall_m < 1e-3
+    np.testing.assert_allclose(sol.trajectory.state(sol.trajectory.t_final)[0, :2], [0.0, 0.0], atol=1.0)

@@ -170,6 +170,8 @@ class LandingSettings:
                                       "their last this-many metres of descent (0: off; beyond the paper)", "m")
     reach_weight: float = setting(0.0, "cost of a metre by which a node leaves the point's reach disc less the "
                                        "margin, per node (0: no reach rows; beyond the paper)", "1/m")
+    reach_turn: bool = setting(False, "the reach rows count the turn onto the point's bearing (a lower bound of "
+                                      "the shortest turning path; beyond the paper)")
     avoidance_reach_weight: float = setting(0.0, "eq. 25's cost of a metre by which a node leaves the reach disc "
                                                  "less the margin (0: reach_weight; beyond the paper)", "1/m")
     reach_smoothing_m: float = setting(1.0, "the reach rows' distance is sqrt(d^2 + this^2) (smooth at the point)",

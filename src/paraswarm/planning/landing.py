@@ -56,10 +56,11 @@ WIND_KNOTS = 16
 #: (m), the terminal heading ``psi_f`` (rad, the branch targeted) and, beyond the paper,
 #: the wind's deviation from ``kin``'s ``(w_x, w_y)`` at :data:`WIND_KNOTS` heights
 #: (:attr:`LandingProblem.wind`; zero: the paper's constant wind) and the reach margin
-#: at the same heights (:attr:`LandingProblem.reach`, m; used by the reach rows only).
+#: at the same heights (:attr:`LandingProblem.reach`, m; used by the reach rows only) and
+#: the heading-rate limit ``psi_dot_max`` (rad/s; used by the reach rows' turn only).
 LANDING_PARAMETERS = VectorLayout([("theta", (2,)), ("x0", (4,)), ("kin", (len(KIN_PARAM_NAMES),)),
                                    ("z_f", ()), ("psi_f", ()), ("wind", (WIND_KNOTS, 2)),
-                                   ("reach", (WIND_KNOTS,))])
+                                   ("reach", (WIND_KNOTS,)), ("psi_dot_max", ())])
 
 
 def knot_fractions() -> np.ndarray:
@@ -154,7 +155,8 @@ class LandingProblem:
     def parameter_blocks(self, psi_target: float) -> dict:
         """The blocks of :data:`LANDING_PARAMETERS` for the terminal heading ``psi_target``."""
         return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target,
-                "wind": self.wind if self.wind else 0.0, "reach": self.reach if self.reach else 0.0}
+                "wind": self.wind if self.wind else 0.0, "reach": self.reach if self.reach else 0.0,
+                "psi_dot_max": self.model.psi_dot_max}
 
     def parameters(self, psi_target: float) -> np.ndarray:
         """The parameters ``P`` of eq. 11 (:data:`LANDING_PARAMETERS`) for the terminal
@@ -417,7 +419,16 @@ class LandingOCP:
         heights, :attr:`knot_weights`, by the trapezoid rule), ``M_i`` the problem's
         reach margin at the node's height (:attr:`LandingProblem.reach`), ``eps``
         ``LandingSettings.reach_smoothing_m``. The time left comes from the height, not
-        from the plan's ``T``: a plan cannot buy reach by ending below ``z_f``."""
+        from the plan's ``T``: a plan cannot buy reach by ending below ``z_f``.
+
+        With ``LandingSettings.reach_turn`` the rows also count the turn onto the
+        bearing of ``D_i = theta - p_i - tau_i wbar_i`` from the node's heading
+        ``psi_i``: the shortest path of a vehicle turning at most ``psi_dot_max`` (a
+        Dubins path to a point, over the air) is at least ``|D_i| + R (A_i - sin A_i)``,
+        ``R = (v_h + lambda_h) / psi_dot_max``, ``A_i`` the angle between ``psi_i`` and
+        ``D_i`` (exact as ``|D_i| / R`` grows), which is added to ``c_i``; ``A_i =
+        arccos(e(psi_i) . D_i / sqrt(|D_i|^2 + eps^2))``, smooth also where ``D_i`` is
+        zero."""
         L = LANDING_PARAMETERS
         kin = PL[L.slice("kin")]
         names = KIN_PARAM_NAMES
@@ -431,6 +442,10 @@ class LandingOCP:
         D = ca.repmat(PL[L.slice("theta")], 1, len(nodes)) - X[0:2, nodes] - wbar * ca.repmat(left, 2, 1)
         eps = self.settings.reach_smoothing_m
         dist = ca.sqrt(ca.sum1(D ** 2) + eps ** 2).T
+        if self.settings.reach_turn:
+            psi = X[3, nodes]
+            A = ca.acos((D[0, :] * ca.cos(psi) + D[1, :] * ca.sin(psi)).T / dist)  # smooth, also at the point
+            dist = dist + v_h / PL[L.index("psi_dot_max")] * (A - ca.sin(A))
         margin = ca.mtimes(ca.DM(self.knot_weights[self.reach_nodes]), PL[L.slice("reach")])
         return dist - v_h * left.T + margin
 
