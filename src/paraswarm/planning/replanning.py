@@ -427,15 +427,6 @@ class SequentialReplanner:
     def setup_time_s(self) -> float:
         return self.avoidance.setup_time_s
 
-    @property
-    def reach_weight(self) -> float:
-        """Eq. 25's reach-row weight (beyond the paper): ``landing.avoidance_reach_weight``,
-        or ``landing.reach_weight`` where that is 0; no reach rows without the latter.
-        Above the eq. 11 weight, a detour spends range only from the margin's surplus
-        before it gives up separation."""
-        s = self.landing
-        return s.avoidance_reach_weight if s.reach_weight > 0 and s.avoidance_reach_weight > 0 else s.reach_weight
-
     def ocp(self, n_obstacles: int, form: str | None = None) -> LandingOCP:
         """See :meth:`AvoidanceSolver.ocp`."""
         return self.avoidance.ocp(n_obstacles, form)
