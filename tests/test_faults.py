@@ -342,4 +342,5 @@ def test_a_vehicle_that_does_not_steer_as_commanded_is_declared(effectiveness, d
     if declared:
         assert coord.noncooperative[0][0] == 20.0 and "yaw rate follows" in coord.noncooperative[0][1]
     _steering(coord, 40.0, [0], [0], {0}, {0: np.zeros(12)}, 11, mon, settings)
-    assert mon.measure(0, 0.0) is None  # a silent agent's window starts again
+    mon.command(0, prev)
+    assert mon.measure(0, 0.0) is None  # a silent agent's window starts again: one pair, not a full window

@@ -277,21 +277,20 @@ def test_the_turn_adds_the_bearing_term_to_the_rows(turn_ocp, reach_ocp, kept):
 
 @pytest.mark.parametrize("distance_r", [1.0, 2.0, 5.0, 30.0])
 def test_the_turn_term_is_a_lower_bound_of_the_shortest_turning_path(distance_r):
-    """|D| + R (A - sin A) never exceeds the Dubins path to the point (closed form), and
-    approaches it as |D| / R grows (within 0.3 % at 30 R)."""
+    """|D| + R (A - sin A) never exceeds the turn-then-straight path to the point
+    (closed form; the shortest Dubins path to a point outside both turning circles),
+    and approaches it as |D| / R grows (within 0.3 % at 30 R)."""
     R = 75.0
     gaps = []
     for bearing in np.linspace(-np.pi, np.pi, 97):
         D = distance_r * R * np.array([np.cos(bearing), np.sin(bearing)])
-        for psi in (0.0, 1.0):
-            exact = _dubins_to_point(np.array([np.cos(psi) * D[0] - np.sin(psi) * D[1],
-                                               np.sin(psi) * D[0] + np.cos(psi) * D[1]]), psi, R)
-            if not np.isfinite(exact):
-                continue
-            A = abs(bearing)
-            bound = np.hypot(*D) + R * (A - np.sin(A))
-            assert bound <= exact + 1e-9
-            gaps.append((exact - bound) / exact)
+        exact = _dubins_to_point(D, 0.0, R)
+        if not np.isfinite(exact):
+            continue
+        A = abs(bearing)
+        bound = np.hypot(*D) + R * (A - np.sin(A))
+        assert bound <= exact + 1e-9
+        gaps.append((exact - bound) / exact)
     assert gaps
     if distance_r >= 30.0:
         assert max(gaps) < 3e-3

@@ -56,8 +56,8 @@ def yaw_rate_gain(params: ParafoilParams | None = None, brakes=None) -> tuple[np
     """The steady-turn yaw rate per unit asymmetric deflection, ``r / delta_a``
     (rad/s), of the 6-DOF trim (:func:`~paraswarm.models.trim.trim`) at symmetric
     deflections ``brakes`` (default ``0, 0.1, ..., 0.9``): ``(brakes, gains)``. The turn
-    is linear in ``delta_a`` over its admissible range (eq. 3) to a part in a thousand,
-    so one small deflection (0.05) gives the gain."""
+    is linear in ``delta_a`` over its admissible range (eq. 3) to a few parts in a
+    thousand, so one small deflection (0.05) gives the gain."""
     from ..models.sixdof import state_index
     from ..models.trim import trim
 
@@ -72,7 +72,8 @@ class SteeringMonitor:
 
     The agent knows the deflections it commanded and its navigation measures the yaw
     rate they produced one control period later (the paper vehicle's yaw rate settles
-    to within 5 % of a steady turn's in 0.4 s). Over a window of ``n`` periods the
+    to within 5 % of a steady turn's in 0.4 s, so the pairing holds while the control
+    period less the navigation latency is at least that). Over a window of ``n`` periods the
     vehicle's steering effectiveness is the least-squares ratio
 
         rho = sum_k r_k rhat_k / sum_k rhat_k^2,   rhat_k = g(delta_s,k) delta_a,k,
@@ -128,9 +129,10 @@ class SteeringMonitor:
         if len(pairs) < self.periods:
             return None
         meas, exp = np.array(pairs).T
-        if np.sqrt(np.mean(exp ** 2)) < self.excitation:
+        energy = float(np.dot(exp, exp))
+        if energy <= 0.0 or np.sqrt(energy / exp.size) < self.excitation:
             return None
-        return float(np.dot(meas, exp) / np.dot(exp, exp))
+        return float(np.dot(meas, exp) / energy)
 
 
 class FaultInjector:

@@ -339,7 +339,8 @@ def common_ticks(k0: int, r: np.ndarray, k1: int, q: np.ndarray) -> tuple[int, i
     ``q``: as :meth:`KinematicTrajectory.on_clock` gives them) at the ticks both have:
     ``(a, b, r[a - k0:b - k0], q[a - k1:b - k1])``, ticks ``a <= k < b`` (none where
     ``b <= a``)."""
-    a, b = max(k0, k1), min(k0 + len(r), k1 + len(q))
+    a = max(k0, k1)
+    b = max(a, min(k0 + len(r), k1 + len(q)))
     return a, b, r[a - k0:b - k0], q[a - k1:b - k1]
 
 

@@ -427,8 +427,9 @@ class LandingOCP:
         Dubins path to a point, over the air) is at least ``|D_i| + R (A_i - sin A_i)``,
         ``R = (v_h + lambda_h) / psi_dot_max``, ``A_i`` the angle between ``psi_i`` and
         ``D_i`` (exact as ``|D_i| / R`` grows), which is added to ``c_i``; ``A_i =
-        arccos(e(psi_i) . D_i / sqrt(|D_i|^2 + eps^2))``, smooth also where ``D_i`` is
-        zero."""
+        arccos(e(psi_i) . D_i / sqrt(|D_i|^2 + eps^2))``, defined also where ``D_i`` is
+        zero; heading straight away from the point (``A_i = pi``) the term has a ridge
+        smoothed only over about ``eps / |D_i|`` rad."""
         L = LANDING_PARAMETERS
         kin = PL[L.slice("kin")]
         names = KIN_PARAM_NAMES
@@ -444,7 +445,7 @@ class LandingOCP:
         dist = ca.sqrt(ca.sum1(D ** 2) + eps ** 2).T
         if self.settings.reach_turn:
             psi = X[3, nodes]
-            A = ca.acos((D[0, :] * ca.cos(psi) + D[1, :] * ca.sin(psi)).T / dist)  # smooth, also at the point
+            A = ca.acos((D[0, :] * ca.cos(psi) + D[1, :] * ca.sin(psi)).T / dist)  # defined at the point too
             dist = dist + v_h / PL[L.index("psi_dot_max")] * (A - ca.sin(A))
         margin = ca.mtimes(ca.DM(self.knot_weights[self.reach_nodes]), PL[L.slice("reach")])
         return dist - v_h * left.T + margin
