@@ -14,11 +14,15 @@ from paraswarm.coordination.events import EventLog
 from paraswarm.coordination.messages import TrajectoryMsg, corrupted, valid_reply
 from paraswarm.loop.faults import FaultInjector, canopy_params
 from paraswarm.models import ParafoilParams, glide
+from paraswarm.models.sixdof import state_index
 from paraswarm.scenario import ScenarioError, load_scenario, loads_scenario
 from paraswarm.scenario.faults import FAULT_KINDS, FAULT_PARAMETERS, FaultError, parse_faults
 from paraswarm.scenario.io import dumps_scenario
 
 N = 6
+
+#: The yaw rate's place in the 6-DOF state.
+(R,) = state_index("r")
 
 
 def _one(**kw):
@@ -263,25 +267,23 @@ class _Coord:
 def test_the_yaw_rate_gain_is_the_steady_turn_of_the_six_dof_model(delta_s, delta_a):
     """The gain times delta_a against the yaw rate the 6-DOF model settles to when
     integrated (RK4, 0.01 s, 40 s) from the straight glide with the deflection held."""
-    from paraswarm.loop.faults import yaw_rate_gain
-    from paraswarm.models.sixdof import SixDOF, controls_sa_to_lr
-    from paraswarm.models.trim import glide
+    from paraswarm.models.sixdof import SixDOF, controls_sa_to_lr, rk4_steps
+    from paraswarm.models.trim import yaw_rate_gain
 
-    model, x, dt = SixDOF(), glide(None, delta_s).state.copy(), 0.01
+    model = SixDOF()
     u = controls_sa_to_lr((delta_s, abs(delta_a)))[::int(np.sign(delta_a))]  # mirrored for a left turn
-
-    def f(x):
-        return model.rhs(x, u)
-
-    for _ in range(4000):
-        k1 = f(x)
-        k2 = f(x + dt / 2 * k1)
-        k3 = f(x + dt / 2 * k2)
-        k4 = f(x + dt * k3)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = rk4_steps(lambda x, u, w, p: model.rhs(x, u, w), glide(None, delta_s).state, u, (0.0, 0.0, 0.0), None,
+                  0.01, 4000)
     brakes, gains = yaw_rate_gain(None, [delta_s])
     assert brakes.tolist() == [delta_s]
-    assert gains[0] * delta_a == pytest.approx(x[11], rel=2e-3)
+    assert gains[0] * delta_a == pytest.approx(x[R], rel=2e-3)
+
+
+def _swing(k, amplitude, mean=0.0):
+    """The deflections ``(delta_l, delta_r)`` of control period ``k`` about the trim brake
+    when delta_a swings with ``amplitude`` (period 15 s) about ``mean``."""
+    da = mean + amplitude * np.sin(2 * np.pi * k / 15.0)
+    return (0.25, 0.25 + da) if da >= 0 else (0.25 - da, 0.25)
 
 
 def _monitor_flight(effectiveness, amplitude, offset=0.0, noise=0.002, periods=60, window=20, mean=0.0):
@@ -295,8 +297,7 @@ def _monitor_flight(effectiveness, amplitude, offset=0.0, noise=0.002, periods=6
     rng = np.random.default_rng(3)
     out = []
     for k in range(periods):
-        da = mean + amplitude * np.sin(2 * np.pi * k / 15.0)
-        u = (0.25, 0.25 + da) if da >= 0 else (0.25 - da, 0.25)
+        u = _swing(k, amplitude, mean)
         mon.command(0, u)
         r = effectiveness * mon.expected(u) + offset + noise * rng.standard_normal()
         out.append(mon.measure(0, r))
@@ -329,11 +330,11 @@ def test_a_vehicle_that_does_not_steer_as_commanded_is_declared(effectiveness, d
     settings = RunSettings(steering_effectiveness_min=0.5, steering_window_s=20.0)
     mon, coord = SteeringMonitor(None, 20, settings.steering_excitation_radps), _Coord([0])
     for k in range(40):
-        da = 0.4 * np.sin(2 * np.pi * k / 15.0)
-        u = (0.25, 0.25 + da) if da >= 0 else (0.25 - da, 0.25)
+        u = _swing(k, 0.4)
         if k > 0:
-            r = effectiveness * mon.expected(prev)
-            _steering(coord, float(k), [0], [0], set(), {0: np.r_[np.zeros(11), r]}, 11, mon, settings)
+            state = np.zeros(12)
+            state[R] = effectiveness * mon.expected(prev)
+            _steering(coord, float(k), [0], [0], set(), {0: state}, R, mon, settings)
             if k < 20:
                 assert not coord.noncooperative
         mon.command(0, u)
@@ -341,6 +342,6 @@ def test_a_vehicle_that_does_not_steer_as_commanded_is_declared(effectiveness, d
     assert (0 in coord.noncooperative) is declared
     if declared:
         assert coord.noncooperative[0][0] == 20.0 and "yaw rate follows" in coord.noncooperative[0][1]
-    _steering(coord, 40.0, [0], [0], {0}, {0: np.zeros(12)}, 11, mon, settings)
+    _steering(coord, 40.0, [0], [0], {0}, {0: np.zeros(12)}, R, mon, settings)
     mon.command(0, prev)
     assert mon.measure(0, 0.0) is None  # a silent agent's window starts again: one pair, not a full window

@@ -28,9 +28,10 @@ import numpy as np
 
 from ..coordination.events import EventLog
 from ..models.params import ParafoilParams
+from ..models.trim import glide, yaw_rate_gain
 from ..scenario.faults import FaultSpec
 
-__all__ = ["FaultInjector", "SteeringMonitor", "canopy_params", "yaw_rate_gain"]
+__all__ = ["FaultInjector", "SteeringMonitor", "canopy_params"]
 
 
 def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.25) -> ParafoilParams:
@@ -40,8 +41,6 @@ def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.2
     does not steer)."""
     from scipy.optimize import brentq
 
-    from ..models.trim import glide
-
     base = glide(params, brake).sink_rate
     if sink_factor == 1.0:
         area = params.S_p
@@ -50,20 +49,6 @@ def canopy_params(params: ParafoilParams, sink_factor: float, brake: float = 0.2
             return glide(dataclasses.replace(params, S_p=params.S_p * scale), brake).sink_rate - sink_factor * base
         area = params.S_p * brentq(excess, 0.5 / sink_factor ** 2, 1.0, xtol=1e-6)
     return dataclasses.replace(params, S_p=area, C_ldeltaa=0.0, C_ndeltaa=0.0)
-
-
-def yaw_rate_gain(params: ParafoilParams | None = None, brakes=None) -> tuple[np.ndarray, np.ndarray]:
-    """The steady-turn yaw rate per unit asymmetric deflection, ``r / delta_a``
-    (rad/s), of the 6-DOF trim (:func:`~paraswarm.models.trim.trim`) at symmetric
-    deflections ``brakes`` (default ``0, 0.1, ..., 0.9``): ``(brakes, gains)``. The turn
-    is linear in ``delta_a`` over its admissible range (eq. 3) to a few parts in a
-    thousand, so one small deflection (0.05) gives the gain."""
-    from ..models.sixdof import state_index
-    from ..models.trim import trim
-
-    brakes = np.linspace(0.0, 0.9, 10) if brakes is None else np.asarray(brakes, dtype=float)
-    (r,) = state_index("r")
-    return brakes, np.array([trim(params, float(b), 0.05).state[r] / 0.05 for b in brakes])
 
 
 class SteeringMonitor:
@@ -79,7 +64,7 @@ class SteeringMonitor:
         rho = sum_k r_k rhat_k / sum_k rhat_k^2,   rhat_k = g(delta_s,k) delta_a,k,
 
     ``g`` the nominal vehicle's steady-turn yaw rate per unit ``delta_a``
-    (:func:`yaw_rate_gain`), ``r_k`` the yaw rate measured at the end of period ``k``.
+    (:func:`~paraswarm.models.trim.yaw_rate_gain`), ``r_k`` the yaw rate measured at the end of period ``k``.
     A vehicle that steers as modelled has ``rho`` near 1 whatever the turbulence; one
     that does not steer (a torn canopy) near 0; one whose lines are stuck at a turn
     its commands fight, negative. A window whose commanded rates' RMS is below

@@ -3,7 +3,7 @@
 from .kinematic import KIN_PARAM_NAMES, KIN_STATE_NAMES, KinematicModel, kinematic_function
 from .params import AERO_COEFFICIENTS, PARAM_NAMES, ParafoilParams
 from .sixdof import STATE_NAMES, SixDOF, controls_lr_to_sa, controls_sa_to_lr, dynamics_functions
-from .trim import KinematicSpeeds, TrimPoint, glide, kinematic_speeds, trim, turn_rate_curve
+from .trim import KinematicSpeeds, TrimPoint, glide, kinematic_speeds, trim, turn_rate_curve, yaw_rate_gain
 
 __all__ = [
     "AERO_COEFFICIENTS",
@@ -24,4 +24,5 @@ __all__ = [
     "kinematic_speeds",
     "trim",
     "turn_rate_curve",
+    "yaw_rate_gain",
 ]

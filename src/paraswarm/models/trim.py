@@ -21,9 +21,9 @@ import casadi as ca
 import numpy as np
 
 from .params import PARAM_NAMES, ParafoilParams
-from .sixdof import dynamics_functions
+from .sixdof import dynamics_functions, state_index
 
-__all__ = ["TrimPoint", "trim", "glide", "turn_rate_curve", "KinematicSpeeds", "kinematic_speeds"]
+__all__ = ["TrimPoint", "trim", "glide", "turn_rate_curve", "yaw_rate_gain", "KinematicSpeeds", "kinematic_speeds"]
 
 
 @dataclass(frozen=True)
@@ -191,6 +191,17 @@ def turn_rate_curve(
         prev = float(da)
         out.append(_trim_point(params, delta_s, float(da), z))
     return out
+
+
+def yaw_rate_gain(params: ParafoilParams | None = None, brakes=None) -> tuple[np.ndarray, np.ndarray]:
+    """The steady-turn yaw rate per unit asymmetric deflection, ``r / delta_a``
+    (rad/s), at symmetric deflections ``brakes`` (default ``0, 0.1, ..., 0.9``):
+    ``(brakes, gains)`` (beyond the paper: the steering check's model). The turn is
+    linear in ``delta_a`` over its admissible range (eq. 3) to a few parts in a
+    thousand, so one small deflection (0.05) gives the gain."""
+    brakes = np.linspace(0.0, 0.9, 10) if brakes is None else np.asarray(brakes, dtype=float)
+    (r,) = state_index("r")
+    return brakes, np.array([trim(params, float(b), 0.05).state[r] / 0.05 for b in brakes])
 
 
 @dataclass(frozen=True)
