@@ -5,10 +5,12 @@ interrupted and resumed."""
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -319,15 +321,44 @@ def test_campaign_page_renders_in_headless_chromium(campaign, chromium, tmp_path
     assert dom.count('data-drawn="1"') == 4 and "main-svg" in dom
 
 
-SHIPPED = sorted((Path(__file__).resolve().parents[1] / "campaigns").glob("*.toml"))
+_REPO = Path(__file__).resolve().parents[1]
+SHIPPED = sorted(_REPO.glob("campaigns/*.toml")) + sorted(_REPO.glob("experiments/*/campaign.toml"))
+RECORD_MARK = "Flown with settings since removed:"
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def _shipped_name(path: Path) -> str:
+    """campaigns/NAME.toml and experiments/NAME/campaign.toml are both named NAME."""
+    return path.parent.name if path.parent.parent.name == "experiments" else path.stem
+
+
+def _removed_fields(path: Path) -> list[str]:
+    """The settings an experiment's README.md declares removed since it was flown
+    (the line ``Flown with settings since removed: `a.b`, `c.d`.``), or none."""
+    readme = path.parent / "README.md"
+    if path.name != "campaign.toml" or not readme.is_file():
+        return []
+    line = next((ln for ln in readme.read_text().splitlines() if ln.startswith(RECORD_MARK)), "")
+    return re.findall(r"`([a-z_]+\.[a-z_0-9]+)`", line)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.relative_to(_REPO).as_posix() for p in SHIPPED])
 def test_every_shipped_campaign_file_loads_and_says_how_to_run_it(path):
-    """The campaign files under campaigns/ validate, name themselves after their file,
-    fly distinct runs, and their header says the command that runs them."""
+    """The campaign files under campaigns/ and experiments/ validate, are named after their
+    file (campaigns/NAME.toml) or directory (experiments/NAME/campaign.toml), fly distinct
+    runs, and their header says the command that runs them. An experiment whose README
+    declares settings removed since it was flown is a record: its file must then fail to
+    load on one of those settings (so the declaration cannot go stale), and is checked
+    for its name and header only."""
+    text = path.read_text()
+    assert f"# Run: paraswarm campaign run {path.relative_to(_REPO).as_posix()} --out " in text
+    removed = _removed_fields(path)
+    if removed:
+        assert tomllib.loads(text)["name"] == _shipped_name(path)
+        with pytest.raises(CampaignError) as err:
+            load_campaign(path)
+        assert any(f.split(".")[1] in str(err.value) for f in removed), str(err.value)
+        return
     spec = load_campaign(path)
-    assert spec.name == path.stem
+    assert spec.name == _shipped_name(path)
     ids = [r.run_id for r in spec.runs()]
     assert len(ids) == len(set(ids)) == len(spec.scenarios) * len(spec.variants) * len(spec.seeds)
-    assert f"# Run: paraswarm campaign run campaigns/{path.name} --out " in path.read_text()
