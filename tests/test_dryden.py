@@ -1,4 +1,4 @@
-"""Dryden turbulence against the standard (shared/model/dryden.md, 'What a careful test checks')."""
+"""Dryden turbulence against the standard (docs/model.md, 'What the tests check')."""
 
 import numpy as np
 import pytest

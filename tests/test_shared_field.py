@@ -1,5 +1,5 @@
 """The shared turbulence field against the standard's spectra and isotropic turbulence's
-closed-form correlations (shared/model/dryden.md)."""
+closed-form correlations (docs/model.md)."""
 
 import numpy as np
 import pytest

@@ -22,7 +22,7 @@ def _skew(a):
 
 
 def reference_rhs(x, ds, da, wind, P: ParafoilParams):
-    """Independent NumPy transcription of shared/model/parafoil-6dof.md."""
+    """Independent NumPy transcription of docs/model.md."""
     phi, th, psi = x[3:6]
     v = x[6:9]
     w = x[9:12]

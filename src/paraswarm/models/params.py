@@ -1,7 +1,7 @@
 """Parameters of the heavy parafoil-payload system.
 
 The nominal values are those of the seed paper's reference [23] vehicle (Wei, Gao,
-Shao, Wang, Aerosp. Sci. Technol. 2024), tabulated in ``shared/model/parafoil-6dof.md``.
+Shao, Wang, Aerosp. Sci. Technol. 2024), tabulated in ``docs/model.md``.
 The seed paper perturbs every aerodynamic coefficient of each vehicle with a Gaussian
 draw whose three standard deviations are 5 % of the nominal value (Section IV.A);
 :meth:`ParafoilParams.dispersed` implements that.
@@ -49,7 +49,7 @@ class ParafoilParams:
         Apparent moments of inertia in canopy axes, kg m^2.
     C_D0 ... C_ndeltaa : float
         Aerodynamic coefficients (dimensionless, rates per rad); see
-        ``shared/model/parafoil-6dof.md`` for the force and moment build-up.
+        ``docs/model.md`` for the force and moment build-up.
     am_air : float
         Model option, 1 or 0: the velocity in the apparent-mass terms of eq. 2 is the
         air-relative one (1, default) or the inertial ``v_B`` as eq. 2 is printed (0).

@@ -123,7 +123,7 @@ def sixdof_terms(x, delta_s, delta_a, wind, p) -> dict:
 
     Implements eq. 1 (kinematics), eq. 2 (apparent-mass rigid-body dynamics, with the
     seed's extra term C = 0 for this vehicle) and the aerodynamic build-up of
-    ``shared/model/parafoil-6dof.md``.
+    ``docs/model.md``.
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 Scale lengths and intensities depend on altitude (low altitude below 1000 ft,
 medium/high altitude above 2000 ft from the probability-of-exceedance table, linear
-interpolation in between); see ``shared/model/dryden.md``.
+interpolation in between); see ``docs/model.md``.
 
 Realisation. Each component is the output of the standard shaping filter driven by
 continuous white noise of intensity ``pi`` (i.e. one-sided spectral density 1 per rad/s,
