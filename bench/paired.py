@@ -9,6 +9,10 @@ within d_s, the landing-error statistics (CEP50, CEP90, P99, max); then, against
 and a 95 % bootstrap interval), the discordant unsafe runs (only base unsafe / only
 the variant unsafe), and the differences of the landings' CEP50, P90 and P99 with a
 95 % interval from resampling seeds. ``--seeds A-B`` restricts to those seeds.
+
+The statistics are :mod:`paraswarm.campaign.stats`' (the Wilson interval, the
+percentiles, the bootstrap intervals), their resamples drawn from one generator seeded
+once (0), in the order the lines print.
 """
 
 from __future__ import annotations
@@ -20,36 +24,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from paraswarm.campaign.stats import (bootstrap_mean_interval, paired_percentile_difference, radial_percentiles,
+                                      wilson_interval)
 
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    c = (p + z * z / (2 * n)) / (1 + z * z / n)
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, c - h), min(1.0, c + h))
-
-
-def boot(d: np.ndarray, rng, n: int = 10000) -> tuple[float, float]:
-    if d.size == 0:
-        return (math.nan, math.nan)
-    m = rng.choice(d, (n, d.size)).mean(axis=1)
-    return (float(np.quantile(m, 0.025)), float(np.quantile(m, 0.975)))
-
-
-def boot_quantile_diff(base: dict, other: dict, seeds, q: float, rng, n: int = 2000) -> tuple[float, float, float]:
-    """The difference of the ``q`` quantile of the landing errors (variant minus base) and
-    its 95 % interval, resampling seeds (each seed's landings together, both variants on
-    the same resample)."""
-    seeds = np.asarray(list(seeds))
-    d = np.quantile(np.concatenate([other[s] for s in seeds]), q) - np.quantile(
-        np.concatenate([base[s] for s in seeds]), q)
-    out = np.empty(n)
-    for k in range(n):
-        pick = rng.choice(seeds, seeds.size)
-        out[k] = np.quantile(np.concatenate([other[s] for s in pick]), q) - np.quantile(
-            np.concatenate([base[s] for s in pick]), q)
-    return float(d), float(np.quantile(out, 0.025)), float(np.quantile(out, 0.975))
+#: Bootstrap resamples of a paired mean difference (the landings' percentile differences
+#: take paired_percentile_difference's default).
+MEAN_RESAMPLES = 10000
 
 
 def main() -> None:
@@ -70,9 +50,9 @@ def main() -> None:
     for (scn, var), g in runs.groupby(["scenario", "variant"]):
         ok = g[g.status == "ok"]
         k = int((ok.separation_violations > 0).sum())
-        lo, hi = wilson(k, len(ok))
+        lo, hi = wilson_interval(k, len(ok))
         e = lands[(lands.scenario == scn) & (lands.variant == var)].landing_error_m.to_numpy()
-        q = np.quantile(e, [0.5, 0.9, 0.99]) if e.size else [math.nan] * 3
+        q = radial_percentiles(e)
         plan = int((ok.plan_pairs_within_ds > 0).sum()) if "plan_pairs_within_ds" in ok else -1
         print(f"{scn:<22} {var:<14} {len(ok):>4} {k:>6} [{100 * lo:5.1f},{100 * hi:5.1f}]% {plan:>8} "
               f"{q[0]:>6.1f} {q[1]:>6.1f} {q[2]:>6.1f} {e.max() if e.size else math.nan:>6.1f} "
@@ -83,7 +63,7 @@ def main() -> None:
               f"healthy vehicles' worst landing; non-cooperative declared")
         for (scn, var), g in runs[runs.status == "ok"].groupby(["scenario", "variant"]):
             k = int((g.separation_violations_healthy > 0).sum())
-            lo, hi = wilson(k, len(g))
+            lo, hi = wilson_interval(k, len(g))
             nc = int((g.noncooperative.fillna("") != "").sum())
             print(f"{scn:<22} {var:<14} {k}/{len(g)} [{100 * lo:5.1f},{100 * hi:5.1f}]%, "
                   f"{g.min_separation_healthy_m.min():.1f} m, {g.healthy_max_landing_error_m.max():.1f} m; "
@@ -100,7 +80,8 @@ def main() -> None:
             dx = (other.loc[seeds, "max_landing_error_m"] - base.loc[seeds, "max_landing_error_m"]).to_numpy()
             ub, uo = base.loc[seeds, "separation_violations"] > 0, other.loc[seeds, "separation_violations"] > 0
             same = int((dm == 0).sum())
-            bm, bx = boot(dm, rng), boot(dx, rng)
+            bm = bootstrap_mean_interval(dm, resamples=MEAN_RESAMPLES, seed=rng)
+            bx = bootstrap_mean_interval(dx, resamples=MEAN_RESAMPLES, seed=rng)
             print(f"{scn:<22} {var:<14} {len(seeds):>3} seeds: mean error {dm.mean():+.2f} m [{bm[0]:+.2f}, "
                   f"{bm[1]:+.2f}], max error {dx.mean():+.2f} m [{bx[0]:+.2f}, {bx[1]:+.2f}]; unsafe only in base {int((ub & ~uo).sum())}, "
                   f"only in {var} {int((uo & ~ub).sum())}; identical mean error on {same}")
@@ -111,8 +92,8 @@ def main() -> None:
             both = [s for s in seeds if s in eb and s in eo]
             if both:
                 parts = []
-                for name, q in (("CEP50", 0.5), ("P90", 0.9), ("P99", 0.99)):
-                    d, a, b = boot_quantile_diff(eb, eo, both, q, rng)
+                for name, pct in (("CEP50", 50), ("P90", 90), ("P99", 99)):
+                    d, a, b = paired_percentile_difference(eb, eo, pct, seeds=both, seed=rng)
                     parts.append(f"{name} {d:+.2f} m [{a:+.2f}, {b:+.2f}]")
                 print(f"{'':<22} {'':<14} landings, seeds resampled: " + ", ".join(parts))
         steps = base.escalation_steps if "escalation_steps" in base else None

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 __all__ = ["RADII_M", "bootstrap_mean_interval", "campaign_stats", "group_stats", "paired_difference",
-           "radial_percentiles", "wilson_interval"]
+           "paired_percentile_difference", "radial_percentiles", "wilson_interval"]
 
 #: Radii of the ``within_*`` shares, m.
 RADII_M = (10, 25, 50, 100)
@@ -45,10 +45,16 @@ def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float
     return (0.0 if k == 0 else max(0.0, c - h)), (1.0 if k == n else min(1.0, c + h))
 
 
-def bootstrap_mean_interval(d, level: float = 0.95, resamples: int = 4000, seed: int = 0) -> tuple[float, float]:
+def bootstrap_mean_interval(d, level: float = 0.95, resamples: int = 4000,
+                            seed: int | np.random.Generator = 0) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean of ``d`` (resampling its elements with
     replacement, ``resamples`` times, a fixed seed: the same data give the same
-    interval). ``(nan, nan)`` for no data."""
+    interval). ``(nan, nan)`` for no data.
+
+    ``seed`` may also be a ``numpy.random.Generator``: the resamples are then drawn from
+    it, continuing its stream (several intervals from one generator, as a script that
+    seeds once draws them).
+    """
     d = np.asarray(d, dtype=float)
     d = d[np.isfinite(d)]
     if not d.size:
@@ -58,6 +64,67 @@ def bootstrap_mean_interval(d, level: float = 0.95, resamples: int = 4000, seed:
     a = (1.0 - level) / 2.0
     lo, hi = np.quantile(means, [a, 1.0 - a])
     return float(lo), float(hi)
+
+
+def paired_percentile_difference(a, b, p: float, seeds=None, level: float = 0.95, resamples: int = 2000,
+                                 seed: int | np.random.Generator = 0) -> tuple[float, float, float]:
+    """The difference ``b - a`` of the ``p``-th percentile of samples grouped by seed (the
+    landing errors of two variants, each seed's landings together), with its percentile
+    bootstrap interval from resampling seeds.
+
+    Each resample draws ``len(seeds)`` seeds with replacement and takes, for both
+    variants on the same drawn seeds, the percentile of the pooled samples (linear
+    interpolation, as :func:`radial_percentiles`); the interval is the ``level`` central
+    range of the ``resamples`` differences. Resampling whole seeds keeps together what a
+    seed's draw of turbulence and dispersion gives all its vehicles, and the pairing
+    keeps what the two variants share on a seed out of the interval.
+
+    Parameters
+    ----------
+    a, b : mapping
+        ``{seed: array of samples}`` of the base and of the variant (non-finite samples
+        are left out).
+    p : float
+        The percentile, 0-100 (50: CEP50 of landing errors).
+    seeds : sequence, optional
+        The seeds to pair, in this order (default: those in both ``a`` and ``b``,
+        ascending).
+    level : float
+        The interval's coverage.
+    resamples : int
+        Bootstrap resamples.
+    seed : int or numpy.random.Generator
+        The resampling's seed (the same data give the same interval), or a generator to
+        draw from, continuing its stream.
+
+    Returns
+    -------
+    tuple of float
+        ``(difference, low, high)``; NaN for no seed in common.
+    """
+    seeds = sorted(set(a) & set(b)) if seeds is None else list(seeds)
+    if not seeds:
+        return math.nan, math.nan, math.nan
+
+    def finite(v):
+        v = np.asarray(v, dtype=float).ravel()
+        return v[np.isfinite(v)]
+
+    xa, xb = [finite(a[s]) for s in seeds], [finite(b[s]) for s in seeds]
+
+    def diff(pick) -> float:
+        pa, pb = np.concatenate([xa[i] for i in pick]), np.concatenate([xb[i] for i in pick])
+        return float(np.percentile(pb, p) - np.percentile(pa, p)) if pa.size and pb.size else math.nan
+
+    rng = np.random.default_rng(seed)
+    n = len(seeds)
+    d = diff(range(n))
+    out = np.array([diff(rng.integers(0, n, n)) for _ in range(resamples)])
+    out = out[np.isfinite(out)]
+    if not out.size:
+        return d, math.nan, math.nan
+    lo, hi = np.quantile(out, [(1.0 - level) / 2.0, (1.0 + level) / 2.0])
+    return d, float(lo), float(hi)
 
 
 def group_stats(runs: list[dict], landings: list[dict]) -> dict:
