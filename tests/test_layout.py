@@ -7,6 +7,7 @@ import pytest
 from paraswarm.models import KinematicModel
 from paraswarm.planning.landing import (
     LANDING_PARAMETERS,
+    REACH_SMOOTHING_M,
     LandingOCP,
     LandingProblem,
     LandingSettings,
@@ -177,7 +178,7 @@ def test_constraint_blocks_are_the_named_conditions(ocp):
         rows = ocp.g_layout.slice("reach")
         left = (X[ocp.reach_nodes, 2] - 5.0) / km.v_d
         D = np.asarray(problem.target)[None, :] - X[ocp.reach_nodes, :2]  # no wind: no drift
-        eps = ocp.settings.reach_smoothing_m
+        eps = REACH_SMOOTHING_M
         expected[rows] = D / np.sqrt(np.sum(D ** 2, axis=1) + eps ** 2)[:, None]
         np.testing.assert_allclose(parts["reach"], np.sqrt(np.sum(D ** 2, axis=1) + eps ** 2) - km.v_h * left,
                                    rtol=1e-12)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from paraswarm.coordination.guidance import reach_margin
+from paraswarm.coordination.guidance import REACH_FINAL_M, reach_margin
 from paraswarm.models import KinematicModel
-from paraswarm.planning.landing import WIND_KNOTS, LandingOCP, LandingProblem, LandingSettings
+from paraswarm.planning.landing import REACH_SMOOTHING_M, WIND_KNOTS, LandingOCP, LandingProblem, LandingSettings
 from paraswarm.planning.pricing import price_points
 from paraswarm.settings import Settings
 from paraswarm.wind.dryden import intensities
@@ -70,7 +70,7 @@ def _disc_rows(sol, ocp, wind_at=None):
             drift = mean * left
         d = np.hypot(*(np.asarray(prob.target) - p[:2] - drift))
         h = prob.z_f + (prob.x0[2] - prob.z_f) * (1.0 - (t_i - tr.t0) / tr.duration)
-        out.append(np.hypot(d, ocp.settings.reach_smoothing_m) - m.v_h * left + _margin_at(prob, h))
+        out.append(np.hypot(d, REACH_SMOOTHING_M) - m.v_h * left + _margin_at(prob, h))
     return np.array(out)
 
 
@@ -174,7 +174,7 @@ def test_the_paper_prices_are_the_terminal_multipliers(plain_ocp):
 @pytest.mark.parametrize("k", [0.5, 1.0])
 def test_the_margin_is_the_integral_of_sigma_u(level, k):
     tree = Settings().replace(guidance={"reach_margin_sigma": k})
-    h_f = tree.phases.reach_final_m
+    h_f = REACH_FINAL_M
     heights = np.array([0.0, h_f - 1.0, h_f, 450.0, 900.0, 1500.0])
     got = reach_margin(heights, 9.5, level, tree)
     want = [k / 9.5 * quad(lambda z: float(intensities(z, level)[0]), h_f, h, limit=200)[0] if h > h_f else 0.0
@@ -198,105 +198,3 @@ def test_with_reach_rejects_bad_margins(problem, margin, msg):
 def test_a_reach_of_the_wrong_shape_is_rejected():
     with pytest.raises(ValueError, match=f"{WIND_KNOTS} margins"):
         LandingProblem(x0=START, model=MODEL, target=(0.0, 0.0), reach=(1.0, 2.0))
-
-
-@pytest.mark.parametrize("weight", [10.0, 100.0])
-def test_a_detour_spends_range_only_from_the_surplus(kept, weight):
-    """A neighbour glides 200 m ahead of us on our line at our speed and sink. Eq. 25
-    with eq. 11's reach weight (0.03 per metre) detours out of the reach disc (a node
-    55 m beyond it) and misses the landing altitude by 17 m; with
-    landing.avoidance_reach_weight at ``weight`` the detour keeps every node within the
-    margin, keeps d_s and lands on the point."""
-    from paraswarm.planning.replanning import AvoidanceSolver
-    from paraswarm.planning.trajectory import straight_trajectory
-
-    t = np.linspace(0.0, 100.0, 2001)
-    out = {}
-    for w in (0.0, weight):
-        solver = AvoidanceSolver(LandingSettings(reach_weight=0.03, avoidance_reach_weight=w))
-        assert solver.reach_weight == (0.03 if w == 0.0 else w)
-        ocp = solver.ocp(1)
-        ahead = straight_trajectory(0.0, (-400.0, 330.0, 1000.0), (15.0, 0.0, -10.0), 0.0, ocp.basis, elements=4)
-        sol, _, _ = solver.solve(kept, [ahead], 50.0, 0.0)
-        dist = np.linalg.norm(sol.trajectory.state(t)[:, :3] - ahead.state(t)[:, :3], axis=1)
-        out[w] = sol, dist
-    (old, d_old), (new, d_new) = out[0.0], out[weight]
-    assert old.success and old.reach_shortfall_m > 30.0 and np.max(np.abs(old.terminal_miss[:3])) > 10.0
-    assert new.success and new.reach_shortfall_m < 1e-3 and np.max(np.abs(new.terminal_miss[:3])) < 1e-3
-    assert new.separation_shortfall_m < 1e-3 and d_new.min() > 50.0 and d_old.min() > 50.0
-
-
-def test_without_reach_rows_eq25_has_none_whatever_its_weight():
-    from paraswarm.planning.replanning import AvoidanceSolver
-
-    solver = AvoidanceSolver(LandingSettings(avoidance_reach_weight=10.0))
-    assert solver.reach_weight == 0.0 and not len(solver.ocp(1).reach_nodes)
-
-
-def _dubins_to_point(D, psi, R):
-    """The shortest path (m) from the origin heading ``psi`` to the point ``D`` of a
-    vehicle turning on circles of radius at least ``R``, free final heading: a turn on
-    the left or the right circle to the tangent towards ``D``, then straight (the
-    shorter; a circle with ``D`` inside it is not used, inf if ``D`` is inside both)."""
-    best = np.inf
-    for side in (1.0, -1.0):
-        c = side * R * np.array([-np.sin(psi), np.cos(psi)])
-        dc = np.hypot(*(D - c))
-        if dc < R:
-            continue
-        start = np.arctan2(-c[1], -c[0])
-        tangent = np.arctan2(D[1] - c[1], D[0] - c[0]) - side * np.arccos(R / dc)
-        arc = (side * (tangent - start)) % (2 * np.pi)
-        best = min(best, R * arc + np.sqrt(dc ** 2 - R ** 2))
-    return best
-
-
-@pytest.fixture(scope="module")
-def turn_ocp():
-    return LandingOCP(LandingSettings(reach_weight=0.03, reach_turn=True))
-
-
-def test_the_turn_adds_the_bearing_term_to_the_rows(turn_ocp, reach_ocp, kept):
-    """With reach_turn the rows are the disc's plus R (A - sin A) at each node, A the
-    angle from the node's heading to the drifted point's bearing (its cosine over the
-    smoothed distance), R = v_h / psi_dot_max (recomputed from the plan's nodes)."""
-    tr, prob = kept.trajectory, kept.problem
-    times = tr.t0 + reach_ocp.node_times(tr.duration)
-    extra = []
-    for i in reach_ocp.reach_nodes:
-        x = tr.state(times[i])[0]
-        left = (x[2] - prob.z_f) / MODEL.v_d
-        D = np.asarray(prob.target) - x[:2] - np.array([MODEL.w_x, MODEL.w_y]) * left
-        eps = reach_ocp.settings.reach_smoothing_m
-        A = np.arccos((D[0] * np.cos(x[3]) + D[1] * np.sin(x[3])) / np.hypot(np.hypot(*D), eps))
-        extra.append(MODEL.v_h / MODEL.psi_dot_max * (A - np.sin(A)))
-    np.testing.assert_allclose(turn_ocp.reach_rows(kept.w, prob, kept.psi_target),
-                               _disc_rows(kept, reach_ocp) + np.array(extra), atol=1e-6)
-    assert max(extra) > 1.0  # the plan turns at some node: the term acts
-
-
-@pytest.mark.parametrize("distance_r", [1.0, 2.0, 5.0, 30.0])
-def test_the_turn_term_is_a_lower_bound_of_the_shortest_turning_path(distance_r):
-    """|D| + R (A - sin A) never exceeds the turn-then-straight path to the point
-    (closed form; the shortest Dubins path to a point outside both turning circles),
-    and approaches it as |D| / R grows (within 0.3 % at 30 R)."""
-    R = 75.0
-    gaps = []
-    for bearing in np.linspace(-np.pi, np.pi, 97):
-        D = distance_r * R * np.array([np.cos(bearing), np.sin(bearing)])
-        exact = _dubins_to_point(D, 0.0, R)
-        if not np.isfinite(exact):
-            continue
-        A = abs(bearing)
-        bound = np.hypot(*D) + R * (A - np.sin(A))
-        assert bound <= exact + 1e-9
-        gaps.append((exact - bound) / exact)
-    assert gaps
-    if distance_r >= 30.0:
-        assert max(gaps) < 3e-3
-
-
-def test_a_plan_with_the_turn_keeps_its_margin_and_lands(turn_ocp, problem):
-    sol = turn_ocp.solve_best_branch(problem)
-    assert sol.success and sol.reach_shortfall_m < 1e-3
-    np.testing.assert_allclose(sol.trajectory.state(sol.trajectory.t_final)[0, :2], [0.0, 0.0], atol=1.0)

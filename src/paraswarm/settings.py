@@ -166,16 +166,8 @@ class LandingSettings:
                                                "is a failure and other heading branches are tried (beyond the "
                                                "paper)", "m")
     terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
-    final_leg_m: float = setting(0.0, "plans end with a straight glide on the terminal heading over at least "
-                                      "their last this-many metres of descent (0: off; beyond the paper)", "m")
-    reach_weight: float = setting(0.0, "cost of a metre by which a node leaves the point's reach disc less the "
-                                       "margin, per node (0: no reach rows; beyond the paper)", "1/m")
-    reach_turn: bool = setting(False, "the reach rows count the turn onto the point's bearing (a lower bound of "
-                                      "the shortest turning path; beyond the paper)")
-    avoidance_reach_weight: float = setting(0.0, "eq. 25's cost of a metre by which a node leaves the reach disc "
-                                                 "less the margin (0: reach_weight; beyond the paper)", "1/m")
-    reach_smoothing_m: float = setting(1.0, "the reach rows' distance is sqrt(d^2 + this^2) (smooth at the point)",
-                                       "m")
+    reach_weight: float = setting(0.0, "cost per metre and node outside the point's reach disc less the margin (0: "
+                                       "none; 0.03 for strong-wind days, mean wind ~6 m/s; beyond the paper)", "1/m")
 
     @property
     def vertical_closure(self) -> tuple[float, float]:
@@ -188,8 +180,8 @@ class LandingSettings:
         _check(self.elements >= 2, n, "elements", "be at least 2", self.elements)
         _check(1 <= self.degree <= 9, n, "degree", "lie in 1..9", self.degree)
         _positive(self, "beta", "tol", "avoidance_tol", "avoidance_window_s", "avoidance_recovery_mps2",
-                  "max_cpu_time", "terminal_tolerance_m", "terminal_tolerance_deg", "reach_smoothing_m")
-        _nonneg(self, "reach_weight", "avoidance_reach_weight")
+                  "max_cpu_time", "terminal_tolerance_m", "terminal_tolerance_deg")
+        _nonneg(self, "reach_weight")
         _check(self.max_iter >= 1, n, "max_iter", "be at least 1", self.max_iter)
         _check(self.avoidance_max_iter >= 1, n, "avoidance_max_iter", "be at least 1", self.avoidance_max_iter)
         _check(self.avoidance_checks_per_element >= 1, n, "avoidance_checks_per_element", "be at least 1",
@@ -200,7 +192,7 @@ class LandingSettings:
                 "avoidance_mu_init")
         _choice(self, "avoidance_buffer_slack", ("row", "obstacle"))
         _choice(self, "avoidance_form", ("ball", "halfspace"))
-        _nonneg(self, "vertical_closure_mps", "vertical_closure_max_m", "final_leg_m")
+        _nonneg(self, "vertical_closure_mps", "vertical_closure_max_m")
 
 
 @_document
@@ -371,7 +363,7 @@ class GuidanceSettings:
                                                 "by this many sigma_u at the vehicle's height (phases.margin_*; "
                                                 "0: off)")
     reach_margin_sigma: float = setting(2.0, "with landing.reach_weight: plans keep in hand this many times the "
-                                             "integral of sigma_u from phases.reach_final_m over the sink rate")
+                                             "integral of sigma_u from 200 m up over the sink rate")
     close_altitude: bool = setting(True, "spread a re-plan's terminal altitude miss over the NMPC's reference, "
                                          "so its glide-path term brakes or releases for it")
     altitude_sync: bool = setting(True, "sample the NMPC's reference where its altitude equals the vehicle's "
@@ -403,8 +395,6 @@ class PhaseSchedule:
                                           "margin_zero_m", "m", unbounded=True)
     margin_zero_m: float = setting(400.0, "no headwind margin below this (the surplus is burnt above it)", "m",
                                    unbounded=True)
-    reach_final_m: float = setting(200.0, "the reach margin grows from 0 at this height (the final below it "
-                                          "keeps none)", "m", unbounded=True)
     correction_floor_m: float = setting(400.0, "eq. 26 is frozen below this (the last correction is kept)", "m", unbounded=True)
     replan_floor_m: float = setting(150.0, "an agent below this no longer re-solves for separation; it stays "
                                            "a frozen obstacle for the others", "m", unbounded=True)

@@ -45,7 +45,7 @@ from ..wind.dryden import intensities
 __all__ = ["CorrectionStep", "GuidancePolicy", "ModelCorrection", "brake_offsets", "correction_window",
            "fixed_filter", "glide_table", "held_brakes", "next_guidance_time", "planning_model", "planning_wind",
            "reference_states", "reference_time", "reserve_taper", "margin_taper", "headwind_margin", "reach_margin",
-           "terminal_phase"]
+           "REACH_FINAL_M", "terminal_phase"]
 
 
 # ---------------------------------------------------------------------------- phases
@@ -80,6 +80,11 @@ def next_guidance_time(t: float, terminal: bool, period_s: float, settings: Guid
 
 
 # ---------------------------------------------------------------------------- planning model
+#: The reach margin grows from 0 at this height above the landing area, m
+#: (:func:`reach_margin`): the final below it keeps none.
+REACH_FINAL_M = 200.0
+
+
 def reserve_taper(height_m: float, phases: PhaseSchedule) -> float:
     """The fraction of the range reserve in force at ``height_m`` (m above the landing
     area): 1 above ``reserve_full_m``, 0 below ``terminal_m``, linear in between."""
@@ -124,7 +129,7 @@ def reach_margin(heights_m, sink_mps: float, turbulence: str, settings: Settings
     <paraswarm.planning.landing.LandingProblem.reach>`).
 
     ``M(h) = k / v_d * integral_{h_f}^{h} sigma_u(h') dh'`` with ``k``
-    ``guidance.reach_margin_sigma``, ``h_f`` ``phases.reach_final_m`` (0 below it),
+    ``guidance.reach_margin_sigma``, ``h_f`` :data:`REACH_FINAL_M` (0 below it),
     ``sigma_u`` Dryden's at level ``turbulence`` and ``v_d`` ``sink_mps``: ``k`` times the
     along-wind distance a steady gust of one ``sigma_u`` at each height would cost over
     the descent from ``h`` to ``h_f``. Zeros without turbulence or with ``k = 0``.
@@ -133,7 +138,7 @@ def reach_margin(heights_m, sink_mps: float, turbulence: str, settings: Settings
     k = settings.guidance.reach_margin_sigma
     if not k > 0 or str(turbulence) == "none":
         return np.zeros_like(h)
-    h_f = settings.phases.reach_final_m
+    h_f = REACH_FINAL_M
     grid = np.linspace(h_f, max(float(h.max()), h_f) + 1.0, 256)
     sigma = np.asarray(intensities(grid, turbulence)[0], dtype=float)
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(grid))])

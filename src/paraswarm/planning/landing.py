@@ -56,11 +56,14 @@ WIND_KNOTS = 16
 #: (m), the terminal heading ``psi_f`` (rad, the branch targeted) and, beyond the paper,
 #: the wind's deviation from ``kin``'s ``(w_x, w_y)`` at :data:`WIND_KNOTS` heights
 #: (:attr:`LandingProblem.wind`; zero: the paper's constant wind) and the reach margin
-#: at the same heights (:attr:`LandingProblem.reach`, m; used by the reach rows only) and
-#: the heading-rate limit ``psi_dot_max`` (rad/s; used by the reach rows' turn only).
+#: at the same heights (:attr:`LandingProblem.reach`, m; used by the reach rows only).
 LANDING_PARAMETERS = VectorLayout([("theta", (2,)), ("x0", (4,)), ("kin", (len(KIN_PARAM_NAMES),)),
                                    ("z_f", ()), ("psi_f", ()), ("wind", (WIND_KNOTS, 2)),
-                                   ("reach", (WIND_KNOTS,)), ("psi_dot_max", ())])
+                                   ("reach", (WIND_KNOTS,))])
+
+#: The reach rows' distance is ``sqrt(d^2 + eps^2)`` with this ``eps`` (m): smooth where
+#: the drifted node is at the point (:meth:`LandingOCP._reach_expr`).
+REACH_SMOOTHING_M = 1.0
 
 
 def knot_fractions() -> np.ndarray:
@@ -155,8 +158,7 @@ class LandingProblem:
     def parameter_blocks(self, psi_target: float) -> dict:
         """The blocks of :data:`LANDING_PARAMETERS` for the terminal heading ``psi_target``."""
         return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target,
-                "wind": self.wind if self.wind else 0.0, "reach": self.reach if self.reach else 0.0,
-                "psi_dot_max": self.model.psi_dot_max}
+                "wind": self.wind if self.wind else 0.0, "reach": self.reach if self.reach else 0.0}
 
     def parameters(self, psi_target: float) -> np.ndarray:
         """The parameters ``P`` of eq. 11 (:data:`LANDING_PARAMETERS`) for the terminal
@@ -418,18 +420,8 @@ class LandingOCP:
         ``wbar_i`` the mean wind of the descent below the node (the nodes' winds at their
         heights, :attr:`knot_weights`, by the trapezoid rule), ``M_i`` the problem's
         reach margin at the node's height (:attr:`LandingProblem.reach`), ``eps``
-        ``LandingSettings.reach_smoothing_m``. The time left comes from the height, not
-        from the plan's ``T``: a plan cannot buy reach by ending below ``z_f``.
-
-        With ``LandingSettings.reach_turn`` the rows also count the turn onto the
-        bearing of ``D_i = theta - p_i - tau_i wbar_i`` from the node's heading
-        ``psi_i``: the shortest path of a vehicle turning at most ``psi_dot_max`` (a
-        Dubins path to a point, over the air) is at least ``|D_i| + R (A_i - sin A_i)``,
-        ``R = (v_h + lambda_h) / psi_dot_max``, ``A_i`` the angle between ``psi_i`` and
-        ``D_i`` (exact as ``|D_i| / R`` grows), which is added to ``c_i``; ``A_i =
-        arccos(e(psi_i) . D_i / sqrt(|D_i|^2 + eps^2))``, defined also where ``D_i`` is
-        zero; heading straight away from the point (``A_i = pi``) the term has a ridge
-        smoothed only over about ``eps / |D_i|`` rad."""
+        :data:`REACH_SMOOTHING_M`. The time left comes from the height, not from the
+        plan's ``T``: a plan cannot buy reach by ending below ``z_f``."""
         L = LANDING_PARAMETERS
         kin = PL[L.slice("kin")]
         names = KIN_PARAM_NAMES
@@ -441,12 +433,7 @@ class LandingOCP:
         left = (X[2, nodes] - PL[L.index("z_f")]) / v_d  # 1 x rows
         wbar = ca.mtimes(node_w, ca.DM(self._tail_weights.T / (1.0 - self.node_fractions[self.reach_nodes])))
         D = ca.repmat(PL[L.slice("theta")], 1, len(nodes)) - X[0:2, nodes] - wbar * ca.repmat(left, 2, 1)
-        eps = self.settings.reach_smoothing_m
-        dist = ca.sqrt(ca.sum1(D ** 2) + eps ** 2).T
-        if self.settings.reach_turn:
-            psi = X[3, nodes]
-            A = ca.acos((D[0, :] * ca.cos(psi) + D[1, :] * ca.sin(psi)).T / dist)  # defined at the point too
-            dist = dist + v_h / PL[L.index("psi_dot_max")] * (A - ca.sin(A))
+        dist = ca.sqrt(ca.sum1(D ** 2) + REACH_SMOOTHING_M ** 2).T
         margin = ca.mtimes(ca.DM(self.knot_weights[self.reach_nodes]), PL[L.slice("reach")])
         return dist - v_h * left.T + margin
 
@@ -629,44 +616,13 @@ class LandingOCP:
                 best = sol
         return best
 
-    def final_leg(self, problem: LandingProblem) -> np.ndarray:
-        """The elements of ``problem``'s plan flown straight: the final leg (beyond the
-        paper; ``landing.final_leg_m``).
-
-        The kinematic model sinks at one rate (eq. 10), so the height of every element is
-        known from the problem alone (the nominal descent to ``z_f``): every element that
-        ends less than ``final_leg_m`` above ``z_f`` gets zero heading rate, so that the
-        plan ends with a straight glide on the terminal heading (into the wind), at
-        least ``final_leg_m`` of descent long, that the brake and the turn can correct
-        on. The leg is fixed in height, so every re-plan that starts above it keeps it;
-        only where the leg leaves less height above it than a quarter turn takes at the
-        model's turn rate and sink (the turn onto the leg) is there none, and the
-        re-plans from there steer freely to the point.
-        """
-        leg = self.settings.final_leg_m
-        height = problem.x0[2] - problem.z_f
-        m = problem.model
-        turn_m = (m.v_d + m.lambda_d) * (0.5 * math.pi) / max(m.psi_dot_max, 1e-9)
-        if not leg > 0 or height < leg + turn_m:
-            return np.zeros(0, dtype=int)
-        K = self.settings.elements
-        ends = height * (1.0 - (np.arange(K) + 1.0) / K)
-        return np.flatnonzero(ends < leg - 1e-9)
-
-    def _heading_rate_bound(self, problem: LandingProblem) -> np.ndarray:
-        """The bound on each element's heading rate: ``psi_dot_max``, 0 on the final leg."""
-        umax = np.full(self.settings.elements, problem.model.psi_dot_max)
-        umax[self.final_leg(problem)] = 0.0
-        return umax
-
     def bounds(self, problem: LandingProblem, soft_m: float = 0.0):
         """Variable bounds ``(lbw, ubw)`` for a problem: the final time within a factor 4
-        of the sink time, the heading rate within ``psi_dot_max`` (zero on the final leg,
-        :meth:`final_leg`), nonnegative slacks;
+        of the sink time, the heading rate within ``psi_dot_max``, nonnegative slacks;
         with elastic separation rows, a planning buffer of ``soft_m`` metres
         (:meth:`MovingObstacles.slack_bounds <.obstacles.MovingObstacles.slack_bounds>`)."""
         T0 = problem.nominal_duration
-        umax = self._heading_rate_bound(problem)
+        umax = problem.model.psi_dot_max
         lower = {"T": 0.25 * T0, "U": -umax, "p": 0.0, "n": 0.0}
         if len(self.reach_nodes):
             lower.update(reach_excess=0.0, reach_slack=0.0)
@@ -693,22 +649,12 @@ class LandingOCP:
         return {"reach_excess": np.maximum(c, 0.0), "reach_slack": np.maximum(-c, 0.0)}
 
     def initial_guess(self, problem: LandingProblem, psi_target: float) -> np.ndarray:
-        """A dynamically consistent guess: constant turn toward the target heading (over
-        the elements before the final leg, straight on it)."""
+        """A dynamically consistent guess: constant turn toward the target heading."""
         T = problem.nominal_duration
         umax = problem.model.psi_dot_max
-        K = self.settings.elements
-        leg = self.final_leg(problem)
-        t_turn = T * (K - leg.size) / K if leg.size else T
-        u = float(np.clip((psi_target - problem.x0[3]) / t_turn, -umax, umax))
-        times = self.node_times(T)
-        X = np.array([problem.model.propagate(problem.x0, u, t) for t in times])
-        if leg.size:
-            end = problem.model.propagate(problem.x0, u, t_turn)
-            X[times > t_turn] = [problem.model.propagate(end, 0.0, t - t_turn) for t in times[times > t_turn]]
-        U = np.full(K, u)
-        U[leg] = 0.0
-        return self._guess(problem, psi_target, T, X, U)
+        u = float(np.clip((psi_target - problem.x0[3]) / T, -umax, umax))
+        X = np.array([problem.model.propagate(problem.x0, u, t) for t in self.node_times(T)])
+        return self._guess(problem, psi_target, T, X, np.full(self.settings.elements, u))
 
     def shifted_guess(self, previous: LandingSolution, problem: LandingProblem, psi_target: float) -> np.ndarray:
         """The rest of a previous plan as the primal start of a re-plan from ``problem``
@@ -725,7 +671,7 @@ class LandingOCP:
         offset = np.asarray(problem.x0) - X[0]
         X = X + offset[None, :] * (1.0 - times / T)[:, None]
         K = self.settings.elements
-        umax = self._heading_rate_bound(problem)
+        umax = problem.model.psi_dot_max
         U = np.clip(tr.control(problem.t0 + T * (np.arange(K) + 0.5) / K), -umax, umax)
         return self._guess(problem, psi_target, T, X, U)
 

@@ -106,9 +106,7 @@ def price_points(ocp: LandingOCP, reference: LandingSolution, points, method: st
     dw = None
     if method == "kkt":
         try:
-            lbw, ubw = ocp.bounds(prob)
-            dw, dlam_g = ocp.kkt_sensitivity.solve(reference.w, P, reference.lam_g, reference.lam_w,
-                                                   fixed=lbw == ubw)
+            dw, dlam_g = ocp.kkt_sensitivity.solve(reference.w, P, reference.lam_g, reference.lam_w)
         except SensitivityError:
             dw = None
     if dw is None:

@@ -123,15 +123,6 @@ class AvoidanceSolver:
         self._plain: LandingOCP | None = None
         self.setup_time_s = 0.0
 
-    @property
-    def reach_weight(self) -> float:
-        """Eq. 25's reach-row weight (beyond the paper): ``landing.avoidance_reach_weight``,
-        or ``landing.reach_weight`` where that is 0; no reach rows without the latter.
-        Above the eq. 11 weight, a detour spends range only from the margin's surplus
-        before it gives up separation."""
-        s = self.landing
-        return s.avoidance_reach_weight if s.reach_weight > 0 and s.avoidance_reach_weight > 0 else s.reach_weight
-
     def ocp(self, n_obstacles: int, form: str | None = None) -> LandingOCP:
         """The eq. 25 problem for ``n_obstacles`` frozen trajectories (constraint ``form``:
         the settings' by default)."""
@@ -140,8 +131,7 @@ class AvoidanceSolver:
         key = (size, form)
         if key not in self._ocps:
             t0 = time.perf_counter()
-            settings = dataclasses.replace(self.landing, avoidance_form=form,
-                                           reach_weight=self.reach_weight)
+            settings = dataclasses.replace(self.landing, avoidance_form=form)
             ocp = LandingOCP(settings, n_obstacles=size)
             # Build now (set-up, not solve time) the IPOPT instance solve() starts with:
             # the half-space form from the previous solution (primal and dual), the

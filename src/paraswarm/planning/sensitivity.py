@@ -123,11 +123,8 @@ class KKTSensitivity:
         scale = max(1.0, float(np.max(np.abs(lam_w), initial=0.0)))
         return np.abs(lam_w) > 1e-9 * scale
 
-    def solve(self, w, p, lam_g, lam_w, fixed=None):
+    def solve(self, w, p, lam_g, lam_w):
         """``(dw/dtheta, dlambda_g/dtheta)`` at a converged solution (eq. 16-17).
-
-        ``fixed`` (optional boolean mask) marks variables whose bounds coincide: held
-        whatever their multiplier (it may vanish where the bound would hold anyway).
 
         Raises
         ------
@@ -135,10 +132,7 @@ class KKTSensitivity:
             When the banded factorisation meets a singular pivot or the border's Schur
             complement is singular.
         """
-        held = self.active_bounds(lam_w)
-        if fixed is not None:
-            held = held | np.asarray(fixed, dtype=bool)
-        free = (~held).astype(float)
+        free = (~self.active_bounds(lam_w)).astype(float)
         nz = np.asarray(self._entries(w, p, lam_g, free)).ravel()
         ab = np.zeros(self._ab_shape)
         ab[self._ab_idx] = nz[self._band_sel]
