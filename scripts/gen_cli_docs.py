@@ -1,11 +1,17 @@
-"""Write docs/cli.md from the click command definitions of ``paraswarm``.
+"""Write docs/cli.md from the click command definitions of ``paraswarm``, and the field
+tables of docs/scenario.md from the scenario schema's declared fields.
 
-Run: python scripts/gen_cli_docs.py          (rewrites docs/cli.md)
-     python scripts/gen_cli_docs.py --check  (exit 1 if docs/cli.md differs from the commands)
+Run: python scripts/gen_cli_docs.py          (rewrites both)
+     python scripts/gen_cli_docs.py --check  (exit 1 if either differs from the code)
+
+docs/scenario.md is written by hand but for its tables: each stands between
+``<!-- fields: TABLE ... -->`` and ``<!-- /fields -->`` (TABLE a key of
+:data:`paraswarm.scenario.schema.TABLES`, or ``top`` for the top-level fields).
 """
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -14,6 +20,8 @@ import click
 from paraswarm.cli import main
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
+SCENARIO_DOC = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+_BLOCK = re.compile(r"(<!-- fields: (\S+)[^\n]*-->\n)(.*?)(<!-- /fields -->)", re.S)
 
 
 def _commands(group: click.Group, prefix: str):
@@ -77,16 +85,40 @@ def render() -> str:
     return "\n".join(out)
 
 
+def scenario_tables() -> dict[str, str]:
+    """``{marker: Markdown table}`` of every scenario table's declared fields."""
+    from paraswarm.scenario.declared import markdown_table
+    from paraswarm.scenario.schema import TABLES
+
+    out = {"top": markdown_table(TABLES[""], ("name", "seed"))}
+    out.update({key: markdown_table(cls) for key, cls in TABLES.items() if key})
+    return out
+
+
+def render_scenario(text: str) -> str:
+    """``text`` (docs/scenario.md) with every generated block replaced by its table.
+
+    Raises
+    ------
+    KeyError
+        A block names no table of the schema.
+    """
+    tables = scenario_tables()
+    return _BLOCK.sub(lambda m: f"{m.group(1)}{tables[m.group(2)]}\n{m.group(4)}", text)
+
+
 def main_() -> int:
-    text = render()
+    outputs = {DOC: render()}
+    current_scenario = SCENARIO_DOC.read_text(encoding="utf-8")
+    outputs[SCENARIO_DOC] = render_scenario(current_scenario)
     if "--check" in sys.argv[1:]:
-        current = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
-        if current != text:
-            print(f"{DOC} is stale: run python scripts/gen_cli_docs.py", file=sys.stderr)
-            return 1
-        return 0
-    DOC.write_text(text, encoding="utf-8")
-    print(f"wrote {DOC}")
+        stale = [p for p, text in outputs.items() if (p.read_text(encoding="utf-8") if p.exists() else "") != text]
+        for p in stale:
+            print(f"{p} is stale: run python scripts/gen_cli_docs.py", file=sys.stderr)
+        return 1 if stale else 0
+    for p, text in outputs.items():
+        p.write_text(text, encoding="utf-8")
+        print(f"wrote {p}")
     return 0
 
 

@@ -37,6 +37,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from .fields import declare, document, field_doc
+
 __all__ = [
     "ORDERS", "INITIAL_METHODS", "PROXIMITY_RULES", "CORRECTION_FILTERS", "WIND_ESTIMATES", "SECTIONS",
     "SettingsError", "setting", "field_doc",
@@ -61,37 +63,22 @@ class SettingsError(ValueError):
 
 
 def setting(default: Any = dataclasses.MISSING, doc: str = "", unit: str = "", *, choices: tuple = (),
-            factory: Any = dataclasses.MISSING, derived: str = "", unbounded: bool = False) -> Any:
-    """A settings field with its one-line ``doc``, ``unit`` and allowed ``choices``.
+            factory: Any = dataclasses.MISSING, derived: str = "", unbounded: bool = False, **bounds) -> Any:
+    """A settings field with its one-line ``doc``, ``unit`` and allowed ``choices``
+    (:func:`paraswarm.fields.declare`; ``unit`` ``""``: unitless).
 
     ``derived``: the field is not part of the settings tree (not printed, not settable
     from files or ``--set``); the string names where its run-time value comes from.
     ``unbounded``: a number field that may be infinite (``inf``; JSON's ``null``, as a
-    summary writes it); other number fields must be finite.
+    summary writes it); other number fields must be finite. ``bounds`` (``ge``, ``gt``,
+    ``le``, ``lt``): the range ``__post_init__`` enforces, declared where the command
+    line's short options read it.
     """
-    meta = {"doc": doc, "unit": unit, "choices": tuple(choices), "derived": derived, "unbounded": unbounded}
-    if factory is not dataclasses.MISSING:
-        return field(default_factory=factory, metadata=meta)
-    return field(default=default, metadata=meta)
+    return declare(default, doc, unit, choices=choices, factory=factory, derived=derived, unbounded=unbounded,
+                   **bounds)
 
 
-def field_doc(cls: type, name: str) -> str:
-    """The one-line doc of field ``name`` of settings class ``cls``, with its unit."""
-    f = {f.name: f for f in dataclasses.fields(cls)}[name]
-    unit = f.metadata.get("unit", "")
-    return f.metadata.get("doc", "") + (f" [{unit}]" if unit else "")
-
-
-def _document(cls):
-    """Append a numpydoc ``Attributes`` section built from the fields' metadata."""
-    lines = ["", "    Attributes", "    ----------"]
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        tp = getattr(hints[f.name], "__name__", None) or str(hints[f.name]).replace("typing.", "")
-        lines.append(f"    {f.name} : {tp}")
-        lines.append(f"        {field_doc(cls, f.name)}")
-    cls.__doc__ = (cls.__doc__ or "").rstrip() + "\n" + "\n".join(lines) + "\n"
-    return cls
+_document = document
 
 
 def _check(cond: bool, cls: str, name: str, what: str, value: Any) -> None:

@@ -5,58 +5,38 @@ A scenario file is TOML; :func:`parse_scenario` turns its table into a
 field and what is expected. Inside the package only the typed, validated values are
 used (plain floats and tuples, SI units, angles in the ``_deg`` fields converted once).
 
-Fields (units in brackets; defaults are the seed paper's setup):
+Every field of a file is declared once, on the frozen dataclass of its table
+(:func:`paraswarm.fields.declare`: type, unit, default, bounds or choices, one-line
+doc); the generic checks of :class:`~.declared.TableReader` and the field list below,
+the numpydoc ``Attributes`` of each class and the tables of docs/scenario.md are read
+from the declarations. :func:`parse_scenario` adds the checks across fields: the wind
+profile's own fields, the update rates, no two release positions closer than d_s (3-D
+distance: the scenario would start in conflict; the message names the closest pair),
+enough landing points inside the area, ``navigation.latency_s`` a multiple of
+``settings.sim.wind_dt``. ``[settings.SECTION]`` tables are the settings tree's
+(:mod:`paraswarm.settings`) and ``[[fault]]`` tables are :mod:`.faults`'.
 
-``name``, ``seed``
-``[wind]`` ``speed`` [m/s, along +x], ``turbulence`` (none | light | moderate | severe),
-``turbulence_field`` (per-vehicle, the seed's: every vehicle its own realisation | shared:
-one frozen field every vehicle flies through, beyond the paper)
-``profile`` (constant | power | table; beyond the paper: the forecast's wind by height,
-:mod:`paraswarm.wind.profile`), ``direction_deg`` [deg, the direction the wind blows
-toward, from +x], ``shear_exponent`` and ``reference_height_m`` [m] (power: ``speed`` is the
-wind at the reference height), ``table`` (rows [height m, speed m/s, direction deg])
-``[wind.forecast_error]`` ``speed_std`` [m/s], ``direction_std_deg`` [deg], ``layer_m`` [m]:
-the truth's mean wind departs from the known one by errors that vary with height, drawn
-per drop from the seed (beyond the paper; :mod:`paraswarm.wind.forecast`)
-``[landing]`` ``center`` [[x, y] m], ``area_radius`` (d_f) [m], ``safety_distance``
-(d_s) [m], ``altitude`` (z_f) [m], ``heading_deg`` (psi_f, default into the forecast's wind at
-the ground: 180 for the paper's wind along +x),
-``points``: a list of [x, y] [m, ground frame] or ``{ circle_radius = R, start_deg = 0,
-count = N }`` for ``count`` (default: one per parafoil) evenly spaced points on a circle
-about the centre
-``[vehicle]`` ``aero_dispersion`` (3-sigma fraction of every aerodynamic coefficient),
-``trim_brake`` (operating symmetric deflection of the planning model), ``turn_fraction``
-(share of the largest steady turn rate the planner may use)
-``[rates]`` ``guidance_hz``, ``control_hz``
-``[settings.SECTION]`` values of the settings tree (:mod:`paraswarm.settings`) for this
-scenario, e.g. ``[settings.sim]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
-``[[parafoil]]`` ``position`` [[x, y, h] m], ``attitude_deg`` ([phi, theta, psi]),
-``velocity_body`` ([u, v, w] m/s), ``rates_deg`` ([p, q, r] deg/s), optional ``label``;
-no two release positions closer than d_s (3-D distance), or the scenario would start
-in conflict (the message names the closest pair)
-``[navigation]`` what the agents measure (beyond the paper; default exact):
-``position_std_m`` [m], ``velocity_std_mps`` [m/s], ``attitude_std_deg`` [deg] (white
-Gaussian per measurement and axis, seeded), ``latency_s`` [s, a multiple of
-``settings.sim.wind_dt``]
-``[[fault]]`` injected faults (beyond the paper; :mod:`.faults`): ``kind``, ``parafoil``
-(1-based), ``t_start_s`` [s], ``duration_s`` [s, default inf] and the kind's parameters
+Fields (units in brackets; defaults are the seed paper's setup; fields marked beyond
+the paper are this implementation's):
+
 """
 
 from __future__ import annotations
 
-import difflib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..fields import declare, document
 from ..models.params import ParafoilParams
 from ..settings import Settings, SettingsError, SimSettings
 from ..wind.dryden import Intensity
 from ..wind.field import TURBULENCE_FIELDS
 from ..wind.forecast import ForecastError
 from ..wind.profile import PROFILES, WindProfile
+from .declared import ScenarioError, TableReader, field_list, file_fields
 from .faults import FaultError, FaultSpec, parse_faults
 
 __all__ = [
@@ -64,9 +44,12 @@ __all__ = [
     "Scenario",
     "WindSpec",
     "LandingSpec",
+    "PointsCircle",
     "VehicleSpec",
     "RatesSpec",
     "ParafoilSpec",
+    "NavigationSpec",
+    "TABLES",
     "parse_scenario",
     "release_conflicts",
     "MAX_BODY_SPEED",
@@ -78,24 +61,35 @@ MIN_BODY_SPEED = 5.0
 MAX_BODY_SPEED = 40.0
 
 
-class ScenarioError(ValueError):
-    """A scenario that cannot be used; the message is one line naming file and field."""
-
-
+@document
 @dataclass(frozen=True)
 class WindSpec:
-    """The forecast's mean wind (by default constant along +x, m/s), the turbulence
-    level and field, and the forecast's error."""
+    """The forecast's mean wind (by default constant along +x), the turbulence level and
+    field, and the forecast's error (``[wind]``)."""
 
-    speed: float = 3.0
-    turbulence: str = "light"
-    turbulence_field: str = "per-vehicle"
-    forecast_error: ForecastError = ForecastError()
-    profile: str = "constant"
-    direction_deg: float = 0.0
-    shear_exponent: float = 0.14
-    reference_height_m: float = 10.0
-    table: tuple = ()
+    speed: float = declare(3.0, "the forecast's wind, along +x unless direction_deg turns it (profile = power: "
+                                "at reference_height_m)", "m/s", ge=0.0)
+    turbulence: str = declare("light", "Dryden turbulence level (MIL-F-8785C)", "",
+                              choices=tuple(i.value for i in Intensity), ignore_case=True)
+    turbulence_field: str = declare("per-vehicle", "per-vehicle: every vehicle its own Dryden realisation (the "
+                                                   "paper's); shared: one frozen field carried by the mean wind, "
+                                                   "flown through by every vehicle (beyond the paper)", "",
+                                    choices=TURBULENCE_FIELDS)
+    forecast_error: ForecastError = declare(doc="the truth's mean wind departs from the forecast by errors that "
+                                                "vary with height, drawn per drop from the seed "
+                                                "([wind.forecast_error]; beyond the paper)", unit="",
+                                            factory=ForecastError)
+    profile: str = declare("constant", "the forecast by height: constant, power (speed (h / reference_height_m) "
+                                       "** shear_exponent) or table (beyond the paper)", "", choices=PROFILES)
+    direction_deg: float = declare(0.0, "the direction the wind blows toward, counter-clockwise from +x "
+                                        "(constant, power)", "deg")
+    shear_exponent: float = declare(0.14, "the power law's exponent (profile = power only)", "", ge=0.0)
+    reference_height_m: float = declare(10.0, "the power law's reference height (profile = power only)", "m",
+                                        gt=0.0)
+    table: tuple = declare((), "profile = table: rows [height m, speed m/s, direction deg], heights increasing, "
+                               "linear between rows and held beyond; gives the speeds and directions (speed and "
+                               "direction_deg are not set with it)", "m, m/s, deg", custom=True,
+                   shape="list of [h, speed, direction]")
 
     @property
     def forecast(self) -> WindProfile:
@@ -105,35 +99,37 @@ class WindSpec:
                            table=self.table)
 
 
+@document
+@dataclass(frozen=True)
+class PointsCircle:
+    """``landing.points`` as a circle table: ``count`` points evenly spaced on a circle
+    about the area centre (``{ circle_radius = R, start_deg = 0, count = N }``)."""
+
+    circle_radius: float = declare(doc="radius of the circle, at most landing.area_radius", unit="m", gt=0.0)
+    start_deg: float = declare(0.0, "angle of the first point from +x toward +y", "deg")
+    count: int = declare(None, "number of points", "", gt=0, default_doc="one per parafoil")
+
+
+@document
 @dataclass(frozen=True)
 class LandingSpec:
-    """The landing area, its points and the safety requirement.
+    """The landing area, its points and the safety requirement (``[landing]``)."""
 
-    Attributes
-    ----------
-    center : tuple of float
-        Area centre (x_f, y_f), m.
-    area_radius : float
-        d_f, m.
-    safety_distance : float
-        d_s, m.
-    altitude : float
-        Landing altitude z_f, m.
-    heading_deg : float
-        Terminal heading psi_f, deg (180 = into the wind).
-    points : tuple of (float, float)
-        Landing points theta^k in ground coordinates, m.
-    points_spec : Any
-        The points field as written (list or circle table), for writing back.
-    """
-
-    center: tuple[float, float] = (0.0, 0.0)
-    area_radius: float = 300.0
-    safety_distance: float = 50.0
-    altitude: float = 0.0
-    heading_deg: float = 180.0
-    points: tuple[tuple[float, float], ...] = ()
-    points_spec: Any = None
+    center: tuple[float, float] = declare((0.0, 0.0), "area centre (x_f, y_f); the pricing's reference solve aims "
+                                                      "here", "m", axes=("x", "y"))
+    area_radius: float = declare(300.0, "d_f; every landing point lies within it", "m", gt=0.0)
+    safety_distance: float = declare(50.0, "d_s: the distance every pair must keep (replanning, detection, the "
+                                           "NMPC's separation sphere)", "m", gt=0.0)
+    altitude: float = declare(0.0, "landing altitude z_f; every height in phases.* is measured from it", "m")
+    heading_deg: float = declare(180.0, "terminal heading psi_f; by default into the forecast's wind at the ground "
+                                        "(180 for the paper's wind along +x)", "deg",
+                                 default_doc="into the wind")
+    points: tuple[tuple[float, float], ...] = declare((), "landing points theta^k in ground coordinates", "m",
+                                                      derived="landing.points")
+    points_spec: Any = declare(None, "the landing points: a list [[x, y], ...] (ground frame) inside the area, or a "
+                                     "circle table; at least one per parafoil", "m", key="points", custom=True,
+                               shape="list of [x, y], or a circle table",
+                               absent={"circle_radius": 100.0}, default_doc="`{ circle_radius = 100.0 }`")
 
     @property
     def heading(self) -> float:
@@ -145,32 +141,47 @@ class LandingSpec:
         return np.array(self.points, dtype=float).reshape(-1, 2)
 
 
+@document
 @dataclass(frozen=True)
 class VehicleSpec:
-    """Vehicle-level settings: dispersion of the aerodynamics and the planning trim."""
+    """Vehicle-level settings: dispersion of the aerodynamics and the planning trim (``[vehicle]``)."""
 
-    aero_dispersion: float = 0.05
-    trim_brake: float = 0.25
-    turn_fraction: float = 0.8
+    aero_dispersion: float = declare(0.05, "three standard deviations of each vehicle's Gaussian perturbation of "
+                                           "every aerodynamic coefficient, as a fraction of nominal", "",
+                                     ge=0.0, lt=1.0)
+    trim_brake: float = declare(0.25, "symmetric deflection of the planning model's operating point (v_h, v_d, "
+                                      "psi_dot_max are the 6-DOF trim there) and of the NMPC's reference in "
+                                      "straight flight", "", ge=0.0, lt=1.0)
+    turn_fraction: float = declare(0.8, "share of the steady turn rate at trim_brake with the largest admissible "
+                                        "delta_a that the planner may use (psi_dot_max)", "", gt=0.0, le=1.0)
 
 
+@document
 @dataclass(frozen=True)
 class RatesSpec:
-    """Guidance and control update rates, Hz."""
+    """Guidance and control update rates (``[rates]``)."""
 
-    guidance_hz: float = 0.1
-    control_hz: float = 1.0
+    guidance_hz: float = declare(0.1, "guidance re-plan rate (the guidance period is its inverse)", "Hz", gt=0.0)
+    control_hz: float = declare(1.0, "NMPC rate (the control period T is its inverse); at least guidance_hz and a "
+                                     "whole multiple of it", "Hz", gt=0.0)
 
 
+@document
 @dataclass(frozen=True)
 class ParafoilSpec:
-    """Initial condition of one parafoil (the seed's Table 1 row)."""
+    """Initial condition of one parafoil (the seed's Table 1 row; ``[[parafoil]]``)."""
 
-    position: tuple[float, float, float]
-    attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    velocity_body: tuple[float, float, float] = (15.65, 0.0, 8.27)
-    rates_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    label: str = ""
+    position: tuple[float, float, float] = declare(doc="release position; h above landing.altitude", unit="m",
+                                                   axes=("x", "y", "h"))
+    attitude_deg: tuple[float, float, float] = declare((0.0, 0.0, 0.0), "Euler angles; roll and pitch within "
+                                                                        "(-90, 90)", "deg",
+                                                       axes=("phi", "theta", "psi"))
+    velocity_body: tuple[float, float, float] = declare((15.65, 0.0, 8.27), "velocity in body axes; speed within "
+                                                                            f"[{MIN_BODY_SPEED:g}, "
+                                                                            f"{MAX_BODY_SPEED:g}] m/s", "m/s",
+                                                        axes=("u", "v", "w"))
+    rates_deg: tuple[float, float, float] = declare((0.0, 0.0, 0.0), "body rates", "deg/s", axes=("p", "q", "r"))
+    label: str = declare("", "a name for the vehicle", "")
 
     def state(self) -> np.ndarray:
         """The 12-state initial condition (SI, rad)."""
@@ -180,27 +191,17 @@ class ParafoilSpec:
         )
 
 
+@document
 @dataclass(frozen=True)
 class NavigationSpec:
     """What the agents measure of their vehicle's state (``[navigation]``; beyond the
-    paper, whose agents know their state exactly). The truth simulator is unchanged.
+    paper, whose agents know their state exactly). The truth simulator is unchanged."""
 
-    Attributes
-    ----------
-    position_std_m : float
-        Standard deviation of each position component's error, m.
-    velocity_std_mps : float
-        Of each velocity component's, m/s.
-    attitude_std_deg : float
-        Of each Euler angle's, deg.
-    latency_s : float
-        Age of a measurement when it is used, s.
-    """
-
-    position_std_m: float = 0.0
-    velocity_std_mps: float = 0.0
-    attitude_std_deg: float = 0.0
-    latency_s: float = 0.0
+    position_std_m: float = declare(0.0, "standard deviation of each position component's error", "m", ge=0.0)
+    velocity_std_mps: float = declare(0.0, "of each velocity component's", "m/s", ge=0.0)
+    attitude_std_deg: float = declare(0.0, "of each Euler angle's", "deg", ge=0.0)
+    latency_s: float = declare(0.0, "age of a measurement when it is used; a multiple of settings.sim.wind_dt, at "
+                                    "most the control period", "s", ge=0.0)
 
     @property
     def exact(self) -> bool:
@@ -230,19 +231,26 @@ class Scenario:
     the simulated world; all draws are reproducible from :attr:`seed`.
     """
 
-    name: str
-    seed: int
-    wind: WindSpec
-    landing: LandingSpec
-    vehicle: VehicleSpec
-    rates: RatesSpec
-    parafoils: tuple[ParafoilSpec, ...]
-    settings: Settings = field(default_factory=Settings)
-    settings_raw: dict = field(default_factory=dict, compare=False, repr=False)
-    source: str = "<memory>"
-    raw: dict = field(default_factory=dict, compare=False, repr=False)
-    faults: tuple[FaultSpec, ...] = ()
-    navigation: NavigationSpec = NavigationSpec()
+    name: str = declare(doc="a non-empty name, used in outputs and titles", unit="", absent="scenario",
+                        nonempty=True)
+    seed: int = declare(doc="the run's seed: each vehicle's aerodynamic dispersion and Dryden realisation "
+                            "(--seed overrides it)", unit="", absent=0, ge=0)
+    wind: WindSpec = declare(doc="the forecast's wind and the turbulence", unit="", custom=True)
+    landing: LandingSpec = declare(doc="the landing area, its points and the safety distance", unit="", custom=True)
+    vehicle: VehicleSpec = declare(doc="the vehicles' dispersion and planning trim", unit="", custom=True)
+    rates: RatesSpec = declare(doc="the guidance and control rates", unit="", custom=True)
+    parafoils: tuple[ParafoilSpec, ...] = declare(doc="one table per vehicle, its release state", unit="",
+                                                  key="parafoil", custom=True)
+    settings: Settings = declare(doc="settings of the tree for this scenario ([settings.SECTION] tables)", unit="",
+                                 factory=Settings, custom=True)
+    settings_raw: dict = declare(doc="the settings tables as written", unit="", factory=dict,
+                                 derived="the file's settings tables")
+    source: str = declare("<memory>", "where the scenario was read from", "", derived="the file's name")
+    raw: dict = declare(doc="the file's table", unit="", factory=dict, derived="the file")
+    faults: tuple[FaultSpec, ...] = declare((), "injected faults (beyond the paper; scenario.faults)", "",
+                                            key="fault", custom=True)
+    navigation: NavigationSpec = declare(NavigationSpec(), "what the agents measure (beyond the paper)", "",
+                                         custom=True)
 
     @property
     def n(self) -> int:
@@ -292,80 +300,21 @@ class Scenario:
                          max_time=sim.max_time)
 
 
-# ---------------------------------------------------------------------------- parsing
-_TOP = {"name", "seed", "wind", "landing", "vehicle", "rates", "settings", "parafoil", "fault", "navigation"}
-_TABLES = {
-    "wind": {"speed", "turbulence", "turbulence_field", "forecast_error", "profile", "direction_deg",
-             "shear_exponent", "reference_height_m", "table"},
-    "landing": {"center", "area_radius", "safety_distance", "altitude", "heading_deg", "points"},
-    "vehicle": {"aero_dispersion", "trim_brake", "turn_fraction"},
-    "rates": {"guidance_hz", "control_hz"},
-    "navigation": {"position_std_m", "velocity_std_mps", "attitude_std_deg", "latency_s"},
+#: The tables of a scenario file and the class declaring each one's fields, in the
+#: order the documentation lists them.
+TABLES: dict[str, type] = {
+    "": Scenario, "wind": WindSpec, "wind.forecast_error": ForecastError, "landing": LandingSpec,
+    "landing.points": PointsCircle, "vehicle": VehicleSpec, "rates": RatesSpec, "parafoil": ParafoilSpec,
+    "navigation": NavigationSpec,
 }
-_PARAFOIL_KEYS = {"position", "attitude_deg", "velocity_body", "rates_deg", "label"}
-_CIRCLE_KEYS = {"circle_radius", "start_deg", "count"}
-_FORECAST_KEYS = {"speed_std", "direction_std_deg", "layer_m"}
 
 
-class _Ctx:
-    def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, path: str, msg: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: field '{path}': {msg}")
-
-    def unknown(self, table: dict, allowed: set[str], prefix: str) -> None:
-        for key in table:
-            if key not in allowed:
-                close = difflib.get_close_matches(key, sorted(allowed), n=1)
-                hint = f" (did you mean '{prefix}{close[0]}'?)" if close else f"; allowed: {', '.join(sorted(allowed))}"
-                raise ScenarioError(f"{self.source}: unknown field '{prefix}{key}'{hint}")
-
-    def number(self, table: dict, key: str, path: str, default=None, *, positive=False, nonneg=False,
-               integer=False, unit: str = "") -> float:
-        if key not in table:
-            if default is None:
-                raise self.fail(path, f"is required ({'an integer' if integer else 'a number'}{unit})")
-            return default
-        v = table[key]
-        what = "an integer" if integer else "a number"
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-            raise self.fail(path, f"expected {what}{unit}, got {type(v).__name__} {v!r}")
-        if not math.isfinite(v):
-            raise self.fail(path, f"expected a finite number{unit}, got {v!r}")
-        if positive and not v > 0:
-            raise self.fail(path, f"expected a positive number{unit}, got {v!r}")
-        if nonneg and v < 0:
-            raise self.fail(path, f"expected a non-negative number{unit}, got {v!r}")
-        return int(v) if integer else float(v)
-
-    def vector(self, table: dict, key: str, path: str, n: int, default=None, unit: str = "") -> tuple:
-        if key not in table:
-            if default is None:
-                raise self.fail(path, f"is required (a list of {n} numbers{unit})")
-            return tuple(default)
-        v = table[key]
-        if not isinstance(v, list) or len(v) != n:
-            raise self.fail(path, f"expected a list of {n} numbers{unit}, got {v!r}")
-        out = []
-        for i, e in enumerate(v):
-            if isinstance(e, bool) or not isinstance(e, (int, float)):
-                raise self.fail(f"{path}[{i}]", f"expected a number{unit}, got {type(e).__name__} {e!r}")
-            if not math.isfinite(e):
-                raise self.fail(f"{path}[{i}]", f"expected a finite number{unit}, got {e!r}")
-            out.append(float(e))
-        return tuple(out)
-
-    def table(self, raw: dict, key: str) -> dict:
-        t = raw.get(key, {})
-        if not isinstance(t, dict):
-            raise ScenarioError(f"{self.source}: field '{key}': expected a table [{key}], got {type(t).__name__}")
-        self.unknown(t, _TABLES[key], f"{key}.")
-        return t
-
-
+# ---------------------------------------------------------------------------- parsing
 def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     """Validate a scenario table (as read from TOML) and build a :class:`Scenario`.
+
+    Every field is checked against its declaration (:class:`~.declared.TableReader`),
+    then across fields.
 
     Raises
     ------
@@ -373,99 +322,26 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         On the first problem found, with a one-line message naming ``source``, the
         field and what is expected.
     """
-    c = _Ctx(source)
+    r = TableReader(source)
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: expected a TOML table at top level")
     if "simulation" in raw:
         raise ScenarioError(f"{source}: field 'simulation': the truth simulator's integration is set in "
                             "[settings.sim] (dt, wind_dt, max_time); rename the table")
-    c.unknown(raw, _TOP, "")
+    r.unknown(raw, file_fields(Scenario), "")
+    name = r.read(Scenario, "name", raw, "")
+    seed = r.read(Scenario, "seed", raw, "")
 
-    name = raw.get("name", "scenario")
-    if not isinstance(name, str) or not name.strip():
-        raise c.fail("name", f"expected a non-empty string, got {name!r}")
-    seed = c.number(raw, "seed", "seed", 0, integer=True, nonneg=True)
-
-    tw = c.table(raw, "wind")
-    speed = c.number(tw, "speed", "wind.speed", 3.0, nonneg=True, unit=" (m/s along +x)")
-    turb = tw.get("turbulence", "light")
-    if not isinstance(turb, str):
-        raise c.fail("wind.turbulence", f"expected one of none, light, moderate, severe; got {turb!r}")
-    try:
-        turb = Intensity.parse(turb).value
-    except ValueError:
-        close = difflib.get_close_matches(turb.lower(), [i.value for i in Intensity], n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise c.fail("wind.turbulence", f"expected one of none, light, moderate, severe; got {turb!r}{hint}") from None
-    field = tw.get("turbulence_field", "per-vehicle")
-    if field not in TURBULENCE_FIELDS:
-        raise c.fail("wind.turbulence_field", f"expected one of {', '.join(TURBULENCE_FIELDS)}; got {field!r}")
-    fe = tw.get("forecast_error", {})
-    if not isinstance(fe, dict):
-        raise c.fail("wind.forecast_error", "expected a table { speed_std = 1.5, direction_std_deg = 20.0, "
-                     "layer_m = 300.0 }")
-    c.unknown(fe, _FORECAST_KEYS, "wind.forecast_error.")
-    error = ForecastError(
-        speed_std=c.number(fe, "speed_std", "wind.forecast_error.speed_std", 0.0, nonneg=True, unit=" (m/s)"),
-        direction_std_deg=c.number(fe, "direction_std_deg", "wind.forecast_error.direction_std_deg", 0.0,
-                                   nonneg=True, unit=" (deg)"),
-        layer_m=c.number(fe, "layer_m", "wind.forecast_error.layer_m", 300.0, positive=True, unit=" (m)"))
-    kind = tw.get("profile", "constant")
-    if kind not in PROFILES:
-        raise c.fail("wind.profile", f"expected one of {', '.join(PROFILES)}; got {kind!r}")
-    for key in ("shear_exponent", "reference_height_m"):
-        if key in tw and kind != "power":
-            raise c.fail(f"wind.{key}", f"is used with profile = \"power\" only (profile is {kind!r}); remove it")
-    direction = c.number(tw, "direction_deg", "wind.direction_deg", 0.0, unit=" (deg from +x)")
-    shear = c.number(tw, "shear_exponent", "wind.shear_exponent", 0.14, nonneg=True)
-    ref_h = c.number(tw, "reference_height_m", "wind.reference_height_m", 10.0, positive=True, unit=" (m)")
-    rows = ()
-    if kind == "table":
-        table = tw.get("table")
-        if not isinstance(table, list) or not table:
-            raise c.fail("wind.table", "is required with profile = \"table\": rows [height m, speed m/s, "
-                         "direction deg], e.g. [[0.0, 2.0, 0.0], [1500.0, 8.0, 30.0]]")
-        for i, row in enumerate(table):
-            if not isinstance(row, list) or len(row) != 3 or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in row):
-                raise c.fail(f"wind.table[{i}]", f"expected [height m, speed m/s, direction deg], got {row!r}")
-            if row[1] < 0 or row[0] < 0:
-                raise c.fail(f"wind.table[{i}]", f"height and speed must be >= 0, got {row!r}")
-            if i and row[0] <= table[i - 1][0]:
-                raise c.fail(f"wind.table[{i}]", f"heights must increase, got {row[0]!r} after {table[i - 1][0]!r}")
-        rows = tuple(tuple(float(v) for v in row) for row in table)
-        if "direction_deg" in tw:
-            raise c.fail("wind.direction_deg", "the table's rows give the directions with profile = \"table\"; "
-                         "remove direction_deg")
-        if "speed" in tw:
-            raise c.fail("wind.speed", "the table's rows give the speeds with profile = \"table\"; remove speed")
-        speed = rows[0][1]  # the table's wind at its lowest row stands for the scenario's speed
-    elif "table" in tw:
-        raise c.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
-    wind = WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
-                    direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows)
-
-    tv = c.table(raw, "vehicle")
-    disp = c.number(tv, "aero_dispersion", "vehicle.aero_dispersion", 0.05, nonneg=True,
-                    unit=" (3-sigma fraction, e.g. 0.05)")
-    if disp >= 1:
-        raise c.fail("vehicle.aero_dispersion", f"expected a 3-sigma fraction below 1 (0.05 = 5 %), got {disp!r}")
-    brake = c.number(tv, "trim_brake", "vehicle.trim_brake", 0.25, nonneg=True, unit=" (symmetric deflection)")
-    if brake >= 1:
-        raise c.fail("vehicle.trim_brake", f"expected a symmetric deflection in [0, 1), got {brake!r}")
-    frac = c.number(tv, "turn_fraction", "vehicle.turn_fraction", 0.8, positive=True, unit=" (fraction in (0, 1])")
-    if frac > 1:
-        raise c.fail("vehicle.turn_fraction", f"expected a fraction in (0, 1] of the largest turn rate, got {frac!r}")
-    vehicle = VehicleSpec(aero_dispersion=disp, trim_brake=brake, turn_fraction=frac)
-
-    tr = c.table(raw, "rates")
-    g_hz = c.number(tr, "guidance_hz", "rates.guidance_hz", 0.1, positive=True, unit=" (Hz)")
-    c_hz = c.number(tr, "control_hz", "rates.control_hz", 1.0, positive=True, unit=" (Hz)")
+    wind = _wind(r, r.table(raw, "wind", WindSpec))
+    vehicle = VehicleSpec(**r.read_all(VehicleSpec, r.table(raw, "vehicle", VehicleSpec), "vehicle."))
+    tr = r.table(raw, "rates", RatesSpec)
+    g_hz = r.read(RatesSpec, "guidance_hz", tr, "rates.")
+    c_hz = r.read(RatesSpec, "control_hz", tr, "rates.")
     if c_hz < g_hz:
-        raise c.fail("rates.control_hz", f"must be at least guidance_hz ({g_hz} Hz), got {c_hz}")
+        raise r.fail("rates.control_hz", f"must be at least guidance_hz ({g_hz} Hz), got {c_hz}")
     ratio = c_hz / g_hz
     if abs(ratio - round(ratio)) > 1e-9:
-        raise c.fail("rates.control_hz", f"must be a whole multiple of guidance_hz ({g_hz} Hz), got {c_hz}")
+        raise r.fail("rates.control_hz", f"must be a whole multiple of guidance_hz ({g_hz} Hz), got {c_hz}")
     rates = RatesSpec(guidance_hz=g_hz, control_hz=c_hz)
 
     settings_raw = raw.get("settings", {})
@@ -477,52 +353,28 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     except SettingsError as exc:
         raise ScenarioError(str(exc).replace("setting '", "field 'settings.")) from None
     if settings.sim.wind_dt > 1.0 / c_hz:
-        raise c.fail("settings.sim.wind_dt", f"must not exceed the control period ({1.0 / c_hz} s), "
+        raise r.fail("settings.sim.wind_dt", f"must not exceed the control period ({1.0 / c_hz} s), "
                      f"got {settings.sim.wind_dt}")
 
-    # Parafoils.
     plist = raw.get("parafoil")
     if plist is None or (isinstance(plist, list) and len(plist) == 0):
         raise ScenarioError(f"{source}: field 'parafoil': no parafoil given; add at least one [[parafoil]] table")
     if not isinstance(plist, list) or not all(isinstance(p, dict) for p in plist):
-        raise c.fail("parafoil", "expected one [[parafoil]] table per vehicle")
-    tl = c.table(raw, "landing")
-    z_f = c.number(tl, "altitude", "landing.altitude", 0.0, unit=" (m)")
-    parafoils = []
-    for i, p in enumerate(plist):
-        pre = f"parafoil[{i + 1}]"
-        c.unknown(p, _PARAFOIL_KEYS, f"{pre}.")
-        pos = c.vector(p, "position", f"{pre}.position", 3, unit=" ([x, y, h] in m)")
-        att = c.vector(p, "attitude_deg", f"{pre}.attitude_deg", 3, (0.0, 0.0, 0.0), " ([phi, theta, psi] in deg)")
-        vel = c.vector(p, "velocity_body", f"{pre}.velocity_body", 3, (15.65, 0.0, 8.27), " ([u, v, w] in m/s)")
-        rat = c.vector(p, "rates_deg", f"{pre}.rates_deg", 3, (0.0, 0.0, 0.0), " ([p, q, r] in deg/s)")
-        label = p.get("label", "")
-        if not isinstance(label, str):
-            raise c.fail(f"{pre}.label", f"expected a string, got {label!r}")
-        if pos[2] <= z_f:
-            raise c.fail(f"{pre}.position", f"altitude h = {pos[2]} m must be above landing.altitude = {z_f} m")
-        if abs(att[0]) >= 90 or abs(att[1]) >= 90:
-            raise c.fail(f"{pre}.attitude_deg", f"roll and pitch must lie within (-90, 90) deg, got {list(att)}")
-        speed_b = math.sqrt(sum(v * v for v in vel))
-        if not (MIN_BODY_SPEED <= speed_b <= MAX_BODY_SPEED):
-            raise c.fail(
-                f"{pre}.velocity_body",
-                f"body speed {speed_b:.1f} m/s is outside the flight envelope "
-                f"[{MIN_BODY_SPEED:g}, {MAX_BODY_SPEED:g}] m/s (trim is about 17.7 m/s)",
-            )
-        parafoils.append(ParafoilSpec(position=pos, attitude_deg=att, velocity_body=vel, rates_deg=rat, label=label))
+        raise r.fail("parafoil", "expected one [[parafoil]] table per vehicle")
+    tl = r.table(raw, "landing", LandingSpec)
+    z_f = r.read(LandingSpec, "altitude", tl, "landing.")
+    parafoils = [_parafoil(r, p, f"parafoil[{i + 1}].", z_f) for i, p in enumerate(plist)]
 
-    # Landing area and points.
-    center = c.vector(tl, "center", "landing.center", 2, (0.0, 0.0), " ([x, y] in m)")
-    d_f = c.number(tl, "area_radius", "landing.area_radius", 300.0, positive=True, unit=" (m)")
-    d_s = c.number(tl, "safety_distance", "landing.safety_distance", 50.0, positive=True, unit=" (m)")
+    center = r.read(LandingSpec, "center", tl, "landing.")
+    d_f = r.read(LandingSpec, "area_radius", tl, "landing.")
+    d_s = r.read(LandingSpec, "safety_distance", tl, "landing.")
     into_wind = 180.0 + math.degrees(float(wind.forecast.direction(0.0)[0]))  # the forecast's, at the ground
-    heading = c.number(tl, "heading_deg", "landing.heading_deg", into_wind, unit=" (deg)")
-    _check_release(c, parafoils, d_s)
-    spec = tl.get("points", {"circle_radius": 100.0})
-    points = _points(c, spec, center, d_f, len(parafoils))
+    heading = r.read(LandingSpec, "heading_deg", tl, "landing.", absent=into_wind)
+    _check_release(r, parafoils, d_s)
+    spec = r.read(LandingSpec, "points_spec", tl, "landing.")
+    points = _points(r, spec, center, d_f, len(parafoils))
     if len(points) < len(parafoils):
-        raise c.fail(
+        raise r.fail(
             "landing.points",
             f"{len(points)} landing points for {len(parafoils)} parafoils; give at least one point per parafoil",
         )
@@ -534,23 +386,80 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         faults = parse_faults(raw.get("fault"), len(parafoils))
     except FaultError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
-    tn = c.table(raw, "navigation")
-    nav = NavigationSpec(**{k: c.number(tn, k, f"navigation.{k}", 0.0, nonneg=True, unit=u) for k, u in (
-        ("position_std_m", " (m)"), ("velocity_std_mps", " (m/s)"), ("attitude_std_deg", " (deg)"),
-        ("latency_s", " (s)"))})
+    nav = NavigationSpec(**r.read_all(NavigationSpec, r.table(raw, "navigation", NavigationSpec), "navigation."))
     try:
         nav.latency_steps(settings.sim.wind_dt)
     except ValueError:
-        raise c.fail("navigation.latency_s", f"must be a multiple of settings.sim.wind_dt ({settings.sim.wind_dt} s), "
+        raise r.fail("navigation.latency_s", f"must be a multiple of settings.sim.wind_dt ({settings.sim.wind_dt} s), "
                      f"got {nav.latency_s}") from None
     if nav.latency_s > 1.0 / rates.control_hz + 1e-9:
-        raise c.fail("navigation.latency_s", f"must not exceed the control period ({1.0 / rates.control_hz} s), "
+        raise r.fail("navigation.latency_s", f"must not exceed the control period ({1.0 / rates.control_hz} s), "
                      f"got {nav.latency_s}")
     return Scenario(
         name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
         faults=faults, navigation=nav,
     )
+
+
+def _wind(r: TableReader, tw: dict) -> WindSpec:
+    """``[wind]``: the declared fields, the profile's own fields, the table's rows."""
+    p = "wind."
+    speed = r.read(WindSpec, "speed", tw, p)
+    turb = r.read(WindSpec, "turbulence", tw, p)
+    field = r.read(WindSpec, "turbulence_field", tw, p)
+    error = r.read(WindSpec, "forecast_error", tw, p)
+    kind = r.read(WindSpec, "profile", tw, p)
+    for key in ("shear_exponent", "reference_height_m"):
+        if key in tw and kind != "power":
+            raise r.fail(f"wind.{key}", f"is used with profile = \"power\" only (profile is {kind!r}); remove it")
+    direction = r.read(WindSpec, "direction_deg", tw, p)
+    shear = r.read(WindSpec, "shear_exponent", tw, p)
+    ref_h = r.read(WindSpec, "reference_height_m", tw, p)
+    rows = ()
+    if kind == "table":
+        table = tw.get("table")
+        if not isinstance(table, list) or not table:
+            raise r.fail("wind.table", "is required with profile = \"table\": rows [height m, speed m/s, "
+                         "direction deg], e.g. [[0.0, 2.0, 0.0], [1500.0, 8.0, 30.0]]")
+        for i, row in enumerate(table):
+            if not isinstance(row, list) or len(row) != 3 or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in row):
+                raise r.fail(f"wind.table[{i}]", f"expected [height m, speed m/s, direction deg], got {row!r}")
+            if row[1] < 0 or row[0] < 0:
+                raise r.fail(f"wind.table[{i}]", f"height and speed must be >= 0, got {row!r}")
+            if i and row[0] <= table[i - 1][0]:
+                raise r.fail(f"wind.table[{i}]", f"heights must increase, got {row[0]!r} after {table[i - 1][0]!r}")
+        rows = tuple(tuple(float(v) for v in row) for row in table)
+        if "direction_deg" in tw:
+            raise r.fail("wind.direction_deg", "the table's rows give the directions with profile = \"table\"; "
+                         "remove direction_deg")
+        if "speed" in tw:
+            raise r.fail("wind.speed", "the table's rows give the speeds with profile = \"table\"; remove speed")
+        speed = rows[0][1]  # the table's wind at its lowest row stands for the scenario's speed
+    elif "table" in tw:
+        raise r.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
+    return WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
+                    direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows)
+
+
+def _parafoil(r: TableReader, p: dict, pre: str, z_f: float) -> ParafoilSpec:
+    """One ``[[parafoil]]`` table: the declared fields, above the landing altitude, in the envelope."""
+    r.unknown(p, file_fields(ParafoilSpec), pre)
+    spec = ParafoilSpec(**r.read_all(ParafoilSpec, p, pre))
+    pos, att, vel = spec.position, spec.attitude_deg, spec.velocity_body
+    if pos[2] <= z_f:
+        raise r.fail(f"{pre}position", f"altitude h = {pos[2]} m must be above landing.altitude = {z_f} m")
+    if abs(att[0]) >= 90 or abs(att[1]) >= 90:
+        raise r.fail(f"{pre}attitude_deg", f"roll and pitch must lie within (-90, 90) deg, got {list(att)}")
+    speed_b = math.sqrt(sum(v * v for v in vel))
+    if not (MIN_BODY_SPEED <= speed_b <= MAX_BODY_SPEED):
+        raise r.fail(
+            f"{pre}velocity_body",
+            f"body speed {speed_b:.1f} m/s is outside the flight envelope "
+            f"[{MIN_BODY_SPEED:g}, {MAX_BODY_SPEED:g}] m/s (trim is about 17.7 m/s)",
+        )
+    return spec
 
 
 def release_conflicts(positions, d_s: float) -> np.ndarray:
@@ -586,7 +495,7 @@ def release_conflicts(positions, d_s: float) -> np.ndarray:
     return np.column_stack([pairs[order], d[order]])
 
 
-def _check_release(c: _Ctx, parafoils: list[ParafoilSpec], d_s: float) -> None:
+def _check_release(c: TableReader, parafoils: list[ParafoilSpec], d_s: float) -> None:
     """Refuse a release that starts two parafoils within ``d_s`` of each other."""
     bad = release_conflicts([p.position for p in parafoils], d_s)
     if len(bad) == 0:
@@ -603,25 +512,44 @@ def _check_release(c: _Ctx, parafoils: list[ParafoilSpec], d_s: float) -> None:
                  f"{d_s:g} m{more}: move one or lower landing.safety_distance")
 
 
-def _points(c: _Ctx, spec, center, d_f: float, n: int) -> list[tuple[float, float]]:
+def _points(c: TableReader, spec, center, d_f: float, n: int) -> list[tuple[float, float]]:
+    """``landing.points``: a circle table (:class:`PointsCircle`) or a list of [x, y] inside the area."""
     if isinstance(spec, dict):
-        c.unknown(spec, _CIRCLE_KEYS, "landing.points.")
-        r = c.number(spec, "circle_radius", "landing.points.circle_radius", None, positive=True, unit=" (m)")
-        start = c.number(spec, "start_deg", "landing.points.start_deg", 0.0, unit=" (deg)")
-        count = c.number(spec, "count", "landing.points.count", n, integer=True, positive=True)
+        c.unknown(spec, file_fields(PointsCircle), "landing.points.")
+        p = "landing.points."
+        r = c.read(PointsCircle, "circle_radius", spec, p)
+        start = c.read(PointsCircle, "start_deg", spec, p)
+        count = c.read(PointsCircle, "count", spec, p, absent=n)
         if r > d_f:
             raise c.fail("landing.points.circle_radius", f"circle radius {r} m lies outside area_radius = {d_f} m")
         ang = np.radians(start) + 2 * np.pi * np.arange(count) / count
         return [(center[0] + r * math.cos(a), center[1] + r * math.sin(a)) for a in ang]
     if isinstance(spec, list):
+        xy_field = file_fields(LandingSpec)["center"]  # [x, y] in m
         pts = []
         for k, pt in enumerate(spec):
             path = f"landing.points[{k + 1}]"
             if not isinstance(pt, list) or len(pt) != 2:
                 raise c.fail(path, f"expected [x, y] in m, got {pt!r}")
-            xy = c.vector({"p": pt}, "p", path, 2, unit=" ([x, y] in m)")
+            xy = c.vector(pt, path, 2, xy_field)
             if math.hypot(xy[0] - center[0], xy[1] - center[1]) > d_f + 1e-9:
                 raise c.fail(path, f"point {list(xy)} lies outside the landing area (radius {d_f} m about {list(center)})")
             pts.append(xy)
         return pts
     raise c.fail("landing.points", f"expected a list of [x, y] or a table {{ circle_radius = R }}, got {spec!r}")
+
+
+__doc__ = __doc__ + field_list({
+    "``name``, ``seed``": (Scenario, ("name", "seed")), "``[wind]``": WindSpec, "``[wind.forecast_error]``": ForecastError,
+    "``[landing]``": LandingSpec, "``[landing.points]`` (a circle table)": PointsCircle,
+    "``[vehicle]``": VehicleSpec, "``[rates]``": RatesSpec, "``[[parafoil]]``": ParafoilSpec,
+    "``[navigation]``": NavigationSpec,
+}) + """
+
+``[settings.SECTION]``
+    values of the settings tree (:mod:`paraswarm.settings`) for this scenario, e.g.
+    ``[settings.sim]`` ``dt`` [s], ``wind_dt`` [s], ``max_time`` [s]
+``[[fault]]``
+    injected faults (beyond the paper; :mod:`.faults`): ``kind``, ``parafoil`` (1-based),
+    ``t_start_s`` [s], ``duration_s`` [s, default inf] and the kind's parameters
+"""

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..fields import declare
 from .profile import WindProfile
 
 __all__ = ["ForecastError", "ErrorProfile"]
@@ -43,9 +44,9 @@ class ForecastError:
         Correlation height of both errors, m.
     """
 
-    speed_std: float = 0.0
-    direction_std_deg: float = 0.0
-    layer_m: float = 300.0
+    speed_std: float = declare(0.0, "standard deviation of the speed error", "m/s", ge=0.0)
+    direction_std_deg: float = declare(0.0, "standard deviation of the direction error", "deg", ge=0.0)
+    layer_m: float = declare(300.0, "correlation height of both errors", "m", gt=0.0)
 
     def __post_init__(self):
         for name in ("speed_std", "direction_std_deg"):
