@@ -35,8 +35,7 @@ def _one_process_plan(sc, rp):
     R = np.array([r[1] for r in rows])
     assignment = allocate(R)
     sols = [solve_assigned(ocp, problem(i, pts[k]), refs[i], rows[i][0], k) for i, k in enumerate(assignment)]
-    before = detect_conflicts([s.trajectory for s in sols], rp.d_plan, rp.clock_dt,
-                              vertical_closure=ocp.settings.vertical_closure)
+    before = detect_conflicts([s.trajectory for s in sols], rp.d_plan, rp.clock_dt)
     return R, list(assignment), before, SequentialReplanner(None, rp).replan(sols)
 
 

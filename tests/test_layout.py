@@ -109,7 +109,7 @@ def test_vertcat_orders_casadi_blocks_like_pack():
 
 
 # ------------------------------------------------------- the landing NLP's layouts
-OCP_CASES = [(0, {}), (1, {}), (3, {}), (2, {"avoidance_buffer_slack": "obstacle"}),
+OCP_CASES = [(0, {}), (1, {}), (3, {}),
              (1, {"avoidance_form": "ball"}), (1, {"avoidance_elastic_weight": 0.0}), (0, {"reach_weight": 0.03}),
              (2, {"reach_weight": 0.03})]
 
@@ -147,8 +147,7 @@ def test_ocp_layouts_cover_the_nlp_exactly_once(ocp):
         assert ocp.g_layout["separation"].size == obs.n_rows == obs.n_obstacles * ocp.checks.size
         assert ("elastic" in ocp.w_layout) == ("buffer" in ocp.w_layout) == obs.elastic
         if obs.elastic:
-            assert ocp.w_layout["buffer"].size == (obs.n_obstacles if ocp.settings.avoidance_buffer_slack
-                                                   == "obstacle" else obs.n_rows)
+            assert ocp.w_layout["buffer"].size == obs.n_rows
         _covers_once(obs.parameters)
         _unique(obs.parameters)
 

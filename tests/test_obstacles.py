@@ -133,18 +133,16 @@ def test_rows_interpolate_the_frozen_trajectory_in_the_final_time(ocp2):
         np.testing.assert_allclose(d, d_true, rtol=1e-6)
 
 
-@pytest.mark.parametrize("slack", ["row", "obstacle"])
-def test_slack_start_is_feasible_and_the_buffer_capped(slack):
+def test_slack_start_is_feasible_and_the_buffer_capped():
     checks = CheckPoints(radau_basis(3), 3, 2)
-    obs = MovingObstacles(LandingSettings(elements=3, avoidance_buffer_slack=slack), 2, checks)
+    obs = MovingObstacles(LandingSettings(elements=3), 2, checks)
     rows = np.array([0.5, -0.1, -0.4, 0.0, 0.2, -0.05, 0.1, 0.1, -0.3, 0.0, 0.0, -0.01])
     assert rows.size == obs.n_rows
     start = obs.slack_start(rows, soft_m=10.0)
     b, e = start["buffer"], start["elastic"]
-    assert b.size == obs.n_buffer and e.size == obs.n_rows
+    assert b.size == e.size == obs.n_rows
     assert np.all(b >= 0) and np.all(b <= 10.0 / HALFSPACE_SCALE_M) and np.all(e >= 0)
-    shared = b if slack == "row" else np.repeat(b, obs.n_rows // obs.n_obstacles)
-    assert np.all(rows + e + shared >= -1e-15)  # g + elastic + buffer >= 0 at the start
+    assert np.all(rows + e + b >= -1e-15)  # g + elastic + buffer >= 0 at the start
     lo, hi = obs.slack_bounds(10.0)["buffer"]
     assert lo == 0.0 and hi == 10.0 / HALFSPACE_SCALE_M
     assert obs.shortfall_m(rows, np.zeros(obs.parameters.size)) == pytest.approx(0.4 * HALFSPACE_SCALE_M)

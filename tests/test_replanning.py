@@ -80,9 +80,8 @@ def test_detection_matches_brute_force_and_orders_by_cost(rng):
             assert dm[c.j] == pytest.approx(c.min_distance_m)
 
 
-def _brute(trajs, d_s, dt=0.1, t_start=None, closure=(0.0, 0.0)):
-    """Every pair at every tick of the absolute clock, straight from ``state`` (the
-    vertical offset less min(rate (t - t_first), cap) with a closure allowance)."""
+def _brute(trajs, d_s, dt=0.1, t_start=None):
+    """Every pair at every tick of the absolute clock, straight from ``state``."""
     t_lo = min(tr.t0 for tr in trajs) if t_start is None else t_start
     k = np.arange(int(np.ceil(t_lo / dt - 1e-9)), int(np.floor(max(tr.t_final for tr in trajs) / dt + 1e-9)) + 1)
     t = k * dt
@@ -94,8 +93,6 @@ def _brute(trajs, d_s, dt=0.1, t_start=None, closure=(0.0, 0.0)):
             if not m.any():
                 continue
             diff = trajs[i].state(t[m])[:, :3] - trajs[j].state(t[m])[:, :3]
-            if closure[0] > 0:
-                diff[:, 2] = np.maximum(np.abs(diff[:, 2]) - np.minimum(closure[0] * (t[m] - t[0]), closure[1]), 0)
             d = np.linalg.norm(diff, axis=1)
             d = np.maximum(d - trajs[i].tube(t[m]) - trajs[j].tube(t[m]), 0.0)  # uncertainty tubes
             q = int(np.argmin(d))
@@ -107,13 +104,12 @@ def _brute(trajs, d_s, dt=0.1, t_start=None, closure=(0.0, 0.0)):
 
 
 @pytest.mark.parametrize("tubes", [False, True])
-@pytest.mark.parametrize("closure", [(0.0, 0.0), (2.0, 30.0)])
 @pytest.mark.parametrize("seed", range(6))
-def test_swept_detection_finds_the_brute_force_conflicts(seed, closure, tubes):
+def test_swept_detection_finds_the_brute_force_conflicts(seed, tubes):
     """The windowed broad phase finds exactly the conflicts (pair, distance, time) and the
     smallest separation of testing every pair at every tick, for staggered starts and
-    a present time, with and without a vertical closure allowance, and with some
-    trajectories' uncertainty tubes growing (their radii off the distance)."""
+    a present time, and with some trajectories' uncertainty tubes growing (their radii
+    off the distance)."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(8, 40))
     trajs = [straight(rng.uniform(-400, 400, 3) * [1, 1, 0] + [0, 0, 800 + rng.uniform(-60, 60)],
@@ -124,8 +120,8 @@ def test_swept_detection_finds_the_brute_force_conflicts(seed, closure, tubes):
                  for k, tr in enumerate(trajs)]
     d_s = float(rng.uniform(30, 120))
     t_start = None if seed % 2 else float(rng.uniform(0, 30))
-    rep = detect_conflicts(trajs, d_s, t_start=t_start, vertical_closure=closure)
-    brute, (d_min, pair_min) = _brute(trajs, d_s, t_start=t_start, closure=closure)
+    rep = detect_conflicts(trajs, d_s, t_start=t_start)
+    brute, (d_min, pair_min) = _brute(trajs, d_s, t_start=t_start)
     assert {(c.i, c.j) for c in rep.conflicts} == set(brute)
     for c in rep.conflicts:
         assert c.min_distance_m == pytest.approx(brute[(c.i, c.j)][0], abs=1e-9)
@@ -158,8 +154,7 @@ def test_replan_settings_reject_bad_values(kw, msg):
 
 
 @pytest.mark.parametrize("kw", [{"avoidance_elastic_weight": -1.0}, {"avoidance_buffer_weight": -1.0},
-                                {"avoidance_form": "cube"}, {"avoidance_tol": 0.0}, {"tol": -1e-8},
-                                {"avoidance_buffer_slack": "sum"}])
+                                {"avoidance_form": "cube"}, {"avoidance_tol": 0.0}, {"tol": -1e-8}])
 def test_landing_settings_reject_bad_avoidance_values(kw):
     with pytest.raises(ValueError, match=f"LandingSettings.{next(iter(kw))}"):
         LandingSettings(**kw)
@@ -184,9 +179,7 @@ def paper_plan():
 def test_sequential_replanning_removes_the_paper_conflict(paper_plan, form):
     before = detect_conflicts([s.trajectory for s in paper_plan.final_solutions], 50.0)
     assert not before.clean and before.min_separation_m < 50.0  # the paper: one pair, 32.89 m
-    # eq. 24 as written (ball) counts the planned vertical separation as it is planned
-    closure = {"vertical_closure_mps": 0.0} if form == "ball" else {}
-    rp = SequentialReplanner(LandingSettings(avoidance_form=form, **closure),
+    rp = SequentialReplanner(LandingSettings(avoidance_form=form),
                              ReplanSettings(d_s=50.0, buffer_m=0.0, request_margin_m=0.0))
     res = rp.replan(paper_plan.final_solutions)
     assert res.clean and not res.failures
@@ -359,18 +352,15 @@ def _straight(ocp, x0, psi, T, v_h=16.0, v_d=10.0, t0=0.0):
                                basis=ocp.basis)
 
 
-@pytest.mark.parametrize("closure", [(0.0, 0.0), (2.0, 30.0), (1.0, 12.0)])
-def test_halfspace_rows_are_horizontal_and_take_out_the_vertical_separation(closure):
+def test_halfspace_rows_are_horizontal_and_take_out_the_vertical_separation():
     """Both altitudes are fixed by the clock (eq. 10): a pair crossing 30 m apart in
-    altitude needs sqrt(d^2 - dz^2) horizontally, on one side for the whole encounter,
-    with dz the planned 30 m less the vertical closure allowance min(rate t, cap); a
-    pair more than d apart in altitude (after the allowance) has no active row."""
-    rate, cap = closure
-    ocp = LandingOCP(LandingSettings(vertical_closure_mps=rate, vertical_closure_max_m=cap), n_obstacles=1)
+    altitude needs sqrt(d^2 - dz^2) horizontally, on one side for the whole encounter;
+    a pair more than d apart in altitude has no active row."""
+    ocp = LandingOCP(n_obstacles=1)
     d, T = 50.0, 60.0
     own = _straight(ocp, (-480.0, 0.0, 1000.0), 0.0, T)                    # eastbound
     tau = ocp.checks.times(T)
-    for dz, active in ((30.0, True), (60.0 + cap, False)):
+    for dz, active in ((30.0, True), (60.0, False)):
         other = _straight(ocp, (0.0, -480.0, 1000.0 - dz), math.pi / 2, T)  # northbound, crossing at t = 30 s
         n, need = ocp.obstacles.halfspace_rows(*pair(own, other, tau, d), tau, np.full(tau.size, d))
         n = n.reshape(-1, 3)
@@ -378,8 +368,7 @@ def test_halfspace_rows_are_horizontal_and_take_out_the_vertical_separation(clos
         if active:
             assert np.all(n[:, 2] == 0.0)
             np.testing.assert_allclose(np.linalg.norm(n[:, :2], axis=1), 1.0)
-            dz_eff = np.maximum(dz - np.minimum(rate * tau[far], cap), 0.0)
-            np.testing.assert_allclose(need[far], np.sqrt(d ** 2 - dz_eff ** 2), rtol=1e-9)
+            np.testing.assert_allclose(need[far], np.sqrt(d ** 2 - dz ** 2), rtol=1e-9)
             close = np.abs(tau - 30.0) < 2.0  # the crossing: the current plans pass within d_h
             assert close.any() and np.allclose(n[close, :2], n[close][0, :2])  # one side for the encounter
             rel_v = np.array([16.0, -16.0]) / math.hypot(16.0, 16.0)
@@ -424,16 +413,13 @@ def test_elastic_rows_report_an_unavoidable_shortfall_where_hard_rows_fail():
     assert e.success and e.separation_shortfall_m < 1e-3 and dist.min() > 50.0
 
 
-@pytest.mark.parametrize("slack", ["row", "obstacle"])
-def test_buffer_tier_per_row_or_per_obstacle(slack):
+def test_buffer_tier_is_paid_per_row():
     """A neighbour glides beside us 62 m away to a point 62 m from ours, 8 m inside a
     70 m demand whose last 20 m are the buffer: the intrusion at the end cannot be
-    planned away. With a slack per obstacle (the encounter's deepest intrusion) a
-    detour along the rest of the encounter buys little and the landing is kept; with a
-    slack per row, summed, every check point it clears is worth a detour, and the plan
-    pays for it with landing miss."""
+    planned away. With a buffer slack per row, summed, every check point it clears is
+    worth a detour, and the plan pays for it with landing miss."""
     from paraswarm.planning.landing import LandingProblem
-    ocp = LandingOCP(LandingSettings(avoidance_buffer_slack=slack), n_obstacles=1)
+    ocp = LandingOCP(n_obstacles=1)
     T = 40.0
     own = _straight(ocp, (0.0, 0.0, 500.0), 0.0, T)
     other = _straight(ocp, (0.0, 62.0, 500.0), 0.0, T)
@@ -444,10 +430,7 @@ def test_buffer_tier_per_row_or_per_obstacle(slack):
     assert sol.success and 0.0 < sol.separation_shortfall_m <= 8.0 + 1e-6
     y = sol.trajectory.state(np.linspace(0.0, T, 401))[:, 1]
     miss = np.max(np.abs(sol.terminal_miss[:3]))
-    if slack == "obstacle":
-        assert np.max(np.abs(y)) < 8.0 and miss < 1.0
-    else:
-        assert np.max(np.abs(y)) > 15.0 and miss > 1.5
+    assert np.max(np.abs(y)) > 15.0 and miss > 1.5
 
 
 def test_elastic_rows_change_nothing_where_eq24_can_be_met(paper_plan):

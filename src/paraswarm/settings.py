@@ -133,11 +133,6 @@ class LandingSettings:
     avoidance_recovery_mps2: float = setting(0.5, "a pair closer than demanded is asked to open by at most "
                                                   "a t^2 / 2 after t seconds, with this a (beyond the paper)",
                                              "m/s^2")
-    vertical_closure_mps: float = setting(0.0, "a planned vertical separation is trusted to shrink at this rate "
-                                               "from the plan's time (vertical gusts move the vehicles apart from "
-                                               "their plans' altitudes)", "m/s")
-    vertical_closure_max_m: float = setting(30.0, "by at most this much in all (0: planned vertical separation "
-                                                  "is trusted as planned)", "m")
     avoidance_form: str = setting("halfspace", "eq. 24 as written (ball) or its convex half-space linearisation "
                                                "about the current trajectory (halfspace; a failed solve retries "
                                                "the ball)", choices=("halfspace", "ball"))
@@ -147,20 +142,12 @@ class LandingSettings:
                                                      "half-space rows (0: hard rows; beyond the paper)", "1/m")
     avoidance_buffer_weight: float = setting(5.0, "cost of a metre of shortfall within the planning buffer "
                                                   "(replan.buffer_m), per slack", "1/m")
-    avoidance_buffer_slack: str = setting("row", "one buffer slack per separation row (row) or one per obstacle, "
-                                                 "its deepest intrusion (obstacle)", choices=("row", "obstacle"))
     terminal_tolerance_m: float = setting(5.0, "a converged solve whose landing point or altitude misses by more "
                                                "is a failure and other heading branches are tried (beyond the "
                                                "paper)", "m")
     terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
     reach_weight: float = setting(0.0, "cost per metre and node outside the point's reach disc less the margin (0: "
                                        "none; 0.03 for strong-wind days, mean wind ~6 m/s; beyond the paper)", "1/m")
-
-    @property
-    def vertical_closure(self) -> tuple[float, float]:
-        """``(vertical_closure_mps, vertical_closure_max_m)``: how planned vertical
-        separation is discounted (:func:`~paraswarm.planning.conflicts.effective_distance`)."""
-        return (self.vertical_closure_mps, self.vertical_closure_max_m)
 
     def __post_init__(self):
         n = "LandingSettings"
@@ -177,9 +164,7 @@ class LandingSettings:
                self.avoidance_window_samples)
         _nonneg(self, "avoidance_margin_m", "avoidance_buffer_weight", "avoidance_elastic_weight",
                 "avoidance_mu_init")
-        _choice(self, "avoidance_buffer_slack", ("row", "obstacle"))
         _choice(self, "avoidance_form", ("ball", "halfspace"))
-        _nonneg(self, "vertical_closure_mps", "vertical_closure_max_m")
 
 
 @_document

@@ -204,8 +204,7 @@ class Coordinator:
 
         repl = None if replannable is None else {b for b, a in enumerate(agents) if a in replannable}
         t0 = time.perf_counter()
-        res = replan_passes(trajs, costs, rp, solve_one, t_start=t, replannable=repl, solve_batch=solve_batch,
-                            vertical_closure=self.landing.vertical_closure)
+        res = replan_passes(trajs, costs, rp, solve_one, t_start=t, replannable=repl, solve_batch=solve_batch)
         elapsed = time.perf_counter() - t0
         for c in res.conflicts_before.conflicts:
             self.events.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1],
@@ -262,8 +261,7 @@ class Coordinator:
                 ev.emit("solver_failure", t, agent=m.agent + 1, solve="assigned", status=m.status)
         assigned = [self.trajs[a] for a in agents]
         assigned_costs = [self.costs[a] for a in agents]
-        vc = self.landing.vertical_closure
-        before = detect_conflicts(assigned, self.replan.d_plan, self.replan.clock_dt, assigned_costs, t, vc)
+        before = detect_conflicts(assigned, self.replan.d_plan, self.replan.clock_dt, assigned_costs, t)
         for c in before.conflicts:
             ev.emit("conflict", t, pair=[agents[c.i] + 1, agents[c.j] + 1], min_distance_m=c.min_distance_m,
                     at_s=c.time_s, stage="initial plan")
@@ -302,7 +300,7 @@ class Coordinator:
                         fallback="the sequential replanning's trajectories are flown")
         final = [self.trajs[a] for a in agents]
         final_costs = [self.costs[a] for a in agents]
-        after = detect_conflicts(final, self.replan.d_plan, self.replan.clock_dt, final_costs, t, vc)
+        after = detect_conflicts(final, self.replan.d_plan, self.replan.clock_dt, final_costs, t)
         pricing = [r.pricing_time_s for r in rows]
         timing = {"reference_max": max(r.reference_time_s for r in rows), "pricing": max(pricing),
                   "pricing_total": float(sum(pricing)), "cost_rows_wall": t_rows, "allocation": t_alloc,
@@ -319,7 +317,7 @@ class Coordinator:
     # ------------------------------------------------------------------ escalation
     def _conflicts(self, agents: list[int], t: float) -> ConflictReport:
         return detect_conflicts([self.trajs[a] for a in agents], self.replan.d_plan, self.replan.clock_dt,
-                                [self.costs[a] for a in agents], t, self.landing.vertical_closure)
+                                [self.costs[a] for a in agents], t)
 
     @staticmethod
     def _closest(report: ConflictReport, members: set[int]) -> float:
@@ -405,8 +403,7 @@ class Coordinator:
         trajs = [self.trajs[a] for a in agents]
         near = np.zeros(len(agents), dtype=bool)
         for b in idx:
-            near |= min_distances_to(trajs, b, rp.clock_dt, self.landing.vertical_closure, t) \
-                < rp.relevance_radius_m
+            near |= min_distances_to(trajs, b, rp.clock_dt) < rp.relevance_radius_m
         near[idx] = False
         others = [agents[b] for b in np.flatnonzero(near)]
         res = plan_centralized([self.solutions[a] for a in cluster], rp.d_request, aligned=True,
@@ -447,7 +444,7 @@ class Coordinator:
         solves, failures = 0, 0
         for a in order:
             trajs = [self.trajs[x] for x in agents]
-            dmin = min_distances_to(trajs, agents.index(a), rp.clock_dt, self.landing.vertical_closure, t)
+            dmin = min_distances_to(trajs, agents.index(a), rp.clock_dt)
             obstacles = [agents[j] for j in np.flatnonzero(dmin < rp.relevance_radius_m)
                          if agents[j] not in cluster or agents[j] in done]
             done.add(a)

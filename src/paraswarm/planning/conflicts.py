@@ -17,7 +17,7 @@ import numpy as np
 from .trajectory import KinematicTrajectory
 
 __all__ = ["WINDOW_TICKS", "Conflict", "ConflictReport", "SeparationHistory", "close_pairs", "common_ticks",
-           "detect_conflicts", "effective_distance", "min_distances_to", "separation_history"]
+           "detect_conflicts", "min_distances_to", "separation_history"]
 
 
 @dataclass(frozen=True)
@@ -146,29 +146,12 @@ def separation_history(trajectories: list[KinematicTrajectory], dt: float = 0.1,
 WINDOW_TICKS = 32
 
 
-def effective_distance(diff, t, t_ref: float, closure=(0.0, 0.0)):
-    """The distance of offsets ``diff`` (..., 3) at times ``t`` (...) counting their
-    vertical part as shrinking from ``t_ref`` (beyond the paper): at ``closure[0]`` m/s,
-    by at most ``closure[1]`` m. The planning model sinks at a constant rate, the vehicles
-    do not (vertical gusts), so a vertical separation planned for is trusted less the
-    further ahead it lies. ``closure[0] = 0`` is the 3-D distance of eq. 4."""
-    diff = np.asarray(diff, dtype=float)
-    rate, cap = float(closure[0]), float(closure[1])
-    if rate <= 0 or cap <= 0:
-        return np.linalg.norm(diff, axis=-1)
-    shrink = np.minimum(rate * np.maximum(np.asarray(t, dtype=float) - t_ref, 0.0), cap)
-    dz = np.maximum(np.abs(diff[..., 2]) - shrink, 0.0)
-    return np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2 + dz ** 2)
-
-
 def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: float = 0.1,
-                t_start: float | None = None, window: int = WINDOW_TICKS, vertical_closure=(0.0, 0.0)):
+                t_start: float | None = None, window: int = WINDOW_TICKS):
     """Every pair that comes closer than ``radius`` while both airborne, with its
     smallest distance and the clock time of it (the first such tick).
 
-    Distances are :func:`effective_distance` with ``vertical_closure`` (rate m/s, cap
-    m) from the clock's first time (the 3-D distance by default), less both
-    trajectories' uncertainty tubes at that time (:meth:`KinematicTrajectory.tube
+    Distances are 3-D (eq. 4), less both trajectories' uncertainty tubes at that time (:meth:`KinematicTrajectory.tube
     <.trajectory.KinematicTrajectory.tube>`, beyond the paper; zero for plans), at
     least 0.
 
@@ -202,7 +185,6 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         warnings.simplefilter("ignore", RuntimeWarning)
         lo = np.nanmin(blocks, axis=2)  # (n, n_w, 3)
         hi = np.nanmax(blocks, axis=2)
-    a = float(vertical_closure[0]) if float(vertical_closure[1]) > 0 else 0.0
     t_ref = float(t[0])
     spread = np.array([tr.spread_mps for tr in trajectories], dtype=float)
     tubes = None
@@ -211,9 +193,6 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         t0s = np.array([tr.t0 for tr in trajectories])
         tubes = (spread[:, None] * np.maximum(ticks_all[None, :] - t0s[:, None], 0.0)).reshape(n, n_w, window)
         reach = tubes[:, :, -1]  # the largest in each window
-    # the vertical gap may shrink by up to min(a (t - t_ref), cap) by each window's last tick
-    shrink = np.minimum(a * ((np.arange(n_w) + 1) * window - 1) * dt, float(vertical_closure[1])) if a > 0 \
-        else np.zeros(n_w)
     cand_i, cand_j, cand_w = [], [], []
     for w in range(n_w):
         ids = np.flatnonzero(active[:, w])
@@ -232,8 +211,6 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         q = np.concatenate([np.arange(a, b) for a, b in zip(start, end) if b > a])
         pa, pb = order[p], order[q]
         gap = np.maximum(np.maximum(lo[pa, w] - hi[pb, w], lo[pb, w] - hi[pa, w]), 0.0)
-        if shrink[w] > 0:
-            gap[:, 2] = np.maximum(gap[:, 2] - shrink[w], 0.0)
         wide = radius if tubes is None else radius + reach[pa, w] + reach[pb, w]
         keep = np.einsum("ij,ij->i", gap, gap) < wide * wide
         if keep.any():
@@ -244,11 +221,7 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
     if not cand_i:
         return empty
     I, J, W = np.concatenate(cand_i), np.concatenate(cand_j), np.concatenate(cand_w)
-    if a > 0:
-        ticks = t_ref + (W[:, None] * window + np.arange(window)[None, :]) * dt
-        d = effective_distance(blocks[I, W] - blocks[J, W], ticks, t_ref, vertical_closure)  # NaN unless both airborne
-    else:
-        d = np.linalg.norm(blocks[I, W] - blocks[J, W], axis=2)  # (K, window), NaN unless both airborne
+    d = np.linalg.norm(blocks[I, W] - blocks[J, W], axis=2)  # (K, window), NaN unless both airborne
     if tubes is not None:
         d = np.maximum(d - tubes[I, W] - tubes[J, W], 0.0)
     with np.errstate(invalid="ignore"):
@@ -268,8 +241,7 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
     return np.c_[I[first], J[first]], d_min[first], t[tick[first]]
 
 
-def _min_separation(trajectories, radius, dt, t_start, found, closure=(0.0, 0.0)
-                    ) -> tuple[float, tuple[int, int] | None, float]:
+def _min_separation(trajectories, radius, dt, t_start, found) -> tuple[float, tuple[int, int] | None, float]:
     """The smallest airborne distance of any pair, its pair and time, exactly: from the
     pairs already ``found`` within ``radius`` if there are any, else widening the radius."""
     pairs, dist, tm = found
@@ -288,14 +260,13 @@ def _min_separation(trajectories, radius, dt, t_start, found, closure=(0.0, 0.0)
         if r > diameter:  # every simultaneous pair would have been found
             return none
         r *= 2.0
-        pairs, dist, tm = close_pairs(trajectories, r, dt, t_start, vertical_closure=closure)
+        pairs, dist, tm = close_pairs(trajectories, r, dt, t_start)
     k = int(np.lexsort((tm, pairs[:, 1], pairs[:, 0], dist))[0])  # the first pair, as row-major order
     return float(dist[k]), (int(pairs[k, 0]), int(pairs[k, 1])), float(tm[k])
 
 
 def detect_conflicts(trajectories: list[KinematicTrajectory], d_s: float, dt: float = 0.1,
-                     costs=None, t_start: float | None = None, vertical_closure=(0.0, 0.0)
-                     ) -> ConflictReport:
+                     costs=None, t_start: float | None = None) -> ConflictReport:
     """Pairs closer than ``d_s`` while both airborne, and ``N_c`` sorted by cost (eq. 22-23).
 
     The same conflicts as testing every pair at every tick of the clock, found by
@@ -313,23 +284,19 @@ def detect_conflicts(trajectories: list[KinematicTrajectory], d_s: float, dt: fl
         Control energy ``R`` per parafoil, for the ascending order of eq. 23.
     t_start : float, optional
         Ignore clock times before this (e.g. the current time in the closed loop).
-    vertical_closure : (float, float)
-        Count vertical separation as shrinking at this rate (m/s), by at most this much
-        (m), from the clock's first time (:func:`effective_distance`; rate 0: the 3-D
-        distance of eq. 4).
     """
     if not d_s > 0:
         raise ValueError(f"detect_conflicts: d_s must be positive, got {d_s}")
     if not dt > 0:
         raise ValueError(f"detect_conflicts: dt must be positive, got {dt}")
-    found = close_pairs(trajectories, d_s, dt, t_start, vertical_closure=vertical_closure)
+    found = close_pairs(trajectories, d_s, dt, t_start)
     pairs, dist, tm = found
     conflicts = [Conflict(int(i), int(j), float(d), float(t)) for (i, j), d, t in zip(pairs, dist, tm)]
     members = sorted({m for c in conflicts for m in (c.i, c.j)})
     if costs is not None:
         costs = np.asarray(costs, dtype=float)
         members.sort(key=lambda m: (costs[m], m))
-    dmin, pair, _ = _min_separation(trajectories, d_s, dt, t_start, found, vertical_closure)
+    dmin, pair, _ = _min_separation(trajectories, d_s, dt, t_start, found)
     return ConflictReport(conflicts=conflicts, involved=members, min_separation_m=dmin, min_separation_pair=pair,
                           d_s=float(d_s))
 
@@ -344,11 +311,8 @@ def common_ticks(k0: int, r: np.ndarray, k1: int, q: np.ndarray) -> tuple[int, i
     return a, b, r[a - k0:b - k0], q[a - k1:b - k1]
 
 
-def min_distances_to(trajectories: list[KinematicTrajectory], i: int, dt: float = 0.1,
-                     vertical_closure=(0.0, 0.0), t_ref: float | None = None) -> np.ndarray:
-    """Smallest airborne distance of parafoil ``i`` to every other on the clock ``k dt``
-    (:func:`effective_distance` with ``vertical_closure`` from ``t_ref``, default
-    parafoil ``i``'s start).
+def min_distances_to(trajectories: list[KinematicTrajectory], i: int, dt: float = 0.1) -> np.ndarray:
+    """Smallest airborne distance of parafoil ``i`` to every other on the clock ``k dt``.
 
     Returns an array with ``inf`` for ``i`` itself and for parafoils never airborne at
     the same time as ``i``.
@@ -365,10 +329,5 @@ def min_distances_to(trajectories: list[KinematicTrajectory], i: int, dt: float 
             continue
         a, b, mine, theirs = common_ticks(ki, ri, *tr.on_clock(dt))
         if b > a:
-            diff = mine - theirs
-            if vertical_closure[0] > 0 and vertical_closure[1] > 0:
-                ref = trajectories[i].t0 if t_ref is None else t_ref
-                out[j] = float(np.min(effective_distance(diff, np.arange(a, b) * dt, ref, vertical_closure)))
-            else:
-                out[j] = float(np.min(np.linalg.norm(diff, axis=1)))
+            out[j] = float(np.min(np.linalg.norm(mine - theirs, axis=1)))
     return out

@@ -133,7 +133,7 @@ def required_distance(diff, v_rel, t_rel, d_s: float, margin_m: float, recovery_
     return np.minimum(need, d_cur + 0.5 * recovery_mps2 * t_rel ** 2)
 
 
-def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float, vertical_closure=(0.0, 0.0)):
+def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
     """Normals and demanded distances of eq. 24's half-space form, in the horizontal plane.
 
     Beyond the paper. The kinematic model sinks at a constant rate (eq. 10), so at each
@@ -142,10 +142,7 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float, vertical_clo
     ``||r - r_s|| >= d``, is then ``||r_h - r_s,h|| >= d_h = sqrt(d^2 - dz^2)``, and each
     row is a tangent half-space of that horizontal disk, ``n . (r_h - r_s,h) >= d_h``
     (inside eq. 24 for any unit ``n``). Where ``|dz| >= d`` the row is inactive (normal
-    along ``dz``, demand ``|dz| / 2``). The vehicle's sink is not constant (it sinks
-    faster in turns), so ``|dz|`` is counted as shrinking from the problem's start at
-    ``vertical_closure[0]`` m/s, by at most ``vertical_closure[1]`` m
-    (:func:`~.conflicts.effective_distance`; rate 0: as planned).
+    along ``dz``, demand ``|dz| / 2``).
 
     ``n`` is the horizontal direction from the obstacle to the current trajectory where
     that passes wide enough (``d_h,current >= d_h``); where it does not, the horizontal
@@ -166,8 +163,6 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float, vertical_clo
         The distances demanded (:func:`required_distance`), m.
     recovery_mps2 : float
         The recovery rate ``a``, m/s^2.
-    vertical_closure : (float, float)
-        Rate (m/s) and bound (m) of the shrinking of the planned vertical separation.
 
     Returns
     -------
@@ -176,11 +171,7 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float, vertical_clo
     need : ndarray (n,)
         Demanded distances along them, m.
     """
-    dz = dz0 = diff[:, 2]
-    rate, cap = float(vertical_closure[0]), float(vertical_closure[1])
-    if rate > 0 and cap > 0:
-        shrink = np.minimum(rate * np.asarray(t_rel, dtype=float), cap)
-        dz = np.sign(dz) * np.maximum(np.abs(dz) - shrink, 0.0)
+    dz = diff[:, 2]
     dh_vec = diff[:, :2]
     dh = np.linalg.norm(dh_vec, axis=1)
     need = np.sqrt(np.maximum(np.asarray(d_req, dtype=float) ** 2 - dz ** 2, 0.0))
@@ -202,8 +193,8 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float, vertical_clo
     need = np.minimum(need, proj + 0.5 * recovery_mps2 * np.asarray(t_rel) ** 2)
     inactive = ~active
     n[inactive] = 0.0
-    n[inactive, 2] = np.where(dz0[inactive] >= 0, 1.0, -1.0)  # a placeholder row, always met as planned
-    need = np.where(inactive, np.maximum(np.abs(dz0), 1e-3) / 2.0, need)
+    n[inactive, 2] = np.where(dz[inactive] >= 0, 1.0, -1.0)  # a placeholder row, always met as planned
+    need = np.where(inactive, np.maximum(np.abs(dz), 1e-3) / 2.0, need)
     return n.ravel(), need
 
 
@@ -346,9 +337,8 @@ class MovingObstacles:
     Obstacle by obstacle, check point by check point.
 
     Decision blocks (:attr:`slack_blocks`, with ``avoidance_elastic_weight > 0`` and the
-    half-space form; beyond the paper): an elastic slack ``elastic`` per row and buffer
-    slacks ``buffer``, one per row or one per obstacle shared by its rows
-    (``avoidance_buffer_slack``), with rows ``g + elastic + buffer >= 0``, both
+    half-space form; beyond the paper): an elastic slack ``elastic`` and a buffer slack
+    ``buffer`` per row, with rows ``g + elastic + buffer >= 0``, both
     ``>= 0``, an l1 cost of ``avoidance_elastic_weight`` and ``avoidance_buffer_weight``
     per metre, and the buffer bounded by the planning buffer ``soft_m``
     (:meth:`slack_bounds`).
@@ -375,15 +365,13 @@ class MovingObstacles:
         self.trust_region = TrustRegion(settings.avoidance_window_s)
         #: Number of separation rows.
         self.n_rows = self.n_obstacles * n
-        #: Number of buffer slacks (per row or per obstacle).
-        self.n_buffer = self.n_obstacles if settings.avoidance_buffer_slack == "obstacle" else self.n_rows
         #: The rows carry elastic and buffer slacks.
         self.elastic = bool(settings.avoidance_elastic_weight > 0 and settings.avoidance_form == "halfspace")
 
     @property
     def slack_blocks(self) -> list[tuple[str, tuple[int, ...]]]:
         """The decision blocks of the slacks (none when the rows are hard)."""
-        return [("elastic", (self.n_rows,)), ("buffer", (self.n_buffer,))] if self.elastic else []
+        return [("elastic", (self.n_rows,)), ("buffer", (self.n_rows,))] if self.elastic else []
 
     def slack_bounds(self, soft_m: float = 0.0) -> dict[str, tuple[float, float]]:
         """``(lower, upper)`` bounds of each slack block, with a planning buffer of
@@ -433,12 +421,8 @@ class MovingObstacles:
         if not self.elastic:
             return ObstacleRows(rows=sep, constraints=sep, cost=None, slacks={})
         E = ca.MX.sym("E", self.n_rows)
-        B = ca.MX.sym("B", self.n_buffer)
-        if s.avoidance_buffer_slack == "row":
-            g_sep = sep + E + B
-        else:  # one per obstacle, shared by its rows: the encounter's deepest intrusion
-            rows = self.n_rows // self.n_obstacles
-            g_sep = sep + E + ca.vertcat(*[ca.repmat(B[o], rows, 1) for o in range(self.n_obstacles)])
+        B = ca.MX.sym("B", self.n_rows)
+        g_sep = sep + E + B
         cost = HALFSPACE_SCALE_M * (s.avoidance_elastic_weight * ca.sum1(E) + s.avoidance_buffer_weight * ca.sum1(B))
         return ObstacleRows(rows=sep, constraints=g_sep, cost=cost, slacks={"elastic": E, "buffer": B})
 
@@ -450,8 +434,7 @@ class MovingObstacles:
 
     def halfspace_rows(self, diff, v_rel, t_rel, d_req):
         """:func:`halfspace_rows` with the settings' recovery rate."""
-        return halfspace_rows(diff, v_rel, t_rel, d_req, self.settings.avoidance_recovery_mps2,
-                              self.settings.vertical_closure)
+        return halfspace_rows(diff, v_rel, t_rel, d_req, self.settings.avoidance_recovery_mps2)
 
     def parameter_values(self, frozen: list[KinematicTrajectory], t0: float, d_s: float, T_center: float,
                          window: float, current: KinematicTrajectory | None = None) -> np.ndarray:
@@ -512,13 +495,13 @@ class MovingObstacles:
     def slack_start(self, rows: np.ndarray, soft_m: float) -> dict[str, np.ndarray]:
         """Slack values that make a start with separation ``rows`` feasible.
 
-        The buffer slacks take the rows' shortfall up to the planning buffer (per row,
-        or an obstacle's deepest), the elastic slacks the rest.
+        The buffer slacks take each row's shortfall up to the planning buffer, the
+        elastic slacks the rest.
         """
         soft = float(soft_m) / HALFSPACE_SCALE_M
         short = np.maximum(-np.asarray(rows).ravel(), 0.0)
-        b = np.minimum(short.reshape(self.n_buffer, -1).max(axis=1), soft)  # per row or per obstacle
-        return {"buffer": b, "elastic": np.maximum(short - np.repeat(b, short.size // self.n_buffer), 0.0)}
+        b = np.minimum(short, soft)
+        return {"buffer": b, "elastic": np.maximum(short - b, 0.0)}
 
     def shortfall_m(self, rows: np.ndarray, p: np.ndarray) -> float:
         """The largest shortfall (m) of eq. 24 in separation ``rows`` (0 if all hold),

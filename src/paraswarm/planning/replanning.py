@@ -267,8 +267,8 @@ class PassResult:
 SolveBatch = Callable[[list], list]
 
 
-def independent_groups(trajs: list[KinematicTrajectory], members: list[int], radius: float, dt: float,
-                       vertical_closure=(0.0, 0.0), t_ref: float | None = None) -> list[list[int]]:
+def independent_groups(trajs: list[KinematicTrajectory], members: list[int], radius: float,
+                       dt: float) -> list[list[int]]:
     """``members`` split into groups whose trajectories never come within ``radius`` of
     another group's (connected components of the "within ``radius``" graph), each in
     the order of ``members``, the groups in the order of their first member."""
@@ -282,7 +282,7 @@ def independent_groups(trajs: list[KinematicTrajectory], members: list[int], rad
 
     pos = {m: k for k, m in enumerate(members)}
     for m in members:
-        near = min_distances_to(trajs, m, dt, vertical_closure, t_ref)
+        near = min_distances_to(trajs, m, dt)
         for o in members:
             if o != m and near[o] < radius:
                 ra, rb = root(m), root(o)
@@ -296,7 +296,7 @@ def independent_groups(trajs: list[KinematicTrajectory], members: list[int], rad
 
 def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings: ReplanSettings,
                   solve_one: SolveOne, t_start: float | None = None, replannable=None,
-                  solve_batch: SolveBatch | None = None, vertical_closure=(0.0, 0.0)) -> PassResult:
+                  solve_batch: SolveBatch | None = None) -> PassResult:
     """The coordinator's side of eq. 22-25 (Algorithm 1, lines 4-10).
 
     Detect conflicts on the absolute clock, order the parafoils involved (eq. 23), and
@@ -326,17 +326,11 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
         present); the others stay frozen. Default: all.
     solve_batch : SolveBatch, optional
         Runs one wave's sub-problems together; default: ``solve_one`` on each in turn.
-    vertical_closure : (float, float)
-        Distances count vertical separation as shrinking from ``t_start`` at this rate
-        (m/s), by at most this much (m) (:func:`~.conflicts.effective_distance`;
-        ``LandingSettings.vertical_closure``).
     """
     s = settings
     d = s.d_plan
     rng = np.random.default_rng(s.seed)
-    vc = vertical_closure
-    t_ref = min(tr.t0 for tr in trajs) if t_start is None else t_start
-    before = detect_conflicts(trajs, d, s.clock_dt, costs, t_start, vc)
+    before = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     report = before
     records: list[ReplanRecord] = []
     replanned: list[int] = []
@@ -349,13 +343,13 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
         if not members:
             break
         ordered = replan_order(members, costs, s.order, rng)
-        queues = independent_groups(trajs, ordered, s.relevance_radius_m, s.clock_dt, vc, t_ref) \
+        queues = independent_groups(trajs, ordered, s.relevance_radius_m, s.clock_dt) \
             if len(ordered) > 1 else [ordered]
         while any(queues):
             wave = [q.pop(0) for q in queues if q]
             jobs = []
             for b in wave:
-                dmin = min_distances_to(trajs, b, s.clock_dt, vc, t_ref)
+                dmin = min_distances_to(trajs, b, s.clock_dt)
                 if s.skip_resolved and np.all(dmin >= d):
                     records.append(_skipped(b, passes, [], costs[b], "no conflict left"))
                     continue
@@ -378,7 +372,7 @@ def replan_passes(trajs: list[KinematicTrajectory], costs: list[float], settings
                 records.append(rec)
                 replanned.append(b)
         passes += 1
-        report = detect_conflicts(trajs, d, s.clock_dt, costs, t_start, vc)
+        report = detect_conflicts(trajs, d, s.clock_dt, costs, t_start)
     return PassResult(before, report, replanned, records, passes)
 
 
@@ -450,8 +444,7 @@ class SequentialReplanner:
                                shortfall_m=sol.separation_shortfall_m if sol.success else float("nan"))
             return rec, (sol.trajectory if sol.success else None), current[b].control_energy
 
-        res = replan_passes(trajs, costs, self.settings, solve_one, t_start,
-                            vertical_closure=self.landing.vertical_closure)
+        res = replan_passes(trajs, costs, self.settings, solve_one, t_start)
         elapsed = time.perf_counter() - t_begin - (self.setup_time_s - setup0)
         return ReplanResult(solutions=current, conflicts_before=res.conflicts_before,
                             conflicts_after=res.conflicts_after, replanned=res.replanned, records=res.records,
