@@ -6,9 +6,12 @@ Bad input exits with status 2 and one line naming the file, the field and the fi
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import click
 import numpy as np
@@ -117,6 +120,150 @@ def _effective_settings(sc, assignments=(), settings_from: Path | None = None, f
     except (SettingsError, ValueError) as exc:
         _fail(str(exc))
     return tree
+
+
+# ------------------------------------------------------------------ short options
+@dataclass(frozen=True)
+class _Short:
+    """A command-line option that stands for one setting (``--set KEY=VALUE``).
+
+    Attributes
+    ----------
+    option : str
+        The option's name.
+    key : str
+        The setting, ``SECTION.FIELD``.
+    value : Any
+        A flag's fixed value; ``None``: the option takes a value of the setting's type.
+    switch : bool
+        An ``--X/--no-X`` pair, always applied, with the command's own default ``default``.
+    default : Any
+        The switch's default.
+    extra : dict
+        More choices of a choice option: ``word -> (key, value)`` (``--method none``).
+    """
+
+    option: str
+    key: str
+    value: Any = None
+    switch: bool = False
+    default: Any = None
+    extra: dict = dataclasses.field(default_factory=dict)
+
+
+#: The short options of plan and run, by parameter name: type, choices, bounds and help
+#: come from the setting's declaration (paraswarm.settings).
+SHORT_OPTIONS: dict[str, _Short] = {
+    "elements": _Short("--elements", "landing.elements"),
+    "degree": _Short("--degree", "landing.degree"),
+    "beta": _Short("--beta", "landing.beta"),
+    "plan_method": _Short("--method", "run.method", extra={"none": ("run.replanning", False)}),
+    "method": _Short("--method", "run.method"),
+    "order": _Short("--order", "replan.order"),
+    "max_passes": _Short("--max-passes", "replan.max_passes"),
+    "replan_seed": _Short("--seed", "replan.seed"),
+    "centralized_max_time": _Short("--centralized-max-time", "run.centralized_max_time_s"),
+    "verify_sensitivity": _Short("--verify-sensitivity", "run.verify_pricing", True),
+    "jobs": _Short("--jobs", "run.jobs"),
+    "address": _Short("--address", "run.address"),
+    "no_correction": _Short("--no-correction", "correction.enabled", False),
+    "no_replan": _Short("--no-replan", "run.replanning", False),
+    "no_nmpc_separation": _Short("--no-nmpc-separation", "run.neighbour_radius_m", 0.0),
+    "no_wind_observer": _Short("--no-wind-observer", "nmpc.wind_observer_s", 0.0),
+    "proximity_rule": _Short("--proximity-rule", "run.proximity_rule"),
+    "compare_centralized": _Short("--compare-centralized", "run.compare_centralized", True),
+    "verify_pricing": _Short("--verify-pricing", "run.verify_pricing", switch=True, default=True),
+}
+
+
+def _setting_field(key: str):
+    """``(section class, field)`` of setting ``SECTION.FIELD``."""
+    from .settings import SECTIONS
+
+    section, _, name = key.partition(".")
+    cls = SECTIONS[section]
+    return cls, {f.name: f for f in dataclasses.fields(cls)}[name]
+
+
+def _toml(v: Any) -> str:
+    return ("true" if v else "false") if isinstance(v, bool) else repr(v) if isinstance(v, float) else str(v)
+
+
+def _short_type(short: _Short):
+    """The click type of a short option: the setting's choices (its default first, then
+    ``extra``), or its type within its declared bounds."""
+    import typing
+
+    from .fields import meta
+
+    cls, f = _setting_field(short.key)
+    md, tp = meta(f), typing.get_type_hints(cls)[f.name]
+    if md["choices"]:
+        ordered = sorted(md["choices"], key=lambda c: c != f.default)
+        return click.Choice([str(c) for c in (*ordered, *short.extra)])
+    lo = md["ge"] if md["ge"] is not None else md["gt"]
+    hi = md["le"] if md["le"] is not None else md["lt"]
+    if tp is int:
+        if lo is None and hi is None:
+            return click.INT
+        return click.IntRange(None if lo is None else lo + (md["gt"] is not None),
+                              None if hi is None else hi - (md["lt"] is not None))
+    if tp is float:
+        if lo is None and hi is None:
+            return click.FLOAT
+        return click.FloatRange(lo, hi, min_open=md["gt"] is not None, max_open=md["lt"] is not None)
+    if tp is str:
+        return click.STRING
+    raise AssertionError(f"no short option for setting {short.key} of type {tp}")
+
+
+def _short_help(short: _Short) -> str:
+    """The option's help: the assignment it stands for and the setting's one-line doc."""
+    from .fields import field_doc
+
+    cls, f = _setting_field(short.key)
+    doc = f"{short.key}: {field_doc(cls, f.name)}"
+    if short.switch:
+        return f"Short for --set {short.key}=true or false (this command's default: {_toml(short.default)}); {doc}."
+    if short.value is not None:
+        return f"Short for --set {short.key}={_toml(short.value)}; {doc}."
+    extra = "".join(f"; {word}: short for --set {k}={_toml(v)}" for word, (k, v) in short.extra.items())
+    return f"Short for --set {short.key}=VALUE; {doc}{extra}."
+
+
+def _short_options(*names: str):
+    """Decorate a command with the short options ``names`` (:data:`SHORT_OPTIONS`), in order."""
+    def decorate(fn):
+        for name in reversed(names):
+            s = SHORT_OPTIONS[name]
+            if s.switch:
+                opt = click.option(f"{s.option}/--no-{s.option[2:]}", name, default=s.default, show_default=True,
+                                   help=_short_help(s))
+            elif s.value is not None:
+                opt = click.option(s.option, name, is_flag=True, help=_short_help(s))
+            else:
+                opt = click.option(s.option, name, type=_short_type(s), default=None, help=_short_help(s))
+            fn = opt(fn)
+        return fn
+    return decorate
+
+
+def _short_flags(kw: dict, *names: str) -> list:
+    """Remove the short options ``names`` from the parameters ``kw``; the ``(key, value,
+    option)`` assignments of those given, in order."""
+    flags = []
+    for name in names:
+        s, v = SHORT_OPTIONS[name], kw.pop(name)
+        if s.switch:
+            flags.append((s.key, v, s.option))
+        elif s.value is not None:
+            if v:
+                flags.append((s.key, s.value, s.option))
+        elif v in s.extra:
+            flags.append((*s.extra[v], f"{s.option} {v}"))
+        elif v is not None:
+            flags.append((s.key, v, s.option))
+    return flags
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -427,26 +574,10 @@ def _cost_table(R, assignment) -> str:
 @main.command("plan")
 @click.argument("scenario", default="paper")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
-@click.option("--verify-sensitivity", is_flag=True,
-              help="Short for --set run.verify_pricing=true (also re-solve every parafoil-point pair).")
-@click.option("--elements", type=click.IntRange(min=2), default=None, help="Short for --set landing.elements=K.")
-@click.option("--degree", type=click.IntRange(1, 9), default=None, help="Short for --set landing.degree=D.")
-@click.option("--beta", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Short for --set landing.beta=B (the terminal conditions' l1 weight).")
-@click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned", "none"]),
-              default="sequential", show_default=True,
-              help="How conflicts are removed: sequential replanning (eq. 22-25), the centralized NLP "
-                   "(eq. 8) paired by collocation index as in the paper or on the common clock, or none "
-                   "(short for --set run.method=METHOD, or run.replanning=false for none).")
-@click.option("--order", type=click.Choice(["ascending", "descending", "id", "random"]), default=None,
-              help="Short for --set replan.order=ORDER (ascending control energy = the paper).")
-@click.option("--max-passes", type=click.IntRange(min=1), default=None, help="Short for --set replan.max_passes=P.")
-@click.option("--seed", type=int, default=None, help="Short for --set replan.seed=S (the random order's seed).")
-@click.option("--centralized-max-time", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Short for --set run.centralized_max_time_s=S (IPOPT's limit of the centralized solve).")
+@_short_options("verify_sensitivity", "elements", "degree", "beta", "plan_method", "order", "max_passes",
+                "replan_seed", "centralized_max_time")
 @_settings_options
-def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degree, beta, method, order,
-             max_passes, seed, centralized_max_time, assignments, settings_from) -> None:
+def plan_cmd(scenario: str, out: Path, assignments, settings_from, **short) -> None:
     """The coordinated loop's plan at t0, as paraswarm run makes it: every parafoil prices
     the landing points by NLP sensitivity, the points are allocated, each parafoil plans
     to its point (eq. 11-21) and the conflicts are removed (eq. 22-25, or eq. 8)."""
@@ -454,17 +585,8 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
     from .report.plan import write_plan
 
     sc = _load(scenario)
-    flags = [(k, v, o) for k, v, o in (("landing.elements", elements, "--elements"),
-                                       ("landing.degree", degree, "--degree"), ("landing.beta", beta, "--beta"),
-                                       ("replan.order", order, "--order"),
-                                       ("replan.max_passes", max_passes, "--max-passes"),
-                                       ("replan.seed", seed, "--seed"),
-                                       ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time"),
-                                       ("run.verify_pricing", True if verify_sensitivity else None,
-                                        "--verify-sensitivity"),
-                                       ("run.replanning", False if method == "none" else None, "--method none"),
-                                       ("run.method", method if method != "none" else None, "--method"))
-             if v is not None]
+    flags = _short_flags(short, "elements", "degree", "beta", "order", "max_passes", "replan_seed",
+                         "centralized_max_time", "verify_sensitivity", "plan_method")
     tree = _effective_settings(sc, assignments, settings_from, flags)
     click.echo(f"plan {sc.name}: {sc.n} parafoils, {len(sc.landing.points)} landing points, conflicts removed at "
                f"d_s + replan.buffer_m = {sc.landing.safety_distance + tree.replan.buffer_m:g} m", err=True)
@@ -522,39 +644,14 @@ def plan_cmd(scenario: str, out: Path, verify_sensitivity: bool, elements, degre
               help="Output directory.")
 @click.option("--seed", type=click.IntRange(min=0), default=None,
               help="Override the scenario's seed (with --settings-from, default: the summary's).")
-@click.option("--jobs", type=click.IntRange(min=0), default=None,
-              help="Short for --set run.jobs=K (1: agents in this process; K: K worker processes; 0: one per agent).")
-@click.option("--address", default=None,
-              help="Short for --set run.address=ADDR (the agents' workers run as Ray actors on that cluster).")
 @click.option("--only", "only", type=click.IntRange(min=1), default=None,
               help="Fly parafoil ID alone (all are priced and allocated).")
-@click.option("--no-correction", is_flag=True, help="Short for --set correction.enabled=false (no eq. 26).")
-@click.option("--estimate-wind", is_flag=True,
-              help="Short for --set correction.estimate_wind=true (eq. 26 also estimates the wind).")
-@click.option("--no-replan", is_flag=True,
-              help="Short for --set run.replanning=false (detect, never replan; the paper's Fig. 14).")
-@click.option("--no-nmpc-separation", is_flag=True,
-              help="Short for --set run.neighbour_radius_m=0 (the NMPC ignores the neighbours, as the paper's).")
-@click.option("--no-wind-observer", is_flag=True,
-              help="Short for --set nmpc.wind_observer_s=0 (predict and re-plan in the known wind, as the paper).")
-@click.option("--method", type=click.Choice(["sequential", "centralized", "centralized-aligned"]), default=None,
-              help="Short for --set run.method=METHOD (the initial collision-free plan; default sequential).")
-@click.option("--proximity-rule", type=click.Choice(["plan", "distance"]), default=None,
-              help="Short for --set run.proximity_rule=RULE (which predicted closings re-plan off schedule).")
-@click.option("--compare-centralized", is_flag=True,
-              help="Short for --set run.compare_centralized=true (solve eq. 8 at t0 for Table 3; not flown).")
-@click.option("--centralized-max-time", type=click.FloatRange(min=1.0), default=None,
-              help="Short for --set run.centralized_max_time_s=S.")
 @click.option("--compare/--no-compare", default=True, show_default=True,
               help="Also fly the same seed without correction and without replanning (Fig. 11, 14).")
-@click.option("--verify-pricing/--no-verify-pricing", default=True, show_default=True,
-              help="Re-solve every landing point at t0 to check the pricing (Fig. 6-7; timed apart; "
-                   "run.verify_pricing).")
+@_short_options("jobs", "address", "no_correction", "no_replan", "no_nmpc_separation", "no_wind_observer",
+                "method", "proximity_rule", "compare_centralized", "centralized_max_time", "verify_pricing")
 @_settings_options
-def run_cmd(scenario: str, out: Path, seed, jobs, address, only, no_correction: bool, estimate_wind: bool,
-            no_replan: bool, no_nmpc_separation: bool, no_wind_observer: bool, method, proximity_rule,
-            compare_centralized: bool, centralized_max_time, compare: bool, verify_pricing: bool,
-            assignments, settings_from) -> None:
+def run_cmd(scenario: str, out: Path, seed, only, compare: bool, assignments, settings_from, **short) -> None:
     """Fly the coordinated closed loop (Algorithms 1-2): pricing, allocation, collision-free
     replanning, guidance re-plans with model correction, NMPC tracking; write the report."""
     from .codegen import cache_dir
@@ -565,20 +662,9 @@ def run_cmd(scenario: str, out: Path, seed, jobs, address, only, no_correction: 
     sc = _load(scenario)
     if only is not None and only > sc.n:
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
-    flags = [(k, v, o) for k, v, o, given in (
-        ("correction.enabled", False, "--no-correction", no_correction),
-        ("correction.estimate_wind", True, "--estimate-wind", estimate_wind),
-        ("run.replanning", False, "--no-replan", no_replan),
-        ("run.neighbour_radius_m", 0.0, "--no-nmpc-separation", no_nmpc_separation),
-        ("nmpc.wind_observer_s", 0.0, "--no-wind-observer", no_wind_observer),
-        ("run.compare_centralized", True, "--compare-centralized", compare_centralized),
-        ("run.verify_pricing", verify_pricing, "--verify-pricing", True),
-        ("run.jobs", jobs, "--jobs", jobs is not None),
-        ("run.address", address, "--address", address is not None),
-        ("run.method", method, "--method", method is not None),
-        ("run.proximity_rule", proximity_rule, "--proximity-rule", proximity_rule is not None),
-        ("run.centralized_max_time_s", centralized_max_time, "--centralized-max-time",
-         centralized_max_time is not None)) if given]
+    flags = _short_flags(short, "no_correction", "no_replan", "no_nmpc_separation", "no_wind_observer",
+                         "compare_centralized", "verify_pricing", "jobs", "address", "method", "proximity_rule",
+                         "centralized_max_time")
     tree = _effective_settings(sc, assignments, settings_from, flags)
     if seed is None:
         seed = _summary_seed(settings_from) if settings_from is not None else sc.seed

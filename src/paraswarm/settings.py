@@ -110,10 +110,11 @@ class LandingSettings:
     """Discretisation and IPOPT settings of the landing problem (eq. 11) and of its
     collision-avoidance form (eq. 24-25)."""
 
-    elements: int = setting(30, "finite elements of the Radau collocation; the heading rate is constant on each")
-    degree: int = setting(3, "Radau collocation degree (1..9)")
+    elements: int = setting(30, "finite elements of the Radau collocation; the heading rate is constant on each",
+                            ge=2)
+    degree: int = setting(3, "Radau collocation degree (1..9)", ge=1, le=9)
     beta: float = setting(10.0, "l1 penalty weight of the terminal conditions (eq. 11); must exceed their "
-                                "multipliers", "1/m")
+                                "multipliers", "1/m", gt=0.0)
     max_iter: int = setting(300, "IPOPT iteration limit of eq. 11")
     avoidance_max_iter: int = setting(100, "IPOPT iteration limit of eq. 25; a replan that fails keeps the "
                                            "current plan")
@@ -174,7 +175,7 @@ class ReplanSettings:
 
     d_s: float = setting(50.0, "safety distance d_s", "m", derived="the scenario's landing.safety_distance")
     clock_dt: float = setting(0.1, "period of the dense absolute clock of the conflict checks (eq. 22)", "s")
-    max_passes: int = setting(3, "bound on the replanning passes of one round")
+    max_passes: int = setting(3, "bound on the replanning passes of one round", ge=1)
     order: str = setting("ascending", "replanning order (eq. 23; ascending control energy is the paper's)",
                          choices=ORDERS)
     seed: int = setting(0, "seed of the random order")
@@ -387,7 +388,7 @@ class RunSettings:
                                         "sequentially)", choices=INITIAL_METHODS)
     compare_centralized: bool = setting(False, "also solve the centralized baseline (eq. 8) at t0 for Table 3, "
                                                "not flown")
-    centralized_max_time_s: float = setting(120.0, "IPOPT's time limit of the centralized baseline", "s")
+    centralized_max_time_s: float = setting(120.0, "IPOPT's time limit of the centralized baseline", "s", gt=0.0)
     verify_pricing: bool = setting(False, "agents re-solve every landing point at t0 to check the pricing "
                                           "(timed apart)")
     proximity_horizon_s: float = setting(10.0, "look-ahead of the measured relative motion that triggers "
@@ -416,7 +417,8 @@ class RunSettings:
     steering_window_s: float = setting(20.0, "the window of that steering check", "s")
     beacon_spread_mps: float = setting(0.0, "a non-cooperative vehicle's predicted path is kept d_s plus this "
                                             "much per second of the prediction's horizon away (0: d_s)", "m/s")
-    jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent")
+    jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent",
+                        ge=0)
     address: str = setting("", "a Ray cluster's address: the agents' workers (run.jobs of them, 0: one per "
                                "agent) are Ray actors there; empty: this machine's processes")
     turbulence_band_m: tuple[float, float] = setting((0.0, math.inf), "the truth's turbulence blows only at "
