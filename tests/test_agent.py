@@ -48,11 +48,11 @@ def test_agent_spec_rejects_bad_values(kw, msg):
 
 
 @pytest.mark.parametrize("alone, change, expected", [(False, {}, 0.05), (True, {}, 0.0),
-                                                     (True, {"range_reserve_alone": 0.05}, 0.05),
+                                                     (True, {"range_reserve": 0.1}, 0.0),
                                                      (False, {"range_reserve": 0.1}, 0.1)])
 def test_guidance_plans_with_the_range_reserve_of_its_flight(sc, alone, change, expected):
     """Above ``phases.reserve_full_m`` the re-plan's model is the agent's own with its
-    horizontal speed shortened by the reserve: 5 % among others, none alone (default)."""
+    horizontal speed shortened by the reserve: 5 % among others, none alone."""
     agent, x0 = _assigned_agent(sc, Settings().replace(guidance=change), alone=alone)
     msg = agent.guidance(GuidanceRequest(t=0.0, x=x0, scheduled=False))
     assert msg.success
@@ -233,21 +233,6 @@ def test_glide_flies_the_trim_of_another_brake(sc):
         agent.glide(GlideRequest(agent=0, t=0.0, brake=1.0))
     with pytest.raises(ValueError, match="no landing point"):
         Agent(_spec(sc)).glide(GlideRequest(agent=0, t=0.0, brake=trim))
-
-
-@pytest.mark.parametrize("k", [0.0, 1.0])
-def test_pricing_and_the_assigned_plan_see_the_headwind_margin(sc, k):
-    """With guidance.headwind_margin_sigma = k the reference solve that prices the points
-    and the plan to the assigned point are made in the wind strengthened by k sigma_u at
-    the release height (light turbulence), and without it in the known wind."""
-    from paraswarm.wind.dryden import intensities
-
-    tree = Settings().replace(guidance={"headwind_margin_sigma": k})
-    agent, x = _assigned_agent(sc, tree, turbulence="light")
-    expect = sc.wind.speed + k * float(intensities(x[2] - sc.landing.altitude, "light")[0])
-    for sol in (agent.center_ref, agent.ref):
-        assert sol.problem.model.w_x == pytest.approx(expect, rel=1e-12)
-        assert sol.problem.model.w_y == 0.0
 
 
 @pytest.mark.parametrize("weight", [0.0, 0.03])

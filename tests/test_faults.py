@@ -246,12 +246,6 @@ def test_the_beacon_prediction_is_the_glide_of_a_vehicle_holding_its_controls(tu
     ts = np.linspace(0.0, tr.duration, 41)
     np.testing.assert_allclose(tr.state(12.0 + ts)[:, :3], ref.sol(ts).T, atol=1e-2)
     assert tr.duration == pytest.approx(890.0 / 9.5) and tr.state(tr.t_final)[0, 2] == pytest.approx(10.0)
-    # its uncertainty tube: none for a plan; growing from the beacon's time when asked
-    np.testing.assert_array_equal(tr.tube([0.0, 12.0, 50.0]), 0.0)
-    wide = turning_trajectory(12.0, (50.0, -20.0, 900.0), v, 10.0, radau_basis(3), wind=w, turn_rate=turn_rate,
-                              spread_mps=2.0)
-    np.testing.assert_allclose(wide.tube([5.0, 12.0, 32.0]), [0.0, 0.0, 40.0])
-    np.testing.assert_array_equal(wide.nodes, tr.nodes)
 
 
 class _Coord:

@@ -58,10 +58,10 @@ def test_the_range_reserve_tapers_linearly_between_the_terminal_and_full_heights
 @pytest.mark.parametrize("alone", [False, True])
 @pytest.mark.parametrize("height, terminal", [(1000.0, False), (300.0, False), (150.0, True)])
 def test_the_planning_model_is_the_model_with_the_reserve_turn_factor_and_wind(alone, height, terminal):
-    s = Settings().replace(guidance={"range_reserve": 0.05, "range_reserve_alone": 0.02})
+    s = Settings().replace(guidance={"range_reserve": 0.05})
     model = dataclasses.replace(KM0, lambda_h=0.1, lambda_d=-0.05)
     got = planning_model(model, height, terminal, s, alone)
-    reserve = (0.02 if alone else 0.05) * min(max((height - 200.0) / 200.0, 0.0), 1.0)
+    reserve = (0.0 if alone else 0.05) * min(max((height - 200.0) / 200.0, 0.0), 1.0)
     assert got.v_h == model.v_h * (1.0 - reserve)
     assert got.psi_dot_max == (model.psi_dot_max * 1.25 if terminal else model.psi_dot_max)
     assert (got.v_d, got.lambda_h, got.lambda_d, got.w_x, got.w_y) == (model.v_d, 0.1, -0.05, model.w_x, model.w_y)
@@ -193,55 +193,3 @@ def test_the_noise_aware_filter_is_built_from_the_dispersion_and_turbulence():
     step = corr.correct(KM0, _glide(), 1234.0, {})
     assert seen == [(30.0, 1234.0, 10.0)]
     assert (step.model.lambda_h, step.model.lambda_d) == (step.lambda_h, step.lambda_d)
-
-
-# ------------------------------------------------------------ energy management
-@pytest.mark.parametrize("height, full", [(1000.0, True), (600.0, False), (300.0, None)])
-@pytest.mark.parametrize("direction_deg", [0.0, 35.0])
-def test_headwind_margin_strengthens_the_wind_along_itself_by_k_sigma_u(height, full, direction_deg):
-    """k sigma_u(h) (Dryden, light) along the wind's own direction: in full above
-    phases.margin_full_m, tapered linearly down to phases.margin_zero_m, none below."""
-    from paraswarm.coordination.guidance import headwind_margin
-    from paraswarm.wind.dryden import intensities
-
-    tree = Settings().replace(guidance={"headwind_margin_sigma": 1.5})
-    ph = tree.phases
-    a = math.radians(direction_deg)
-    km = dataclasses.replace(KinematicModel.from_trim(None, 6.0, 0.25), w_x=6.0 * math.cos(a), w_y=6.0 * math.sin(a))
-    out = headwind_margin(km, height, "light", tree)
-    taper = 1.0 if full else (0.0 if full is None else (height - ph.margin_zero_m) / (ph.margin_full_m
-                                                                                    - ph.margin_zero_m))
-    expect = 6.0 + 1.5 * float(intensities(height, "light")[0]) * taper
-    assert math.hypot(out.w_x, out.w_y) == pytest.approx(expect, rel=1e-12)
-    assert math.atan2(out.w_y, out.w_x) == pytest.approx(a, abs=1e-12)
-    assert (out.v_h, out.v_d, out.psi_dot_max) == (km.v_h, km.v_d, km.psi_dot_max)
-    assert headwind_margin(km, height, "light", Settings()) is km  # off by default
-    assert headwind_margin(km, height, "none", tree) is km  # no turbulence, no margin
-
-
-def test_a_plan_made_with_the_margin_keeps_the_point_in_reach_against_the_stronger_headwind():
-    """The reachable set of eq. 10 in a constant wind w from height h is the disc of
-    radius v_h tau about p + w tau (tau = h / v_d): every node of a plan solved in the
-    strengthened wind lies where the point is in that disc for the strengthened wind, and
-    the plan made in the forecast wind alone has nodes where it is not (the long final
-    flown at the edge of its reach)."""
-    from paraswarm.coordination.guidance import headwind_margin
-    from paraswarm.planning.landing import LandingOCP, LandingProblem
-
-    tree = Settings().replace(guidance={"headwind_margin_sigma": 1.5})
-    km = KinematicModel.from_trim(None, 6.0, 0.25)
-    ocp = LandingOCP()
-    x0 = (-300.0, -700.0, 1200.0, 0.0)
-    strong = headwind_margin(km, x0[2], "moderate", tree)
-    assert strong.w_x > km.w_x + 3.0
-
-    def reach_gap(model, sol):  # v_h tau - |p_f - p - w tau| at the nodes (>= 0: in reach)
-        X = np.asarray(sol.trajectory.state(np.linspace(sol.trajectory.t0, sol.trajectory.t_final, 200)))
-        tau = X[:, 2] / model.v_d
-        w = np.array([model.w_x, model.w_y])
-        return model.v_h * tau - np.linalg.norm(-X[:, :2] - w * tau[:, None], axis=1)
-
-    sol = ocp.solve_best_branch(LandingProblem(x0=x0, model=strong, target=(0.0, 0.0)))
-    assert sol.success and reach_gap(strong, sol).min() > -1.0
-    plain = ocp.solve_best_branch(LandingProblem(x0=x0, model=km, target=(0.0, 0.0)))
-    assert plain.success and reach_gap(strong, plain).min() < -10.0

@@ -44,14 +44,18 @@ def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
 
 
 @pytest.mark.slow
-def test_single_loop_is_the_coordinated_loop_with_one_vehicle(paper_run, sc):
-    """Flying parafoil 2 alone differs from the full run only through coordination: where
-    the full run never replanned it, the flights agree exactly."""
+def test_single_loop_is_the_coordinated_loop_with_one_vehicle(sc):
+    """A parafoil flown alone differs from the full run only through coordination and the
+    range reserve (none alone): with the reserve off in the full run too, a parafoil the
+    full run never replanned flies the same flight alone."""
+    tree = Settings().replace(guidance={"range_reserve": 0.0})
+    full = fly(sc, 3, tree)
     untouched = [a for a in range(sc.n) if not any(e["type"] == "replan" and e["agent"] == a + 1
-                                                   for e in paper_run.events)]
+                                                   for e in full.events)]
+    assert untouched
     a = untouched[0]
-    one = fly_single(sc, a, 3, Settings().replace(guidance={"range_reserve_alone": 0.05}))  # as in the full run
-    assert one.landing_error_m == pytest.approx(float(paper_run.landing_error_m[a]), abs=1e-6)
+    one = fly_single(sc, a, 3, tree)
+    assert one.landing_error_m == pytest.approx(float(full.landing_error_m[a]), abs=1e-6)
 
 
 @pytest.mark.slow

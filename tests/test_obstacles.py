@@ -1,7 +1,5 @@
 """The moving obstacles of eq. 24-25 (planning/obstacles.py) against closed forms."""
 
-import dataclasses
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -153,23 +151,3 @@ def test_moving_obstacles_need_a_slot():
         MovingObstacles(LandingSettings(), 0, CheckPoints(radau_basis(3), 30, 2))
     with pytest.raises(ValueError, match="no obstacles"):
         LandingOCP(LandingSettings(elements=4)).shortfall_m(np.zeros(1), np.zeros(1))
-
-
-@pytest.mark.parametrize("form", ["halfspace", "ball"])
-def test_a_frozen_trajectorys_tube_adds_to_its_demand(ocp2, form):
-    """Eq. 25 keeps d_s plus the frozen trajectory's uncertainty tube from it: the demand
-    at each check point grows by spread times the check time since the prediction."""
-    obs = MovingObstacles(LandingSettings(elements=6, avoidance_form=form), 1, ocp2.checks)
-    tr = _line((0.0, 0.0, 500.0), (10.0, 0.0, -10.0), 40.0, t0=2.0)
-    own = _line((0.0, 80.0, 500.0), (10.0, 0.0, -10.0), 40.0, t0=5.0)
-    tube = dataclasses.replace(tr, spread_mps=1.5)
-    tau = ocp2.checks.times(1.0)
-    for current in (None, own):
-        plain = obs.parameters.unpack(obs.parameter_values([tr], 5.0, 50.0, 30.0, 1.0, current))
-        wide = obs.parameters.unpack(obs.parameter_values([tube], 5.0, 50.0, 30.0, 1.0, current))
-        grow = 1.5 * (5.0 + tau * 30.0 - 2.0)
-        if form == "ball" or current is None:
-            np.testing.assert_allclose(wide["demand[0]"] - plain["demand[0]"], grow, rtol=1e-12)
-        else:  # the half-space rows demand along their normals: more by at least part of it, never less
-            assert np.all(wide["demand[0]"] >= plain["demand[0]"] - 1e-9)
-            assert np.max(wide["demand[0]"] - plain["demand[0]"]) > 0.5 * np.max(grow)

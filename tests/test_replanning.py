@@ -1,7 +1,6 @@
 """Collision detection, sequential replanning and the centralized baseline (eq. 8, 22-25)
 against closed forms, brute force and the dense absolute clock."""
 
-import dataclasses
 import json
 import math
 
@@ -94,7 +93,6 @@ def _brute(trajs, d_s, dt=0.1, t_start=None):
                 continue
             diff = trajs[i].state(t[m])[:, :3] - trajs[j].state(t[m])[:, :3]
             d = np.linalg.norm(diff, axis=1)
-            d = np.maximum(d - trajs[i].tube(t[m]) - trajs[j].tube(t[m]), 0.0)  # uncertainty tubes
             q = int(np.argmin(d))
             if d[q] < d_s:
                 out[(i, j)] = (d[q], t[m][q])
@@ -103,21 +101,16 @@ def _brute(trajs, d_s, dt=0.1, t_start=None):
     return out, best
 
 
-@pytest.mark.parametrize("tubes", [False, True])
 @pytest.mark.parametrize("seed", range(6))
-def test_swept_detection_finds_the_brute_force_conflicts(seed, tubes):
+def test_swept_detection_finds_the_brute_force_conflicts(seed):
     """The windowed broad phase finds exactly the conflicts (pair, distance, time) and the
     smallest separation of testing every pair at every tick, for staggered starts and
-    a present time, and with some trajectories' uncertainty tubes growing (their radii
-    off the distance)."""
+    a present time."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(8, 40))
     trajs = [straight(rng.uniform(-400, 400, 3) * [1, 1, 0] + [0, 0, 800 + rng.uniform(-60, 60)],
                       rng.uniform(-14, 14, 3) * [1, 1, 0] + [0, 0, -6], rng.uniform(15, 90), t0=float(rng.uniform(0, 25)))
              for _ in range(n)]
-    if tubes:
-        trajs = [dataclasses.replace(tr, spread_mps=float(rng.uniform(0.5, 3.0))) if k % 3 == 0 else tr
-                 for k, tr in enumerate(trajs)]
     d_s = float(rng.uniform(30, 120))
     t_start = None if seed % 2 else float(rng.uniform(0, 30))
     rep = detect_conflicts(trajs, d_s, t_start=t_start)

@@ -55,7 +55,7 @@ def _non_default(cls, f):
         return (v[0] + 10.0, v[0] + 500.0)
     if isinstance(v, str):  # a free string (run.address)
         return "127.0.0.1:6379"
-    if f.name in ("gain", "range_reserve", "range_reserve_alone"):
+    if f.name in ("gain", "range_reserve"):
         return 0.3
     return v * 1.5 + 1.0 if math.isfinite(v) else 2.0
 
@@ -234,7 +234,7 @@ def test_every_command_and_option_has_help(name, cmd):
     (RunSettings, {"proximity_floor_m": -1.0}, "proximity_floor_m must be >= 0"),
     (RunSettings, {"proximity_plan_margin_m": float("nan")}, "proximity_plan_margin_m must be >= 0"),
     (GuidanceSettings, {"range_reserve": 1.0}, "GuidanceSettings.range_reserve"),
-    (GuidanceSettings, {"range_reserve_alone": -0.1}, "GuidanceSettings.range_reserve_alone"),
+    (GuidanceSettings, {"range_reserve": -0.1}, "GuidanceSettings.range_reserve"),
     (NMPCSettings, {"separation_margin_m": -5.0}, "NMPCSettings.separation_margin_m"),
     (PhaseSchedule, {"planning_wind_ceiling_m": -1.0}, "PhaseSchedule.planning_wind_ceiling_m"),
     (PhaseSchedule, {"replan_floor_m": float("nan")}, "PhaseSchedule.replan_floor_m"),

@@ -331,10 +331,6 @@ class GuidanceSettings:
     range_reserve: float = setting(0.05, "fraction by which re-plans shorten the planning model's horizontal "
                                          "speed, among others (tapers to 0 from phases.reserve_full_m to "
                                          "phases.terminal_m)")
-    range_reserve_alone: float = setting(0.0, "the same reserve for a parafoil flown alone")
-    headwind_margin_sigma: float = setting(0.0, "every plan is made in the mean wind strengthened along itself "
-                                                "by this many sigma_u at the vehicle's height (phases.margin_*; "
-                                                "0: off)")
     reach_margin_sigma: float = setting(2.0, "with landing.reach_weight: plans keep in hand this many times the "
                                              "integral of sigma_u from 200 m up over the sink rate")
     close_altitude: bool = setting(True, "spread a re-plan's terminal altitude miss over the NMPC's reference, "
@@ -345,10 +341,8 @@ class GuidanceSettings:
     def __post_init__(self):
         n = "GuidanceSettings"
         _positive(self, "terminal_period_s", "terminal_turn_factor")
-        _nonneg(self, "headwind_margin_sigma", "reach_margin_sigma")
-        for name in ("range_reserve", "range_reserve_alone"):
-            v = getattr(self, name)
-            _check(0.0 <= v < 1.0, n, name, "lie in [0, 1)", v)
+        _nonneg(self, "reach_margin_sigma")
+        _check(0.0 <= self.range_reserve < 1.0, n, "range_reserve", "lie in [0, 1)", self.range_reserve)
 
 
 @_document
@@ -364,10 +358,6 @@ class PhaseSchedule:
                                                     "the known wind throughout)", "m", unbounded=True)
     reserve_full_m: float = setting(400.0, "the range reserve is full above this and tapers to 0 at "
                                            "terminal_m", "m", unbounded=True)
-    margin_full_m: float = setting(800.0, "the headwind margin is full above this and tapers to 0 at "
-                                          "margin_zero_m", "m", unbounded=True)
-    margin_zero_m: float = setting(400.0, "no headwind margin below this (the surplus is burnt above it)", "m",
-                                   unbounded=True)
     correction_floor_m: float = setting(400.0, "eq. 26 is frozen below this (the last correction is kept)", "m", unbounded=True)
     replan_floor_m: float = setting(150.0, "an agent below this no longer re-solves for separation; it stays "
                                            "a frozen obstacle for the others", "m", unbounded=True)
@@ -415,8 +405,6 @@ class RunSettings:
     steering_excitation_radps: float = setting(0.01, "a window is judged only where its commanded yaw rates' RMS "
                                                      "is at least this", "rad/s")
     steering_window_s: float = setting(20.0, "the window of that steering check", "s")
-    beacon_spread_mps: float = setting(0.0, "a non-cooperative vehicle's predicted path is kept d_s plus this "
-                                            "much per second of the prediction's horizon away (0: d_s)", "m/s")
     jobs: int = setting(1, "1: agents in this process; K > 1: K worker processes; 0: one worker per agent",
                         ge=0)
     address: str = setting("", "a Ray cluster's address: the agents' workers (run.jobs of them, 0: one per "
@@ -431,7 +419,7 @@ class RunSettings:
         _choice(self, "proximity_rule", PROXIMITY_RULES)
         _check(self.jobs >= 0, n, "jobs", "be >= 0 (0: one worker per agent)", self.jobs)
         _positive(self, "silent_periods")
-        _nonneg(self, "departure_m", "steering_effectiveness_min", "beacon_spread_mps")
+        _nonneg(self, "departure_m", "steering_effectiveness_min")
         _positive(self, "steering_window_s", "steering_excitation_radps")
         _nonneg(self, "proximity_horizon_s", "proximity_cooldown_s", "proximity_start_s", "proximity_distance_m",
                 "proximity_plan_margin_m", "proximity_floor_m", "neighbour_radius_m")

@@ -78,7 +78,7 @@ class AgentSpec:
     safety_distance : float
         d_s, m (the NMPC's separation sphere is ``d_s + NMPCSettings.separation_margin_m``).
     alone : bool
-        The agent's vehicle is the only one flown (``GuidanceSettings.range_reserve_alone``).
+        The agent's vehicle is the only one flown (it plans without range reserve).
     turbulence : str
         The turbulence level the flight is forecast to meet (the scenario's), for the
         noise-aware correction filter (``CorrectionSettings.filter``).
@@ -276,14 +276,14 @@ class Agent:
 
     def _problem(self, z, t: float, target, model: KinematicModel | None = None) -> LandingProblem:
         """Eq. 11 from the kinematic state ``z`` at ``t`` to ``target``, with ``model`` or
-        the agent's model with the headwind margin (:func:`~.guidance.headwind_margin`);
+        the agent's model in the wind below the vehicle (:meth:`_planned`);
         in a wind that varies with height, its layers' deviations from their mean below
         the vehicle (:meth:`LandingProblem.with_profile`); with reach rows, the reach
         margin (:func:`~.guidance.reach_margin`, :meth:`LandingProblem.with_reach`)."""
         sp = self.spec
         height = self._height(z)
         if model is None:
-            model = self.policy.headwind_margin(self._planned(self.model, height), height)
+            model = self._planned(self.model, height)
         problem = LandingProblem(x0=tuple(z), model=model, target=tuple(target), z_f=sp.z_f, psi_f=sp.psi_f,
                                  t0=float(t))
         if len(self.ocp.reach_nodes):

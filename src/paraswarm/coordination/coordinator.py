@@ -621,19 +621,17 @@ class Coordinator:
         self.events.emit("noncooperative", t, agent=a + 1, reason=reason)
 
     def beacon(self, a: int, t: float, position, velocity, z_f: float, wind=(0.0, 0.0),
-               turn_rate: float = 0.0, spread_mps: float = 0.0) -> None:
+               turn_rate: float = 0.0) -> None:
         """A non-cooperative vehicle's plan from its beacon at ``t``: the glide of a vehicle
         holding its controls (:func:`~paraswarm.planning.trajectory.turning_trajectory`)
         from its measured ``position`` and ground ``velocity``, its velocity over the air
         (less the known horizontal ``wind``) turning at ``turn_rate`` (rad/s, as the
         beacon's last seconds show), down to ``z_f`` (a sink of at least 0.5 m/s is
-        assumed), its uncertainty tube growing at ``spread_mps`` from ``t`` (the others'
-        conflict detection and eq. 25 keep ``d_s`` plus the tube from it)."""
+        assumed)."""
         v = np.array(velocity, dtype=float)
         v[2] = min(v[2], -0.5)
         basis = self.trajs[a].basis
-        self.trajs[a] = turning_trajectory(t, position, v, z_f, basis, wind=wind, turn_rate=turn_rate,
-                                           spread_mps=spread_mps)
+        self.trajs[a] = turning_trajectory(t, position, v, z_f, basis, wind=wind, turn_rate=turn_rate)
 
     def silent_for(self, a: int, t: float) -> float:
         """How long agent ``a`` has sent no valid guidance reply, s (since its plan at t0)."""

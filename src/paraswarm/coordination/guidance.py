@@ -44,7 +44,7 @@ from ..wind.dryden import intensities
 
 __all__ = ["CorrectionStep", "GuidancePolicy", "ModelCorrection", "brake_offsets", "correction_window",
            "fixed_filter", "glide_table", "held_brakes", "next_guidance_time", "planning_model", "planning_wind",
-           "reference_states", "reference_time", "reserve_taper", "margin_taper", "headwind_margin", "reach_margin",
+           "reference_states", "reference_time", "reserve_taper", "reach_margin",
            "REACH_FINAL_M", "terminal_phase"]
 
 
@@ -92,37 +92,6 @@ def reserve_taper(height_m: float, phases: PhaseSchedule) -> float:
     return float(np.clip(above / max(phases.reserve_full_m - phases.terminal_m, 1e-9), 0.0, 1.0))
 
 
-def margin_taper(height_m: float, phases: PhaseSchedule) -> float:
-    """The fraction of the headwind margin in force at ``height_m`` (m above the landing
-    area): 1 above ``margin_full_m``, 0 below ``margin_zero_m``, linear in between."""
-    above = height_m - phases.margin_zero_m
-    return float(np.clip(above / max(phases.margin_full_m - phases.margin_zero_m, 1e-9), 0.0, 1.0))
-
-
-def headwind_margin(model: KinematicModel, height_m: float, turbulence: str, settings: Settings) -> KinematicModel:
-    """``model`` in a wind strengthened along its own direction by
-    ``guidance.headwind_margin_sigma`` times Dryden's ``sigma_u`` at ``height_m`` (m above
-    the landing area; level ``turbulence``), times :func:`margin_taper` (beyond the
-    paper: energy management).
-
-    A plan that is feasible in that wind keeps, at every state, the landing point within
-    reach against a headwind that much stronger than the one planned for (the reachable
-    set of eq. 10 in a constant wind ``w`` from height ``h`` is the disc of radius
-    ``v_h tau`` about ``p + w tau``, ``tau = h / v_d``), so a gust on the final leg finds
-    range to spare, which the re-plans burn where the margin tapers off, high above the
-    point (burning it low, in the terminal phase, overshoots downwind). ``model`` itself
-    without a wind or without the margin.
-    """
-    k = settings.guidance.headwind_margin_sigma
-    w = np.array([model.w_x, model.w_y], dtype=float)
-    speed = float(np.hypot(*w))
-    if not k > 0 or speed < 1e-9 or str(turbulence) == "none":
-        return model
-    sigma_u = float(np.asarray(intensities(max(height_m, 0.0), turbulence)[0]))
-    dw = k * sigma_u * margin_taper(height_m, settings.phases) * w / speed
-    return dataclasses.replace(model, w_x=float(w[0] + dw[0]), w_y=float(w[1] + dw[1]))
-
-
 def reach_margin(heights_m, sink_mps: float, turbulence: str, settings: Settings) -> np.ndarray:
     """The range a plan keeps in hand at each of ``heights_m`` (m above the landing area),
     m (beyond the paper: energy management; :attr:`LandingProblem.reach
@@ -146,7 +115,7 @@ def reach_margin(heights_m, sink_mps: float, turbulence: str, settings: Settings
 
 
 def planning_model(model: KinematicModel, height_m: float, terminal: bool, settings: Settings,
-                   alone: bool = False, wind=None, turbulence: str = "none") -> KinematicModel:
+                   alone: bool = False, wind=None) -> KinematicModel:
     """The kinematic model (eq. 10) a guidance re-plan (eq. 11) poses (beyond the paper).
 
     Parameters
@@ -160,28 +129,26 @@ def planning_model(model: KinematicModel, height_m: float, terminal: bool, setti
         ``guidance.terminal_turn_factor``.
     settings : Settings
     alone : bool, optional
-        The vehicle flies alone: ``guidance.range_reserve_alone`` instead of
-        ``guidance.range_reserve``.
+        The vehicle flies alone: no range reserve (it makes no detours, and a reserve
+        released late is surplus found too late).
     wind : (2,) array_like, optional
         The horizontal wind to plan in (:func:`planning_wind`), m/s; default the model's.
-    turbulence : str, optional
-        The Dryden level the headwind margin is sized to (:func:`headwind_margin`).
 
     Returns
     -------
     KinematicModel
         ``model`` with ``v_h`` times ``1 - reserve * taper`` (:func:`reserve_taper`), the
-        terminal turn rate and the wind, with the headwind margin.
+        terminal turn rate and the wind.
     """
     g = settings.guidance
     taper = reserve_taper(height_m, settings.phases)
-    reserve = g.range_reserve_alone if alone else g.range_reserve
+    reserve = 0.0 if alone else g.range_reserve
     plan = dataclasses.replace(model, v_h=model.v_h * (1.0 - reserve * taper))
     if terminal and g.terminal_turn_factor != 1.0:
         plan = dataclasses.replace(plan, psi_dot_max=plan.psi_dot_max * g.terminal_turn_factor)
     if wind is not None:
         plan = dataclasses.replace(plan, w_x=wind[0], w_y=wind[1])
-    return headwind_margin(plan, height_m, turbulence, settings)
+    return plan
 
 
 def planning_wind(height_m: float, sink_mps: float, known_wind, estimate, gust_tau_s,
@@ -460,9 +427,9 @@ class GuidancePolicy:
     period_s : float
         The regular guidance period, s.
     alone : bool, optional
-        The vehicle flies alone (``guidance.range_reserve_alone``).
+        The vehicle flies alone (no range reserve, :func:`planning_model`).
     turbulence : str, optional
-        The scenario's Dryden level (the headwind margin's size).
+        The scenario's Dryden level (the reach margin's size, :func:`reach_margin`).
     """
 
     settings: Settings
@@ -484,11 +451,7 @@ class GuidancePolicy:
 
     def planning_model(self, model: KinematicModel, height_m: float, terminal: bool, wind=None) -> KinematicModel:
         """:func:`planning_model`."""
-        return planning_model(model, height_m, terminal, self.settings, self.alone, wind, self.turbulence)
-
-    def headwind_margin(self, model: KinematicModel, height_m: float) -> KinematicModel:
-        """:func:`headwind_margin`."""
-        return headwind_margin(model, height_m, self.turbulence, self.settings)
+        return planning_model(model, height_m, terminal, self.settings, self.alone, wind)
 
     def reach_margin(self, heights_m, sink_mps: float) -> np.ndarray:
         """:func:`reach_margin`."""

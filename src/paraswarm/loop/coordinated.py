@@ -288,8 +288,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                 if a in coord.noncooperative and a in above:
                     changes = _heading_changes(headings[a])
                     turn = float(np.sum(changes)) / (T * max(changes.size, 1))
-                    coord.beacon(a, t, pos[j], vel[j], z_f, forecast.mean_between(0.0, pos[j, 2] - z_f), turn,
-                                 settings.beacon_spread_mps)
+                    coord.beacon(a, t, pos[j], vel[j], z_f, forecast.mean_between(0.0, pos[j, 2] - z_f), turn)
         due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
         heights = {a: states[a][2] - z_f for a in airborne}
         extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []

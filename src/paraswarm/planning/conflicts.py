@@ -151,9 +151,7 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
     """Every pair that comes closer than ``radius`` while both airborne, with its
     smallest distance and the clock time of it (the first such tick).
 
-    Distances are 3-D (eq. 4), less both trajectories' uncertainty tubes at that time (:meth:`KinematicTrajectory.tube
-    <.trajectory.KinematicTrajectory.tube>`, beyond the paper; zero for plans), at
-    least 0.
+    Distances are 3-D (eq. 4).
 
     Exact on the clock ``k dt`` without testing every pair at every tick: a broad
     phase bounds each trajectory per window of ``window`` ticks by an axis-aligned box
@@ -185,14 +183,6 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         warnings.simplefilter("ignore", RuntimeWarning)
         lo = np.nanmin(blocks, axis=2)  # (n, n_w, 3)
         hi = np.nanmax(blocks, axis=2)
-    t_ref = float(t[0])
-    spread = np.array([tr.spread_mps for tr in trajectories], dtype=float)
-    tubes = None
-    if np.any(spread > 0):  # (n, n_w, window): each trajectory's tube radius at each tick
-        ticks_all = t_ref + np.arange(n_w * window) * dt
-        t0s = np.array([tr.t0 for tr in trajectories])
-        tubes = (spread[:, None] * np.maximum(ticks_all[None, :] - t0s[:, None], 0.0)).reshape(n, n_w, window)
-        reach = tubes[:, :, -1]  # the largest in each window
     cand_i, cand_j, cand_w = [], [], []
     for w in range(n_w):
         ids = np.flatnonzero(active[:, w])
@@ -200,9 +190,8 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
             continue
         order = ids[np.argsort(lo[ids, w, 0], kind="stable")]
         xlo, xhi = lo[order, w, 0], hi[order, w, 0]
-        # box q (after p in x order) can be within radius (and both tubes) of p only if xlo_q < xhi_p + sweep
-        sweep = radius if tubes is None else radius + 2.0 * float(np.max(reach[ids, w]))
-        end = np.searchsorted(xlo, xhi + sweep, side="left")
+        # box q (after p in x order) can be within radius of p only if xlo_q < xhi_p + radius
+        end = np.searchsorted(xlo, xhi + radius, side="left")
         start = np.arange(order.size) + 1
         count = np.maximum(end - start, 0)
         if not count.any():
@@ -211,8 +200,7 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         q = np.concatenate([np.arange(a, b) for a, b in zip(start, end) if b > a])
         pa, pb = order[p], order[q]
         gap = np.maximum(np.maximum(lo[pa, w] - hi[pb, w], lo[pb, w] - hi[pa, w]), 0.0)
-        wide = radius if tubes is None else radius + reach[pa, w] + reach[pb, w]
-        keep = np.einsum("ij,ij->i", gap, gap) < wide * wide
+        keep = np.einsum("ij,ij->i", gap, gap) < radius * radius
         if keep.any():
             pa, pb = pa[keep], pb[keep]
             cand_i.append(np.minimum(pa, pb))
@@ -222,8 +210,6 @@ def close_pairs(trajectories: list[KinematicTrajectory], radius: float, dt: floa
         return empty
     I, J, W = np.concatenate(cand_i), np.concatenate(cand_j), np.concatenate(cand_w)
     d = np.linalg.norm(blocks[I, W] - blocks[J, W], axis=2)  # (K, window), NaN unless both airborne
-    if tubes is not None:
-        d = np.maximum(d - tubes[I, W] - tubes[J, W], 0.0)
     with np.errstate(invalid="ignore"):
         d_fill = np.where(np.isnan(d), np.inf, d)
     k_min = np.argmin(d_fill, axis=1)

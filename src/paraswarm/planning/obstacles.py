@@ -445,8 +445,6 @@ class MovingObstacles:
         :func:`obstacle_positions`. The half-space normals and demands are linearised
         about ``current`` (the parafoil's present trajectory) at the check times for
         duration ``T_center`` (:func:`required_distance`, :func:`halfspace_rows`);
-        a frozen trajectory's uncertainty tube (:meth:`KinematicTrajectory.tube
-        <.trajectory.KinematicTrajectory.tube>`, beyond the paper) adds to its demand;
         without ``current`` the normals are vertical placeholders and the demand ``d_s``
         plus the margin.
 
@@ -476,10 +474,10 @@ class MovingObstacles:
             values[f"samples[{o}]"] = np.transpose(r, (1, 0, 2))  # (M, n, 3)
             normals = up  # the ball form does not read them
             if current is None:
-                d_req = np.full_like(t_now, d_s + margin) + tr.tube(t_now)
+                d_req = np.full_like(t_now, d_s + margin)
             else:
                 diff, v_rel = pair(current, tr, t_now, d_s)
-                d_req = self.required_distance(diff, v_rel, tau * T_center, d_s) + tr.tube(t_now)
+                d_req = self.required_distance(diff, v_rel, tau * T_center, d_s)
                 if self.settings.avoidance_form == "halfspace":
                     normals, d_req = self.halfspace_rows(diff, v_rel, tau * T_center, d_req)
             values[f"normals[{o}]"] = normals

@@ -32,9 +32,6 @@ class KinematicTrajectory:
     controls : ndarray (K,)
         Heading rate on each element, rad/s.
     basis : RadauBasis
-    spread_mps : float
-        Beyond the paper: the radius of the trajectory's uncertainty grows at this rate
-        from ``t0`` (:meth:`tube`; a vehicle predicted from its beacon); 0 for a plan.
     """
 
     t0: float
@@ -43,12 +40,6 @@ class KinematicTrajectory:
     controls: np.ndarray
     basis: RadauBasis
     _clock_cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-    spread_mps: float = 0.0
-
-    def tube(self, t) -> np.ndarray:
-        """The uncertainty radius at absolute time(s) ``t``, m: ``spread_mps`` times the
-        time since ``t0`` (0 before it, and for a plan)."""
-        return self.spread_mps * np.maximum(np.asarray(t, dtype=float) - self.t0, 0.0)
 
     def __getstate__(self):  # the clock samples are a cache: not sent between processes
         state = dict(self.__dict__)
@@ -154,15 +145,14 @@ def _descent_nodes(name: str, position, velocity, z_f: float, basis: RadauBasis,
 
 
 def turning_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBasis, wind=(0.0, 0.0),
-                       turn_rate: float = 0.0, elements: int = 24, spread_mps: float = 0.0) -> KinematicTrajectory:
+                       turn_rate: float = 0.0, elements: int = 24) -> KinematicTrajectory:
     """The glide of a vehicle that holds its controls (beyond the paper: the prediction of
     a vehicle known only by its beacon): from ``position`` (x, y, h; m) at ``t0`` (s), its
     velocity over the air (the ground ``velocity`` less the horizontal ``wind``, m/s)
     turning at the constant ``turn_rate`` (rad/s), carried by the wind, sinking at the
     ground velocity's constant rate, down to the altitude ``z_f``. With ``turn_rate`` 0 it
     is :func:`straight_trajectory`; a circle is sampled at the collocation nodes of
-    ``elements`` elements (interpolated between them). ``spread_mps``: its uncertainty
-    tube's growth (:attr:`KinematicTrajectory.spread_mps`).
+    ``elements`` elements (interpolated between them).
 
     Raises
     ------
@@ -171,7 +161,7 @@ def turning_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBa
     """
     omega = float(turn_rate)
     if abs(omega) < 1e-9:
-        return straight_trajectory(t0, position, velocity, z_f, basis, elements=1, spread_mps=spread_mps)
+        return straight_trajectory(t0, position, velocity, z_f, basis, elements=1)
     p0, v, duration, t = _descent_nodes("turning_trajectory", position, velocity, z_f, basis, elements)
     w = np.asarray(wind, dtype=float).reshape(2)
     va = v[:2] - w
@@ -183,17 +173,16 @@ def turning_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBa
     psi = np.arctan2(va[1], va[0]) + omega * t
     nodes = np.column_stack([pos, psi])
     return KinematicTrajectory(t0=float(t0), duration=float(duration), nodes=nodes,
-                               controls=np.full(elements, omega), basis=basis, spread_mps=float(spread_mps))
+                               controls=np.full(elements, omega), basis=basis)
 
 
 def straight_trajectory(t0: float, position, velocity, z_f: float, basis: RadauBasis,
-                        elements: int = 1, spread_mps: float = 0.0) -> KinematicTrajectory:
+                        elements: int = 1) -> KinematicTrajectory:
     """A straight glide from ``position`` (x, y, h; m) at ``t0`` (s) with the constant
     ground ``velocity`` (x, y, h rates; m/s, sinking) down to the altitude ``z_f``
     (beyond the paper: the prediction of a vehicle known only by its position and
     velocity). Exact on the collocation basis (a linear function is a polynomial of
-    every degree); the heading is the ground track's. ``spread_mps``: its uncertainty
-    tube's growth (:attr:`KinematicTrajectory.spread_mps`).
+    every degree); the heading is the ground track's.
 
     Raises
     ------
@@ -206,4 +195,4 @@ def straight_trajectory(t0: float, position, velocity, z_f: float, basis: RadauB
     psi = np.full((t.size, 1), float(np.arctan2(v[1], v[0])))
     nodes = np.hstack([pos, psi])
     return KinematicTrajectory(t0=float(t0), duration=float(duration), nodes=nodes, controls=np.zeros(elements),
-                               basis=basis, spread_mps=float(spread_mps))
+                               basis=basis)
