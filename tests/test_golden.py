@@ -36,8 +36,10 @@ thing outside the code still changes a flight: an NMPC solve that exceeds
 ``nmpc.max_time_s`` (0.5 s) on a heavily loaded machine stops early; a failure message
 reports the flight's slowest NMPC solve for that reason.
 
-Each flight costs 30-60 s; the four are spread over two pytest-xdist groups
-(``--dist loadgroup``) of about equal cost.
+The four flights cost about a minute of CPU together (s5o3 a few seconds, s2 about 25 s
+on an idle core; more while the C code builds into an empty cache); they fly in two
+pytest-xdist groups (``--dist loadgroup``) of about equal cost, s1 with s3x and s2 with
+s5o3.
 
 A difference the change means to make is recorded on purpose with
 ``python3 scripts/regen_golden.py`` (it flies the four, prints what changed against
@@ -211,7 +213,9 @@ def load(name: str) -> dict:
 
 def differences(stored: dict, new: dict) -> list[str]:
     """What differs between two records of one flight beyond the tolerances, one line each
-    (which vehicle, which quantity, when, the two values and by how much)."""
+    (which vehicle, which quantity, when, the two values and by how much): every summary
+    quantity, and of each vehicle's trajectory the first sample that differs, the
+    largest difference and how many samples differ."""
     out = []
 
     def close(kind, a, b):
@@ -219,10 +223,13 @@ def differences(stored: dict, new: dict) -> list[str]:
             return a is b
         return abs(a - b) <= TOLERANCE[kind] + 1e-12 * max(1.0, abs(a))
 
+    def line(where, kind, a, b):
+        by = "" if a is None or b is None else f" (by {b - a:+.3g} {kind}; tolerance {TOLERANCE[kind]:g} {kind})"
+        return f"{where}: stored {a!r}, now {b!r}{by}"
+
     def real(where, kind, a, b):
         if not close(kind, a, b):
-            by = "" if a is None or b is None else f" (by {b - a:+.3g} {kind}, tolerance {TOLERANCE[kind]:g})"
-            out.append(f"{where}: stored {a!r}, now {b!r}{by}")
+            out.append(line(where, kind, a, b))
 
     s, n = stored["summary"], new["summary"]
     for k in SUMMARY_KEYS:
@@ -248,10 +255,19 @@ def differences(stored: dict, new: dict) -> list[str]:
         if len(a) != len(b):
             out.append(f"parafoil {vid} trajectory: stored {len(a)} samples (last t = {a[-1][0]} s), now {len(b)} "
                        f"(last t = {b[-1][0]} s)")
-        for ra, rb in zip(a, b):
-            when = f"t = {ra[0]} s" if ra is not a[-1] else f"touchdown (t = {ra[0]} s)"
-            for c, x, y in zip(COLUMNS, ra, rb):
-                real(f"parafoil {vid} {c} at {when}", KIND[c], x, y)
+        bad = []  # (quantity and when, kind, stored, now)
+        for k, (ra, rb) in enumerate(zip(a, b)):
+            when = f"at touchdown (t = {ra[0]} s)" if k == len(a) - 1 else f"at t = {ra[0]} s"
+            bad += [(f"{c} {when}", KIND[c], x, y) for c, x, y in zip(COLUMNS, ra, rb) if not close(KIND[c], x, y)]
+        if bad:
+            text = f"parafoil {vid} trajectory: {len(bad)} of {len(a) * len(COLUMNS)} values differ; first " + \
+                line(*bad[0])
+            moved = [v for v in bad if v[1] == "m" and v[2] is not None and v[3] is not None]
+            if moved:
+                worst = max(moved, key=lambda v: abs(v[3] - v[2]))
+                if worst is not bad[0]:
+                    text += "; largest position difference " + line(*worst)
+            out.append(text)
     return out
 
 
@@ -279,9 +295,9 @@ def test_reference_flight_matches_golden(name, codegen_wait):
         from paraswarm.report.run import run_summary
 
         slowest = run_summary(res, sc)["timing_s"]["nmpc_max"]
-        shown = diff[:25] + ([f"... and {len(diff) - 25} more"] if len(diff) > 25 else [])
-        pytest.fail(f"reference flight {name} ({command(name)}) differs from tests/golden/{name}.json in "
-                    f"{len(diff)} quantities:\n  " + "\n  ".join(shown) +
+        shown = diff[:40] + ([f"... and {len(diff) - 40} more lines"] if len(diff) > 40 else [])
+        pytest.fail(f"reference flight {name} ({command(name)}) differs from tests/golden/{name}.json:\n  "
+                    + "\n  ".join(shown) +
                     f"\n(the flight's slowest NMPC solve took {slowest:.3f} s; one beyond nmpc.max_time_s, "
                     f"{sc.settings.nmpc.max_time_s:g} s, stops early and changes the flight on a loaded machine)"
                     f"\nIf the change of behaviour is intended, regenerate the records with {REGENERATE} "
@@ -304,11 +320,15 @@ def test_differences_name_vehicle_quantity_and_amount():
     new["summary"]["touchdown_time_s"][0] += 0.5 * TIME_TOL_S
     assert differences(base, new) == []
     new["trajectories"]["1"][1][1] += 0.01
+    new["trajectories"]["1"][1][3] += 2.0
     new["summary"]["touchdown_time_s"][1] += 0.1
     new["summary"]["min_separation_pair"] = [2, 1]
     diff = differences(base, new)
     assert len(diff) == 3, diff
-    assert any("parafoil 1 x at touchdown (t = 5.0 s)" in d and "+0.01 m" in d for d in diff), diff
+    track = [d for d in diff if d.startswith("parafoil 1 trajectory: 2 of 10 values differ")]
+    assert len(track) == 1, diff
+    assert "first x at touchdown (t = 5.0 s): stored 2.0, now 2.01 (by +0.01 m" in track[0], track
+    assert "largest position difference h at touchdown (t = 5.0 s): stored 2.0, now 4.0 (by +2 m" in track[0], track
     assert any("parafoil 2 touchdown_time_s" in d and "+0.1 s" in d for d in diff), diff
     assert any("min_separation_pair" in d for d in diff), diff
 
