@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from paraswarm.fields import absent_value, bounds_text, has_absent, within
-from paraswarm.scenario import ScenarioError, dumps_scenario, load_scenario
+from paraswarm.scenario import ScenarioError, dumps_scenario, load_scenario, loads_scenario
 from paraswarm.scenario import schema
 from paraswarm.scenario.builtin import builtin_raw
 from paraswarm.scenario.declared import file_fields
@@ -161,13 +161,8 @@ def test_a_shipped_scenario_reads_to_its_files_values_with_the_declared_defaults
         for key, f in file_fields(TABLES["parafoil"]).items():
             assert _same(getattr(p, key), q[key] if key in q else absent_value(f)), key
     assert sc.name == raw.get("name", absent_value(file_fields(TABLES[""])["name"]))
-    again = load_scenario_from_text(dumps_scenario(sc))
+    again = loads_scenario(dumps_scenario(sc), "again.toml")
     assert dumps_scenario(again) == dumps_scenario(sc)
     for f in ("name", "seed", "wind", "landing", "vehicle", "rates", "parafoils", "faults", "navigation", "settings"):
         assert getattr(again, f) == getattr(sc, f), f
 
-
-def load_scenario_from_text(text):
-    from paraswarm.scenario import loads_scenario
-
-    return loads_scenario(text, "again.toml")

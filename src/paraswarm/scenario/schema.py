@@ -223,6 +223,7 @@ class NavigationSpec:
         return int(round(lag))
 
 
+@document
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario.
@@ -301,7 +302,7 @@ class Scenario:
 
 
 #: The tables of a scenario file and the class declaring each one's fields, in the
-#: order the documentation lists them.
+#: order the documentation lists them (``""``: the top level).
 TABLES: dict[str, type] = {
     "": Scenario, "wind": WindSpec, "wind.forecast_error": ForecastError, "landing": LandingSpec,
     "landing.points": PointsCircle, "vehicle": VehicleSpec, "rates": RatesSpec, "parafoil": ParafoilSpec,
