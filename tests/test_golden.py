@@ -304,11 +304,44 @@ def test_reference_flight_matches_golden(name, codegen_wait):
                     f"and review the diff of tests/golden/.", pytrace=False)
 
 
+class _Flown(Exception):
+    """Raised by the stand-in for ``fly`` once ``paraswarm run`` has called it."""
+
+
+@pytest.mark.parametrize("name", list(FLIGHTS))
+def test_flights_are_the_commands_flights(name, monkeypatch, tmp_path):
+    """``paraswarm run`` with the flight's command line calls ``fly`` with the seed, the
+    parafoil and the settings tree :func:`fly_flight` flies (the call is intercepted;
+    nothing is flown)."""
+    import shlex
+
+    from click.testing import CliRunner
+
+    import paraswarm.loop.coordinated as coordinated
+    from paraswarm.cli import main
+    from paraswarm.scenario import load_scenario
+
+    seen = {}
+
+    def fake_fly(sc, seed=None, settings=None, *, only=None, **kw):
+        seen.update(scenario=sc.name, seed=seed, settings=settings.to_dict(), only=only)
+        raise _Flown
+
+    monkeypatch.setattr(coordinated, "fly", fake_fly)
+    args = shlex.split(command(name))[1:] + ["--out", str(tmp_path / "out")]
+    res = CliRunner().invoke(main, args)
+    assert isinstance(res.exception, _Flown), res.output
+    only = FLIGHTS[name]["only"]
+    assert seen["scenario"] == SCENARIO and seen["seed"] == FLIGHTS[name]["seed"]
+    assert seen["only"] == (None if only is None else (only - 1,))
+    assert seen["settings"] == flight_settings(load_scenario(SCENARIO), name).to_dict()
+
+
 def test_differences_name_vehicle_quantity_and_amount():
     """A record differing in one vehicle's position, one touchdown time and the closest
     pair is reported on exactly those, with the amounts; within tolerance is silent."""
-    base = {"summary": {"flown": [1, 2], "assignment": [0, 1], "touchdown": [[1.0, 2.0], [3.0, 4.0]], "touchdown_time_s": [10.0, 11.0],
-                        "landing_error_m": [0.5, 0.6], "min_separation_m": 50.0, "min_separation_pair": [1, 2],
+    base = {"summary": {"flown": [1, 2], "assignment": [0, 1], "touchdown": [[1.0, 2.0], [3.0, 4.0]],
+                        "touchdown_time_s": [10.0, 11.0], "landing_error_m": [0.5, 0.6], "min_separation_m": 50.0, "min_separation_pair": [1, 2],
                         "min_separation_time_s": 3.0, "separation_violations": [], "solver_failures": 0,
                         "solver_failures_by_kind": {"nmpc": 0}, "guidance_rounds": 3, "loop_replans": 1,
                         "loop_conflicts_detected": 0},
