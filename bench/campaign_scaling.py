@@ -38,7 +38,7 @@ def _on_ray(spec, warm, workers: int) -> tuple[float, float, float]:
     import ray
 
     t0 = time.perf_counter()
-    ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
+    ray.init(address="local", num_cpus=workers, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
     ray.cluster_resources()
     startup = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as d:

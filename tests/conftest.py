@@ -34,7 +34,7 @@ def ray():
     share one xdist worker (``@pytest.mark.xdist_group("ray")``)."""
     import ray as ray_
 
-    ray_.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray_.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray_
     ray_.shutdown()
 

@@ -369,12 +369,20 @@ def campaign_cmd() -> None:
 @click.option("--address", default=None, help="Join this Ray cluster (ray.init(address=...)) instead of a local Ray.")
 @click.option("--resume/--no-resume", default=True, show_default=True,
               help="Skip the runs already stored in --out (--no-resume removes them first).")
-def campaign_run_cmd(spec: Path, out: Path, workers, address, resume) -> None:
+@click.option("--retry-failed", is_flag=True,
+              help="Also fly again the runs stored as failed (their flight raised), replacing their rows.")
+def campaign_run_cmd(spec: Path, out: Path, workers, address, resume, retry_failed) -> None:
     """Fly every (scenario, variant, seed) of the campaign file SPEC on Ray, one task per
-    run, storing each as it ends; then write stats.json and campaign.html."""
+    run, storing each as it ends; then write stats.json and campaign.html.
+
+    A run the engine loses (a node or worker dies under it) is flown again elsewhere and
+    never stored as a failure. Exit status 130: interrupted (Ctrl-C, SIGTERM); 75: the Ray
+    runtime was lost, or runs were lost to it repeatedly; either way every finished run is
+    stored and the same command again resumes."""
     import signal
 
-    from .campaign import CampaignError, CampaignInterrupted, build_report, load_campaign, run_campaign
+    from .campaign import (CampaignEngineLost, CampaignError, CampaignInterrupted, build_report, load_campaign,
+                           run_campaign)
 
     # Ctrl-C stops the campaign keeping every finished run, also where the process was
     # started with SIGINT ignored (a background job of a shell script); SIGTERM likewise
@@ -388,24 +396,36 @@ def campaign_run_cmd(spec: Path, out: Path, workers, address, resume) -> None:
     n = len(camp.scenarios) * len(camp.variants) * len(camp.seeds)
     click.echo(f"campaign {camp.name}: {len(camp.scenarios)} scenarios x {len(camp.variants)} variants x "
                f"{len(camp.seeds)} seeds = {n} runs into {out}", err=True)
+    again = " ".join(["paraswarm", "campaign", "run", str(spec), "--out", str(out)]
+                     + (["--workers", str(workers)] if workers else []) + (["--address", address] if address else []))
     try:
         res = run_campaign(camp, out, workers=workers, address=address, resume=resume,
-                           spec_text=spec.read_text(encoding="utf-8"))
+                           spec_text=spec.read_text(encoding="utf-8"), retry_failed=retry_failed)
     except CampaignInterrupted as exc:
         build_report(out)
         click.echo(f"{exc}; run the same command again to resume", err=True)
         sys.exit(130)
+    except CampaignEngineLost as exc:
+        build_report(out)
+        click.echo(f"campaign stopped: {exc}; resume with: {again}", err=True)
+        sys.exit(75)
     stats = build_report(out)
-    click.echo(f"{res.flown} runs flown, {res.skipped} already stored, {res.failed} failed; "
-               f"{res.wall_time_s:.0f} s on {res.workers} workers")
+    click.echo(f"{res.flown} runs flown, {res.skipped} already stored, {res.failed} failed"
+               + (f", {res.engine_retries} flown again after the engine lost them" if res.engine_retries else "")
+               + f"; {res.wall_time_s:.0f} s on {res.workers} workers")
     _echo_stats(stats)
     click.echo(f"wrote {out}/stats.json, {out}/campaign.html")
+    if res.unflown:
+        click.echo(f"campaign incomplete: the engine lost {len(res.unflown)} runs on every one of their attempts "
+                   f"(not stored); resume with: {again}", err=True)
+        sys.exit(75)
 
 
 @campaign_cmd.command("report")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 def campaign_report_cmd(out: Path) -> None:
-    """Rebuild stats.json and campaign.html of campaign directory OUT from its stored runs."""
+    """Rebuild stats.json and campaign.html of campaign directory OUT from its stored runs;
+    list the failed runs and say when the directory holds runs of more than one code version."""
     from .campaign import build_report
 
     try:
@@ -426,6 +446,18 @@ def _echo_stats(stats: dict) -> None:
                        f"{g['cep90_m']:6.1f} {g['p99_m']:6.1f} {g['max_m']:6.1f} {g['within_10m']:6.1%} "
                        f"{g['violation_rate']:6.3f} [{lo:.3f}, {hi:.3f}] {g['min_separation_min_m']:7.1f} "
                        f"{g['rtf_median']:7.1f}")
+    for sc, per in stats.get("failures", {}).items():
+        for v, rows in per.items():
+            click.echo(f"failed runs of {sc} / {v}: {len(rows)}")
+            for r in rows:
+                click.echo(f"  seed {r['seed']} ({r['attempts']} attempts): {r['error']}")
+    versions = stats.get("code_versions", [])
+    if len(versions) > 1:
+        click.echo(f"warning: {len(versions)} code versions among the stored runs: "
+                   + "; ".join(f"{v['code_hash']} ({', '.join(c[:10] for c in v['git_commits']) or 'no commit'}"
+                               f"{', dirty' if v['git_dirty'] else ''}) {v['runs']} runs" for v in versions)
+                   + f"; {stats['n_runs_not_counted']} runs not of the campaign as last run are not counted",
+                   err=True)
 
 
 @main.command("settings")

@@ -13,17 +13,23 @@ import traceback
 import numpy as np
 
 from ..loop.coordinated import fly
+from ..provenance import provenance
 from ..planning.conflicts import detect_conflicts
 from ..report.run import run_summary
 from ..scenario import loads_scenario
 from ..settings import Settings
 from .spec import RunSpec
 
-__all__ = ["RUN_COLUMNS", "LANDING_COLUMNS", "TIMING_KEYS", "fly_run"]
+__all__ = ["RUN_COLUMNS", "LANDING_COLUMNS", "PROVENANCE_COLUMNS", "TIMING_KEYS", "fly_run"]
 
 #: The timing keys of ``summary.json`` carried into the run rows as ``timing_<key>_s``.
 TIMING_KEYS = ("pricing", "allocation", "replanning_max", "guidance_max", "nmpc_median", "nmpc_max",
                "correction_max", "pricing_total", "initial_replanning", "setup", "codegen_build")
+
+#: The program and the machine that flew a run (:func:`paraswarm.provenance.provenance`;
+#: ``node_id`` the Ray node, empty outside Ray).
+PROVENANCE_COLUMNS = ("code_hash", "git_commit", "git_dirty", "paraswarm_version", "python_version",
+                      "casadi_version", "numpy_version", "ray_version", "node_id")
 
 #: Columns of ``runs/``: one row per run.
 RUN_COLUMNS = ("run_id", "scenario", "variant", "seed", "status", "error", "attempts", "n_parafoils",
@@ -32,7 +38,7 @@ RUN_COLUMNS = ("run_id", "scenario", "variant", "seed", "status", "error", "atte
                "terminal_misses", "noncooperative", "rejected_messages", "lost_messages", "min_separation_healthy_m",
                "separation_violations_healthy", "healthy_max_landing_error_m", "flight_time_s", "wall_time_s", "real_time_factor", "d_s",
                "plan_min_separation_m", "plan_pairs_within_ds", "escalation_steps",
-               *(f"timing_{k}_s" for k in TIMING_KEYS))
+               *(f"timing_{k}_s" for k in TIMING_KEYS), *PROVENANCE_COLUMNS)
 
 #: Columns of ``landings/``: one row per landing. ``x`` is along the known wind, so the
 #: error along the wind is the touchdown's ``x`` minus the point's.
@@ -91,7 +97,18 @@ def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
                agent_errors=0, terminal_misses=0, attempts=attempts, plan_pairs_within_ds=0, escalation_steps="",
                min_separation_pair="", noncooperative="", rejected_messages=0, lost_messages=0,
                separation_violations_healthy=0)
+    row.update({c: "" for c in PROVENANCE_COLUMNS}, git_dirty=None)
     return row
+
+
+def _node_id() -> str:
+    """The Ray node this process runs on, or ``""`` outside a Ray worker."""
+    try:
+        import ray
+
+        return ray.get_runtime_context().get_node_id() if ray.is_initialized() else ""
+    except Exception:  # noqa: BLE001 - provenance only: never fail a run for it
+        return ""
 
 
 def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
@@ -103,7 +120,15 @@ def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
         ``{"run": row, "landings": [row, ...]}`` with the columns :data:`RUN_COLUMNS`
         and :data:`LANDING_COLUMNS`; a run that raised every time has ``status =
         "failed"``, its last error (one line, with the exception's type) and no landings.
+        The row carries :data:`PROVENANCE_COLUMNS`: the program that flew it. A worker
+        whose package source is not the one the run's id names (``spec.code``: another
+        version installed on a cluster's node, or the source edited since the campaign
+        started) flies nothing and returns ``{"code_mismatch": its provenance, "run":
+        None, ...}`` instead.
     """
+    here = {**provenance(), "node_id": _node_id()}
+    if here["code_hash"] != spec.code:
+        return {"code_mismatch": here, "run": None, "landings": []}
     # A campaign's runs wait for their C code rather than fly interpreted while it builds:
     # an interpreted NMPC on busy workers can hit nmpc.max_time_s and change the flight.
     os.environ.setdefault("PARASWARM_CODEGEN_WAIT", "1")
@@ -114,7 +139,7 @@ def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
             tree = Settings.from_dict(spec.settings, f"<campaign variant {spec.variant}>")
             res = fly(sc, spec.seed, tree, only=None if spec.only is None else (spec.only - 1,))
             run, landings = _rows(spec, res, sc)
-            run["attempts"] = attempt
+            run.update(attempts=attempt, **here)
             return {"run": run, "landings": landings}
         except KeyboardInterrupt:
             raise
@@ -122,4 +147,4 @@ def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
             last = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
             where = f" ({last.filename.rsplit('/', 1)[-1]}:{last.lineno})" if last else ""
             error = f"{type(exc).__name__}: {' '.join(str(exc).split())}{where}"
-    return {"run": _failed(spec, error, attempts), "landings": []}
+    return {"run": {**_failed(spec, error, attempts), **here}, "landings": []}

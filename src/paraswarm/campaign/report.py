@@ -15,7 +15,7 @@ from ..jsonutil import clean_json
 from .engine import ResultStore
 from .stats import RADII_M, campaign_stats
 
-__all__ = ["build_report", "read_manifest"]
+__all__ = ["build_report", "code_versions", "failures", "read_manifest"]
 
 
 def read_manifest(out: "str | Path") -> dict:
@@ -42,11 +42,16 @@ def build_report(out: "str | Path") -> dict:
     """
     out = Path(out)
     manifest = read_manifest(out)
-    runs, landings = ResultStore(out).read()
+    stored, stored_landings = ResultStore(out).read()
+    planned = set(manifest["run_ids"])
+    runs = [r for r in stored if r["run_id"] in planned]
+    landings = [x for x in stored_landings if x["run_id"] in planned]
     variants = [v["name"] for v in manifest["variants"]]
-    stats = {"name": manifest["name"], "engine": manifest["engine"], "n_runs_planned": len(manifest["run_ids"]),
-             "n_runs_stored": len(runs), "seeds": manifest["seeds"], "only": manifest.get("only"),
-             "groups": campaign_stats(runs, landings, variants)}
+    stats = {"name": manifest["name"], "engine": manifest["engine"], "program": manifest.get("program", {}),
+             "n_runs_planned": len(manifest["run_ids"]), "n_runs_stored": len(runs),
+             "n_runs_not_counted": len(stored) - len(runs), "code_versions": code_versions(stored, planned),
+             "seeds": manifest["seeds"], "only": manifest.get("only"),
+             "groups": campaign_stats(runs, landings, variants), "failures": failures(runs)}
     tmp = out / ".stats.json.tmp"
     tmp.write_text(json.dumps(clean_json(stats), indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, out / "stats.json")
@@ -55,6 +60,35 @@ def build_report(out: "str | Path") -> dict:
     tmp.write_text(page, encoding="utf-8")
     os.replace(tmp, out / "campaign.html")
     return stats
+
+
+def code_versions(runs: list[dict], planned: "set[str] | None" = None) -> list[dict]:
+    """The programs that flew the stored ``runs``: per code hash (``"unrecorded"`` for rows
+    written before runs carried one) its git commit(s), whether any was dirty, its runs,
+    and how many of them are ``planned`` (of the campaign as last run). More than one
+    entry means the directory holds runs of more than one code version."""
+    out: dict[str, dict] = {}
+    for r in runs:
+        key = r.get("code_hash") or "unrecorded"
+        v = out.setdefault(key, {"code_hash": key, "git_commits": [], "git_dirty": False, "runs": 0,
+                                 "counted": 0})
+        if r.get("git_commit") and r["git_commit"] not in v["git_commits"]:
+            v["git_commits"].append(r["git_commit"])
+        v["git_dirty"] = v["git_dirty"] or bool(r.get("git_dirty"))
+        v["runs"] += 1
+        v["counted"] += planned is None or r["run_id"] in planned
+    return sorted(out.values(), key=lambda v: -v["runs"])
+
+
+def failures(runs: list[dict]) -> dict:
+    """The failed runs per scenario and variant: ``{scenario: {variant: [{seed, attempts,
+    error}, ...]}}`` (the flights that raised; runs the engine lost are never stored)."""
+    out: dict = {}
+    for r in runs:
+        if r["status"] == "failed":
+            out.setdefault(r["scenario"], {}).setdefault(r["variant"], []).append(
+                {"seed": r["seed"], "attempts": r["attempts"], "error": r["error"] or ""})
+    return out
 
 
 # ---------------------------------------------------------------------------- the page
@@ -193,11 +227,30 @@ def _page(stats: dict, runs: list[dict], landings: list[dict], variants: list[st
         f"{html.escape(engine.get('paraswarm', ''))}. CEP50 is the median landing error (circular error probable), "
         "CEP90 and P99 its 90th and 99th percentiles; an unsafe run has a pair within d_s; its rate's interval "
         "is Wilson's.</p>",
+        _provenance(stats),
         "<h2>Statistics per scenario and variant</h2>", _table(stats), _paired(stats, variants[0]),
         ("<h2>Failed runs</h2><table id='failed'><tr><th class=l>scenario</th><th class=l>variant</th><th>seed</th>"
          "<th class=l>error</th></tr>" + fails + "</table>") if failed else "",
         "<h2>Figures</h2>", *divs,
         "</body></html>"])
+
+
+def _provenance(stats: dict) -> str:
+    p = stats.get("program") or {}
+    text = ""
+    if p:
+        dirty = " with uncommitted changes" if p.get("git_dirty") else ""
+        text = (f"<p class=note id='program'>Program: paraswarm source {html.escape(p.get('code_hash', ''))}, git "
+                f"commit {html.escape(p.get('git_commit') or 'unknown')}{dirty}; Python "
+                f"{html.escape(p.get('python_version', ''))}, CasADi {html.escape(p.get('casadi_version', ''))}, "
+                f"NumPy {html.escape(p.get('numpy_version', ''))}, Ray {html.escape(p.get('ray_version', ''))}.</p>")
+    versions = stats.get("code_versions", [])
+    if len(versions) > 1:
+        items = "; ".join(f"{html.escape(v['code_hash'])} ({html.escape(', '.join(c[:10] for c in v['git_commits']) or 'no commit')}"
+                          f"{', dirty' if v['git_dirty'] else ''}): {v['runs']} runs" for v in versions)
+        text += (f"<p class=note id='mixed'><b>This directory holds runs of {len(versions)} code versions</b>: "
+                 f"{items}. Only the {stats['n_runs_stored']} runs of the campaign as last run are counted.</p>")
+    return text
 
 
 def _seed_text(seeds) -> str:

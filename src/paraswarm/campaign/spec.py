@@ -40,7 +40,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import __version__
+from ..provenance import source_hash
 from ..scenario import Scenario, ScenarioError, load_scenario
 from ..scenario.schema import parse_scenario
 from ..scenario.faults import FaultError, parse_faults
@@ -111,6 +111,9 @@ class RunSpec:
     seed : int
     only : int or None
         The one parafoil flown (1-based), or every one.
+    code : str
+        The program that flies it: :func:`~paraswarm.provenance.source_hash` of the
+        package (default: the installed one).
     """
 
     scenario: str
@@ -119,13 +122,14 @@ class RunSpec:
     settings: dict
     seed: int
     only: int | None = None
+    code: str = field(default_factory=source_hash)
 
     @property
     def run_id(self) -> str:
         """A hash of the scenario's content, the settings, the seed, ``only`` and the
-        package version: the same id is the same flight."""
+        package's source (``code``): the same id is the same flight by the same program."""
         key = json.dumps({"scenario": self.scenario_toml, "settings": self.settings, "seed": self.seed,
-                          "only": self.only, "version": __version__}, sort_keys=True, default=str)
+                          "only": self.only, "code": self.code}, sort_keys=True, default=str)
         return hashlib.sha256(key.encode()).hexdigest()[:20]
 
 

@@ -278,7 +278,7 @@ class RayTransport(_WorkerTransport):
         self._started = False
         if not ray.is_initialized():
             kw = {"include_dashboard": False, "logging_level": logging.ERROR, "log_to_driver": False}
-            ray.init(address=address, **kw) if address else ray.init(**kw)
+            ray.init(address=address or "local", **kw)
             self._started = True
         self._ray = ray
         self.n = len(specs)
