@@ -6,8 +6,7 @@ Run: python bench/closed_loop.py [--seeds 20] [--first 1] [--levels light,modera
 constant wind: the loop's own error floor.)
 Seed k flies parafoil ((k - 1) mod 6) + 1 of the paper scenario with its own dispersion and
 turbulence. Prints, per turbulence level and for the loop with and without the
-moving-horizon correction (eq. 26; its windows combined by the fixed filter and by the
-noise-aware one, ``correction.filter``) and with the joint wind estimate: landing error to
+moving-horizon correction (eq. 26): landing error to
 the assigned point (mean, max), cross-track and altitude tracking error (RMS), the
 range of lambda, and the NMPC / correction / guidance solve times (the paper's Fig.
 10-11 as numbers).
@@ -41,9 +40,7 @@ def main() -> None:
     if args.dispersion is not None:
         base = dataclasses.replace(base, vehicle=dataclasses.replace(base.vehicle, aero_dispersion=args.dispersion))
     configs = [("no correction", tree.replace(correction={"enabled": False})),
-               ("correction (eq. 26)", tree),
-               ("correction, noise-aware", tree.replace(correction={"filter": "noise-aware"})),
-               ("correction + wind", tree.replace(correction={"estimate_wind": True}))]
+               ("correction (eq. 26)", tree)]
     for level in args.levels.split(","):
         sc = dataclasses.replace(base, wind=dataclasses.replace(base.wind, turbulence=level))
         print(f"\n{level} turbulence, dispersion {sc.vehicle.aero_dispersion:g}, {args.seeds} seeds "

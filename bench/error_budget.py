@@ -5,14 +5,14 @@ Run: python bench/error_budget.py [--scenario paper] [--samples 2000] [--heights
                                   [--coordinated 0]
                                   [--level light] [--set SECTION.FIELD=VALUE ...]
 
-0. What eq. 26 can learn: the noise-aware filter's posterior standard deviation of the
-   speed errors (lambda_h, lambda_d) after a whole flight's windows (one per guidance
-   period from ``correction.start_s`` down to ``phases.correction_floor_m``, the
-   vehicle sinking at the trim rate from the scenario's mean release altitude), against
-   the prior the stated dispersion gives. In the filter's linear-Gaussian model (each
-   window's estimate = model error + the window-mean Dryden gust as a Gauss-Markov
-   process + misfit) this does not depend on the measured values: under that model it
-   is what an estimator fed eq. 26's windows can know in that turbulence.
+0. What eq. 26 can learn: the posterior standard deviation of the speed errors
+   (lambda_h, lambda_d) after a whole flight's windows (one per guidance period from
+   ``correction.start_s`` down to ``phases.correction_floor_m``, the vehicle sinking at
+   the trim rate from the scenario's mean release altitude), against the prior the
+   stated dispersion gives (``control.correction.SpeedFilter``). In its linear-Gaussian
+   model (each window's estimate = model error + the window-mean Dryden gust as a
+   Gauss-Markov process + misfit) this does not depend on the measured values: under
+   that model it is what an estimator fed eq. 26's windows can know in that turbulence.
 1. Open loop (the one 6-DOF model, nominal vehicle, the scenario's wind): the
    vehicle glides at the planning trim into the wind (the landing heading) and, at
    height H above the landing area, either holds the trim in turbulence that blows only
@@ -95,7 +95,7 @@ def information(sc, level: str, tree) -> None:
     for disp in sorted({0.05, 0.15, float(sc.vehicle.aero_dispersion)}):
         for lev in ("none", level):
             prior = speed_prior_std(disp, sc.vehicle.trim_brake)
-            f = SpeedFilter(prior, lev, math.hypot(km.v_h, km.v_d), c.horizon * T, c.misfit_std)
+            f = SpeedFilter(prior, lev, math.hypot(km.v_h, km.v_d), c.horizon * T)
             t = Tg
             while h0 - km.v_d * t >= floor:
                 if t >= c.start_s + 2 * T:  # as the agent: >= 3 usable measurements

@@ -14,7 +14,6 @@ from paraswarm.coordination.agent import Agent, AgentSpec
 from paraswarm.coordination.messages import (ControlRequest, GlideRequest, GuidanceRequest, LandingPointMsg,
                                             PriceRequest)
 from paraswarm.loop.coordinated import fly
-from paraswarm.loop.single import fly_single
 from paraswarm.settings import PhaseSchedule, Settings
 from paraswarm.scenario import load_scenario
 from paraswarm.wind.dryden import scale_lengths
@@ -37,8 +36,7 @@ def _fake_estimate(agent, estimate) -> None:
     agent.observer.updates = 1
 
 
-@pytest.mark.parametrize("kw, msg", [({"turbulence": "stormy"}, "AgentSpec.turbulence"),
-                                     ({"aero_dispersion": 1.5}, "AgentSpec.aero_dispersion")])
+@pytest.mark.parametrize("kw, msg", [({"turbulence": "stormy"}, "AgentSpec.turbulence")])
 def test_agent_spec_rejects_bad_values(kw, msg):
     sc = load_scenario("paper")
     with pytest.raises(ValueError, match=msg):
@@ -84,38 +82,6 @@ def test_off_schedule_guidance_replans_without_correcting(sc):
     assert rep.references[0][:2] == (0.0, "assigned") and [k for _, k, _ in rep.references].count("guidance") == 2
     counts = (rep.nmpc_failures, rep.guidance_failures, rep.replan_failures, rep.late_solves)
     assert all(type(c) is int for c in counts) and rep.guidance_failures == 0 and rep.replan_t == []
-
-
-def test_noise_aware_filter_is_told_the_height_above_the_landing_area(sc):
-    """Dryden's profile is a function of the height above the ground: an agent landing at
-    z_f = 200 m hands its filter the measured altitude minus 200 m."""
-    spec = _spec(sc, settings=Settings().replace(correction={"filter": "noise-aware"}), z_f=200.0,
-                 turbulence="light", aero_dispersion=0.05)
-    agent = Agent(spec)
-    seen = []
-    filt = agent.correction.speed_filter
-    update = filt.update
-    filt.update = lambda t, h, *a, **k: seen.append(h) or update(t, h, *a, **k)
-    x = sc.initial_states()[0]
-    for k in range(20, 31):  # a straight trim glide sampled at 1 s, 1200 m and below
-        z = np.array([x[0] + 16.0 * k, x[1], 1500.0 - 10.0 * k, 0.0])
-        agent.meas.append((float(k), z))
-    agent._correct(agent.meas[-1][1])
-    assert seen == [pytest.approx(1500.0 - 10.0 * 30 - 200.0)]
-
-
-@pytest.mark.slow
-def test_noise_aware_correction_is_wired_to_the_scenario():
-    """``correction.filter = "noise-aware"``: the agent's filter gets the scenario's turbulence and
-    dispersion, and in light turbulence keeps the correction near zero (the windows
-    are gust) where the fixed filter follows them."""
-    sc = load_scenario("paper")
-    fixed = fly_single(sc, 1, 2, Settings())
-    aware = fly_single(sc, 1, 2, Settings().replace(correction={"filter": "noise-aware"}))
-    assert aware.corrections and len(aware.corrections) == len(fixed.corrections)
-    lam_aware = np.abs([c[1:] for c in aware.corrections]).max()
-    lam_fixed = np.abs([c[1:] for c in fixed.corrections]).max()
-    assert lam_aware < 0.05 < lam_fixed
 
 
 @pytest.mark.slow
@@ -167,11 +133,10 @@ def test_terminal_replans_plan_in_the_observed_wind(sc, monkeypatch, height, cei
         assert (model.w_x, model.w_y) == (sc.wind.speed, 0.0)
 
 
-@pytest.mark.parametrize("case", ["observer off", "no estimate yet", "eq. 26 estimates the wind"])
+@pytest.mark.parametrize("case", ["observer off", "no estimate yet"])
 def test_terminal_replans_keep_the_known_wind_without_an_observed_one(sc, case):
     settings = {"observer off": Settings().replace(nmpc={"wind_observer_s": 0.0}),
-                "no estimate yet": Settings(),
-                "eq. 26 estimates the wind": Settings().replace(correction={"estimate_wind": True})}[case]
+                "no estimate yet": Settings()}[case]
     agent, x = _assigned_agent(sc, settings)
     if case == "no estimate yet":
         agent.observer.estimate = agent.nmpc.wind + np.array([1.0, -0.6, 0.0])

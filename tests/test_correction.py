@@ -1,6 +1,6 @@
 """Moving-horizon model correction (eq. 26; paraswarm.control.correction) against
-independent truth: exact recovery of flown speed factors and wind, the truth
-simulator in steady flight, and the speed filter's Bayesian posterior."""
+independent truth: exact recovery of flown speed factors, the truth simulator in steady
+flight, and the speed filter's Bayesian posterior."""
 
 import dataclasses
 
@@ -16,29 +16,24 @@ from paraswarm.sim.simulator import SimConfig, TruthSimulator
 from paraswarm.wind.field import WindField
 
 
-@pytest.mark.parametrize("estimate_wind", [False, True])
-def test_correction_recovers_speeds_and_wind_exactly(estimate_wind):
+def test_correction_recovers_speeds_exactly():
     km = KinematicModel(v_h=15.0, v_d=9.0, psi_dot_max=0.1, w_x=3.0)
-    truth = dataclasses.replace(km, lambda_h=0.8, lambda_d=-0.4,
-                                w_x=3.0 + (0.6 if estimate_wind else 0.0), w_y=(-0.3 if estimate_wind else 0.0))
+    truth = dataclasses.replace(km, lambda_h=0.8, lambda_d=-0.4)
     x = np.array([0.0, 0.0, 1000.0, 0.3])
     z = [x]
     for k in range(10):
         x = truth.propagate(x, 0.05 * np.sin(k), 1.0)
         z.append(x)
-    s = CorrectionSettings(r_lambda=0.0, r_wind=0.0, estimate_wind=estimate_wind, lambda_bound=float("inf"))
+    s = CorrectionSettings(r_lambda=0.0, lambda_bound=float("inf"))
     c = correct_model(km, np.array(z), 1.0, s)
     assert (c.lambda_h, c.lambda_d) == pytest.approx((0.8, -0.4), abs=1e-9)
-    if estimate_wind:
-        assert c.wind_correction == pytest.approx((0.6, -0.3), abs=1e-9)
     assert c.residual_rms_m < 1e-9
     # regularisation shrinks the estimate toward the uncorrected model
     shrunk = correct_model(km, np.array(z), 1.0, CorrectionSettings(r_lambda=100.0, lambda_bound=float("inf")))
     assert abs(shrunk.lambda_h) < 0.8 and abs(shrunk.lambda_d) < 0.4
     # the bound of the box-constrained form is active where the estimate exceeds it
-    if not estimate_wind:
-        boxed = correct_model(km, np.array(z), 1.0, CorrectionSettings(r_lambda=0.0, lambda_bound=0.5))
-        assert (boxed.lambda_h, boxed.lambda_d) == pytest.approx((0.5, -0.4), abs=1e-8)
+    boxed = correct_model(km, np.array(z), 1.0, CorrectionSettings(r_lambda=0.0, lambda_bound=0.5))
+    assert (boxed.lambda_h, boxed.lambda_d) == pytest.approx((0.5, -0.4), abs=1e-8)
 
 
 def test_correction_is_zero_in_steady_nominal_flight(x_trim):

@@ -1,11 +1,10 @@
 """The guidance policy (paraswarm.coordination.guidance) against closed forms, without
 solvers: the phases, the range reserve's taper, the planning model and wind, the NMPC's
-reference time, and the model correction's window, offsets and filters."""
+reference time, and the model correction's window, offsets and fixed filter."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -89,11 +88,9 @@ def test_the_planning_wind_is_the_gust_averaged_over_the_time_left(height):
     assert got.tolist() == (KNOWN[:2] + gg * tau[:2] / left * (1.0 - np.exp(-left / tau[:2]))).tolist()
 
 
-@pytest.mark.parametrize("case", ["observer off", "no estimate yet", "eq. 26 estimates the wind", "above ceiling",
-                                  "ceiling 0"])
+@pytest.mark.parametrize("case", ["observer off", "no estimate yet", "above ceiling", "ceiling 0"])
 def test_the_planning_wind_is_the_known_one_without_an_observed_one(case):
     settings = {"observer off": Settings().replace(nmpc={"wind_observer_s": 0.0}),
-                "eq. 26 estimates the wind": Settings().replace(correction={"estimate_wind": True}),
                 "ceiling 0": Settings().replace(phases={"planning_wind_ceiling_m": 0.0})}.get(case, S)
     estimate = None if case == "no estimate yet" else KNOWN + np.array([1.0, -0.6, 0.0])
     height = 250.0 if case == "above ceiling" else 100.0
@@ -155,7 +152,6 @@ def _glide(n=31, t0=0.0, v=(16.0, 4.5), h0=1500.0):
 def test_the_correction_is_eq_26_on_the_window_and_the_fixed_filter():
     s = Settings().replace(correction={"brake_aware": False})
     corr = ModelCorrection(s, KM0, 1.0, 0.25)
-    assert corr.speed_filter is None
     meas = _glide()
     model = dataclasses.replace(KM0, lambda_h=0.05, lambda_d=-0.02)
     step = corr.correct(model, meas, 1365.0, {})
@@ -179,17 +175,3 @@ def test_the_correction_keeps_the_model(case):
     meas = _glide(n=21 if case == "too few measurements" else 31, t0=-4.0)  # from 15 s: 15, 16 only
     height = 399.0 if case == "below the floor" else 1000.0
     assert ModelCorrection(s, KM0, 1.0, 0.25).correct(KM0, meas, height, {}) is None
-
-
-def test_the_noise_aware_filter_is_built_from_the_dispersion_and_turbulence():
-    s = Settings().replace(correction={"filter": "noise-aware"})
-    corr = ModelCorrection(s, KM0, 1.0, 0.25, "light", 0.05)
-    f = corr.speed_filter
-    assert f.turbulence == "light" and f.window_s == 10.0 and f.airspeed == math.hypot(KM0.v_h, KM0.v_d)
-    assert ModelCorrection(s.replace(correction={"enabled": False}), KM0, 1.0, 0.25).speed_filter is None
-    seen = []
-    update = f.update
-    f.update = lambda t, h, *a, **k: seen.append((t, h, k["window_s"])) or update(t, h, *a, **k)
-    step = corr.correct(KM0, _glide(), 1234.0, {})
-    assert seen == [(30.0, 1234.0, 10.0)]
-    assert (step.model.lambda_h, step.model.lambda_d) == (step.lambda_h, step.lambda_d)

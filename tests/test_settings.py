@@ -240,7 +240,6 @@ def test_every_command_and_option_has_help(name, cmd):
     (PhaseSchedule, {"replan_floor_m": float("nan")}, "PhaseSchedule.replan_floor_m"),
     (CorrectionSettings, {"gain": 0.0}, "CorrectionSettings.gain"),
     (CorrectionSettings, {"gain": 1.5}, "CorrectionSettings.gain"),
-    (CorrectionSettings, {"filter": "kalman"}, "CorrectionSettings.filter"),
 ])
 def test_run_settings_reject_bad_values(cls, kw, msg):
     with pytest.raises(ValueError, match=msg):

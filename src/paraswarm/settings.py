@@ -40,7 +40,7 @@ from typing import Any, Mapping
 from .fields import declare, document, field_doc
 
 __all__ = [
-    "ORDERS", "INITIAL_METHODS", "PROXIMITY_RULES", "CORRECTION_FILTERS", "WIND_ESTIMATES", "SECTIONS",
+    "ORDERS", "INITIAL_METHODS", "PROXIMITY_RULES", "WIND_ESTIMATES", "SECTIONS",
     "SettingsError", "setting", "field_doc",
     "LandingSettings", "ReplanSettings", "NMPCSettings", "CorrectionSettings", "GuidanceSettings",
     "PhaseSchedule", "RunSettings", "EstimationSettings", "SimSettings", "Settings", "parse_assignment",
@@ -52,8 +52,6 @@ ORDERS = ("ascending", "descending", "id", "random")
 INITIAL_METHODS = ("sequential", "centralized", "centralized-aligned")
 #: Rules of the proximity trigger (``run.proximity_rule``).
 PROXIMITY_RULES = ("distance", "plan")
-#: How eq. 26's windows are combined (``correction.filter``).
-CORRECTION_FILTERS = ("fixed", "noise-aware")
 #: The wind the guidance and NMPC fly in (``estimation.wind``).
 WIND_ESTIMATES = ("none", "own", "shared", "truth")
 
@@ -285,25 +283,18 @@ class NMPCSettings:
 @dataclass(frozen=True)
 class CorrectionSettings:
     """The moving-horizon correction of the kinematic model (eq. 26) and how the
-    windows' estimates are combined."""
+    windows' estimates are combined (a fixed gain)."""
 
     enabled: bool = setting(True, "apply eq. 26 before each scheduled re-plan")
     horizon: int = setting(10, "N_real, intervals of a window (N_real + 1 measurements)")
     q_pos: float = setting(1.0, "Q_cor weight on the horizontal position", "1/m^2")
     q_alt: float = setting(1.0, "Q_cor weight on the altitude", "1/m^2")
     r_lambda: float = setting(0.01, "R_cor weight on each correction, per interval (eq. 26)", "(s/m)^2")
-    estimate_wind: bool = setting(False, "also estimate a constant wind correction (dw_x, dw_y) (beyond the "
-                                         "paper)")
-    r_wind: float = setting(0.1, "regularisation of the wind correction", "(s/m)^2")
     lambda_bound: float = setting(0.5, "bound on |lambda_h| and |lambda_d| (inf: unbounded; beyond the paper)",
                                   "m/s", unbounded=True)
     start_s: float = setting(15.0, "measurements before this time (the release transient) are not used", "s")
-    filter: str = setting("fixed", "how windows combine: fixed (gain) or noise-aware (each window weighed "
-                                   "against the gust it averages; beyond the paper)", choices=CORRECTION_FILTERS)
-    gain: float = setting(0.1, "fixed filter: the fraction by which each window's estimate moves the "
-                               "correction in use (1: each window alone, the paper)")
-    misfit_std: float = setting(0.05, "noise-aware filter: a window's estimate's standard deviation in still "
-                                      "air (the kinematic model's own misfit)", "m/s")
+    gain: float = setting(0.1, "the fraction by which each window's estimate moves the correction in use (1: "
+                               "each window alone, the paper)")
     brake_aware: bool = setting(True, "compare the measurements with the nominal glide at the brake actually "
                                       "held on each interval (beyond the paper)")
 
@@ -311,9 +302,7 @@ class CorrectionSettings:
         n = "CorrectionSettings"
         _check(self.lambda_bound > 0, n, "lambda_bound", "be positive (inf: unbounded)", self.lambda_bound)
         _check(self.horizon >= 1, n, "horizon", "be at least 1", self.horizon)
-        _positive(self, "misfit_std")
-        _nonneg(self, "q_pos", "q_alt", "r_lambda", "r_wind", "start_s")
-        _choice(self, "filter", CORRECTION_FILTERS)
+        _nonneg(self, "q_pos", "q_alt", "r_lambda", "start_s")
         _check(0.0 < self.gain <= 1.0, n, "gain", "lie in (0, 1]", self.gain)
 
 

@@ -9,19 +9,16 @@ with ``v_h + lambda_h`` and ``v_d + lambda_d``, started at the first measurement
 
 The heading input on each interval is the measured heading change over it, so the
 model's heading matches the measurements exactly, and eq. 10's positions are then affine
-in ``lambda`` (and in a constant wind): eq. 26 is a regularised linear least-squares
-problem, solved exactly. Its regressors are computed from the kinematic model itself
+in ``lambda``: eq. 26 is a regularised linear least-squares problem, solved exactly. Its regressors are computed from the kinematic model itself
 (:meth:`KinematicModel.propagate`, exact for a constant heading rate), with unit changes
 of the parameters; nothing is re-derived here.
 
-Optionally (``estimate_wind``, the paper's future work) the constant wind ``(w_x, w_y)``
-is estimated jointly, as a correction to the known wind.
-
-:class:`SpeedFilter` (beyond the paper) combines the windows' estimates over the flight
-knowing what else moves them: a window of ``N_real T_track`` seconds in turbulence sees
-the persistent model error plus the gust averaged over the window (Dryden, correlated
-over ``L / V``, about 28 s above 600 m), and the filter weighs the two by their
-variances, the model error's prior from the vehicle's stated aerodynamic dispersion.
+What a flight's windows can tell (beyond the paper; ``bench/error_budget.py``):
+:class:`SpeedFilter` is the linear-Gaussian model of the windows' estimates over a
+flight: a window of ``N_real T_track`` seconds in turbulence sees the persistent model
+error plus the gust averaged over the window (Dryden, correlated over ``L / V``, about
+28 s above 600 m), the model error's prior from the vehicle's stated aerodynamic
+dispersion; its posterior is what any estimator can learn from them.
 """
 
 from __future__ import annotations
@@ -33,8 +30,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import lsq_linear
-
 from ..models.kinematic import KinematicModel
 from ..models.params import AERO_COEFFICIENTS, ParafoilParams
 from ..models.trim import glide
@@ -42,7 +37,11 @@ from ..settings import CorrectionSettings
 from ..wind.dryden import intensities, scale_lengths
 
 __all__ = ["CorrectionSettings", "Correction", "correct_model", "SpeedFilter", "speed_prior_std",
-           "window_gust_variance"]
+           "window_gust_variance", "MISFIT_STD_MPS"]
+
+#: A window's eq. 26 estimate's standard deviation in still air, m/s: the kinematic
+#: model's own misfit (:class:`SpeedFilter`).
+MISFIT_STD_MPS = 0.05
 
 
 @dataclass
@@ -51,7 +50,6 @@ class Correction:
 
     lambda_h: float
     lambda_d: float
-    wind_correction: tuple[float, float]
     model: KinematicModel
     residual_rms_m: float
     solve_time_s: float
@@ -84,10 +82,6 @@ def correct_model(model: KinematicModel, measurements, dt: float,
     cols = [_positions(dataclasses.replace(base, lambda_h=1.0), z, rates, dt) - p0,
             _positions(dataclasses.replace(base, lambda_d=1.0), z, rates, dt) - p0]
     reg = [s.r_lambda, s.r_lambda]
-    if s.estimate_wind:
-        cols.append(_positions(dataclasses.replace(base, w_x=base.w_x + 1.0), z, rates, dt) - p0)
-        cols.append(_positions(dataclasses.replace(base, w_y=base.w_y + 1.0), z, rates, dt) - p0)
-        reg += [s.r_wind, s.r_wind]
     if speed_offsets is not None:  # after the columns (differences from the unshifted p0)
         # Known per-interval changes of the nominal speeds (e.g. the glide at the applied
         # symmetric brake): the positions are linear in (v_h, v_d), so they enter p0 as
@@ -102,23 +96,15 @@ def correct_model(model: KinematicModel, measurements, dt: float,
     n = len(rates)
     A_reg = np.vstack([A, np.diag(np.sqrt(n * np.array(reg)))])
     b_reg = np.concatenate([b, np.zeros(len(reg))])
-    if math.isinf(s.lambda_bound):
-        theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
-    elif not s.estimate_wind:
+    theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
+    if not math.isinf(s.lambda_bound):
         # lambda_h enters only the x, y rows and lambda_d only the h rows: two separate
         # one-dimensional problems, whose bounded solutions are the clipped ones (exact).
-        theta, *_ = np.linalg.lstsq(A_reg, b_reg, rcond=None)
         theta = np.clip(theta, -s.lambda_bound, s.lambda_bound)
-    else:
-        lo = np.full(A_reg.shape[1], -np.inf)
-        lo[:2] = -s.lambda_bound
-        theta = lsq_linear(A_reg, b_reg, bounds=(lo, -lo), method="bvls").x
     lam_h, lam_d = float(theta[0]), float(theta[1])
-    dw = (float(theta[2]), float(theta[3])) if s.estimate_wind else (0.0, 0.0)
-    corrected = dataclasses.replace(model, lambda_h=lam_h, lambda_d=lam_d, w_x=model.w_x + dw[0],
-                                    w_y=model.w_y + dw[1])
+    corrected = dataclasses.replace(model, lambda_h=lam_h, lambda_d=lam_d)
     resid = A @ theta - b
-    return Correction(lambda_h=lam_h, lambda_d=lam_d, wind_correction=dw, model=corrected,
+    return Correction(lambda_h=lam_h, lambda_d=lam_d, model=corrected,
                       residual_rms_m=float(np.sqrt(np.mean(resid ** 2))), solve_time_s=time.perf_counter() - t0)
 
 
@@ -192,7 +178,8 @@ def window_gust_variance(sigma: float, tau: float, window_s: float) -> float:
 
 
 class SpeedFilter:
-    """The windows' eq. 26 estimates combined over the flight (beyond the paper).
+    """The windows' eq. 26 estimates over a flight as a linear-Gaussian model: what they
+    can tell about the model error (beyond the paper; ``bench/error_budget.py``).
 
     Per speed (``lambda_h`` along the heading, ``lambda_d`` the sink), a Kalman filter on
     ``(lambda, g)``: ``lambda`` the constant model error, prior ``N(0, prior_std^2)``;
@@ -202,7 +189,7 @@ class SpeedFilter:
     stationary variance :func:`window_gust_variance`. A window measures ``lambda + g``
     with the still-air misfit ``misfit_std`` (its eq. 26 estimate is bounded by
     ``CorrectionSettings.lambda_bound`` and slightly shrunk by ``r_lambda``, which the
-    filter does not model: it then trusts the windows a little less than it could).
+    model does not include: it then trusts the windows a little less than it could).
     In still air the filter is the running mean of the windows; in light turbulence
     above 600 m (``sigma`` 2.2 m/s over 28 s) a 10 s window's gust has a standard
     deviation of 2 m/s against a model error of 0.1-0.2 m/s, and the filter moves
@@ -218,11 +205,12 @@ class SpeedFilter:
         Airspeed for the correlation times, m/s.
     window_s : float
         Length of a full window, s (:meth:`update` may be told a shorter one).
-    misfit_std : float
-        Still-air standard deviation of a window's estimate, m/s.
+    misfit_std : float, optional
+        Still-air standard deviation of a window's estimate, m/s (:data:`MISFIT_STD_MPS`).
     """
 
-    def __init__(self, prior_std, turbulence: str, airspeed: float, window_s: float, misfit_std: float):
+    def __init__(self, prior_std, turbulence: str, airspeed: float, window_s: float,
+                 misfit_std: float = MISFIT_STD_MPS):
         for name, v in (("airspeed", airspeed), ("window_s", window_s), ("misfit_std", misfit_std)):
             if not v > 0:
                 raise ValueError(f"SpeedFilter: {name} must be positive, got {v}")

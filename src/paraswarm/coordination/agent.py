@@ -81,19 +81,13 @@ class AgentSpec:
         The agent's vehicle is the only one flown (it plans without range reserve).
     turbulence : str
         The turbulence level the flight is forecast to meet (the scenario's), for the
-        noise-aware correction filter (``CorrectionSettings.filter``).
+        reach margin and the wind observer.
     forecast : WindProfile or None
         The forecast's wind by height (beyond the paper); ``None``: ``wind_speed`` along
         ``+x`` at every height.
     navigation : NavigationSpec or None
         The navigation sensor's error levels and latency (the scenario's ``[navigation]``;
         beyond the paper), for the state filter; ``None``: exact measurements.
-    aero_dispersion : float
-        The stated 3-sigma dispersion of the vehicle's aerodynamic coefficients (the
-        scenario's), that filter's prior on the model error. The defaults (no
-        turbulence, no dispersion) describe a nominal vehicle in still air, which that
-        filter never corrects: :func:`~paraswarm.loop.coordinated.fly` passes the
-        scenario's.
     """
 
     agent: int
@@ -109,7 +103,6 @@ class AgentSpec:
     safety_distance: float = 50.0
     alone: bool = False
     turbulence: str = "none"
-    aero_dispersion: float = 0.0
     forecast: WindProfile | None = None
     navigation: object = None
 
@@ -118,9 +111,6 @@ class AgentSpec:
             Intensity.parse(self.turbulence)
         except ValueError as exc:
             raise ValueError(f"AgentSpec.turbulence: {exc}") from None
-        if not 0.0 <= self.aero_dispersion < 1.0:
-            raise ValueError("AgentSpec.aero_dispersion must be a 3-sigma fraction in [0, 1) (0.05 = 5 %), "
-                             f"got {self.aero_dispersion}")
 
 
 def _kin_state(x) -> np.ndarray:
@@ -200,8 +190,6 @@ class Agent:
         self.wind = EstimatedProfile(self.forecast)
         e = s.estimation
         self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m) if e.wind == "own" else None
-        #: Eq. 26's wind estimate (``correction.estimate_wind``) about the profile's wind, m/s.
-        self.wind_correction = np.zeros(2)
         self._trim(spec)
         nav = spec.navigation
         self.nav_filter = None if nav is None or nav.exact or not e.state_filter else NavigationFilter(
@@ -223,8 +211,7 @@ class Agent:
             self.model = self.km0
             self.nmpc.wind = np.array([w[0], w[1], 0.0])
         s = self.settings
-        self.correction = ModelCorrection(s, self.km0, self.T, spec.trim_brake, spec.turbulence,
-                                          spec.aero_dispersion)
+        self.correction = ModelCorrection(s, self.km0, self.T, spec.trim_brake)
         self.observer = WindObserver(s.nmpc, self.nmpc.wind, self.T, math.hypot(self.km0.v_h, self.km0.v_d),
                                      spec.turbulence, s.phases.observer_ceiling_m)
         if not self.wind.uniform and self.meas:  # a glide rebuilt in flight: start from the wind here
@@ -262,11 +249,10 @@ class Agent:
         return self.wind.mean_between(0.0, max(height, 0.0))
 
     def _planned(self, model: KinematicModel, height: float) -> KinematicModel:
-        """``model`` in :meth:`_mean_below` with eq. 26's wind estimate on top; ``model``
-        itself in a uniform forecast."""
+        """``model`` in :meth:`_mean_below`; ``model`` itself in a uniform forecast."""
         if self.wind.uniform:
             return model
-        w = self._mean_below(height) + self.wind_correction
+        w = self._mean_below(height)
         return dataclasses.replace(model, w_x=float(w[0]), w_y=float(w[1]))
 
     def _local(self, height: float) -> np.ndarray:
@@ -414,7 +400,7 @@ class Agent:
         observer's estimate (none before its first) at ``height`` (m above the landing
         area) and ``sink`` (m/s)."""
         obs = self.observer
-        base = None if self.wind.uniform else self._mean_below(height) + self.wind_correction
+        base = None if self.wind.uniform else self._mean_below(height)
         return self.policy.planning_wind(height, sink, obs.known, obs.estimate if obs.updates else None,
                                          obs.gust_times(height), base)
 
@@ -425,8 +411,6 @@ class Agent:
         step = self.correction.correct(self.model, self.meas, self._height(z), self.applied, wind)
         if step is None:
             return
-        if wind is not None and self.settings.correction.estimate_wind:  # eq. 26's wind about the profile's
-            self.wind_correction = np.array([step.model.w_x - wind[0], step.model.w_y - wind[1]])
         self.model = step.model
         self.recorder.log("correction", step.t, solve_time_s=step.solve_time_s, lambda_h=step.lambda_h,
                           lambda_d=step.lambda_d)

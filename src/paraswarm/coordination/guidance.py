@@ -20,8 +20,7 @@ the settings) and calls no NLP solver:
 * the model correction (eq. 26; :class:`ModelCorrection`): which measurements form a
   window (:func:`correction_window`), the glide at the brake actually held
   (:func:`brake_offsets`, beyond the paper), and how the windows' estimates combine (the
-  fixed filter :func:`fixed_filter`, or the noise-aware
-  :class:`~paraswarm.control.correction.SpeedFilter`; beyond the paper).
+  fixed filter :func:`fixed_filter`; beyond the paper).
 
 :class:`GuidancePolicy` binds the settings and one agent's constants to the functions.
 """
@@ -30,12 +29,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.correction import SpeedFilter, correct_model, speed_prior_std
+from ..control.correction import correct_model
 from ..models.kinematic import KinematicModel
 from ..models.trim import kinematic_speeds
 from ..planning.landing import LandingSolution
@@ -185,13 +183,11 @@ def planning_wind(height_m: float, sink_mps: float, known_wind, estimate, gust_t
     -------
     (2,) ndarray or None
         ``None`` (plan in ``base``, the model's wind when it is not given) with the
-        observer off, without an estimate, at or above ``phases.planning_wind_ceiling_m``,
-        or when eq. 26 estimates the wind itself (``correction.estimate_wind``: its model
-        carries that estimate).
+        observer off, without an estimate, or at or above ``phases.planning_wind_ceiling_m``.
     """
     rest = np.asarray(known_wind if base is None else base, dtype=float)[:2]
     if not settings.nmpc.wind_observer_s > 0 or height_m >= settings.phases.planning_wind_ceiling_m \
-            or estimate is None or settings.correction.estimate_wind:
+            or estimate is None:
         return None if base is None else rest
     g = (estimate - known_wind)[:2]
     left = max(height_m, 0.0) / max(sink_mps, 1e-6)
@@ -330,7 +326,7 @@ class CorrectionStep:
 
 class ModelCorrection:
     """The moving-horizon correction of an agent's kinematic model (eq. 26) and the
-    filter its windows' estimates pass (``correction.filter``).
+    fixed filter its windows' estimates pass (``correction.gain``).
 
     Parameters
     ----------
@@ -342,30 +338,13 @@ class ModelCorrection:
         ``T_track``, the measurements' spacing, s.
     trim_brake : float
         The planning trim's symmetric brake (held where no command was recorded).
-    turbulence : str, optional
-        The turbulence level the flight is forecast to meet (noise-aware filter).
-    aero_dispersion : float, optional
-        The vehicle's stated 3-sigma aerodynamic dispersion (noise-aware filter's prior).
-
-    Attributes
-    ----------
-    speed_filter : SpeedFilter or None
-        The noise-aware filter (its state), ``None`` with the fixed filter or the
-        correction off.
     """
 
-    def __init__(self, settings: Settings, nominal: KinematicModel, period_s: float, trim_brake: float,
-                 turbulence: str = "none", aero_dispersion: float = 0.0):
+    def __init__(self, settings: Settings, nominal: KinematicModel, period_s: float, trim_brake: float):
         self.settings = settings
         self.nominal = nominal
         self.period_s = period_s
         self.trim_brake = trim_brake
-        self.speed_filter: SpeedFilter | None = None
-        c = settings.correction
-        if c.enabled and c.filter == "noise-aware":
-            self.speed_filter = SpeedFilter(speed_prior_std(aero_dispersion, trim_brake), turbulence,
-                                            math.hypot(nominal.v_h, nominal.v_d), c.horizon * period_s,
-                                            c.misfit_std)
 
     def correct(self, model: KinematicModel, meas, height_m: float, applied: dict,
                 wind=None) -> CorrectionStep | None:
@@ -406,12 +385,8 @@ class ModelCorrection:
                                                                         w_y=float(wind[1]))
         corr = correct_model(nominal, window, self.period_s, c, speed_offsets=offsets)
         t = meas[-1][0]
-        if self.speed_filter is not None:  # the windows weighed against the gust they average
-            lam_h, lam_d = self.speed_filter.update(t, height_m, corr.lambda_h, corr.lambda_d,
-                                                    window_s=recent[-1][0] - recent[0][0])
-        else:
-            lam_h = fixed_filter(model.lambda_h, corr.lambda_h, c.gain)
-            lam_d = fixed_filter(model.lambda_d, corr.lambda_d, c.gain)
+        lam_h = fixed_filter(model.lambda_h, corr.lambda_h, c.gain)
+        lam_d = fixed_filter(model.lambda_d, corr.lambda_d, c.gain)
         return CorrectionStep(t=t, lambda_h=lam_h, lambda_d=lam_d,
                               model=dataclasses.replace(corr.model, lambda_h=lam_h, lambda_d=lam_d),
                               solve_time_s=corr.solve_time_s)

@@ -201,8 +201,8 @@ def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
                       guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
-                      alone=alone, turbulence=str(sc.wind.turbulence), aero_dispersion=sc.vehicle.aero_dispersion,
-                      forecast=sc.wind.forecast, navigation=sc.navigation)
+                      alone=alone, turbulence=str(sc.wind.turbulence), forecast=sc.wind.forecast,
+                      navigation=sc.navigation)
             for i in range(sc.n)]
 
 
