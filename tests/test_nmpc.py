@@ -274,8 +274,7 @@ def test_a_decaying_gust_is_the_gauss_markov_mean(x_trim, h0):
 @pytest.mark.parametrize("kw", [{"horizon": 0}, {"q_psi": -1.0}, {"substeps": 0},
                                 {"q_separation": -1.0}, {"separation_margin_m": -1.0}, {"q_landing": -1.0},
                                 {"landing_extension_s": -1.0}, {"wind_observer_s": -1.0},
-                                {"max_time_s": 0.0}, {"wind_observer_axes": 1},
-                                {"wind_observer_s": float("nan")}, {"wind_observer_axes": 2.0}])
+                                {"max_time_s": 0.0}, {"wind_observer_s": float("nan")}])
 def test_nmpc_settings_reject_bad_values(kw):
     with pytest.raises(ValueError, match=f"NMPCSettings.{next(iter(kw))}"):
         NMPCSettings(**kw)

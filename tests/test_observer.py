@@ -93,11 +93,6 @@ def test_the_forecast_decays_the_gust_from_the_last_interval(height):
     assert fc.wind.tolist() == (KNOWN + gg * np.exp(-1.0 / tau)).tolist()
     assert fc.gust.tolist() == (gg * np.exp(-1.5 / tau)).tolist()
     assert fc.tau_s.tolist() == tau.tolist()
-    held = WindObserver(NMPCSettings(wind_observer_decay=False), KNOWN, 1.0, V, "light", 200.0)
-    held.estimate = KNOWN + g
-    fh = held.forecast(height)
-    assert fh.wind.tolist() == (KNOWN + gg).tolist() and fh.gust.tolist() == gg.tolist()
-    assert np.all(np.isinf(fh.tau_s))
 
 
 def test_the_observer_state_is_plain_data():

@@ -89,7 +89,6 @@ def test_toml_and_json_round_trips_give_the_same_tree():
     ({"landing.beta": None}, "setting 'landing.beta': expected a number in 1/m, got None"),
     ({"run.method": "centralised"}, "expected one of sequential, centralized, centralized-aligned, got "
                                     "'centralised' (did you mean 'centralized'?)"),
-    ({"nmpc.wind_observer_axes": 4}, "setting 'nmpc.wind_observer_axes': expected one of 2, 3"),
     ({"run.turbulence_band_m": [1.0]}, "expected a list of 2 numbers in m"),
     ({"landing.elements": 1}, "landing.elements must be at least 2, got 1"),
     ({"phases.terminal_m": -1.0}, "phases.terminal_m must be >= 0"),

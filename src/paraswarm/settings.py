@@ -135,8 +135,9 @@ class LandingSettings:
     avoidance_form: str = setting("halfspace", "eq. 24 as written (ball) or its convex half-space linearisation "
                                                "about the current trajectory (halfspace; a failed solve retries "
                                                "the ball)", choices=("halfspace", "ball"))
-    avoidance_restart: bool = setting(False, "where eq. 25 still falls short of d_s, solve it again from the plans "
-                                             "without obstacles on three heading branches (beyond the paper)")
+    avoidance_restart: bool = setting(False, "where eq. 25 falls short of d_s, solve it again from plans without "
+                                             "obstacles; for drops where d_s matters more than the landing point "
+                                             "(beyond the paper)")
     avoidance_elastic_weight: float = setting(100.0, "cost of a metre of separation shortfall of the elastic "
                                                      "half-space rows (0: hard rows; beyond the paper)", "1/m")
     avoidance_buffer_weight: float = setting(5.0, "cost of a metre of shortfall within the planning buffer "
@@ -262,10 +263,6 @@ class NMPCSettings:
                                                "horizon's own crossing only)", "s")
     wind_observer_s: float = setting(3.0, "time constant of the wind observer's filter (0: off, the NMPC "
                                           "predicts in the known wind; beyond the paper)", "s")
-    wind_observer_axes: int = setting(2, "wind components the observer estimates: 2 horizontal, 3 with the "
-                                         "vertical", choices=(2, 3))
-    wind_observer_decay: bool = setting(True, "predict the observed gust decaying at Dryden's correlation time "
-                                              "L_u/V (false: held over the horizon)")
 
     def __post_init__(self):
         n = "NMPCSettings"
@@ -275,8 +272,6 @@ class NMPCSettings:
         _nonneg(self, "q_along", "q_cross", "q_alt", "q_psi", "r_delta", "terminal_factor", "q_energy",
                 "q_separation", "q_landing", "landing_extension_s", "wind_observer_s", "separation_margin_m")
         _positive(self, "max_time_s")
-        _check(type(self.wind_observer_axes) is int and self.wind_observer_axes in (2, 3), n,
-               "wind_observer_axes", "be 2 (horizontal) or 3 (with the vertical)", self.wind_observer_axes)
 
 
 @_document
@@ -369,7 +364,7 @@ class RunSettings:
                                                "not flown")
     centralized_max_time_s: float = setting(120.0, "IPOPT's time limit of the centralized baseline", "s", gt=0.0)
     verify_pricing: bool = setting(False, "agents re-solve every landing point at t0 to check the pricing "
-                                          "(timed apart)")
+                                          "(a diagnostic, timed apart)")
     proximity_horizon_s: float = setting(10.0, "look-ahead of the measured relative motion that triggers "
                                                "off-schedule re-plans (0: off; beyond the paper)", "s")
     proximity_cooldown_s: float = setting(1.0, "least time between two proximity re-plans of one agent", "s")

@@ -2,7 +2,8 @@
 
 At each control period the wind that explains the last interval's measurement on the
 nominal model (:meth:`~paraswarm.control.nmpc.NMPCTracker.explained_wind`) is filtered
-with time constant ``NMPCSettings.wind_observer_s``:
+with time constant ``NMPCSettings.wind_observer_s``, its horizontal components
+(:data:`OBSERVED_AXES`; the vertical gust decorrelates within seconds near the ground):
 
     w_hat <- w_hat + (1 - exp(-T / tau_obs)) (w - w_hat).
 
@@ -28,6 +29,9 @@ from typing import Callable
 import numpy as np
 
 from ..settings import NMPCSettings
+
+#: Wind components the observer estimates: the horizontal two.
+OBSERVED_AXES = 2
 from ..wind.dryden import scale_lengths
 
 __all__ = ["WindForecast", "WindObserver", "filter_gain", "gust_times"]
@@ -95,7 +99,7 @@ class WindObserver:
     Parameters
     ----------
     settings : NMPCSettings
-        ``wind_observer_s`` (0: off), ``wind_observer_axes``, ``wind_observer_decay``.
+        ``wind_observer_s`` (0: off).
     known_wind : (3,) array_like
         The known constant wind (ground frame), m/s: the estimate's start.
     period_s : float
@@ -169,7 +173,7 @@ class WindObserver:
         x = np.asarray(x, dtype=float)
         last, made = self.last, None
         if last is not None and abs(t - last[0] - self.period_s) < 1e-6:
-            w = explained_wind(last[1], last[2], x, self.estimate, s.wind_observer_axes)
+            w = explained_wind(last[1], last[2], x, self.estimate, OBSERVED_AXES)
             self.estimate = self.estimate + (1.0 - math.exp(-self.period_s / s.wind_observer_s)) * (
                 w - self.estimate)
             self.updates += 1
@@ -180,13 +184,12 @@ class WindObserver:
     def forecast(self, height_m: float) -> WindForecast | None:
         """The wind and gust for the NMPC at ``height_m`` (m above the landing area):
         the estimate's deviation ``g`` from the known wind decayed over ``T`` (the next
-        period) and ``3T/2`` (the horizon's start) at :meth:`gust_times` (held with
-        ``wind_observer_decay`` off); ``None`` with the observer off or at or above the
-        ceiling."""
+        period) and ``3T/2`` (the horizon's start) at :meth:`gust_times`; ``None`` with
+        the observer off or at or above the ceiling."""
         s = self.settings
         if not s.wind_observer_s > 0 or height_m >= self.ceiling_m:
             return None
         g = self.estimate - self.known
-        tau = self.gust_times(height_m) if s.wind_observer_decay else np.full(3, np.inf)
+        tau = self.gust_times(height_m)
         T = self.period_s
         return WindForecast(self.known + g * np.exp(-T / tau), g * np.exp(-1.5 * T / tau), tau)
