@@ -183,6 +183,17 @@ def test_run_rejects_an_unknown_proximity_rule_naming_the_choices(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_run_flies_the_comparisons_by_default_only_for_a_built_in_scenario(tmp_path):
+    from paraswarm.cli import compares_by_default
+
+    f = tmp_path / "drop.toml"
+    f.write_text("name = 'x'\n")
+    assert compares_by_default("paper") is True
+    assert compares_by_default(str(f)) is False
+    (tmp_path / "paper").write_text("")  # a file named like the built-in is a file
+    assert compares_by_default(str(tmp_path / "paper")) is False
+
+
 @pytest.mark.slow
 def test_run_only_flies_one_parafoil_and_writes_the_summary(tmp_path):
     from click.testing import CliRunner

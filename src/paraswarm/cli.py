@@ -678,8 +678,9 @@ def plan_cmd(scenario: str, out: Path, assignments, settings_from, **short) -> N
               help="Override the scenario's seed (with --settings-from, default: the summary's).")
 @click.option("--only", "only", type=click.IntRange(min=1), default=None,
               help="Fly parafoil ID alone (all are priced and allocated).")
-@click.option("--compare/--no-compare", default=True, show_default=True,
-              help="Also fly the same seed without correction and without replanning (Fig. 11, 14).")
+@click.option("--compare/--no-compare", default=None,
+              help="Also fly the same seed without correction and without replanning (the paper's Fig. 11, 14); "
+                   "default: for a built-in scenario (paper), not for a scenario file.")
 @_short_options("jobs", "address", "no_correction", "no_replan", "no_nmpc_separation", "no_wind_observer",
                 "method", "proximity_rule", "compare_centralized", "centralized_max_time", "verify_pricing")
 @_settings_options
@@ -694,6 +695,8 @@ def run_cmd(scenario: str, out: Path, seed, only, compare: bool, assignments, se
     sc = _load(scenario)
     if only is not None and only > sc.n:
         _fail(f"--only {only}: scenario {sc.name!r} has parafoils 1..{sc.n}")
+    if compare is None:
+        compare = compares_by_default(scenario)
     flags = _short_flags(short, "no_correction", "no_replan", "no_nmpc_separation", "no_wind_observer",
                          "compare_centralized", "verify_pricing", "jobs", "address", "method", "proximity_rule",
                          "centralized_max_time")
@@ -741,6 +744,13 @@ def run_cmd(scenario: str, out: Path, seed, only, compare: bool, assignments, se
     if interrupted:
         click.echo("interrupted: the files hold the flight so far (summary complete = false)", err=True)
         sys.exit(130)
+
+
+def compares_by_default(scenario: str) -> bool:
+    """Whether ``paraswarm run SCENARIO`` flies the comparison flights without ``--compare``
+    or ``--no-compare``: for a built-in scenario (whose report reproduces the paper's
+    Fig. 11 and 14), not for a scenario file (one flight)."""
+    return not Path(scenario).is_file()
 
 
 def _summary_seed(path: Path) -> int:
