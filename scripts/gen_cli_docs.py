@@ -59,7 +59,7 @@ def _option_row(p: click.Parameter) -> str:
     default = ""
     if p.show_default and p.default is not None and not p.is_flag:
         default = f" (default {p.default})"
-    elif p.is_flag and p.secondary_opts:
+    elif p.is_flag and p.secondary_opts and p.default is not None:  # None: the help says what decides
         default = f" (default {'--' if p.default else '--no-'}{p.name.replace('_', '-')})"
     multiple = " (repeatable)" if p.multiple else ""
     help_text = " ".join((p.help or "").split()).replace("|", "\\|")
