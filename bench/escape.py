@@ -63,6 +63,8 @@ def print_table(results) -> None:
     for r in results:
         if r.note:
             print(f"{r.label:<26} note: {r.note}")
+        if not r.pairs:
+            print(f"{r.label:<26} no pair within d_s")
         for p in r.pairs:
             lead = f"{r.label:<26} {p.pair[0]}-{p.pair[1]:<3} {p.closest_m:7.2f} m @{p.t_closest_s:6.1f} s"
             if not p.starts:
@@ -95,14 +97,22 @@ def main() -> None:
     if not args.lookahead > 0:
         _fail(f"--lookahead must be a positive number of seconds, got {args.lookahead}")
 
-    from paraswarm.analysis.escape import campaign_escapes, escape_run, flight_from_directory, flight_from_result
-
     def progress(msg):
         print(msg, file=sys.stderr, flush=True)
 
     if args.target is None:
         if args.scenario is None:
             _fail("give a run or campaign directory, or --scenario NAME_OR_FILE [--seed N] to fly one")
+    else:
+        d = Path(args.target)
+        if args.seed is not None or args.assignments:
+            _fail("--seed and --set apply to a run flown here (--scenario without a directory)")
+        if not ((d / "runs").is_dir() or (d / "summary.json").is_file()):
+            _fail(f"{d}: neither a run directory (summary.json) nor a campaign directory (runs/)")
+
+    from paraswarm.analysis.escape import campaign_escapes, escape_run, flight_from_directory, flight_from_result
+
+    if args.target is None:
         from paraswarm.loop.coordinated import fly
         from paraswarm.scenario import ScenarioError, load_scenario
 
@@ -117,16 +127,11 @@ def main() -> None:
         res = fly(sc, seed, tree)
         results = [escape_run(flight_from_result(res, sc, tree), args.lookahead, starts)]
     else:
-        d = Path(args.target)
-        if args.seed is not None or args.assignments:
-            _fail("--seed and --set apply to a run flown here (--scenario without a directory)")
         try:
             if (d / "runs").is_dir():
                 results = campaign_escapes(d, args.lookahead, starts, progress=progress)
-            elif (d / "summary.json").is_file():
-                results = [escape_run(flight_from_directory(d, args.scenario), args.lookahead, starts)]
             else:
-                _fail(f"{d}: neither a run directory (summary.json) nor a campaign directory (runs/)")
+                results = [escape_run(flight_from_directory(d, args.scenario), args.lookahead, starts)]
         except ValueError as exc:
             _fail(" ".join(str(exc).split()))
     print_table(results)

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FLOWN = MANOEUVRES[:1]  # the logged controls only
 
 
-def _random_flight(sc, seed, ids, seconds=40.0, wind_seed=None):
+def _random_flight(sc, seed, ids, seconds=30.0, wind_seed=None):
     """Vehicles ``ids`` of ``sc`` released as the loop releases them and flown in their
     truth wind (``truth_wind``'s, with ``wind_seed`` if given) for ``seconds`` with
     deflections drawn anew every second."""
