@@ -12,8 +12,8 @@ before the flown closest approach) in the run's own truth turbulence under every
 combination of both vehicles' full-authority manoeuvres (paraswarm.analysis.escape), and
 prints per pair and start: the flown closest approach over the window, the best
 combination (first vehicle's / second's), its closest approach, whether it keeps d_s,
-the best with one vehicle flying as it flew, and the replay's largest distance from the
-logged flight. The last line: N unsafe runs, k with an escape (misses), m without (floor).
+the best with one vehicle flying as it flew, the replay's largest distance from the
+logged flight (m) and, for a ``first`` start, its event. The last line: N unsafe runs, k with an escape (misses), m without (floor).
 
 With ``--scenario`` and a run directory, the scenario is that file (a directory's
 summary.json names only the scenario).
@@ -54,10 +54,17 @@ def _starts(text: str) -> tuple:
     return tuple(out)
 
 
+def _event(ev) -> str:
+    if not ev:
+        return ""
+    stage = f" ({ev['stage']})" if ev.get("stage") else ""
+    return f"{ev['type']}{stage}"
+
+
 def print_table(results) -> None:
     """The escape table of ``results`` (RunEscape) and the summary line."""
     head = (f"{'run':<26} {'pair':>5} {'flown closest':>17} {'start':>7} {'t_start':>8} {'window':>7} "
-            f"{'flown':>7} {'best manoeuvre (A / B)':<26} {'best':>7} {'escape':>6} {'one acts':>8} {'replay':>8}")
+            f"{'flown':>7} {'best manoeuvre (A / B)':<26} {'best':>7} {'escape':>6} {'one acts':>8} {'replay':>8}  first event")
     print(head)
     print("-" * len(head))
     for r in results:
@@ -74,7 +81,7 @@ def print_table(results) -> None:
                 one = s.best_alone[2]
                 print(f"{lead} {s.label:>7} {s.t_start:8.1f} {s.t_end - s.t_start:7.1f} {s.flown_closest_m:7.2f} "
                       f"{a + ' / ' + b:<26} {s.best_closest_m:7.2f} {'yes' if s.escape else 'no':>6} "
-                      f"{one:8.2f} {s.replay_error_m:8.1e}")
+                      f"{one:8.2f} {s.replay_error_m:8.1e}  {_event(s.event)}")
                 lead = " " * len(lead)
     unsafe = [r for r in results if r.pairs]
     misses = sum(r.verdict == "miss" for r in unsafe)
