@@ -24,18 +24,19 @@ the best combination keeps ``d_s``; a pair has one when some start has; a run is
 The truth wind at the start. A vehicle's Dryden turbulence is its own random stream
 stepped through a filter whose scale lengths and intensities follow the vehicle's
 altitude and airspeed (:class:`~paraswarm.wind.dryden.DrydenTurbulence`); the stream
-does not depend on the other vehicles, so the oracle builds each vehicle's field alone
-(:func:`truth_wind`: the seed, the vehicle's stream index, the field kind, the forecast
-error and the profile as the loop builds the run's) and replays the vehicle from its
-release with its logged controls up to the start. There it copies the filter state and
-the stream's position into one field per manoeuvre, so every manoeuvre meets the same
-realisation from the same state; the filter then responds to the altitude and airspeed
-the manoeuvre flies. In the shared field (a frozen field carried by the mean wind) the
-replay advances the field's clock the same way. The replay of the logged controls from
-the start is one of the manoeuvres (``flown``): its distance from the logged trajectory
-over the whole replay, :attr:`StartEscape.replay_error_m`, shows it is the same
-realisation (round-off when the run is in memory; about 1e-6 m from a run directory's
-9-digit CSV).
+does not depend on the other vehicles. So the oracle flies, per vehicle of the pair, one
+simulator of as many copies of the vehicle as there are (start, manoeuvre) pairs, in one
+field of as many copies of the vehicle's own stream (:func:`truth_wind`: the seed, the
+stream index, the field kind, the forecast error and the profile as the loop builds the
+run's). Every copy flies the logged controls from the release to its start, meeting the
+same realisation and arriving in the same state, filter state included; from its start
+it flies its manoeuvre, and the filter responds to the altitude and airspeed the
+manoeuvre flies. In the shared field (a frozen field carried by the mean wind) the
+copies sample the same field at their own positions. The replay of the logged controls
+from the start is one of the manoeuvres (``flown``): the largest distance of the copies
+flying the logged controls from the logged trajectory, :attr:`StartEscape.replay_error_m`,
+shows it is the same realisation (about 1e-9 m when the run is in memory; about 1e-6 m
+from a run directory's 9-digit CSV).
 
 What the oracle does not say. The manoeuvres are open loop and finitely many: a start
 without an escape among them may still have one under a control the set lacks (a floor
