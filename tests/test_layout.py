@@ -121,7 +121,7 @@ def ocp(request):
 
 
 def test_ocp_layouts_cover_the_nlp_exactly_once(ocp):
-    nlp = ocp._nlp
+    nlp = ocp.nlp
     for lay, expr in ((ocp.w_layout, nlp["x"]), (ocp.p_layout, nlp["p"]), (ocp.g_layout, nlp["g"])):
         _covers_once(lay)
         _unique(lay)
@@ -162,14 +162,14 @@ def test_constraint_blocks_are_the_named_conditions(ocp):
     X = rng.normal(size=ocp.w_layout["X"].shape) * 100.0
     w = ocp.w_layout.pack(T=55.0, X=X, U=0.01)
     P = ocp.p_layout.pack(LANDING_PARAMETERS.unpack(problem.parameters(3.5)))
-    g = np.asarray(ca.Function("g", [ocp._nlp["x"], ocp._nlp["p"]], [ocp._nlp["g"]])(w, P)).ravel()
+    g = np.asarray(ca.Function("g", [ocp.nlp["x"], ocp.nlp["p"]], [ocp.nlp["g"]])(w, P)).ravel()
     parts = ocp.g_layout.unpack(g)
     np.testing.assert_allclose(parts["initial"], X[0] - np.array(problem.x0), rtol=1e-14)
     np.testing.assert_allclose(parts["terminal_xy"], X[-1, :2] - np.array(problem.target), rtol=1e-14)
     assert parts["terminal_h"] == pytest.approx(X[-1, 2] - 5.0, rel=1e-14)
     assert parts["terminal_psi"] == pytest.approx(X[-1, 3] - 3.5, rel=1e-14)
-    J = ca.Function("J", [ocp._nlp["x"], ocp._nlp["p"]],
-                    [ca.jacobian(ocp._nlp["g"], ocp._nlp["p"])[:, ocp.p_layout.slice("theta")]])(w, P)
+    J = ca.Function("J", [ocp.nlp["x"], ocp.nlp["p"]],
+                    [ca.jacobian(ocp.nlp["g"], ocp.nlp["p"])[:, ocp.p_layout.slice("theta")]])(w, P)
     expected = np.zeros((ocp.n_g, 2))
     expected[ocp.g_layout.slice("terminal_xy")] = -np.eye(2)
     J = np.asarray(J)
@@ -201,10 +201,10 @@ def test_problem_parameters_are_named():
 def test_primal_vectors_of_the_family_fit_by_their_eq11_blocks():
     small, big = LandingOCP(LandingSettings(elements=6)), LandingOCP(LandingSettings(elements=6), n_obstacles=2)
     v = np.arange(float(small.n_w))
-    fitted = big._fit(v)
+    fitted = big.fit(v)
     assert fitted.size == big.n_w
     np.testing.assert_array_equal(fitted[big.landing_w_layout.span("T", "n")], v)
     np.testing.assert_array_equal(fitted[big.w_layout.span("elastic", "buffer")], 0.0)
-    np.testing.assert_array_equal(small._fit(fitted), v)  # and back: the leading blocks
+    np.testing.assert_array_equal(small.fit(fitted), v)  # and back: the leading blocks
     parts = big.unpack(fitted)
     assert parts["T"] == 0.0 and parts["X"].shape == (big.n_nodes, 4)

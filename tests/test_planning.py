@@ -228,7 +228,7 @@ def test_sensitivity_solves_the_kkt_system_of_eq_16(ocp, paper_refs, method):
     import scipy.sparse.linalg as spl
 
     ref = paper_refs[1]
-    nlp = ocp._nlp
+    nlp = ocp.nlp
     lam = ca.MX.sym("lam", nlp["g"].numel())
     L = nlp["f"] + ca.dot(lam, nlp["g"])
     H = ca.Function("H", [nlp["x"], nlp["p"], lam], [ca.hessian(L, nlp["x"])[0]])

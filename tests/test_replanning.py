@@ -505,7 +505,7 @@ def test_separation_shortfall_is_in_metres_for_both_forms(form):
     dist = np.linalg.norm(plan.trajectory.state(tau)[:, :3] - other.state(tau)[:, :3], axis=1)
     expected = max(0.0, float(np.max(demand - dist)))
     assert expected > 40.0  # the straight plans collide
-    got = ocp.shortfall_m(ocp._fit(plan.w), P)
+    got = ocp.shortfall_m(ocp.fit(plan.w), P)
     if form == "ball":
         assert got == pytest.approx(expected, rel=1e-6)
     else:

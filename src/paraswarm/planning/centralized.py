@@ -1,8 +1,12 @@
 """The centralized baseline: all parafoils in one NLP (seed paper eq. 8, Table 3).
 
 Every parafoil's discretised landing problem (eq. 11, same penalised terminal conditions
-as eq. 25, so the comparison is like for like) is stacked into one NLP with the pairwise
-separation constraints (eq. 4) and the summed objective (eq. 7), solved by IPOPT.
+as eq. 25, so the comparison is like for like: :meth:`LandingOCP.nlp_function
+<.landing.LandingOCP.nlp_function>`) is stacked into one NLP with the pairwise
+separation constraints (eq. 4, written as eq. 24's rows, :func:`~.obstacles.ball_separation`,
+the expression eq. 25 imposes) and the summed objective (eq. 7), solved by IPOPT with
+the options of the settings (:func:`~.solve.ipopt_options`); each parafoil's part of the
+solution gets eq. 11's verdict (:meth:`LandingOCP.result <.landing.LandingOCP.result>`).
 
 Two ways of pairing the constraint in time:
 
@@ -32,7 +36,8 @@ import numpy as np
 from .conflicts import ConflictReport, detect_conflicts
 from .landing import LandingOCP, LandingSettings, LandingSolution
 from .layout import VectorLayout
-from .obstacles import obstacle_positions, pair, required_distance
+from .obstacles import ball_separation, demanded_distance, obstacle_positions
+from .solve import ipopt_options, run_ipopt
 from .trajectory import KinematicTrajectory
 
 __all__ = ["CentralizedResult", "plan_centralized"]
@@ -94,9 +99,8 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     t_build = time.perf_counter()
     ocp = LandingOCP(settings)
     st = ocp.settings
-    K = st.elements
     n = len(solutions)
-    fg = ca.Function("vehicle", [ocp._nlp["x"], ocp._nlp["p"]], [ocp._nlp["f"], ocp._nlp["g"]])
+    fg = ocp.nlp_function("vehicle")
     # The stacked NLP: every vehicle's w (ocp.w_layout) in turn; every vehicle's g, then the separation rows.
     vehicles = [f"vehicle[{i}]" for i in range(n)]
     w_layout = VectorLayout([(name, (ocp.n_w,)) for name in vehicles])
@@ -113,8 +117,7 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     for i in range(n):
         for j in range(i + 1, n):
             if not aligned:  # the positions at the nodes after the (fixed) start, node by node
-                diff = X[i][0:3, 1:] - X[j][0:3, 1:]
-                sep.append(ca.sum1(diff ** 2).T / d_s ** 2 - 1.0)
+                sep.append(ball_separation(X[i][0:3, 1:] - X[j][0:3, 1:], d_s))
                 continue
             for a, b in ((i, j), (j, i)):
                 Xc = ocp.checks.positions(X[a])
@@ -124,19 +127,13 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                     continue
                 # b's position at a's check time: its element polynomial at the initial
                 # guess's sigma (a fixed linear map of b's nodes).
-                k = np.minimum(np.floor(sigma0[rows] * K).astype(int), K - 1)
-                wts = ocp.basis.weights(sigma0[rows] * K - k)  # (rows, d+1)
-                Pb = np.zeros((ocp.n_nodes, rows.size))
-                for col, (kk, wr) in enumerate(zip(k, wts)):
-                    Pb[ocp.basis.element_nodes(kk), col] = wr
-                pos_b = ca.mtimes(X[b][0:3, :], ca.DM(Pb))
+                pos_b = ca.mtimes(X[b][0:3, :], ca.DM(ocp.collocation.interpolation_matrix(sigma0[rows])))
                 diff = Xc[:, rows.tolist()] - pos_b
                 # Same check points and demanded distance as eq. 25 (relative speeds
                 # from the initial guess).
                 ta = solutions[a].trajectory
-                d_c = required_distance(*pair(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], d_s),
-                                        tau_c * T0[a], d_s, st.avoidance_margin_m, st.avoidance_recovery_mps2)
-                sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
+                d_c = demanded_distance(ta, solutions[b].trajectory, ta.t0 + tau_c * T0[a], tau_c * T0[a], d_s, st)
+                sep.append(ball_separation(diff, ca.DM(d_c[rows])))
     for a in range(n):  # eq. 24 against the frozen trajectories, as in eq. 25
         ta = solutions[a].trajectory
         times = ta.t0 + tau_c * T0[a]
@@ -145,32 +142,24 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
             rows = np.flatnonzero(times <= tr.t_final)
             if rows.size == 0:
                 continue
-            diff0, v_rel = pair(ta, tr, times, d_s)
-            d_c = required_distance(diff0, v_rel, tau_c * T0[a], d_s, st.avoidance_margin_m,
-                                    st.avoidance_recovery_mps2)
+            d_c = demanded_distance(ta, tr, times, tau_c * T0[a], d_s, st)
             diff = Xc[:, rows.tolist()] - ca.DM(obstacle_positions(tr, times[rows], d_s).T)
-            sep.append(ca.sum1(diff ** 2).T / ca.DM(d_c[rows]) ** 2 - 1.0)
+            sep.append(ball_separation(diff, ca.DM(d_c[rows])))
     g = ca.vertcat(*G, *sep)
     g_layout = VectorLayout([*((name, (ocp.n_g,)) for name in vehicles), ("separation", (g.numel() - n * ocp.n_g,))])
     lbg = np.zeros(g_layout.size)
     ubg = g_layout.pack(separation=np.inf)
     w = w_layout.vertcat(dict(zip(vehicles, W)))
-    opts = ocp._options(warm=False)
-    opts.update({"ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_time_s), "expand": True,
-                 "calc_lam_p": False})
-    opts.pop("clip_inactive_lam", None)
-    opts.pop("sens_linsol", None)
+    opts = ipopt_options(st, avoidance=False, warm=False, sensitivities=False)
+    opts.update({"ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_time_s)})
     solver = ca.nlpsol("centralized", "ipopt", {"x": w, "f": J, "g": g}, opts)
     bounds = [ocp.bounds(s.problem) for s in solutions]
     lbw = w_layout.pack({name: lb for name, (lb, _) in zip(vehicles, bounds)})
     ubw = w_layout.pack({name: ub for name, (_, ub) in zip(vehicles, bounds)})
-    x0 = w_layout.pack({name: ocp._fit(s.w, s.problem, s.psi_target)  # eq. 11 blocks
+    x0 = w_layout.pack({name: ocp.fit(s.w, s.problem, s.psi_target)  # eq. 11 blocks
                         for name, s in zip(vehicles, solutions)})
     build = time.perf_counter() - t_build
-    t0 = time.perf_counter()
-    res = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-    elapsed = time.perf_counter() - t0
-    stats = solver.stats()
+    res, elapsed, stats = run_ipopt(solver, x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
     wv = np.asarray(res["x"]).ravel()
     lam_x = np.asarray(res["lam_x"]).ravel()
     lam_g = np.asarray(res["lam_g"]).ravel()
@@ -179,7 +168,7 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
         wi = wv[w_layout.slice(name)]
         part = {"x": wi, "f": float(fg(wi, sol.problem.parameters(sol.psi_target))[0]),
                 "lam_x": lam_x[w_layout.slice(name)], "lam_g": lam_g[g_layout.slice(name)], "lam_p": np.zeros(0)}
-        out.append(ocp._result(sol.problem, part, elapsed, sol.psi_target, stats))
+        out.append(ocp.result(sol.problem, part, elapsed, sol.psi_target, stats))
     report = detect_conflicts([s.trajectory for s in out] + frozen, d_s, clock_dt,
                               [s.control_energy for s in out] + [np.inf] * len(frozen))
     return CentralizedResult(solutions=out, success=bool(stats.get("success", False)),

@@ -17,7 +17,12 @@ module):
   holds between check points, with the bounded-rate recovery of a pair already too
   close (beyond the paper);
 * :func:`halfspace_rows`: eq. 24's horizontal half-space form about the current
-  trajectory (beyond the paper; ``"ball"`` is eq. 24 as written).
+  trajectory (beyond the paper; ``"ball"`` is eq. 24 as written);
+* :func:`ball_separation` and :func:`halfspace_separation`: eq. 24's rows, in either
+  form, of an offset from the obstacle and a demanded distance (symbolic or numeric),
+  the one expression of eq. 24 that eq. 25 (:class:`MovingObstacles`) and the
+  centralized eq. 8 (:func:`~.centralized.plan_centralized`) both impose;
+  :func:`separation_shortfall_m` reads them back in metres.
 
 How it is transcribed on the Radau collocation of :class:`~.landing.LandingOCP`
 (classes of this module):
@@ -47,8 +52,9 @@ from .layout import VectorLayout
 from .trajectory import KinematicTrajectory
 
 __all__ = ["HALFSPACE_SCALE_M", "LANDED_DROP", "UNUSED_SLOT_ALTITUDE_M", "CheckPoints", "MovingObstacles",
-           "ObstacleRows", "TrustRegion", "halfspace_rows", "obstacle_positions", "pair", "relative_velocity",
-           "required_distance"]
+           "ObstacleRows", "TrustRegion", "ball_separation", "demanded_distance", "halfspace_rows",
+           "halfspace_separation", "obstacle_positions", "pair", "relative_velocity", "required_distance",
+           "separation_shortfall_m"]
 
 #: How far below its touchdown point a landed obstacle is put, in units of ``d_s``: a
 #: parafoil on the ground is no longer airborne and imposes no constraint (eq. 22).
@@ -198,6 +204,48 @@ def halfspace_rows(diff, v_rel, t_rel, d_req, recovery_mps2: float):
     return n.ravel(), need
 
 
+def demanded_distance(current: KinematicTrajectory, other: KinematicTrajectory, times, t_rel, d_s: float,
+                      settings: LandingSettings) -> np.ndarray:
+    """:func:`required_distance` of the pair ``current``, ``other`` (:func:`pair`) at the
+    absolute ``times`` (``t_rel`` s after the problem's start), with the settings'
+    ``avoidance_margin_m`` and ``avoidance_recovery_mps2``."""
+    return required_distance(*pair(current, other, times, d_s), t_rel, d_s, settings.avoidance_margin_m,
+                             settings.avoidance_recovery_mps2)
+
+
+def ball_separation(diff, d):
+    """Eq. 24 as written, scaled: ``||r - r_s||^2 / d^2 - 1 >= 0`` per check point.
+
+    ``diff`` is ``r - r_s`` ``(3, n)`` (CasADi or NumPy), ``d`` the demanded distances
+    (a scalar or ``(n,)``); the rows are ``(n, 1)``. A shortfall of ``x`` metres reads
+    about ``2 x / d``.
+    """
+    return ca.sum1(diff ** 2).T / d ** 2 - 1.0
+
+
+def halfspace_separation(normals, diff, d):
+    """Eq. 24's half-space form (beyond the paper; :func:`halfspace_rows`),
+    ``(n . (r - r_s) - d) / HALFSPACE_SCALE_M >= 0`` per check point: inside eq. 24's
+    feasible set, linear in ``r``.
+
+    ``normals`` and ``diff`` are ``(3, n)``, ``d`` ``(n,)``. Scaled by a fixed length, not
+    by ``d``: a near-term row's demand can be small or negative (the recovery bound), and
+    dividing by it would make the row's gradient arbitrarily large.
+    """
+    return (ca.sum1(normals * diff).T - d) / HALFSPACE_SCALE_M
+
+
+def separation_shortfall_m(rows: np.ndarray, d: np.ndarray, form: str) -> float:
+    """The largest shortfall (m) of eq. 24 in the values ``rows`` of
+    :func:`ball_separation` (``form`` ``"ball"``, demanded distances ``d``) or of
+    :func:`halfspace_separation` (``"halfspace"``); 0 where every row holds."""
+    rows = np.asarray(rows).ravel()
+    if form == "halfspace":
+        return float(max(0.0, -rows.min(initial=0.0)) * HALFSPACE_SCALE_M)
+    # ball rows ||r - r_s||^2 / d^2 - 1: the distance is d sqrt(1 + row)
+    return float(max(0.0, np.max(d * (1.0 - np.sqrt(np.maximum(1.0 + rows, 0.0))))))
+
+
 # ============================================================ how it is transcribed
 class CheckPoints:
     """The points where eq. 24 is enforced on a Radau collocation.
@@ -332,8 +380,9 @@ class MovingObstacles:
     covering the trust region), the half-space normals ``normals[o]`` ``(n, 3)`` and the
     demanded distances ``demand[o]`` ``(n,)`` at the ``n`` check points.
 
-    Rows: ``"ball"``, eq. 24 as written, scaled, ``||r - r_s||^2 / d^2 - 1 >= 0``;
-    ``"halfspace"`` (beyond the paper), ``(n . (r - r_s) - d) / HALFSPACE_SCALE_M >= 0``.
+    Rows: ``"ball"``, eq. 24 as written, scaled, ``||r - r_s||^2 / d^2 - 1 >= 0``
+    (:func:`ball_separation`); ``"halfspace"`` (beyond the paper),
+    ``(n . (r - r_s) - d) / HALFSPACE_SCALE_M >= 0`` (:func:`halfspace_separation`).
     Obstacle by obstacle, check point by check point.
 
     Decision blocks (:attr:`slack_blocks`, with ``avoidance_elastic_weight > 0`` and the
@@ -404,14 +453,9 @@ class MovingObstacles:
             r_s = ca.reshape(ca.mtimes(Q, hats), 3, n)
             d_eff = p[lay.slice(f"demand[{o}]")]  # per check point, m
             if self.settings.avoidance_form == "ball":
-                # eq. 24, scaled (a shortfall of x metres reads about 2 x / d)
-                out.append(ca.sum1((Xc - r_s) ** 2).T / d_eff ** 2 - 1.0)
-            else:  # half-space n . (r - r_s) >= d: inside eq. 24's feasible set, linear in r
-                normals = ca.reshape(p[lay.slice(f"normals[{o}]")], 3, n)
-                # Scaled by a fixed length, not by d: a near-term row's demand can be
-                # small or negative (the recovery bound), and dividing by it would make
-                # the row's gradient arbitrarily large.
-                out.append((ca.sum1(normals * (Xc - r_s)).T - d_eff) / HALFSPACE_SCALE_M)
+                out.append(ball_separation(Xc - r_s, d_eff))
+            else:
+                out.append(halfspace_separation(ca.reshape(p[lay.slice(f"normals[{o}]")], 3, n), Xc - r_s, d_eff))
         return ca.vertcat(*out)
 
     def transcribe(self, X, T, p) -> ObstacleRows:
@@ -504,9 +548,7 @@ class MovingObstacles:
     def shortfall_m(self, rows: np.ndarray, p: np.ndarray) -> float:
         """The largest shortfall (m) of eq. 24 in separation ``rows`` (0 if all hold),
         with the obstacle parameters ``p`` the rows were evaluated with."""
-        rows = np.asarray(rows).ravel()
         if self.settings.avoidance_form == "halfspace":
-            return float(max(0.0, -rows.min(initial=0.0)) * HALFSPACE_SCALE_M)
-        # ball rows ||r - r_s||^2 / d^2 - 1: the distance is d sqrt(1 + row)
+            return separation_shortfall_m(rows, None, "halfspace")
         d = np.concatenate([p[self.parameters.slice(f"demand[{o}]")] for o in range(self.n_obstacles)])
-        return float(max(0.0, np.max(d * (1.0 - np.sqrt(np.maximum(1.0 + rows, 0.0))))))
+        return separation_shortfall_m(rows, d, "ball")

@@ -52,8 +52,9 @@ class KKTSensitivity:
     Parameters
     ----------
     ocp : LandingOCP
-        The discretised eq. 11 (its NLP expression graph is expanded to scalar form; the
-        right-hand side comes from its :attr:`~paraswarm.planning.landing.LandingOCP.value_terms`).
+        The discretised eq. 11 (its NLP, :meth:`~paraswarm.planning.landing.LandingOCP.nlp_function`,
+        is expanded to scalar form; the right-hand side comes from its
+        :attr:`~paraswarm.planning.landing.LandingOCP.value_terms`).
     border_vars, border_rows : sequence of int
         Variables and constraint rows with global coupling, eliminated by a Schur
         complement instead of being put in the band (the final time ``T`` and the
@@ -67,14 +68,13 @@ class KKTSensitivity:
     """
 
     def __init__(self, ocp, border_vars, border_rows):
-        nlp = ocp._nlp
         n_w, n_g = ocp.n_w, ocp.n_g
         self.n_w, self.n_g = n_w, n_g
         self.layout = VectorLayout([("dw", (n_w,)), ("dlambda_g", (n_g,))])
         dual0 = self.layout["dlambda_g"].start  # the KKT row of constraint row 0
-        fg = ca.Function("landing_fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).expand()
+        fg = ocp.nlp_function().expand()
         w = ca.SX.sym("w", n_w)
-        p = ca.SX.sym("p", nlp["p"].numel())
+        p = ca.SX.sym("p", ocp.p_layout.size)
         lam = ca.SX.sym("lam_g", n_g)
         free = ca.SX.sym("free", n_w)
         f, g = fg(w, p)
