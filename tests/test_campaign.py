@@ -1,12 +1,15 @@
 """Campaigns (paraswarm.campaign): statistics against closed forms, the spec's validation,
 and campaigns flown end to end on Ray (one Ray for the whole test run: conftest's ``ray``),
-interrupted and resumed."""
+interrupted and resumed, and disturbed by faults made for real: a second Ray node killed,
+the campaign's own raylet killed, a flight that raises."""
 
 import json
 import math
 import os
 import re
+import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -14,13 +17,17 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
 from paraswarm.campaign import (CampaignError, ResultStore, build_report, load_campaign, paired_difference,
                                 radial_percentiles, run_campaign, wilson_interval)
+from paraswarm.campaign.engine import RUN_SCHEMA
 from paraswarm.campaign.stats import bootstrap_mean_interval, group_stats
 from paraswarm.cli import main
+from paraswarm.provenance import source_hash
 from paraswarm.scenario import loads_scenario
 
 Z95 = 1.959963984540054
@@ -214,6 +221,11 @@ def _flight_stats(stats):
                        for sc, per in stats["groups"].items()})
 
 
+def _rows(out):
+    """The stored run rows by run id."""
+    return {p.name[:-len(".parquet")]: pq.read_table(p).to_pylist()[0] for p in (Path(out) / "runs").glob("*.parquet")}
+
+
 @pytest.fixture(scope="module")
 def campaign(ray, scenario_file):
     spec_path = _spec(scenario_file.parent / "pair-3.toml", SPEC)
@@ -294,6 +306,180 @@ def test_an_interrupted_campaign_resumes_to_the_same_statistics(campaign, scenar
     runs, _ = ResultStore(out).read()
     assert len(runs) == len({r["run_id"] for r in runs}) == 6
     assert _flight_stats(build_report(out)) == _flight_stats(reference)
+
+
+def _descendants(pid: int) -> list[int]:
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    out, todo = [], [pid]
+    while todo:
+        for c in kids.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def _kill(pids) -> None:
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except OSError:
+            pass
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for(cond, timeout_s, what):
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if cond():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _campaign_cmd(spec_file, out, *extra):
+    return [sys.executable, "-m", "paraswarm.cli", "campaign", "run", str(spec_file), "--out", str(out), *extra]
+
+
+_ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+
+
+@pytest.mark.xdist_group("ray")
+def test_a_flight_that_raises_is_stored_failed_and_retry_failed_flies_it_again(campaign, tmp_path):
+    spec_file, src, _, stats = campaign
+    rows = _rows(src)
+    failed = {i: r for i, r in rows.items() if r["status"] == "failed"}
+    assert len(failed) == 3 and all("still airborne" in r["error"] and r["attempts"] == 2
+                                              for r in failed.values())
+    assert sorted(f["seed"] for f in stats["failures"]["low-pair.toml"]["short"]) == [1, 2, 3]
+    assert "proposed" not in stats["failures"]["low-pair.toml"]
+    assert all(r["code_hash"] == source_hash() and r["node_id"] for r in rows.values())
+    out = tmp_path / "copy"
+    shutil.copytree(src, out)
+    for i in failed:  # mark the stored failures, to see them replaced
+        t = pq.read_table(out / "runs" / f"{i}.parquet").to_pylist()
+        t[0]["error"] = "marked"
+        pq.write_table(pa.Table.from_pylist(t, schema=RUN_SCHEMA), out / "runs" / f"{i}.parquet")
+    spec = load_campaign(spec_file)
+    res = run_campaign(spec, out, progress=False)
+    assert (res.flown, res.skipped) == (0, 6)  # a plain resume keeps them
+    res = run_campaign(spec, out, progress=False, retry_failed=True)
+    assert (res.flown, res.failed, res.skipped) == (3, 3, 3)
+    again = _rows(out)
+    assert all("still airborne" in again[i]["error"] for i in failed)  # flown again, the same failure
+    assert _flight_stats(build_report(out)) == _flight_stats(stats)
+
+
+@pytest.mark.xdist_group("ray")
+@pytest.mark.slow
+def test_a_campaign_finishes_on_the_other_node_when_a_node_dies(campaign, tmp_path):
+    """A Ray cluster of two one-CPU nodes on this machine; once the second node has flown a
+    run, it is killed (its raylet and workers, SIGKILL) while it flies the next. The
+    campaign finishes on the head: every run stored exactly once, the lost one flown
+    again, the statistics the undisturbed campaign's, both nodes in the manifest."""
+    spec_file, _, _, ref = campaign
+    port = _free_port()
+    head = subprocess.Popen(["ray", "start", "--head", "--block", "--num-cpus", "1", "--port", str(port),
+                             "--include-dashboard", "false", "--disable-usage-stats"], env=_ENV,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    node = None
+    try:
+        address = f"127.0.0.1:{port}"
+        _wait_for(lambda: subprocess.run(["ray", "status", "--address", address], env=_ENV,
+                                         capture_output=True).returncode == 0, 120, "the head node")
+        node = subprocess.Popen(["ray", "start", "--address", address, "--block", "--num-cpus", "1",
+                                 "--disable-usage-stats"], env=_ENV, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        _wait_for(lambda: "/2.0 CPU" in subprocess.run(["ray", "status", "--address", address], env=_ENV,
+                                                          capture_output=True, text=True).stdout, 120,
+                  "the second node")
+        out = tmp_path / "cluster"
+        proc = subprocess.Popen(_campaign_cmd(spec_file, out, "--address", address, "--workers", "2"), env=_ENV,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+        def node_ids():
+            return {r["node_id"] for r in _rows(out).values()} if (out / "runs").exists() else set()
+
+        manifest = out / "manifest.json"
+        _wait_for(manifest.exists, 300, "the manifest")
+        nodes = json.loads(manifest.read_text())["nodes"]
+        assert len(nodes) == 2
+        _wait_for(lambda: len(node_ids()) == 2 or proc.poll() is not None, 600, "a run on each node")
+        assert proc.poll() is None, proc.communicate()
+        stored_before = len(_rows(out))
+        _kill([node.pid, *_descendants(node.pid)])  # the whole node, at once
+        node.wait(timeout=30)
+        stdout, stderr = proc.communicate(timeout=900)
+        assert proc.returncode == 0, stderr[-3000:]
+        assert "flown again after the engine lost them" in stdout, stdout
+        rows = _rows(out)
+        assert len(rows) == 6 and stored_before < 6
+        assert sorted(rows) == sorted(json.loads(manifest.read_text())["run_ids"])
+        assert all(r["status"] == "ok" for r in rows.values() if r["variant"] == "proposed")
+        assert not any("Error" in (r["error"] or "") and "still airborne" not in r["error"] for r in rows.values())
+        m = json.loads(manifest.read_text())
+        assert {r["node_id"] for r in rows.values()} == set(m["nodes"]) and len(m["nodes"]) == 2  # runs on both
+        assert _flight_stats(build_report(out)) == _flight_stats(ref)
+    finally:
+        for p in (node, head):
+            if p is not None:
+                _kill([*_descendants(p.pid), p.pid])
+
+
+@pytest.mark.xdist_group("ray")
+@pytest.mark.slow
+def test_a_lost_local_runtime_stops_the_campaign_and_the_same_command_completes_it(campaign, tmp_path):
+    """The campaign's own local Ray loses its raylet (SIGKILL) after the first stored run:
+    the command stops with status 75 and the message (what was stored, what was lost,
+    the command to resume), no lost run stored; the same command again completes it with
+    every run stored once and the undisturbed campaign's statistics."""
+    spec_file, _, _, ref = campaign
+    out = tmp_path / "local"
+    cmd = _campaign_cmd(spec_file, out, "--workers", "2")
+    proc = subprocess.Popen(cmd, env=_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(lambda: (out / "runs").exists() and len(list((out / "runs").glob("*.parquet"))) >= 1
+                  or proc.poll() is not None, 600, "a stored run")
+        assert proc.poll() is None, proc.communicate()
+        raylets = [p for p in _descendants(proc.pid) if "raylet" in _cmdline(p).split(" ")[0]]
+        assert raylets, [_cmdline(p)[:80] for p in _descendants(proc.pid)]
+        _kill(raylets)
+        _, stderr = proc.communicate(timeout=600)
+    finally:
+        leftovers = _descendants(proc.pid)
+        proc.kill()
+        _kill(leftovers)
+    assert proc.returncode == 75, stderr[-3000:]
+    assert "the Ray runtime was lost" in stderr and "resume with: paraswarm campaign run" in stderr, stderr[-3000:]
+    rows = _rows(out)
+    assert 1 <= len(rows) < 6
+    assert not any("Raylet" in (r["error"] or "") or "RayError" in (r["error"] or "") for r in rows.values())
+    again = subprocess.run(cmd, env=_ENV, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert f"{6 - len(rows)} runs flown, {len(rows)} already stored" in again.stdout
+    rows = _rows(out)
+    assert len(rows) == 6 and sorted(rows) == sorted(json.loads((out / "manifest.json").read_text())["run_ids"])
+    assert _flight_stats(build_report(out)) == _flight_stats(ref)
 
 
 @pytest.mark.xdist_group("ray")
