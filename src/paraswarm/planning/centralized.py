@@ -39,6 +39,7 @@ from .layout import VectorLayout
 from .obstacles import ball_separation, demanded_distance, obstacle_positions
 from .solve import ipopt_options, run_ipopt
 from .trajectory import KinematicTrajectory
+from .transcription import POSITION
 
 __all__ = ["CentralizedResult", "plan_centralized"]
 
@@ -117,7 +118,7 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
     for i in range(n):
         for j in range(i + 1, n):
             if not aligned:  # the positions at the nodes after the (fixed) start, node by node
-                sep.append(ball_separation(X[i][0:3, 1:] - X[j][0:3, 1:], d_s))
+                sep.append(ball_separation(X[i][POSITION, 1:] - X[j][POSITION, 1:], d_s))
                 continue
             for a, b in ((i, j), (j, i)):
                 Xc = ocp.checks.positions(X[a])
@@ -127,7 +128,7 @@ def plan_centralized(solutions: list[LandingSolution], d_s: float, aligned: bool
                     continue
                 # b's position at a's check time: its element polynomial at the initial
                 # guess's sigma (a fixed linear map of b's nodes).
-                pos_b = ca.mtimes(X[b][0:3, :], ca.DM(ocp.collocation.interpolation_matrix(sigma0[rows])))
+                pos_b = ca.mtimes(X[b][POSITION, :], ca.DM(ocp.collocation.interpolation_matrix(sigma0[rows])))
                 diff = Xc[:, rows.tolist()] - pos_b
                 # Same check points and demanded distance as eq. 25 (relative speeds
                 # from the initial guess).

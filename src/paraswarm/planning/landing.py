@@ -172,8 +172,10 @@ class LandingOCP:
             raise RuntimeError(f"LandingOCP: {g.numel()} constraints built for a layout of {self.g_layout.size}")
         self.n_w = self.w_layout.size
         self.n_g = self.g_layout.size
-        if rows is not None:  # the rows' values without the elastic slacks (start, shortfall)
-            self._separation_rows = ca.Function("separation_rows", [w, P], [rows.rows])
+        if rows is not None:
+            #: Eq. 24's rows ``(w, P) -> rows`` without the elastic slacks (the start of
+            #: those slacks, the shortfall), with obstacles only.
+            self.separation_rows = ca.Function("separation_rows", [w, P], [rows.rows])
         self.R_fun = ca.Function("R", [w], [R])
         self.R_grad = ca.Function("R_grad", [w], [ca.gradient(R, w)])
         #: The NLP ``{x: w, p: P, f: J, g: g}`` (CasADi MX): ``w``, ``P`` and ``g`` laid
@@ -448,7 +450,7 @@ class LandingOCP:
                                                                           obs.trust_region.window, current))
             if obs.elastic:  # the elastic slacks start at the rows' shortfall: a feasible start
                 x0 = np.array(args["x0"], dtype=float)
-                for name, value in obs.slack_start(self._separation_rows(x0, P), soft_m).items():
+                for name, value in obs.slack_start(self.separation_rows(x0, P), soft_m).items():
                     x0[self.w_layout.slice(name)] = value
                 args["x0"] = x0
             sol, dt, stats = run_ipopt(solver, p=P, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg, **args)
@@ -472,7 +474,7 @@ class LandingOCP:
         <.obstacles.MovingObstacles.shortfall_m>`)."""
         if self.obstacles is None:
             raise ValueError("LandingOCP.shortfall_m: the problem has no obstacles")
-        return self.obstacles.shortfall_m(self._separation_rows(w, P), P[self.p_layout.slice("obstacles")])
+        return self.obstacles.shortfall_m(self.separation_rows(w, P), P[self.p_layout.slice("obstacles")])
 
     def fit(self, v: np.ndarray, problem: LandingProblem | None = None, psi_target: float = 0.0) -> np.ndarray:
         """A primal (or bound-multiplier) vector of this problem from one of another

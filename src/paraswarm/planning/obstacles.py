@@ -50,6 +50,7 @@ from ..settings import LandingSettings
 from .collocation import RadauBasis
 from .layout import VectorLayout
 from .trajectory import KinematicTrajectory
+from .transcription import POSITION
 
 __all__ = ["HALFSPACE_SCALE_M", "LANDED_DROP", "UNUSED_SLOT_ALTITUDE_M", "CheckPoints", "MovingObstacles",
            "ObstacleRows", "TrustRegion", "ball_separation", "demanded_distance", "halfspace_rows",
@@ -281,7 +282,7 @@ class CheckPoints:
         """
         c = self.per_element
         L = ca.DM(self.basis.weights(np.arange(1, c + 1) / c)).T  # (d+1, c)
-        return ca.horzcat(*[ca.mtimes(X[0:3, self.basis.element_nodes(k)], L) for k in range(self.elements)])
+        return ca.horzcat(*[ca.mtimes(X[POSITION, self.basis.element_nodes(k)], L) for k in range(self.elements)])
 
 
 def _lagrange(s, m: int, M: int):

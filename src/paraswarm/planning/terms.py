@@ -23,7 +23,7 @@ import numpy as np
 
 from ..models.kinematic import KIN_PARAM_NAMES
 from .problem import LANDING_PARAMETERS
-from .transcription import KinematicCollocation
+from .transcription import ALTITUDE, HORIZONTAL, KinematicCollocation
 
 __all__ = ["REACH_SMOOTHING_M", "TERMINAL_ROW_BLOCKS", "TERMINAL_SLACK_BLOCKS", "ReachRows", "control_energy",
            "terminal_penalty", "terminal_rows"]
@@ -116,9 +116,9 @@ class ReachRows:
         wind = ca.vertcat(kin[names.index("w_x")], kin[names.index("w_y")])
         node_w = col.node_deviation(PL) + ca.repmat(wind, 1, col.n_nodes)
         nodes = [int(i) for i in self.nodes]
-        left = (X[2, nodes] - PL[L.index("z_f")]) / v_d  # 1 x rows
+        left = (X[ALTITUDE, nodes] - PL[L.index("z_f")]) / v_d  # 1 x rows
         wbar = ca.mtimes(node_w, ca.DM(self.tail_weights.T / (1.0 - col.node_fractions[self.nodes])))
-        D = ca.repmat(PL[L.slice("theta")], 1, len(nodes)) - X[0:2, nodes] - wbar * ca.repmat(left, 2, 1)
+        D = ca.repmat(PL[L.slice("theta")], 1, len(nodes)) - X[HORIZONTAL, nodes] - wbar * ca.repmat(left, 2, 1)
         dist = ca.sqrt(ca.sum1(D ** 2) + REACH_SMOOTHING_M ** 2).T
         margin = ca.mtimes(ca.DM(col.knot_weights[self.nodes]), PL[L.slice("reach")])
         return dist - v_h * left.T + margin

@@ -13,12 +13,23 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ..models.kinematic import KIN_PARAM_NAMES, kinematic_function
+from ..models.kinematic import KIN_PARAM_NAMES, KIN_STATE_NAMES, kinematic_function
 from .collocation import radau_basis
+from .layout import VectorLayout
 from .problem import LANDING_PARAMETERS, WIND_KNOTS, knot_fractions
 from .trajectory import KinematicTrajectory
 
-__all__ = ["KinematicCollocation"]
+__all__ = ["ALTITUDE", "HORIZONTAL", "POSITION", "STATE", "KinematicCollocation"]
+
+#: The kinematic state of eq. 10, a column of the node states ``X`` (4, n_nodes):
+#: ``x``, ``y`` (m), ``h`` (altitude, m), ``psi`` (heading, rad).
+STATE = VectorLayout([(name, ()) for name in KIN_STATE_NAMES])
+#: The position ``(x, y, h)`` in a state: the rows of ``X`` eq. 24 reads.
+POSITION = STATE.span("x", "h")
+#: The horizontal position ``(x, y)`` in a state.
+HORIZONTAL = STATE.span("x", "y")
+#: The altitude ``h`` in a state.
+ALTITUDE = STATE.index("h")
 
 
 class KinematicCollocation:
