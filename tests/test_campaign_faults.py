@@ -22,30 +22,10 @@ from paraswarm.campaign.spec import RunSpec
 from paraswarm.cli import main
 from paraswarm.provenance import PACKAGE_DIR, git_state, provenance, source_hash
 
-#: The two parafoils of tests/test_campaign.py (about 40 s of flight each run), no
-#: wall-clock limits on the solves, so that a run flies the same on any load.
-SCENARIO = """
-name = "low-pair"
-seed = 1
-[wind]
-speed = 3.0
-turbulence = "light"
-[landing]
-safety_distance = 50.0
-points = { circle_radius = 100.0 }
-[settings.nmpc]
-max_time_s = 1000.0
-[settings.landing]
-max_cpu_time = 1000.0
-[[parafoil]]
-position = [-350.0, -100.0, 400.0]
-[[parafoil]]
-position = [-350.0, 100.0, 420.0]
-"""
-
+#: A campaign over the built-in scenario: its run ids (nothing here flies).
 SPEC = """
-name = "faults-6"
-scenarios = ["low-pair.toml"]
+name = "ids-6"
+scenarios = ["paper"]
 seeds = { first = 1, count = 3 }
 
 [[variant]]
@@ -59,9 +39,7 @@ set = { "sim.max_time" = 5.0 }
 
 @pytest.fixture(scope="module")
 def spec_file(tmp_path_factory):
-    d = tmp_path_factory.mktemp("faults")
-    (d / "low-pair.toml").write_text(SCENARIO)
-    p = d / "faults.toml"
+    p = tmp_path_factory.mktemp("ids") / "ids.toml"
     p.write_text(SPEC)
     return p
 
