@@ -32,7 +32,7 @@ import math
 import os
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -230,7 +230,7 @@ class CampaignResult:
     workers: int
     engine: dict
     engine_retries: int = 0
-    unflown: list = None
+    unflown: list = field(default_factory=list)
 
 
 def _ray():
@@ -343,7 +343,7 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
                                        "paraswarm": __version__}
         _write_manifest(store.out, spec, runs, engine, program, old.get("nodes", {}))
         return CampaignResult(out=store.out, total=len(runs), skipped=len(runs), flown=0, failed=0,
-                              wall_time_s=time.perf_counter() - wall0, workers=0, engine=engine, unflown=[])
+                              wall_time_s=time.perf_counter() - wall0, workers=0, engine=engine)
     started, cpus = start_ray(workers, address)
     restore = _stop_on_sigterm()  # after ray.init, whose own SIGTERM handler would end the process at once
     limit = max(1, min(workers or cpus, cpus))
