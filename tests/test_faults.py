@@ -1,4 +1,4 @@
-"""Injected faults (paraswarm.scenario.faults, paraswarm.loop.faults): the [[fault]] tables
+"""Injected faults (paraswarm.scenario.faults, paraswarm.loop.faults, paraswarm.sim.vehicle_faults): the [[fault]] tables
 validated at the boundary and carried by campaigns, each kind acting where it acts, the
 coordinator's rejection of corrupt replies, and the closed loop's answers."""
 
@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from paraswarm.coordination.events import EventLog
-from paraswarm.coordination.messages import TrajectoryMsg, corrupted, valid_reply
-from paraswarm.loop.faults import FaultInjector, canopy_params
+from paraswarm.coordination.messages import TrajectoryMsg, valid_reply
+from paraswarm.loop.faults import FaultInjector, corrupted
+from paraswarm.sim.vehicle_faults import VehicleFaults, canopy_params
 from paraswarm.models import ParafoilParams, glide
 from paraswarm.models.sixdof import state_index
 from paraswarm.scenario import ScenarioError, load_scenario, loads_scenario
@@ -95,11 +96,10 @@ def test_a_campaign_variant_carries_its_faults_into_every_run_validated_per_scen
 
 
 def test_stuck_lines_and_a_partly_open_canopy_act_on_the_vehicle():
-    ev = EventLog(None)
-    inj = FaultInjector(parse_faults([
+    inj = VehicleFaults(parse_faults([
         {"kind": "controls-stuck", "parafoil": 1, "t_start_s": 10.0, "duration_s": 5.0, "delta_l": 0.9,
          "delta_r": 0.2},
-        {"kind": "canopy", "parafoil": 2, "t_start_s": 3.0}], N), 1, ev)
+        {"kind": "canopy", "parafoil": 2, "t_start_s": 3.0}], N), range(N))
     cmd = np.array([0.3, 0.6])
     assert np.array_equal(inj.controls(0, 9.0, cmd), cmd)
     assert np.array_equal(inj.controls(0, 10.0, cmd), [0.9, 0.2]) and np.array_equal(inj.controls(0, 15.0, cmd), cmd)
@@ -122,6 +122,49 @@ def test_link_drop_draws_from_the_seed_and_garbage_is_rejected_by_the_coordinato
     assert fates == [b.fate(0, float(t)) for t in range(400)]
     assert 0.22 < fates.count("dropped") / 400 < 0.38
     assert a.fate(1, 10.0) in ("garbage", "dropped") and a.fate(1, 1.0) in ("ok", "dropped")
+
+
+class _Inner:
+    """A transport stand-in that answers every call with the reply ``replies`` has for
+    its method and records the calls."""
+
+    n, workers, name, setup_time_s = 6, 1, "stand-in", 0.0
+
+    def __init__(self, replies):
+        self.replies, self.calls = replies, []
+
+    def map(self, calls, errors="raise"):
+        self.calls.extend(calls)
+        return [self.replies[m] for _, m, _ in calls]
+
+
+def test_the_faulty_link_loses_corrupts_delays_in_flight_replies_and_misses_slow_deadlines(paper_reply):
+    from paraswarm.coordination.messages import Command, ControlRequest, GuidanceRequest
+    from paraswarm.coordination.transport import Undelivered
+    from paraswarm.loop.faults import FaultyLink
+
+    faults = parse_faults([
+        {"kind": "link-drop", "parafoil": 1, "t_start_s": 0.0, "drop_probability": 1.0},
+        {"kind": "garbage", "parafoil": 2, "t_start_s": 0.0},
+        {"kind": "link-delay", "parafoil": 3, "t_start_s": 0.0, "delay_s": 3.0},
+        {"kind": "solver-slow", "parafoil": 4, "t_start_s": 0.0, "extra_s": 0.5}], N)
+    cmd = Command(agent=0, t_apply=0.0, u_lr=np.zeros(2), solve_time_s=0.6, success=True, late=False)
+    inner = _Inner({"guidance": paper_reply, "control": cmd, "overrun": None})
+    link = FaultyLink(inner, FaultInjector(faults, 1, EventLog(None)), 1.0)
+    x = np.zeros(12)
+    out = link.map([(a, "guidance", GuidanceRequest(t=10.0, x=x)) for a in range(5)])
+    assert out[0] == Undelivered(agent=0, method="guidance")
+    assert valid_reply(out[1], 10.0) == "non-finite trajectory"
+    assert out[2] == Undelivered(agent=2, method="guidance", delay_s=3.0)
+    assert out[3] is paper_reply and out[4] is paper_reply
+    assert link.arrivals(12.9) == [] and link.arrivals(13.0) == [paper_reply] and link.arrivals(20.0) == []
+    # the plan at t0 goes over a sound link
+    assert link.map([(0, "guidance", GuidanceRequest(t=0.0, x=x))]) == [paper_reply]
+    # a solve of 0.6 s made 0.5 s longer ends after the 1 s period: the agent is told
+    inner.calls.clear()
+    slow, ok = link.map([(3, "control", ControlRequest(t=5.0, x=x)), (4, "control", ControlRequest(t=5.0, x=x))])
+    assert slow.late and not ok.late
+    assert [(a, m, msg.t) for a, m, msg in inner.calls[2:]] == [(3, "overrun", 5.0)]
 
 
 @pytest.fixture(scope="module")
@@ -285,7 +328,7 @@ def _monitor_flight(effectiveness, amplitude, offset=0.0, noise=0.002, periods=6
     ``amplitude`` (period 15 s) about ``mean`` and the trim brake and whose vehicle
     turns at ``effectiveness`` times the commanded rate plus ``offset`` and white
     noise."""
-    from paraswarm.loop.faults import SteeringMonitor
+    from paraswarm.coordination.declarations import SteeringMonitor
 
     mon = SteeringMonitor(None, window, 0.01)
     rng = np.random.default_rng(3)
@@ -317,8 +360,8 @@ def test_a_straight_glide_is_not_judged_and_stuck_lines_fought_read_negative():
 def test_a_vehicle_that_does_not_steer_as_commanded_is_declared(effectiveness, declared):
     """run.steering_effectiveness_min 0.5 over 20 s; the vehicle's yaw rate measured as
     in :func:`_monitor_flight`, its agent silent (nothing judged) from 40 s."""
-    from paraswarm.loop.coordinated import _steering
-    from paraswarm.loop.faults import SteeringMonitor
+    from paraswarm.coordination.declarations import declare_steering as _steering
+    from paraswarm.coordination.declarations import SteeringMonitor
     from paraswarm.settings import RunSettings
 
     settings = RunSettings(steering_effectiveness_min=0.5, steering_window_s=20.0)

@@ -120,3 +120,15 @@ def test_the_report_reads_its_recorder():
     back = pickle.loads(pickle.dumps(rep))
     assert back.agent == 2 and back.corrections == rep.corrections and back.late_solves == 1
     assert len(back.references) == 1 and len(back.references[0][2]) == 5
+
+
+def test_amend_replaces_the_last_record_only():
+    rec = Recorder({"nmpc": ("solve_time_s", "late")})
+    with pytest.raises(ValueError, match="no record"):
+        rec.amend("nmpc", late=True)
+    rec.log("nmpc", 1.0, solve_time_s=0.1, late=False)
+    rec.log("nmpc", 2.0, solve_time_s=0.2, late=False)
+    rec.amend("nmpc", late=True)
+    assert rec.column("nmpc", "late") == [False, True] and rec.column("nmpc", "solve_time_s") == [0.1, 0.2]
+    with pytest.raises(ValueError, match="no fields"):
+        rec.amend("nmpc", success=True)

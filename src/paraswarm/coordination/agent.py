@@ -47,7 +47,7 @@ from ..wind.dryden import Intensity, intensities
 from ..wind.estimation import EstimatedProfile, ProfileEstimator
 from ..wind.profile import WindProfile
 from .guidance import GuidancePolicy, ModelCorrection, reference_states
-from .messages import (AgentReport, Command, ControlRequest, CostRow, GlideRequest, GuidanceRequest, LandingPointMsg,
+from .messages import (AgentReport, Command, ControlRequest, CostRow, DeadlineMissed, GlideRequest, GuidanceRequest, LandingPointMsg,
                        PriceRequest, ReplanRequest, TrajectoryMsg)
 
 __all__ = ["Agent", "AgentSpec", "reference_states"]
@@ -180,6 +180,7 @@ class Agent:
         self.pricing = None
         self.point: tuple[float, float] | None = None
         self.u_sa: np.ndarray | None = None
+        self._fallback: np.ndarray | None = None  # the shifted previous solution of the last NMPC solve
         self.meas: list[tuple[float, np.ndarray]] = []
         self.applied: dict[float, float] = {}
         self.next_guidance = self.Tg
@@ -467,14 +468,21 @@ class Agent:
                               landing=(*self.point, self.spec.z_f),
                               gust=None if fc is None else fc.gust, gust_tau_s=None if fc is None else fc.tau_s)
         self.applied[round(t, 6)] = float(u_now[0])
-        late = res.solve_time_s + req.extra_s > T
+        late = res.solve_time_s > T
         self.recorder.log("nmpc", t, solve_time_s=res.solve_time_s, success=bool(res.success), late=bool(late))
-        # A solve slowed by an injected fault that ends after the period is not used: the
-        # shifted previous solution flies (a solve merely slow on this machine is used, so
-        # that a seed's flight does not depend on the machine's load).
-        self.u_sa = fallback if (req.extra_s > 0 and late) else res.u[0]
+        # A solve merely slow on this machine is used, so that a seed's flight does not
+        # depend on the machine's load; one whose command reaches the vehicle after its
+        # slot is replaced by the shifted previous solution (:meth:`overrun`).
+        self.u_sa, self._fallback = res.u[0], fallback
         return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
                        success=res.success, late=late, wind_sample=self._wind_sample(z))
+
+    def overrun(self, msg: DeadlineMissed) -> None:
+        """The command solved at ``msg.t`` (the last :meth:`control`) came after its slot:
+        the shifted previous solution it would have replaced flies, and the solve is
+        recorded late (beyond the paper)."""
+        self.u_sa = self._fallback
+        self.recorder.amend("nmpc", late=True)
 
     def _wind_sample(self, z):
         """The observer's latest estimate as a sample of the wind by height ``(height m,

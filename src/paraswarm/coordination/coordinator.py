@@ -27,9 +27,9 @@ from ..planning.replanning import PassResult, ReplanRecord, ReplanSettings, repl
 from ..planning.trajectory import KinematicTrajectory, turning_trajectory
 from .events import EventLog
 from .messages import (FAULT_STATUSES, CostRow, GlideRequest, GuidanceRequest, LandingPointMsg, PriceRequest,
-                       ReplanRequest, TrajectoryMsg, corrupted, valid_reply)
+                       ReplanRequest, TrajectoryMsg, valid_reply)
 from .proximity import ProximityPolicy
-from .transport import AgentError, Transport
+from .transport import AgentError, Transport, Undelivered
 
 __all__ = ["Coordinator", "InitialPlan", "RoundRecord"]
 
@@ -128,15 +128,9 @@ class Coordinator:
         self.trim_brake: float | None = None
         self.brakes: dict[int, float] = {}
         #: Fault responses (beyond the paper): the agents declared non-cooperative and
-        #: when; when each agent's last valid guidance reply came; the replies that wait
-        #: for their delivery time ``(ready_s, message)``; ``link(agent, t)``, when set,
-        #: says what happens to a reply (``"ok"``, ``"dropped"``, ``"garbage"``) and
-        #: ``delay(agent, t)`` how late it arrives, s.
+        #: when; when each agent's last valid guidance reply came.
         self.noncooperative: dict[int, float] = {}
         self.last_heard: dict[int, float] = {}
-        self.pending: list[tuple[float, TrajectoryMsg]] = []
-        self.link = None
-        self.delay = None
         self.counts = {"rejected_messages": 0, "lost_messages": 0}
         #: The wind by height sent with every price and guidance request: the deviation
         #: from the forecast, rows ``(height m, d_x, d_y)`` (:mod:`.sensing`); ``None``:
@@ -565,10 +559,12 @@ class Coordinator:
         """``transport.map`` for the loop's re-plans: an agent that raises is reported
         (an ``agent_error`` event) and answered for, so that the run goes on; the reply
         in its place keeps the agent's previous reference (``success`` False, status
-        ``agent_error``) and it is due again at the next control period. With link faults
-        (:attr:`link`, :attr:`delay`) a reply may be lost (``message_lost``), corrupt and
-        rejected (:func:`valid_reply`, ``message_rejected``) or late (held in
-        :attr:`pending` until :meth:`deliver`); each stands as the previous reference."""
+        ``agent_error``) and it is due again at the next control period. A reply the link
+        did not deliver (:class:`~paraswarm.coordination.transport.Undelivered`) is lost
+        (``message_lost``) or on its way (``message_delayed``, taken by :meth:`deliver`
+        when it arrives); one that fails :func:`valid_reply` is rejected
+        (``message_rejected``); each stands as the previous reference (beyond the
+        paper)."""
         replies = self.transport.map(calls, errors="return")
         out = []
         for (a, method, _), r in zip(calls, replies):
@@ -576,37 +572,38 @@ class Coordinator:
                 self.events.emit("agent_error", t, agent=a + 1, method=method, error=str(r).splitlines()[0],
                                  fallback="previous reference kept")
                 r = self._kept(a, t, method, "agent_error")
-            elif self.link is not None:
-                fate = self.link(a, t)
-                late = self.delay(a, t) if self.delay is not None else 0.0
-                if fate == "dropped":
-                    self.counts["lost_messages"] += 1
-                    self.events.emit("message_lost", t, agent=a + 1, method=method)
-                    r = self._kept(a, t, method, "message_lost")
-                else:
-                    if fate == "garbage":
-                        r = corrupted(r)
-                    why = valid_reply(r, t, self.solutions.get(a))
-                    if why:
-                        self.counts["rejected_messages"] += 1
-                        self.events.emit("message_rejected", t, agent=a + 1, method=method, reason=why)
-                        r = self._kept(a, t, method, "message_rejected")
-                    elif late > 0:
-                        self.pending.append((t + late, r))
-                        self.events.emit("message_delayed", t, agent=a + 1, method=method, delay_s=late)
-                        r = self._kept(a, t, method, "message_delayed")
+            elif isinstance(r, Undelivered) and r.delay_s is None:
+                self.counts["lost_messages"] += 1
+                self.events.emit("message_lost", t, agent=a + 1, method=method)
+                r = self._kept(a, t, method, "message_lost")
+            elif isinstance(r, Undelivered):
+                self.events.emit("message_delayed", t, agent=a + 1, method=method, delay_s=r.delay_s)
+                r = self._kept(a, t, method, "message_delayed")
+            else:
+                r = self._checked(r, t, a, method)
             if r.status not in FAULT_STATUSES:
                 self.last_heard[a] = float(t)
             out.append(r)
         return out
 
+    def _checked(self, r, t: float, a: int, method: str) -> TrajectoryMsg:
+        """Reply ``r`` of agent ``a`` if :func:`valid_reply` takes it at ``t``, else (a
+        ``message_rejected`` event) the previous reference kept in its place."""
+        why = valid_reply(r, t, self.solutions.get(a))
+        if not why:
+            return r
+        self.counts["rejected_messages"] += 1
+        self.events.emit("message_rejected", t, agent=a + 1, method=method, reason=why)
+        return self._kept(a, t, method, "message_rejected")
+
     def deliver(self, t: float) -> list[int]:
-        """Take the delayed replies whose delivery time has come (the agents' plans they
-        carry become the coordinator's); returns their agents."""
-        ready = [m for when, m in self.pending if when <= t + 1e-9]
-        self.pending = [(when, m) for when, m in self.pending if when > t + 1e-9]
+        """Take the late replies that have arrived by ``t`` (``transport.arrivals``; the
+        plans they carry become the coordinator's, when valid); returns their agents."""
+        ready = self.transport.arrivals(t)
         for m in ready:
             if m.agent not in self.noncooperative:
+                if self._checked(m, t, m.agent, m.kind).status == "message_rejected":
+                    continue
                 self._take(m)
                 self.last_heard[m.agent] = float(t)
         return [m.agent for m in ready]

@@ -12,12 +12,11 @@ Agent -> coordinator: :class:`CostRow` (Algorithm 2 line 1), :class:`TrajectoryM
 :class:`PriceRequest`, :class:`LandingPointMsg` (Algorithm 1 line 2), :class:`GuidanceRequest`,
 :class:`ReplanRequest` (the frozen trajectories, Algorithm 1 line 8),
 :class:`ControlRequest`, and :class:`TrajectoryMsg` when the coordinator imposes a plan
-(the centralized baseline).
+(the centralized baseline), and :class:`DeadlineMissed` when a command came too late.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,9 +25,8 @@ from ..planning.landing import LandingSolution
 from ..planning.trajectory import KinematicTrajectory
 from .recorder import Recorder
 
-__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "FAULT_STATUSES", "GlideRequest",
-           "GuidanceRequest", "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg", "corrupted",
-           "valid_reply"]
+__all__ = ["AGENT_CHANNELS", "AgentReport", "Command", "ControlRequest", "CostRow", "DeadlineMissed", "FAULT_STATUSES", "GlideRequest",
+           "GuidanceRequest", "LandingPointMsg", "PriceRequest", "ReplanRequest", "TrajectoryMsg", "valid_reply"]
 
 #: Statuses of a reply that the coordinator stands in for (the agent's previous
 #: reference kept) because of a fault rather than a solver: an exception in the agent, a
@@ -159,15 +157,22 @@ class ControlRequest:
 
     ``neighbours``: the other airborne vehicles' measured positions and ground
     velocities at ``t``, (K, 6) ``(x, y, h, x', y', h')`` (m, m/s), for the NMPC's
-    separation term; ``None``: none near. ``extra_s``: the solve takes this much longer
-    on the loop's clock (an injected ``solver-slow`` fault): a solve that then ends after
-    the control period is not used.
+    separation term; ``None``: none near.
     """
 
     t: float
     x: np.ndarray
     neighbours: np.ndarray | None = None
-    extra_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class DeadlineMissed:
+    """The command the agent solved at control time ``t`` reached the vehicle after its
+    slot (``t + T_track``; beyond the paper): the shifted previous solution flies in its
+    place, and the solve counts as late."""
+
+    agent: int
+    t: float
 
 
 @dataclass(frozen=True)
@@ -288,9 +293,3 @@ def valid_reply(msg, t: float, previous: LandingSolution | None = None) -> str:
             return f"the trajectory jumps {jump:.0f} m from the previous plan"
     return ""
 
-
-def corrupted(msg: TrajectoryMsg) -> TrajectoryMsg:
-    """``msg`` with its trajectory's values replaced by NaN (a garbage message)."""
-    tr = msg.solution.trajectory
-    bad = dataclasses.replace(tr, nodes=np.full_like(np.asarray(tr.nodes, dtype=float), np.nan))
-    return dataclasses.replace(msg, solution=dataclasses.replace(msg.solution, trajectory=bad))

@@ -97,6 +97,24 @@ class Recorder:
         for name in fields[1:]:
             cols[name].append(values[name])
 
+    def amend(self, channel: str, **values: Any) -> None:
+        """Replace fields of the last record of ``channel`` (a verdict learnt after the
+        record was made).
+
+        Raises
+        ------
+        ValueError
+            ``channel`` has no record, or ``values`` name a field it does not have.
+        """
+        cols = self._data.get(channel)
+        if not cols or not cols["t"]:
+            raise ValueError(f"Recorder: channel {channel!r} has no record to amend")
+        unknown = set(values) - set(self._fields[channel][1:])
+        if unknown:
+            raise ValueError(f"Recorder: channel {channel!r} has no fields {sorted(unknown)}")
+        for name, value in values.items():
+            cols[name][-1] = value
+
     # ------------------------------------------------------------------ reading
     @property
     def channels(self) -> tuple[str, ...]:

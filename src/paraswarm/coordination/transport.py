@@ -12,7 +12,10 @@ than a machine. Only :mod:`~paraswarm.coordination.messages` cross it.
 A solver failure is an ordinary reply (the agents report it in the message); an
 exception raised inside an agent comes back as :class:`AgentError` with the agent's
 traceback: raised by :meth:`Transport.map`, or with ``errors="return"`` put in the
-failed call's place among the replies (the closed loop handles it there).
+failed call's place among the replies (the closed loop handles it there). A link that
+loses or delays replies (beyond the paper) puts an :class:`Undelivered` in the place of
+each reply it did not deliver with its batch, and hands the late ones over through
+:meth:`Transport.arrivals`; the transports here deliver every reply with its batch.
 """
 
 from __future__ import annotations
@@ -22,14 +25,15 @@ import signal
 import time
 import traceback
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 from .agent import Agent, AgentSpec
 
-__all__ = ["METHODS", "AgentError", "InProcessTransport", "MultiProcessTransport", "RayTransport", "Transport",
+__all__ = ["METHODS", "AgentError", "InProcessTransport", "Undelivered", "MultiProcessTransport", "RayTransport", "Transport",
            "make_transport"]
 
 #: The agent methods a transport may call (one per message type).
-METHODS = ("price", "assign", "impose", "glide", "guidance", "replan", "control", "report")
+METHODS = ("price", "assign", "impose", "glide", "guidance", "replan", "control", "overrun", "report")
 
 
 class AgentError(RuntimeError):
@@ -38,6 +42,17 @@ class AgentError(RuntimeError):
     def __init__(self, agent: int, method: str, message: str, remote_traceback: str = ""):
         super().__init__(f"agent {agent + 1} failed in {method}: {message}\n{remote_traceback}")
         self.agent, self.method, self.remote_traceback = agent, method, remote_traceback
+
+
+@dataclass(frozen=True)
+class Undelivered:
+    """A reply that did not reach the coordinator with its batch (beyond the paper):
+    lost (``delay_s`` None), or on its way and arriving ``delay_s`` later (then through
+    :meth:`Transport.arrivals`)."""
+
+    agent: int
+    method: str
+    delay_s: float | None = None
 
 
 def _dispatch(agents: dict, agent: int, method: str, msg):
@@ -63,6 +78,12 @@ class Transport(ABC):
     def call(self, agent: int, method: str, msg=None):
         """One request, one reply."""
         return self.map([(agent, method, msg)])[0]
+
+    def arrivals(self, t: float) -> list:
+        """The replies that arrived late (after an :class:`Undelivered` stood for them)
+        by time ``t``, s, in the order sent; none on a link that delivers every reply
+        with its batch."""
+        return []
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the agents (workers)."""

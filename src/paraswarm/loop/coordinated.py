@@ -33,12 +33,14 @@ from ..coordination.messages import AgentReport, ControlRequest
 from ..coordination.proximity import ProximityPolicy
 from ..coordination.sensing import WindSensing
 from ..coordination.transport import AgentError, make_transport
-from .faults import FaultInjector, SteeringMonitor
+from ..coordination.declarations import SteeringMonitor, declare_silent_or_departed, declare_steering
+from .faults import FaultInjector, FaultyLink
 from .navigation import Navigation
 from ..models.params import ParafoilParams
 from ..models.sixdof import ground_velocity, state_index
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
+from ..sim.vehicle_faults import VehicleFaults
 from ..wind.field import WindField
 
 __all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "RunResult", "RunSettings", "agent_specs", "coordinator", "fly",
@@ -153,17 +155,18 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
                      turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field,
                      forecast_error=sc.wind.forecast_error, profile=sc.wind.forecast)
-    sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim))
+    sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim),
+                         faults=VehicleFaults(sc.faults, flown, sc.vehicle.trim_brake))
     if wind.banded:  # a diagnostic run: say so in its record
         lo, hi = wind.band
         events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
+    faults = FaultInjector(sc.faults, seed, events)
     transport = make_transport(specs, settings.jobs, settings.address or None)
+    if faults:  # the link and the agents' computers as the faults make them
+        transport = FaultyLink(transport, faults, T)
     setup = time.perf_counter() - wall0
     coord = coordinator(sc, tree, transport, events)
     replan = coord.replan
-    faults = FaultInjector(sc.faults, seed, events, sc.vehicle.trim_brake)
-    if faults:
-        coord.link, coord.delay = faults.fate, faults.delay_s
     nav = Navigation(sc.navigation, seed, flown, sim.config.wind_dt)
     sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence), tuple(sc.landing.center))
     if sensing.mode == "truth":
@@ -264,9 +267,8 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     (r_index,) = state_index("r")
     t = 0.0
     while sim.airborne.any():
-        faults.tick(t, sim, flown)
-        if coord.pending:
-            coord.deliver(t)
+        faults.tick(t)
+        coord.deliver(t)
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
         measured = nav.measure(sim, idx)
@@ -281,9 +283,9 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             track.append(float(air_track[j]))
             del track[:-(BEACON_PERIODS + 1)]
         if t > 0:
-            _declare(coord, t, airborne, above, pos, settings, Tg)
+            declare_silent_or_departed(coord, t, airborne, above, pos, settings, Tg)
             if steering is not None:
-                _steering(coord, t, airborne, above, silent, states, r_index, steering, settings)
+                declare_steering(coord, t, airborne, above, silent, states, r_index, steering, settings)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
                     changes = _heading_changes(headings[a])
@@ -304,8 +306,7 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             info["guidance_max_s"] = rec.guidance_max_s
         near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
         asked = [(k, a) for k, a in zip(idx, airborne) if a not in silent]  # a dead computer answers nothing
-        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a),
-                                                            extra_s=faults.extra_solve_s(a, t)))
+        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a)))
                               for _, a in asked], errors="return")
         U = sim.u.copy()
         for (k, _), c in zip(asked, cmds):
@@ -325,9 +326,6 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
                 events.emit("solver_failure", t, agent=c.agent + 1, solve="nmpc",
                             fallback="shifted previous solution applied")
         info["nmpc_max_s"] = max((c.solve_time_s for c in cmds if not isinstance(c, AgentError)), default=0.0)
-        if faults:
-            for k, a in zip(idx, airborne):
-                U[k] = faults.controls(a, t, U[k])
         sim.advance(T, U)
         for k in idx[~sim.airborne[idx]]:  # landed during this period
             a = flown[k]
@@ -349,45 +347,6 @@ def _heading_changes(track) -> np.ndarray:
     """The changes (rad) between consecutive headings ``track`` (rad), each the shorter
     way round."""
     return np.angle(np.exp(1j * np.diff(np.asarray(track, dtype=float))))
-
-
-def _steering(coord: Coordinator, t: float, airborne, above, silent, states, r_index: int,
-              monitor: SteeringMonitor, settings: RunSettings) -> None:
-    """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
-    steering effectiveness over the last ``run.steering_window_s`` (its measured yaw
-    rates against those its commands give the nominal vehicle,
-    :class:`~paraswarm.loop.faults.SteeringMonitor`) is below
-    ``run.steering_effectiveness_min``: stuck lines, a canopy that does not steer. Its
-    agent still re-plans from where the vehicle is, so its distance from its plan
-    stays small and ``run.departure_m`` does not see it."""
-    for a in airborne:
-        if a in silent:
-            monitor.forget(a)
-            continue
-        rho = monitor.measure(a, float(states[a][r_index]))
-        if rho is None or a in coord.noncooperative or a not in above or a not in coord.trajs:
-            continue
-        if rho < settings.steering_effectiveness_min:
-            coord.declare_noncooperative(a, t, f"its yaw rate follows {rho:+.2f} of its commands' over "
-                                               f"{settings.steering_window_s:.0f} s")
-
-
-def _declare(coord: Coordinator, t: float, airborne, above, pos, settings: RunSettings, Tg: float) -> None:
-    """Declare non-cooperative (beyond the paper) every vehicle above the ground whose
-    agent has sent no valid guidance reply for ``run.silent_periods`` guidance periods,
-    or which is measured (``pos``, row per ``airborne`` agent) more than
-    ``run.departure_m`` from its plan."""
-    for j, a in enumerate(airborne):
-        if a in coord.noncooperative or a not in above or a not in coord.trajs:
-            continue
-        quiet = coord.silent_for(a, t)
-        if quiet >= settings.silent_periods * Tg - 1e-9:
-            coord.declare_noncooperative(a, t, f"no valid guidance reply for {quiet:.0f} s")
-            continue
-        if settings.departure_m > 0:
-            off = float(np.linalg.norm(pos[j] - coord.trajs[a].state(t)[0, :3]))
-            if off > settings.departure_m:
-                coord.declare_noncooperative(a, t, f"{off:.0f} m from its plan")
 
 
 def _neighbours(pos, vel, idx, flown, radius: float) -> dict:

@@ -26,6 +26,7 @@ from ..codegen import Evaluator, compiled
 from ..models.params import PARAM_NAMES, ParafoilParams
 from ..models.sixdof import N_STATE, check_controls_lr, dynamics_functions, rk4_steps, sixdof_terms
 from ..wind.field import WindField
+from .vehicle_faults import VehicleFaults
 
 __all__ = ["SimConfig", "TruthSimulator", "SimLog", "rk4_window_function"]
 
@@ -132,9 +133,14 @@ class TruthSimulator:
         The wind, with one turbulence realisation per vehicle.
     config : SimConfig, optional
         Integration settings.
+    faults : VehicleFaults, optional
+        Injected vehicle faults (beyond the paper): stuck lines and torn canopies
+        (:mod:`~paraswarm.sim.vehicle_faults`), applied at the start of each
+        :meth:`advance` at the time the advances so far add up to.
     """
 
-    def __init__(self, params, x0, wind: WindField, config: SimConfig | None = None):
+    def __init__(self, params, x0, wind: WindField, config: SimConfig | None = None,
+                 faults: VehicleFaults | None = None):
         self.params = list(params)
         self.n = len(self.params)
         if self.n == 0:
@@ -148,6 +154,10 @@ class TruthSimulator:
         self.wind = wind
         self.P = np.array([p.to_vector() for p in self.params])  # (N, np)
         self.t = 0.0
+        #: The sum of the durations :meth:`advance` was asked for (the caller's clock, on
+        #: which the faults act; the integration's ``t`` may differ from it by rounding).
+        self.t_advanced = 0.0
+        self.faults = faults
         self.x = x0.copy()
         self.u = np.zeros((self.n, 2))
         self.last_wind = wind.mean_at(x0[:, 2] - self.config.landing_altitude)
@@ -186,8 +196,15 @@ class TruthSimulator:
         duration : float
             Time to advance, s.
         u_lr : array_like (N, 2), optional
-            New deflections, held over the whole interval (zero-order hold).
+            New deflections, held over the whole interval (zero-order hold); an
+            airborne vehicle with a vehicle fault flies what the fault leaves of them.
         """
+        t_now, self.t_advanced = self.t_advanced, self.t_advanced + float(duration)
+        if self.faults:
+            self.faults.update(t_now, self)
+            u_lr = np.array(self.u if u_lr is None else u_lr, dtype=float).reshape(self.n, 2)
+            for k in np.flatnonzero(self.airborne):
+                u_lr[k] = self.faults.controls(self.faults.ids[k], t_now, u_lr[k])
         if u_lr is not None:
             self.set_controls(u_lr)
         t_end = self.t + float(duration)
