@@ -19,11 +19,11 @@ separate pieces:
 * the solve (:mod:`.solve`): IPOPT (MUMPS) with the options of the settings, the warm
   starts, the verdict.
 
-One NLP is
-built per settings and reused for every parafoil and landing point: the landing point,
-initial state, kinematic parameters, landing altitude and heading are NLP *parameters*
-``P``, which is also what the sensitivity pricing (eq. 12-17) differentiates with
-respect to. Built with ``n_obstacles``, the same NLP is eq. 25: eq. 11 with the moving
+The centralized eq. 8 (:mod:`.centralized`) stacks this NLP (:meth:`LandingOCP.nlp_function`)
+and reuses the same pieces. One NLP is built per settings and reused for every parafoil
+and landing point: the landing point, initial state, kinematic parameters, landing
+altitude and heading are NLP *parameters* ``P``, which is also what the sensitivity
+pricing (eq. 12-17) differentiates with respect to. Built with ``n_obstacles``, the same NLP is eq. 25: eq. 11 with the moving
 obstacles of eq. 24 (:mod:`.obstacles`).
 
 The NLP's decision vector ``w``, parameters ``P`` and constraints ``g`` are named

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..settings import LandingSettings
 from .layout import VectorLayout
+from .transcription import ALTITUDE, HORIZONTAL, STATE
 
 __all__ = ["beta_condition", "fit_constraint_duals", "fit_primal", "ipopt_options", "run_ipopt", "terminal_met"]
 
@@ -103,11 +104,11 @@ def fit_constraint_duals(lam_g: np.ndarray, layout: VectorLayout, landing: Vecto
 # --------------------------------------------------------------------- verdict
 def terminal_met(miss: np.ndarray, settings: LandingSettings) -> bool:
     """Eq. 11's terminal conditions hold within ``terminal_tolerance_m`` (x-y distance and
-    altitude) and ``terminal_tolerance_deg`` (heading): the miss ``p - n`` (4,) finite and
-    inside them."""
-    return bool(np.all(np.isfinite(miss)) and np.hypot(miss[0], miss[1]) <= settings.terminal_tolerance_m
-                and abs(miss[2]) <= settings.terminal_tolerance_m
-                and abs(miss[3]) <= math.radians(settings.terminal_tolerance_deg))
+    altitude) and ``terminal_tolerance_deg`` (heading): the miss ``p - n`` (4,), laid out
+    as the state (:data:`~.transcription.STATE`), finite and inside them."""
+    return bool(np.all(np.isfinite(miss)) and np.hypot(*miss[HORIZONTAL]) <= settings.terminal_tolerance_m
+                and abs(miss[ALTITUDE]) <= settings.terminal_tolerance_m
+                and abs(miss[STATE.index("psi")]) <= math.radians(settings.terminal_tolerance_deg))
 
 
 def beta_condition(lam_term: np.ndarray, miss: np.ndarray, beta: float) -> bool:
