@@ -1,6 +1,6 @@
 """The escape oracle over unsafe runs: a miss of the algorithm or a physical floor?
 
-Run: python bench/escape.py RUN_DIR_OR_CAMPAIGN_DIR [--lookahead 30] [--starts first,10,20] [--json OUT]
+Run: python bench/escape.py RUN_DIR_OR_CAMPAIGN_DIR [...] [--lookahead 30] [--starts first,10,20] [--json OUT]
      python bench/escape.py --scenario paper --seed N [--set SECTION.FIELD=VALUE ...] [...]
 
 For every pair that came within d_s (a ``paraswarm run`` output directory, every run of a
@@ -91,7 +91,8 @@ def print_table(results) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("target", nargs="?", help="a paraswarm run output directory or a campaign directory")
+    ap.add_argument("targets", nargs="*", metavar="DIR",
+                    help="paraswarm run output directories and campaign directories")
     ap.add_argument("--lookahead", type=float, default=30.0, help="seconds each manoeuvre is flown (default 30)")
     ap.add_argument("--starts", default="first,10,20",
                     help="'first' and seconds before the closest approach, comma-separated (default first,10,20)")
@@ -107,19 +108,20 @@ def main() -> None:
     def progress(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    if args.target is None:
+    dirs = [Path(t) for t in args.targets]
+    if not dirs:
         if args.scenario is None:
             _fail("give a run or campaign directory, or --scenario NAME_OR_FILE [--seed N] to fly one")
     else:
-        d = Path(args.target)
         if args.seed is not None or args.assignments:
             _fail("--seed and --set apply to a run flown here (--scenario without a directory)")
-        if not ((d / "runs").is_dir() or (d / "summary.json").is_file()):
-            _fail(f"{d}: neither a run directory (summary.json) nor a campaign directory (runs/)")
+        for d in dirs:
+            if not ((d / "runs").is_dir() or (d / "summary.json").is_file()):
+                _fail(f"{d}: neither a run directory (summary.json) nor a campaign directory (runs/)")
 
     from paraswarm.analysis.escape import campaign_escapes, escape_run, flight_from_directory, flight_from_result
 
-    if args.target is None:
+    if not dirs:
         from paraswarm.loop.coordinated import fly
         from paraswarm.scenario import ScenarioError, load_scenario
 
@@ -134,11 +136,13 @@ def main() -> None:
         res = fly(sc, seed, tree)
         results = [escape_run(flight_from_result(res, sc, tree), args.lookahead, starts)]
     else:
+        results = []
         try:
-            if (d / "runs").is_dir():
-                results = campaign_escapes(d, args.lookahead, starts, progress=progress)
-            else:
-                results = [escape_run(flight_from_directory(d, args.scenario), args.lookahead, starts)]
+            for d in dirs:
+                if (d / "runs").is_dir():
+                    results += campaign_escapes(d, args.lookahead, starts, progress=progress)
+                else:
+                    results.append(escape_run(flight_from_directory(d, args.scenario), args.lookahead, starts))
         except ValueError as exc:
             _fail(" ".join(str(exc).split()))
     print_table(results)
