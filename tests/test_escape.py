@@ -23,6 +23,7 @@ from paraswarm.wind.field import WindField
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOWN = MANOEUVRES[:1]  # the logged controls only
+STRAIGHT = {"flown", "hold", "trim", "brake", "no-brake"}  # the head-on pair's manoeuvres without a turn
 
 
 def _random_flight(sc, seed, ids, seconds=30.0, wind_seed=None):
@@ -110,9 +111,7 @@ def test_a_head_on_pair_with_time_to_turn_has_an_escape_and_one_about_to_meet_ha
     for s in (first, early):
         assert s.escape and s.best_closest_m >= 50.0
         assert s.flown_closest_m < 5.0
-        a, b = s.best
-        assert a not in ("flown", "hold", "trim", "brake", "no-brake") or b not in ("flown", "hold", "trim",
-                                                                                   "brake", "no-brake")
+        assert set(s.best) - STRAIGHT  # at least one of them turns
     # a second from meeting they are about 32 m apart and closing: nothing keeps 50 m
     assert not late.escape and late.best_closest_m < 50.0
     # both keeping straight is the flight: the flown combination repeats the flown distance
@@ -199,3 +198,37 @@ def test_the_bench_refuses_bad_input_with_one_line(tmp_path):
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and word in lines[0]
+
+
+def test_a_campaign_directory_re_flies_its_unsafe_runs_with_their_settings(tmp_path, monkeypatch):
+    """campaign_escapes flies the stored rows with a pair within d_s (and only those), each
+    with its scenario, variant settings and seed from the directory's campaign.toml, and
+    says when the flight no longer has the stored number of pairs."""
+    import pandas as pd
+
+    import paraswarm.analysis.escape as esc
+
+    (tmp_path / "campaign.toml").write_text('name = "c"\nscenarios = ["paper"]\nseeds = { first = 1, count = 3 }\n'
+                                            '[[variant]]\nname = "base"\n'
+                                            '[[variant]]\nname = "wide"\nset = { "landing.beta" = 2.5 }\n')
+    (tmp_path / "runs").mkdir()
+    rows = [dict(run_id=f"r{k}", scenario="paper", variant=v, seed=s, status=st, separation_violations=n, d_s=50.0)
+            for k, (v, s, st, n) in enumerate([("base", 1, "ok", 0), ("base", 2, "ok", 1), ("wide", 3, "ok", 2),
+                                                ("wide", 1, "failed", 1)])]
+    pd.DataFrame(rows).to_parquet(tmp_path / "runs" / "part.parquet")
+    flown = []
+    head_on, _ = _head_on()
+
+    def fake_fly(sc, seed, settings, only=None):
+        flown.append((sc.name, seed, settings.landing.beta, only))
+        return "result"
+
+    monkeypatch.setattr(esc, "fly", fake_fly)
+    monkeypatch.setattr(esc, "flight_from_result", lambda res, sc, tree, label: dataclasses.replace(head_on,
+                                                                                                     label=label))
+    out = esc.campaign_escapes(tmp_path, starts=(20.0,))
+    default_beta = Settings().landing.beta
+    assert flown == [("paper", 2, default_beta, None), ("paper", 3, 2.5, None)]
+    assert [r.label for r in out] == ["paper/base seed 2", "paper/wide seed 3"]
+    assert all(r.verdict == "miss" for r in out)
+    assert out[0].note == "" and "the stored run had 2" in out[1].note
