@@ -159,6 +159,9 @@ def test_a_shipped_scenario_reads_to_its_files_values_with_the_declared_defaults
                     assert _same(value, want), (table, key)
     for p, q in zip(sc.parafoils, raw["parafoil"]):
         for key, f in file_fields(TABLES["parafoil"]).items():
+            if key == "position" and isinstance(q.get(key), dict):  # on the map: tests/test_geodetic.py
+                assert p.position_geodetic == q[key]
+                continue
             assert _same(getattr(p, key), q[key] if key in q else absent_value(f)), key
     assert sc.name == raw.get("name", absent_value(file_fields(TABLES[""])["name"]))
     again = loads_scenario(dumps_scenario(sc), "again.toml")

@@ -65,11 +65,17 @@ def _profile_fields(wind) -> dict:
 
 
 def dumps_scenario(scenario: Scenario) -> str:
-    """The scenario as TOML text (its fields as written, defaults filled in)."""
+    """The scenario as TOML text (its fields as written, defaults filled in).
+
+    A scenario on the map keeps its geodetic form: the ``[origin]`` table, landing points
+    and release positions given as ``{ lat, lon, ... }`` written as given, so the text
+    reads back to the same positions.
+    """
     sc = scenario
     raw = {
         "name": sc.name,
         "seed": sc.seed,
+        **({"origin": dataclasses.asdict(sc.origin)} if sc.origin is not None else {}),
         "wind": {**({"speed": sc.wind.speed} if sc.wind.profile != "table" else {}), "turbulence": sc.wind.turbulence,
                  **({"turbulence_field": sc.wind.turbulence_field}
                     if sc.wind.turbulence_field != "per-vehicle" else {}),
@@ -91,7 +97,7 @@ def dumps_scenario(scenario: Scenario) -> str:
         "parafoil": [
             {
                 **({"label": p.label} if p.label else {}),
-                "position": list(p.position),
+                "position": dict(p.position_geodetic) if p.position_geodetic is not None else list(p.position),
                 "attitude_deg": list(p.attitude_deg),
                 "velocity_body": list(p.velocity_body),
                 "rates_deg": list(p.rates_deg),
@@ -105,6 +111,8 @@ def dumps_scenario(scenario: Scenario) -> str:
         f"# paraswarm scenario '{sc.name}'. Units: m, m/s, deg, Hz, s. Ground frame: origin at the\n"
         "# landing-area centre, x along the known constant wind, h = altitude (up).\n"
     )
+    if sc.origin is not None:
+        header += "# On the map: x east, y north, h above [origin]'s ground (WGS-84 lat/lon).\n"
     return header + _inline_arrays(tomli_w.dumps(raw))
 
 

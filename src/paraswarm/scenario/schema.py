@@ -23,6 +23,7 @@ the paper are this implementation's):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -38,6 +39,7 @@ from ..wind.forecast import ForecastError
 from ..wind.profile import PROFILES, WindProfile
 from .declared import ScenarioError, TableReader, field_list, file_fields
 from .faults import FaultError, FaultSpec, parse_faults
+from .geodetic import GeoPoint, OriginSpec
 
 __all__ = [
     "ScenarioError",
@@ -49,6 +51,8 @@ __all__ = [
     "RatesSpec",
     "ParafoilSpec",
     "NavigationSpec",
+    "OriginSpec",
+    "GeoPoint",
     "TABLES",
     "parse_scenario",
     "release_conflicts",
@@ -127,8 +131,9 @@ class LandingSpec:
     points: tuple[tuple[float, float], ...] = declare((), "landing points theta^k in ground coordinates", "m",
                                                       derived="landing.points")
     points_spec: Any = declare(None, "the landing points: a list [[x, y], ...] (ground frame) inside the area, or a "
-                                     "circle table; at least one per parafoil", "m", key="points", custom=True,
-                               shape="list of [x, y], or a circle table",
+                                     "circle table; at least one per parafoil; with an [origin] a point may be "
+                                     "{ lat, lon } (deg)", "m", key="points", custom=True,
+                               shape="list of [x, y] or { lat, lon }, or a circle table",
                                absent={"circle_radius": 100.0}, default_doc="`{ circle_radius = 100.0 }`")
 
     @property
@@ -171,8 +176,10 @@ class RatesSpec:
 class ParafoilSpec:
     """Initial condition of one parafoil (the seed's Table 1 row; ``[[parafoil]]``)."""
 
-    position: tuple[float, float, float] = declare(doc="release position; h above landing.altitude", unit="m",
-                                                   axes=("x", "y", "h"))
+    position: tuple[float, float, float] = declare(doc="release position; h above landing.altitude; with an [origin] "
+                                                       "also { lat, lon, height_agl_m or altitude_msl_m }",
+                                                   unit="m", axes=("x", "y", "h"),
+                                                   shape="[x, y, h] or { lat, lon, height_agl_m }")
     attitude_deg: tuple[float, float, float] = declare((0.0, 0.0, 0.0), "Euler angles; roll and pitch within "
                                                                         "(-90, 90)", "deg",
                                                        axes=("phi", "theta", "psi"))
@@ -182,6 +189,9 @@ class ParafoilSpec:
                                                         axes=("u", "v", "w"))
     rates_deg: tuple[float, float, float] = declare((0.0, 0.0, 0.0), "body rates", "deg/s", axes=("p", "q", "r"))
     label: str = declare("", "a name for the vehicle", "")
+    position_geodetic: Any = declare(None, "the release position as given on the map ({ lat, lon, height_agl_m or "
+                                           "altitude_msl_m }), None for [x, y, h]", "",
+                                     derived="parafoil.position given as a table")
 
     def state(self) -> np.ndarray:
         """The 12-state initial condition (SI, rad)."""
@@ -252,6 +262,9 @@ class Scenario:
                                             key="fault", custom=True)
     navigation: NavigationSpec = declare(NavigationSpec(), "what the agents measure (beyond the paper)", "",
                                          custom=True)
+    origin: "OriginSpec | None" = declare(None, "the local frame's origin on the map: x east, y north, h up "
+                                                "(beyond the paper; scenario.geodetic)", "", custom=True,
+                                          shape="table")
 
     @property
     def n(self) -> int:
@@ -306,7 +319,7 @@ class Scenario:
 TABLES: dict[str, type] = {
     "": Scenario, "wind": WindSpec, "wind.forecast_error": ForecastError, "landing": LandingSpec,
     "landing.points": PointsCircle, "vehicle": VehicleSpec, "rates": RatesSpec, "parafoil": ParafoilSpec,
-    "navigation": NavigationSpec,
+    "navigation": NavigationSpec, "origin": OriginSpec,
 }
 
 
@@ -330,6 +343,7 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         raise ScenarioError(f"{source}: field 'simulation': the truth simulator's integration is set in "
                             "[settings.sim] (dt, wind_dt, max_time); rename the table")
     r.unknown(raw, file_fields(Scenario), "")
+    origin = _origin(r, raw)
     name = r.read(Scenario, "name", raw, "")
     seed = r.read(Scenario, "seed", raw, "")
 
@@ -364,7 +378,7 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         raise r.fail("parafoil", "expected one [[parafoil]] table per vehicle")
     tl = r.table(raw, "landing", LandingSpec)
     z_f = r.read(LandingSpec, "altitude", tl, "landing.")
-    parafoils = [_parafoil(r, p, f"parafoil[{i + 1}].", z_f) for i, p in enumerate(plist)]
+    parafoils = [_parafoil(r, p, f"parafoil[{i + 1}].", z_f, origin) for i, p in enumerate(plist)]
 
     center = r.read(LandingSpec, "center", tl, "landing.")
     d_f = r.read(LandingSpec, "area_radius", tl, "landing.")
@@ -373,7 +387,7 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     heading = r.read(LandingSpec, "heading_deg", tl, "landing.", absent=into_wind)
     _check_release(r, parafoils, d_s)
     spec = r.read(LandingSpec, "points_spec", tl, "landing.")
-    points = _points(r, spec, center, d_f, len(parafoils))
+    points = _points(r, spec, center, d_f, len(parafoils), origin)
     if len(points) < len(parafoils):
         raise r.fail(
             "landing.points",
@@ -399,8 +413,46 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     return Scenario(
         name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
-        faults=faults, navigation=nav,
+        faults=faults, navigation=nav, origin=origin,
     )
+
+
+def _origin(r: TableReader, raw: dict) -> "OriginSpec | None":
+    """``[origin]``: every given field checked, then the required ones (None without the table)."""
+    if "origin" not in raw:
+        return None
+    to = r.table(raw, "origin", OriginSpec)
+    for key in file_fields(OriginSpec):
+        if key in to:
+            r.read(OriginSpec, key, to, "origin.")
+    return OriginSpec(**r.read_all(OriginSpec, to, "origin."))
+
+
+def _geo_point(r: TableReader, v: dict, path: str, origin: "OriginSpec | None", height: bool) -> tuple:
+    """A point given on the map (:class:`GeoPoint`) in the local frame: ``(x, y)``, or
+    ``(x, y, h)`` with ``height`` (one of ``height_agl_m``, ``altitude_msl_m``)."""
+    keys = file_fields(GeoPoint)
+    if not {"lat", "lon"} & set(v):
+        shape = "[x, y, h] in m or { lat, lon, height_agl_m or altitude_msl_m }" if height else \
+            "[x, y] in m or { lat, lon } in deg"
+        raise r.fail(path, f"expected {shape}, got {v!r}")
+    if not height:
+        keys = {k: f for k, f in keys.items() if k in ("lat", "lon")}
+    r.unknown(v, keys, f"{path}.")
+    lat = r.read(GeoPoint, "lat", v, f"{path}.")
+    lon = r.read(GeoPoint, "lon", v, f"{path}.")
+    agl = r.read(GeoPoint, "height_agl_m", v, f"{path}.") if height else None
+    msl = r.read(GeoPoint, "altitude_msl_m", v, f"{path}.") if height else None
+    if origin is None:
+        raise r.fail(path, "is given in latitude/longitude, which needs the map's origin: add an [origin] table "
+                     "(latitude_deg, longitude_deg, ground_msl_m) or give metres of the local frame")
+    x, y, _ = origin.to_local(lat, lon)
+    if not height:
+        return (x, y)
+    if (agl is None) == (msl is None):
+        raise r.fail(path, "give its height as exactly one of height_agl_m (above the origin's ground) and "
+                     "altitude_msl_m (above mean sea level)")
+    return (x, y, agl if agl is not None else msl - origin.ground_msl_m)
 
 
 def _wind(r: TableReader, tw: dict) -> WindSpec:
@@ -444,10 +496,16 @@ def _wind(r: TableReader, tw: dict) -> WindSpec:
                     direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows)
 
 
-def _parafoil(r: TableReader, p: dict, pre: str, z_f: float) -> ParafoilSpec:
-    """One ``[[parafoil]]`` table: the declared fields, above the landing altitude, in the envelope."""
+def _parafoil(r: TableReader, p: dict, pre: str, z_f: float, origin: "OriginSpec | None" = None) -> ParafoilSpec:
+    """One ``[[parafoil]]`` table: the declared fields (a position on the map in the local
+    frame), above the landing altitude, in the envelope."""
     r.unknown(p, file_fields(ParafoilSpec), pre)
+    given = p.get("position")
+    if isinstance(given, dict):
+        p = {**p, "position": list(_geo_point(r, given, f"{pre}position", origin, height=True))}
     spec = ParafoilSpec(**r.read_all(ParafoilSpec, p, pre))
+    if isinstance(given, dict):
+        spec = dataclasses.replace(spec, position_geodetic=dict(given))
     pos, att, vel = spec.position, spec.attitude_deg, spec.velocity_body
     if pos[2] <= z_f:
         raise r.fail(f"{pre}position", f"altitude h = {pos[2]} m must be above landing.altitude = {z_f} m")
@@ -513,8 +571,10 @@ def _check_release(c: TableReader, parafoils: list[ParafoilSpec], d_s: float) ->
                  f"{d_s:g} m{more}: move one or lower landing.safety_distance")
 
 
-def _points(c: TableReader, spec, center, d_f: float, n: int) -> list[tuple[float, float]]:
-    """``landing.points``: a circle table (:class:`PointsCircle`) or a list of [x, y] inside the area."""
+def _points(c: TableReader, spec, center, d_f: float, n: int,
+            origin: "OriginSpec | None" = None) -> list[tuple[float, float]]:
+    """``landing.points``: a circle table (:class:`PointsCircle`) or a list of [x, y] (or
+    ``{ lat, lon }`` with an origin) inside the area."""
     if isinstance(spec, dict):
         c.unknown(spec, file_fields(PointsCircle), "landing.points.")
         p = "landing.points."
@@ -530,9 +590,12 @@ def _points(c: TableReader, spec, center, d_f: float, n: int) -> list[tuple[floa
         pts = []
         for k, pt in enumerate(spec):
             path = f"landing.points[{k + 1}]"
-            if not isinstance(pt, list) or len(pt) != 2:
-                raise c.fail(path, f"expected [x, y] in m, got {pt!r}")
-            xy = c.vector(pt, path, 2, xy_field)
+            if isinstance(pt, dict):
+                xy = _geo_point(c, pt, path, origin, height=False)
+            elif not isinstance(pt, list) or len(pt) != 2:
+                raise c.fail(path, f"expected [x, y] in m or {{ lat, lon }} in deg, got {pt!r}")
+            else:
+                xy = c.vector(pt, path, 2, xy_field)
             if math.hypot(xy[0] - center[0], xy[1] - center[1]) > d_f + 1e-9:
                 raise c.fail(path, f"point {list(xy)} lies outside the landing area (radius {d_f} m about {list(center)})")
             pts.append(xy)
@@ -544,7 +607,8 @@ __doc__ = __doc__ + field_list({
     "``name``, ``seed``": (Scenario, ("name", "seed")), "``[wind]``": WindSpec, "``[wind.forecast_error]``": ForecastError,
     "``[landing]``": LandingSpec, "``[landing.points]`` (a circle table)": PointsCircle,
     "``[vehicle]``": VehicleSpec, "``[rates]``": RatesSpec, "``[[parafoil]]``": ParafoilSpec,
-    "``[navigation]``": NavigationSpec,
+    "``[navigation]``": NavigationSpec, "``[origin]`` (beyond the paper; :mod:`.geodetic`)": OriginSpec,
+    "a point on the map (``{ lat, lon }``; beyond the paper)": GeoPoint,
 }) + """
 
 ``[settings.SECTION]``
