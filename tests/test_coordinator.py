@@ -108,7 +108,7 @@ def test_escalation_takes_the_paper_plan_out_of_d_s(sc):
         assert plan.conflicts_after.min_separation_m < rp.d_s
         assignment0 = list(co.assignment)
         snapshots = []
-        original = co._joint
+        original = co.initial._joint
 
         def joint(cluster, agents, t, closest):
             before = {a: co.trajs[a] for a in agents}
@@ -116,8 +116,8 @@ def test_escalation_takes_the_paper_plan_out_of_d_s(sc):
             snapshots.append((cluster, before, {a: co.trajs[a] for a in agents}))
             return info
 
-        co._joint = joint
-        steps = co.escalate(ids, 0.0, {i: x[i] for i in ids}, plan.cost_matrix)
+        co.initial._joint = joint
+        steps = co.initial.escalate(ids, 0.0, {i: x[i] for i in ids}, plan.cost_matrix)
     assert steps and all(st["step"] in ("joint", "prioritized", "reallocation", "vertical") for st in steps)
     assert any(st["adopted"] for st in steps)
     after = detect_conflicts([co.trajs[a] for a in ids], rp.d_s, 0.02)
@@ -142,3 +142,15 @@ def test_replan_settings_escalation_fields_are_checked():
         ReplanSettings(joint_max_size=1)
     with pytest.raises(ValueError, match="joint_max_time_s"):
         ReplanSettings(joint_max_time_s=0.0)
+
+
+def test_the_coordinator_is_built_complete_from_its_pieces():
+    """The constructor builds every piece over one plan book; the pieces' state reads
+    through the coordinator and cannot be set on it from outside."""
+    co = Coordinator(None, [(0.0, 0.0), (30.0, 0.0)], ReplanSettings(d_s=20.0), EventLog(), trim_brake=0.3)
+    assert co.trim_brake == co.initial.trim_brake == 0.3 and co.points.shape == (2, 2)
+    assert co.plans is co.initial.plans is co.separation.plans is co.declarations.plans
+    for name in ("trim_brake", "assignment", "trajs", "noncooperative", "points"):
+        with pytest.raises(AttributeError):
+            setattr(co, name, None)
+    assert Coordinator(None, [(0.0, 0.0)], ReplanSettings(d_s=20.0), EventLog()).trim_brake is None

@@ -19,8 +19,92 @@ import numpy as np
 
 from ..models.params import ParafoilParams
 from ..models.trim import yaw_rate_gain
+from ..planning.trajectory import turning_trajectory
+from .events import EventLog
+from .separation import PlanBook
 
-__all__ = ["SteeringMonitor", "declare_silent_or_departed", "declare_steering"]
+__all__ = ["BEACON_PERIODS", "BeaconTracks", "Declarations", "SteeringMonitor", "declare_silent_or_departed",
+           "declare_steering"]
+
+#: The beacon's turn rate is its air track's mean over this many control periods.
+BEACON_PERIODS = 5
+
+
+class Declarations:
+    """Which agents the coordinator has declared non-cooperative, and what it has heard.
+
+    Parameters
+    ----------
+    plans : PlanBook
+        The coordinator's plans (a declared vehicle's is its beacon's prediction).
+    events : EventLog
+        ``noncooperative`` events go here.
+    """
+
+    def __init__(self, plans: PlanBook, events: EventLog):
+        self.plans = plans
+        self.events = events
+        #: The agents declared non-cooperative and when, s; when each agent's last valid
+        #: guidance reply came, s.
+        self.noncooperative: dict[int, float] = {}
+        self.last_heard: dict[int, float] = {}
+        #: Every vehicle's air track as its beacon shows it (the declared ones' turn rates).
+        self.tracks = BeaconTracks()
+
+    def heard(self, a: int, t: float) -> None:
+        """A valid guidance reply of agent ``a`` came at ``t``."""
+        self.last_heard[a] = float(t)
+
+    def silent_for(self, a: int, t: float) -> float:
+        """How long agent ``a`` has sent no valid guidance reply, s (since its plan at t0)."""
+        return float(t - self.last_heard.get(a, 0.0))
+
+    def declare(self, a: int, t: float, reason: str) -> None:
+        """From ``t`` agent ``a`` is non-cooperative: its plan is its beacon's prediction
+        (:meth:`beacon`), frozen for the others, and it never re-solves for separation."""
+        if a in self.noncooperative:
+            return
+        self.noncooperative[a] = float(t)
+        self.events.emit("noncooperative", t, agent=a + 1, reason=reason)
+
+    def beacon(self, a: int, t: float, position, velocity, z_f: float, wind=(0.0, 0.0),
+               turn_rate: float = 0.0) -> None:
+        """A non-cooperative vehicle's plan from its beacon at ``t``: the glide of a vehicle
+        holding its controls (:func:`~paraswarm.planning.trajectory.turning_trajectory`)
+        from its measured ``position`` and ground ``velocity``, its velocity over the air
+        (less the known horizontal ``wind``) turning at ``turn_rate`` (rad/s, as the
+        beacon's last seconds show), down to ``z_f`` (a sink of at least 0.5 m/s is
+        assumed)."""
+        v = np.array(velocity, dtype=float)
+        v[2] = min(v[2], -0.5)
+        basis = self.plans.trajs[a].basis
+        self.plans.trajs[a] = turning_trajectory(t, position, v, z_f, basis, wind=wind, turn_rate=turn_rate)
+
+
+class BeaconTracks:
+    """Each vehicle's track over the air as its beacon shows it, over the last
+    :data:`BEACON_PERIODS` control periods (its turn rate for :meth:`Declarations.beacon`)."""
+
+    def __init__(self):
+        self._tracks: dict[int, list[float]] = {}
+
+    def add(self, a: int, heading: float) -> None:
+        """Vehicle ``a``'s air track at this control period, rad."""
+        track = self._tracks.setdefault(a, [])
+        track.append(float(heading))
+        del track[:-(BEACON_PERIODS + 1)]
+
+    def turn_rate(self, a: int, period_s: float) -> float:
+        """Vehicle ``a``'s mean turn rate over its recorded track (control period
+        ``period_s``), rad/s."""
+        changes = heading_changes(self._tracks[a])
+        return float(np.sum(changes)) / (period_s * max(changes.size, 1))
+
+
+def heading_changes(track) -> np.ndarray:
+    """The changes (rad) between consecutive headings ``track`` (rad), each the shorter
+    way round."""
+    return np.angle(np.exp(1j * np.diff(np.asarray(track, dtype=float))))
 
 
 class SteeringMonitor:

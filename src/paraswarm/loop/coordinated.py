@@ -174,11 +174,12 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     sensing.station(0.0, wind)
     top = float(np.max(x_all[flown, 2])) - sc.landing.altitude + 100.0
     sensing.sonde(wind, top)
-    coord.wind_table = sensing.table(0.0, top)
+    wind_table = sensing.table(0.0, top)
     plan, reports, complete = None, [], True
     try:
-        plan = _initial_plan(coord, sc, tree)
-        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults, sensing, nav)
+        plan = _initial_plan(coord, sc, tree, wind_table)
+        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults, sensing, nav,
+              wind_table)
     except KeyboardInterrupt:
         complete = False
         events.emit("interrupted", sim.t)
@@ -214,16 +215,15 @@ def coordinator(sc, tree: Settings, transport, events: EventLog) -> Coordinator:
     scenario's ``d_s`` and the proximity policy, with the settings tree ``tree``."""
     replan = dataclasses.replace(tree.replan, d_s=sc.landing.safety_distance)  # d_s: the scenario's
     proximity = ProximityPolicy(tree.run, replan.d_s, replan.d_plan, tree.phases.replan_floor_m)
-    coord = Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity)
-    coord.trim_brake = sc.vehicle.trim_brake  # the vertical separation's middle glide
-    return coord
+    return Coordinator(transport, sc.landing.points_array(), replan, events, tree.landing, proximity,
+                       trim_brake=sc.vehicle.trim_brake)  # the vertical separation's middle glide
 
 
-def _initial_plan(coord: Coordinator, sc, tree: Settings) -> InitialPlan:
+def _initial_plan(coord: Coordinator, sc, tree: Settings, wind=None) -> InitialPlan:
     s = tree.run
     x = sc.initial_states()
     return coord.initial_plan(0.0, {i: x[i] for i in range(sc.n)}, s.method, s.replanning, s.verify_pricing,
-                              s.compare_centralized, s.centralized_max_time_s)
+                              s.compare_centralized, s.centralized_max_time_s, wind)
 
 
 def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tuple[InitialPlan, list[dict]]:
@@ -252,7 +252,7 @@ def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tupl
 
 def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,
           phases, progress, faults: FaultInjector | None = None, sensing: WindSensing | None = None,
-          nav: Navigation | None = None) -> None:
+          nav: Navigation | None = None, wind_table=None) -> None:
     """The two-rate loop until every flown vehicle has landed (with ``faults`` injected,
     the coordinator's wind profile from ``sensing`` and the states measured by ``nav``)."""
     z_f = sc.landing.altitude
@@ -260,7 +260,6 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
     faults = faults or FaultInjector((), 0, events)
     nav = nav or Navigation(sc.navigation, 0, flown, sim.config.wind_dt)
     forecast = sc.wind.forecast
-    headings: dict[int, list[float]] = {}  # each vehicle's beacon track over the air, last periods
     steering = (SteeringMonitor(ParafoilParams(), round(settings.steering_window_s / T),
                                 settings.steering_excitation_radps)
                 if settings.steering_effectiveness_min > 0 else None)
@@ -278,19 +277,17 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         silent = {a for a in airborne if faults.silent(a, t)}
         w_here = forecast.at(pos[:, 2] - z_f)
         air_track = np.arctan2(vel[:, 1] - w_here[:, 1], vel[:, 0] - w_here[:, 0])  # the beacons', for turn rates
+        tracks = coord.declarations.tracks
         for j, a in enumerate(airborne):
-            track = headings.setdefault(a, [])
-            track.append(float(air_track[j]))
-            del track[:-(BEACON_PERIODS + 1)]
+            tracks.add(a, air_track[j])
         if t > 0:
             declare_silent_or_departed(coord, t, airborne, above, pos, settings, Tg)
             if steering is not None:
                 declare_steering(coord, t, airborne, above, silent, states, r_index, steering, settings)
             for j, a in enumerate(airborne):  # the beacons of the non-cooperative
                 if a in coord.noncooperative and a in above:
-                    changes = _heading_changes(headings[a])
-                    turn = float(np.sum(changes)) / (T * max(changes.size, 1))
-                    coord.beacon(a, t, pos[j], vel[j], z_f, forecast.mean_between(0.0, pos[j, 2] - z_f), turn)
+                    coord.beacon(a, t, pos[j], vel[j], z_f, forecast.mean_between(0.0, pos[j, 2] - z_f),
+                                 tracks.turn_rate(a, T))
         due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
         heights = {a: states[a][2] - z_f for a in airborne}
         extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
@@ -299,10 +296,11 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
         if sensing is not None:
             sensing.station(t, sim.wind)
         if (due or extra) and sensing is not None and sensing.sends:
-            coord.wind_table = sensing.table(t, max(heights.values(), default=0.0) + 100.0)
+            wind_table = sensing.table(t, max(heights.values(), default=0.0) + 100.0)
         if due or extra:
             low = {a for a in airborne if heights[a] < phases.replan_floor_m}
-            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low | silent)
+            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low | silent,
+                                       wind=wind_table)
             info["guidance_max_s"] = rec.guidance_max_s
         near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
         asked = [(k, a) for k, a in zip(idx, airborne) if a not in silent]  # a dead computer answers nothing
@@ -338,15 +336,6 @@ def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, se
             info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
             progress(t, int(sim.airborne.sum()), info)
 
-
-#: The beacon's turn rate is its air track's mean over this many control periods.
-BEACON_PERIODS = 5
-
-
-def _heading_changes(track) -> np.ndarray:
-    """The changes (rad) between consecutive headings ``track`` (rad), each the shorter
-    way round."""
-    return np.angle(np.exp(1j * np.diff(np.asarray(track, dtype=float))))
 
 
 def _neighbours(pos, vel, idx, flown, radius: float) -> dict:
