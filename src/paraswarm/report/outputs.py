@@ -10,11 +10,23 @@ import numpy as np
 
 from ..jsonutil import clean_json
 
-__all__ = ["TRAJECTORY_COLUMNS", "clean_json", "trajectory_rows", "write_json", "write_trajectories_csv"]
+__all__ = ["TRAJECTORY_COLUMNS", "GEODETIC_COLUMNS", "clean_json", "trajectory_rows", "write_json",
+           "write_trajectories_csv", "latlon"]
 
 TRAJECTORY_COLUMNS = (
     "t", "id", "x", "y", "h", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r", "delta_l", "delta_r",
 )
+#: The columns a scenario on the map adds after :data:`TRAJECTORY_COLUMNS` (WGS-84, beyond the paper).
+GEODETIC_COLUMNS = ("lat_deg", "lon_deg", "alt_msl_m")
+
+
+def latlon(origin, points) -> list:
+    """``[[lat_deg, lon_deg], ...]`` of local points ``[[x, y], ...]`` (m) on the map of
+    ``origin`` (:class:`~paraswarm.scenario.geodetic.OriginSpec`); ``None`` for a point
+    with a NaN (a vehicle that did not land)."""
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    lat, lon, _ = origin.to_geodetic(xy[:, 0], xy[:, 1])
+    return [[float(a), float(b)] if np.isfinite(a) and np.isfinite(b) else None for a, b in zip(lat, lon)]
 
 
 def trajectory_rows(t, x, u, touchdown_time, touchdown_state, touchdown_u) -> np.ndarray:
@@ -43,14 +55,22 @@ def trajectory_rows(t, x, u, touchdown_time, touchdown_state, touchdown_u) -> np
     return np.vstack(blocks) if blocks else np.empty((0, len(TRAJECTORY_COLUMNS)))
 
 
-def write_trajectories_csv(path: "str | Path", rows: np.ndarray) -> None:
-    """Write trajectory rows as CSV (``id`` as an integer, other columns full precision)."""
+def write_trajectories_csv(path: "str | Path", rows: np.ndarray, origin=None) -> None:
+    """Write trajectory rows as CSV (``id`` as an integer, other columns full precision).
+
+    With ``origin`` (a scenario on the map), each row ends with :data:`GEODETIC_COLUMNS`:
+    latitude and longitude to 1e-9 deg (0.1 mm) and the altitude above mean sea level.
+    """
     path = Path(path)
     tmp = path.with_suffix(path.suffix + ".part")
+    geo = None
+    if origin is not None and len(rows):
+        geo = np.column_stack(origin.to_geodetic(rows[:, 2], rows[:, 3], rows[:, 4]))
     with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(",".join(TRAJECTORY_COLUMNS) + "\n")
-        for r in rows:
-            fh.write(f"{r[0]:.4f},{int(r[1])}," + ",".join(f"{v:.9g}" for v in r[2:]) + "\n")
+        fh.write(",".join(TRAJECTORY_COLUMNS + (GEODETIC_COLUMNS if origin is not None else ())) + "\n")
+        for k, r in enumerate(rows):
+            tail = "" if geo is None else f",{geo[k, 0]:.9f},{geo[k, 1]:.9f},{geo[k, 2]:.9g}"
+            fh.write(f"{r[0]:.4f},{int(r[1])}," + ",".join(f"{v:.9g}" for v in r[2:]) + tail + "\n")
     os.replace(tmp, path)
 
 

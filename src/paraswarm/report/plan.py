@@ -9,7 +9,8 @@ import numpy as np
 
 from ..planning.conflicts import separation_history
 from .figures import relative_distances, trajectories_3d
-from .outputs import write_json
+from .maps import write_maps
+from .outputs import latlon, write_json
 
 __all__ = ["plan_data", "write_plan"]
 
@@ -62,18 +63,30 @@ def plan_data(plan, sc, tree, events: list[dict] | None = None, sample_dt: float
                                      "h_m": sol.terminal_miss[2], "psi_rad": sol.terminal_miss[3]},
                    "reachable": sol.reachable, "success": sol.success, "status": sol.status})
         out["trajectories"].append(tr)
+    origin = getattr(sc, "origin", None)
+    if origin is not None:  # a scenario on the map (beyond the paper)
+        out["origin"] = {"latitude_deg": origin.latitude_deg, "longitude_deg": origin.longitude_deg,
+                         "ground_msl_m": origin.ground_msl_m}
+        out["landing_points_latlon"] = latlon(origin, sc.landing.points_array())
+        for tr in out["trajectories"]:
+            lat, lon, alt = origin.to_geodetic(np.asarray(tr["x"], dtype=float), np.asarray(tr["y"], dtype=float),
+                                               np.asarray(tr["h"], dtype=float))
+            tr.update(lat_deg=np.atleast_1d(lat).tolist(), lon_deg=np.atleast_1d(lon).tolist(),
+                      alt_msl_m=np.atleast_1d(alt).tolist())
     if events is not None:
         out["events"] = events
     return out
 
 
 def write_plan(out: "str | Path", plan, sc, tree, events: list[dict] | None = None) -> dict:
-    """Write ``plan.json``, ``plan_3d.png`` and ``plan_distances.png`` into ``out``;
-    returns the ``plan.json`` data."""
+    """Write ``plan.json``, ``plan_3d.png`` and ``plan_distances.png`` into ``out``, and
+    for a scenario on the map ``drop.kml`` and ``drop.geojson`` (:mod:`.maps`); returns
+    the ``plan.json`` data."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     data = plan_data(plan, sc, tree, events)
     write_json(out / "plan.json", data)
+    write_maps(out, sc, planned=[(tr["id"], tr["x"], tr["y"], tr["h"]) for tr in data["trajectories"]])
     rows = [np.column_stack([tr["t"], np.full(len(tr["t"]), tr["id"]), tr["x"], tr["y"], tr["h"]])
             for tr in data["trajectories"]]
     trajectories_3d(out / "plan_3d.png", np.vstack(rows), sc.landing.points_array(), sc.landing.center,

@@ -14,7 +14,8 @@ import numpy as np
 from ..loop.coordinated import RunResult, flight_separation
 from . import figures as fig
 from .html import write_report
-from .outputs import trajectory_rows, write_json, write_trajectories_csv
+from .maps import write_maps
+from .outputs import latlon, trajectory_rows, write_json, write_trajectories_csv
 
 __all__ = ["run_summary", "separation_summary", "write_run"]
 
@@ -144,6 +145,11 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
             "centralized": plan.centralized_info,
             "timing_s": plan.timing_s,
         }
+    origin = getattr(sc, "origin", None)
+    if origin is not None:  # a scenario on the map (beyond the paper)
+        out.update(origin={"latitude_deg": origin.latitude_deg, "longitude_deg": origin.longitude_deg,
+                           "ground_msl_m": origin.ground_msl_m},
+                   touchdown_latlon=latlon(origin, td), landing_points_latlon=latlon(origin, res.landing_points))
     if extra:
         out.update(extra)
     return out
@@ -189,9 +195,17 @@ def write_run(out: "str | Path", res: RunResult, sc, companions: dict | None = N
         np.empty((0, 16))
     if len(rows):
         rows[:, 1] = np.asarray(res.flown)[rows[:, 1].astype(int) - 1] + 1
-    write_trajectories_csv(out / "trajectories.csv", rows)
+    write_trajectories_csv(out / "trajectories.csv", rows, getattr(sc, "origin", None))
     write_json(out / "references.json", _references(res))
     written = ["summary.json", "trajectories.csv", "references.json", "events.jsonl"]
+    if getattr(sc, "origin", None) is not None:
+        planned = []
+        if res.plan is not None:
+            for a in res.flown:
+                tr = res.plan.final_solutions[a].trajectory.sample(1.0)
+                planned.append((a + 1, tr["x"], tr["y"], tr["h"]))
+        touchdowns = [(a + 1, *res.touchdown[k]) for k, a in enumerate(res.flown)]
+        written += write_maps(out, sc, planned=planned, flown=rows, touchdowns=touchdowns)
     figs = fig.run_figures(out, res, sc, rows, companions) if figures and len(rows) else {}
     written += list(figs.values())
     summary["files"] = written + ["report.html"]
