@@ -134,13 +134,25 @@ def test_the_report_says_when_a_directory_holds_runs_of_two_code_versions(tmp_pa
     assert stats["groups"]["s"]["a"]["n_runs"] == 3
     assert [(v["code_hash"], v["runs"], v["counted"], v["git_commits"]) for v in stats["code_versions"]] == [
         ("2222", 3, 3, ["c-new"]), ("1111", 2, 0, ["c-old"])]
-    assert "2 code versions" in (tmp_path / "campaign.html").read_text()
+    assert "2 programs" in (tmp_path / "campaign.html").read_text()
     res = CliRunner().invoke(main, ["campaign", "report", str(tmp_path)])
-    assert res.exit_code == 0 and "warning: 2 code versions among the stored runs" in res.output
+    assert res.exit_code == 0 and "warning: 2 programs (code versions) among the stored runs" in res.output
     for r in old:  # one version left: no warning
         (tmp_path / "runs" / f"{r['run_id']}.parquet").unlink()
     res = CliRunner().invoke(main, ["campaign", "report", str(tmp_path)])
-    assert res.exit_code == 0 and "code versions" not in res.output
+    assert res.exit_code == 0 and "programs" not in res.output
+
+
+def test_a_library_version_tells_two_programs_apart_and_a_failure_row_names_its_code():
+    from paraswarm.campaign.report import code_versions
+
+    a, b = _row("a", 1, "same"), _row("b", 2, "same")
+    a["numpy_version"], b["numpy_version"] = "2.0.0", "2.1.0"
+    assert len(code_versions([a, b])) == 2
+    b["numpy_version"] = "2.0.0"
+    assert len(code_versions([a, b])) == 1
+    spec = RunSpec(scenario="s", scenario_toml="", variant="a", settings={}, seed=1, code="abc")
+    assert _failed(spec, "RuntimeError: x", 1)["code_hash"] == "abc"
 
 
 def test_parts_written_without_provenance_read_back_as_unrecorded(tmp_path):

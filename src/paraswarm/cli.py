@@ -375,14 +375,16 @@ def campaign_run_cmd(spec: Path, out: Path, workers, address, resume, retry_fail
     """Fly every (scenario, variant, seed) of the campaign file SPEC on Ray, one task per
     run, storing each as it ends; then write stats.json and campaign.html.
 
-    A run the engine loses (a node or worker dies under it) is flown again elsewhere and
-    never stored as a failure. Exit status 130: interrupted (Ctrl-C, SIGTERM); 75: the Ray
-    runtime was lost, or runs were lost to it repeatedly; either way every finished run is
-    stored and the same command again resumes."""
+    A run the engine loses (a node or worker dies under it) is flown again elsewhere, not
+    stored as a failure. Exit status 130: interrupted (Ctrl-C, SIGTERM); 75: the Ray
+    runtime was lost; either way every finished run is stored and the same command again
+    resumes. Exit status 2: a worker runs another version of paraswarm."""
     import signal
 
-    from .campaign import (CampaignEngineLost, CampaignError, CampaignInterrupted, build_report, load_campaign,
-                           run_campaign)
+    import shlex
+
+    from .campaign import (CampaignCodeMismatch, CampaignEngineLost, CampaignError, CampaignInterrupted,
+                           build_report, load_campaign, run_campaign)
 
     # Ctrl-C stops the campaign keeping every finished run, also where the process was
     # started with SIGINT ignored (a background job of a shell script); SIGTERM likewise
@@ -396,8 +398,9 @@ def campaign_run_cmd(spec: Path, out: Path, workers, address, resume, retry_fail
     n = len(camp.scenarios) * len(camp.variants) * len(camp.seeds)
     click.echo(f"campaign {camp.name}: {len(camp.scenarios)} scenarios x {len(camp.variants)} variants x "
                f"{len(camp.seeds)} seeds = {n} runs into {out}", err=True)
-    again = " ".join(["paraswarm", "campaign", "run", str(spec), "--out", str(out)]
-                     + (["--workers", str(workers)] if workers else []) + (["--address", address] if address else []))
+    again = shlex.join(["paraswarm", "campaign", "run", str(spec), "--out", str(out)]
+                       + (["--workers", str(workers)] if workers else []) + (["--address", address] if address else [])
+                       + (["--retry-failed"] if retry_failed else []))
     try:
         res = run_campaign(camp, out, workers=workers, address=address, resume=resume,
                            spec_text=spec.read_text(encoding="utf-8"), retry_failed=retry_failed)
@@ -409,16 +412,15 @@ def campaign_run_cmd(spec: Path, out: Path, workers, address, resume, retry_fail
         build_report(out)
         click.echo(f"campaign stopped: {exc}; resume with: {again}", err=True)
         sys.exit(75)
+    except CampaignCodeMismatch as exc:
+        build_report(out)
+        _fail(f"campaign stopped: {exc}")
     stats = build_report(out)
     click.echo(f"{res.flown} runs flown, {res.skipped} already stored, {res.failed} failed"
                + (f", {res.engine_retries} flown again after the engine lost them" if res.engine_retries else "")
                + f"; {res.wall_time_s:.0f} s on {res.workers} workers")
     _echo_stats(stats)
     click.echo(f"wrote {out}/stats.json, {out}/campaign.html")
-    if res.unflown:
-        click.echo(f"campaign incomplete: the engine lost {len(res.unflown)} runs on every one of their attempts "
-                   f"(not stored); resume with: {again}", err=True)
-        sys.exit(75)
 
 
 @campaign_cmd.command("report")
@@ -453,9 +455,10 @@ def _echo_stats(stats: dict) -> None:
                 click.echo(f"  seed {r['seed']} ({r['attempts']} attempts): {r['error']}")
     versions = stats.get("code_versions", [])
     if len(versions) > 1:
-        click.echo(f"warning: {len(versions)} code versions among the stored runs: "
-                   + "; ".join(f"{v['code_hash']} ({', '.join(c[:10] for c in v['git_commits']) or 'no commit'}"
-                               f"{', dirty' if v['git_dirty'] else ''}) {v['runs']} runs" for v in versions)
+        from .campaign.report import program_text
+
+        click.echo(f"warning: {len(versions)} programs (code versions) among the stored runs: "
+                   + "; ".join(f"{program_text(v)} {v['runs']} runs" for v in versions)
                    + f"; {stats['n_runs_not_counted']} runs not of the campaign as last run are not counted",
                    err=True)
 
@@ -667,8 +670,7 @@ def plan_cmd(scenario: str, out: Path, assignments, settings_from, **short) -> N
             click.echo(f"parafoil {tr['id']}: landing point {tr['landing_point'] + 1} not met (miss "
                        f"{float(np.hypot(m['x_m'], m['y_m'])):.1f} m horizontal, {m['h_m']:.1f} m in altitude, "
                        f"{np.degrees(m['psi_rad']):.1f} deg in heading)", err=True)
-    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}"
-               + (f", {out / 'drop.kml'}, {out / 'drop.geojson'}" if sc.origin is not None else ""))
+    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}")
 
 
 @main.command("run")

@@ -17,11 +17,14 @@ flight.
 
 Two kinds of failure are told apart. A flight that raised is the program's failure: the
 run is stored with ``status = "failed"`` and its error. A run the engine lost (its node,
-its worker process or the object store died: Ray's system errors) is never stored: it is
-submitted again while the cluster has CPUs, at most :data:`ENGINE_ATTEMPTS` times in all.
-When the Ray runtime itself is gone (this machine's raylet died, the connection to the
+its worker process or the object store died: Ray's system errors) is not stored: it is
+submitted again while the cluster has CPUs; one lost on every one of its
+:data:`ENGINE_ATTEMPTS` while the cluster stayed up kills its own worker and is stored
+failed (:data:`LOST_BY_ENGINE`). When the Ray runtime itself is gone (this machine's raylet died, the connection to the
 cluster was lost, no node with a CPU is left) the campaign stops at once with
 :class:`CampaignEngineLost`, every finished run stored; the same command again resumes.
+A worker with another program than the campaign's stops it with
+:class:`CampaignCodeMismatch`.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ import math
 import os
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,11 +46,15 @@ from .. import __version__
 from .execute import LANDING_COLUMNS, PROVENANCE_COLUMNS, RUN_COLUMNS, _failed, fly_run
 from .spec import CampaignSpec, RunSpec
 
-__all__ = ["CampaignEngineLost", "CampaignInterrupted", "CampaignResult", "ENGINE_ATTEMPTS", "ResultStore",
-           "run_campaign"]
+__all__ = ["CampaignCodeMismatch", "CampaignEngineLost", "CampaignInterrupted", "CampaignResult", "ENGINE_ATTEMPTS",
+           "LOST_BY_ENGINE", "ResultStore", "run_campaign"]
 
 #: Times a run is submitted in all while the engine loses it (a node or worker dying under it).
 ENGINE_ATTEMPTS = 3
+
+#: The error of a run lost on every one of its :data:`ENGINE_ATTEMPTS` while the cluster
+#: stayed up: the run kills its worker (stored failed; ``--retry-failed`` flies it again).
+LOST_BY_ENGINE = "LostOnEveryAttempt"
 
 #: Seconds between two checks of the cluster while no run ends.
 _HEALTH_PERIOD_S = 10.0
@@ -98,6 +105,23 @@ class CampaignEngineLost(RuntimeError):
         self.reason, self.stored, self.total, self.lost = reason, stored, total, lost
 
 
+class CampaignCodeMismatch(RuntimeError):
+    """A worker runs another version of the package than the campaign (another version
+    installed on a node, or the source edited while the campaign runs): nothing is stored
+    for it, every finished run is.
+
+    Attributes
+    ----------
+    node_id, worker_code, campaign_code : str
+    """
+
+    def __init__(self, node_id: str, worker_code: str, campaign_code: str):
+        super().__init__(f"a worker on Ray node {node_id or '?'} runs paraswarm source {worker_code}, the campaign "
+                         f"{campaign_code}: install the same code on every node and leave the source unchanged "
+                         "while a campaign runs")
+        self.node_id, self.worker_code, self.campaign_code = node_id, worker_code, campaign_code
+
+
 def _engine_error_names() -> frozenset[str]:
     """The names of Ray's errors that are the engine's, not the flight's."""
     import inspect
@@ -124,8 +148,7 @@ def _one_line(err: BaseException) -> str:
 
 
 def _read_part(path: Path, schema: pa.Schema) -> list[dict]:
-    """A stored part as rows of ``schema``; columns a part lacks (written by an earlier
-    version) read as null."""
+    """A stored part as rows of ``schema``; columns the part lacks read as null."""
     table = pq.read_table(path)
     cols = {n: table.column(n) if n in table.column_names else pa.nulls(table.num_rows, schema.field(n).type)
             for n in schema.names}
@@ -158,9 +181,9 @@ class ResultStore:
         return {p.name[:-len(".parquet")] for p in self.runs_dir.glob("*.parquet")}
 
     def to_fly(self, ids: list[str], retry_failed: bool = False) -> list[str]:
-        """Of ``ids``, those a campaign run flies: no stored row; a stored row that is an
-        engine failure (a Ray system error an earlier version stored as the run's
-        failure); with ``retry_failed``, also every run stored as failed."""
+        """Of ``ids``, those a campaign run flies: no stored row; a stored failed row whose
+        error names one of Ray's system errors (an engine failure, not the flight's); with
+        ``retry_failed``, also every run stored as failed."""
         done = self.done_ids()
         engine = None
         out = []
@@ -168,7 +191,7 @@ class ResultStore:
             if i not in done:
                 out.append(i)
                 continue
-            row = _read_part(self.runs_dir / f"{i}.parquet", RUN_SCHEMA)[0]
+            row = pq.read_table(self.runs_dir / f"{i}.parquet", columns=["status", "error"]).to_pylist()[0]
             if row["status"] != "failed":
                 continue
             if engine is None:
@@ -214,8 +237,6 @@ class CampaignResult:
         Runs in the campaign, already stored, flown and stored now, of those failed.
     engine_retries : int
         Runs submitted again after the engine lost them.
-    unflown : list of str
-        Ids of runs the engine lost :data:`ENGINE_ATTEMPTS` times (not stored).
     wall_time_s : float
     workers : int
     engine : dict
@@ -230,7 +251,6 @@ class CampaignResult:
     workers: int
     engine: dict
     engine_retries: int = 0
-    unflown: list = field(default_factory=list)
 
 
 def _ray():
@@ -358,9 +378,10 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
     failed = flown = retried = 0
     queue = list(todo)
     lost_by_engine: dict[str, int] = {}
-    unflown: list[str] = []
     inflight: dict = {}
-    last_end = time.monotonic()
+
+    def stored() -> int:
+        return len(store.done_ids() & by_id.keys())
 
     def lost(reason: str):
         for ref in inflight:
@@ -368,7 +389,7 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
                 ray.cancel(ref, force=True)
             except Exception:  # noqa: BLE001 - the runtime is gone already
                 pass
-        return CampaignEngineLost(reason, len(store.done_ids()), len(runs), len(inflight))
+        return CampaignEngineLost(reason, stored(), len(runs), len(inflight))
 
     try:
         while queue or inflight:
@@ -377,19 +398,15 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
                     r = queue.pop(0)
                     inflight[task.remote(r)] = r
                 ready, _ = ray.wait(list(inflight), num_returns=1, timeout=_HEALTH_PERIOD_S)
-            except KeyboardInterrupt:
-                raise
-            except Exception as exc:  # noqa: BLE001 - submitting or waiting failed: the runtime's
+            except (ray.exceptions.RayError, ConnectionError) as exc:  # submitting or waiting failed
                 raise lost(_one_line(exc)) from None
-            if not ready:
-                if time.monotonic() - last_end >= _HEALTH_PERIOD_S:
-                    cpus_now = _cluster_cpus()
-                    if cpus_now is None:
-                        raise lost("the cluster does not answer") from None
-                    if cpus_now < 1:
-                        raise lost("no node with a CPU is left in the cluster") from None
+            if not ready:  # a period without a run ending: is the cluster still there?
+                cpus_now = _cluster_cpus()
+                if cpus_now is None:
+                    raise lost("the cluster does not answer") from None
+                if cpus_now < 1:
+                    raise lost("no node with a CPU is left in the cluster") from None
                 continue
-            last_end = time.monotonic()
             for ref in ready:
                 r: RunSpec = inflight.pop(ref)
                 try:
@@ -410,15 +427,18 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
                     if n < ENGINE_ATTEMPTS:
                         queue.insert(0, r)  # again, on whatever node has room
                         retried += 1
-                    else:
-                        unflown.append(r.run_id)
-                    bar.set_postfix(failed=failed, engine_retries=retried)
-                    continue
+                        bar.set_postfix(failed=failed, engine_retries=retried)
+                        continue
+                    # lost on every attempt while the cluster stayed up: the run itself kills its
+                    # worker (a crash in compiled code, memory): its own failure
+                    res = {"run": _failed(r, f"{LOST_BY_ENGINE}: lost {n} times, the last {_one_line(exc)}", n),
+                           "landings": []}
                 if res.get("code_mismatch"):
                     inflight[ref] = r
-                    raise lost(f"a worker on node {res['code_mismatch']['node_id'] or '?'} runs paraswarm source "
-                               f"{res['code_mismatch']['code_hash']}, the campaign {r.code}: install the same code "
-                               "on every node and leave the source unchanged while a campaign runs") from None
+                    for other in inflight:
+                        ray.cancel(other, force=True)
+                    raise CampaignCodeMismatch(res["code_mismatch"]["node_id"], res["code_mismatch"]["code_hash"],
+                                               r.code)
                 store.write(res)
                 flown += 1
                 failed += res["run"]["status"] == "failed"
@@ -428,7 +448,7 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
     except KeyboardInterrupt:
         for ref in inflight:
             ray.cancel(ref, force=True)
-        raise CampaignInterrupted(len(store.done_ids()), len(runs)) from None
+        raise CampaignInterrupted(stored(), len(runs)) from None
     finally:
         bar.close()
         restore()
@@ -440,7 +460,7 @@ def run_campaign(spec: CampaignSpec, out: "str | Path", workers: int | None = No
                 pass
     return CampaignResult(out=store.out, total=len(runs), skipped=len(runs) - len(todo), flown=flown, failed=failed,
                           wall_time_s=time.perf_counter() - wall0, workers=limit, engine=engine,
-                          engine_retries=retried, unflown=unflown)
+                          engine_retries=retried)
 
 
 def _stop_on_sigterm():

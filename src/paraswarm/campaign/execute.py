@@ -97,7 +97,7 @@ def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
                agent_errors=0, terminal_misses=0, attempts=attempts, plan_pairs_within_ds=0, escalation_steps="",
                min_separation_pair="", noncooperative="", rejected_messages=0, lost_messages=0,
                separation_violations_healthy=0)
-    row.update({c: "" for c in PROVENANCE_COLUMNS}, git_dirty=None)
+    row.update({c: "" for c in PROVENANCE_COLUMNS}, git_dirty=None, code_hash=spec.code)
     return row
 
 

@@ -15,7 +15,7 @@ from ..jsonutil import clean_json
 from .engine import ResultStore
 from .stats import RADII_M, campaign_stats
 
-__all__ = ["build_report", "code_versions", "failures", "read_manifest"]
+__all__ = ["build_report", "code_versions", "failures", "program_text", "read_manifest"]
 
 
 def read_manifest(out: "str | Path") -> dict:
@@ -63,21 +63,26 @@ def build_report(out: "str | Path") -> dict:
 
 
 def code_versions(runs: list[dict], planned: "set[str] | None" = None) -> list[dict]:
-    """The programs that flew the stored ``runs``: per code hash (``"unrecorded"`` for rows
-    written before runs carried one) its git commit(s), whether any was dirty, its runs,
-    and how many of them are ``planned`` (of the campaign as last run). More than one
-    entry means the directory holds runs of more than one code version."""
-    out: dict[str, dict] = {}
+    """The programs that flew the stored ``runs``: per program (the package's code hash,
+    ``"unrecorded"`` for rows without one, with the Python, CasADi and NumPy versions) its
+    git commit(s), whether any was dirty, its runs, and how many of them are ``planned``
+    (of the campaign as last run). More than one entry means the directory holds runs of
+    more than one program."""
+    out: dict[tuple, dict] = {}
     for r in runs:
-        key = r.get("code_hash") or "unrecorded"
-        v = out.setdefault(key, {"code_hash": key, "git_commits": [], "git_dirty": False, "runs": 0,
-                                 "counted": 0})
+        key = (r.get("code_hash") or "unrecorded", *(r.get(f"{k}_version") or "" for k in _LIBRARIES))
+        v = out.setdefault(key, {"code_hash": key[0], **{f"{k}_version": x for k, x in zip(_LIBRARIES, key[1:])},
+                                 "git_commits": [], "git_dirty": False, "runs": 0, "counted": 0})
         if r.get("git_commit") and r["git_commit"] not in v["git_commits"]:
             v["git_commits"].append(r["git_commit"])
         v["git_dirty"] = v["git_dirty"] or bool(r.get("git_dirty"))
         v["runs"] += 1
         v["counted"] += planned is None or r["run_id"] in planned
     return sorted(out.values(), key=lambda v: -v["runs"])
+
+
+#: The libraries whose versions tell two programs apart beside the package's own code.
+_LIBRARIES = ("python", "casadi", "numpy")
 
 
 def failures(runs: list[dict]) -> dict:
@@ -207,9 +212,9 @@ def _figures(stats: dict, runs: list[dict], landings: list[dict], variants: list
 def _page(stats: dict, runs: list[dict], landings: list[dict], variants: list[str]) -> str:
     from plotly.offline import get_plotlyjs
 
-    failed = [r for r in runs if r["status"] == "failed"]
-    fails = "".join(f"<tr><td class=l>{html.escape(r['scenario'])}</td><td class=l>{html.escape(r['variant'])}</td>"
-                    f"<td>{r['seed']}</td><td class=l>{html.escape(r['error'] or '')}</td></tr>" for r in failed)
+    fails = "".join(f"<tr><td class=l>{html.escape(sc)}</td><td class=l>{html.escape(v)}</td><td>{f['seed']}</td>"
+                    f"<td class=l>{html.escape(f['error'])}</td></tr>"
+                    for sc, per in stats["failures"].items() for v, rows in per.items() for f in rows)
     divs = []
     for k, (name, fig) in enumerate(_figures(stats, runs, landings, variants)):
         divs.append(f"<div class='plot' id='plot-{k}' data-name='{html.escape(name)}'></div><script>"
@@ -230,7 +235,7 @@ def _page(stats: dict, runs: list[dict], landings: list[dict], variants: list[st
         _provenance(stats),
         "<h2>Statistics per scenario and variant</h2>", _table(stats), _paired(stats, variants[0]),
         ("<h2>Failed runs</h2><table id='failed'><tr><th class=l>scenario</th><th class=l>variant</th><th>seed</th>"
-         "<th class=l>error</th></tr>" + fails + "</table>") if failed else "",
+         "<th class=l>error</th></tr>" + fails + "</table>") if fails else "",
         "<h2>Figures</h2>", *divs,
         "</body></html>"])
 
@@ -246,11 +251,17 @@ def _provenance(stats: dict) -> str:
                 f"NumPy {html.escape(p.get('numpy_version', ''))}, Ray {html.escape(p.get('ray_version', ''))}.</p>")
     versions = stats.get("code_versions", [])
     if len(versions) > 1:
-        items = "; ".join(f"{html.escape(v['code_hash'])} ({html.escape(', '.join(c[:10] for c in v['git_commits']) or 'no commit')}"
-                          f"{', dirty' if v['git_dirty'] else ''}): {v['runs']} runs" for v in versions)
-        text += (f"<p class=note id='mixed'><b>This directory holds runs of {len(versions)} code versions</b>: "
+        items = "; ".join(f"{html.escape(program_text(v))}: {v['runs']} runs" for v in versions)
+        text += (f"<p class=note id='mixed'><b>This directory holds runs of {len(versions)} programs</b>: "
                  f"{items}. Only the {stats['n_runs_stored']} runs of the campaign as last run are counted.</p>")
     return text
+
+
+def program_text(v: dict) -> str:
+    """One entry of :func:`code_versions` in words."""
+    commits = ", ".join(c[:10] for c in v["git_commits"]) or "no commit"
+    libs = ", ".join(f"{k} {v[f'{k}_version']}" for k in _LIBRARIES if v.get(f"{k}_version"))
+    return f"{v['code_hash']} ({commits}{', dirty' if v['git_dirty'] else ''}{'; ' + libs if libs else ''})"
 
 
 def _seed_text(seeds) -> str:
