@@ -191,3 +191,38 @@ def test_the_nmpc_knows_its_neighbours_from_the_first_control_period(sc, monkeyp
         if got:
             assert np.min(np.linalg.norm(msg.neighbours[:, :3] - x[a, :3], axis=1)) == pytest.approx(
                 float(np.min(d[d > 0])))
+
+
+@pytest.mark.slow
+def test_a_flight_stepped_by_hand_is_the_flight_fly_flies(sc):
+    """Flight's steps, called one by one for twelve control periods (a guidance round
+    among them), leave the truth simulator where fly's run leaves it after those periods
+    (fly interrupted then), and the events agree."""
+    from paraswarm.coordination.events import EventLog
+    from paraswarm.loop.coordinated import Flight
+
+    tree, periods = Settings().replace(run={"verify_pricing": False}), 12
+
+    def stop(t, airborne, info):
+        if t >= periods - 1e-9:
+            raise KeyboardInterrupt
+
+    run = fly(sc, 5, tree, only=(1, 4), progress=stop)
+    events = EventLog(None)
+    flight = Flight(sc, 5, tree, [1, 4], events)
+    try:
+        flight.plan()
+        t = 0.0
+        for _ in range(periods):
+            p = flight.sense(t)
+            flight.declare(p)
+            flight.guide(p)
+            flight.control(p)
+            flight.advance(p)
+            flight.record(p)
+            t += flight.T
+    finally:
+        flight.transport.close()
+    assert not run.complete and flight.sim.t == pytest.approx(run.sim.t) and flight.coord.rounds
+    np.testing.assert_array_equal(flight.sim.x, run.sim.x)
+    assert [e["type"] for e in events.events] == [e["type"] for e in run.events if e["type"] != "interrupted"]

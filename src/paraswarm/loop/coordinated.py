@@ -13,8 +13,9 @@ replanning (or the centralized baseline). Then, on the control clock ``T_track``
 - the truth simulator flies every vehicle (own dispersed coefficients, own Dryden
   turbulence) for one period; a landed parafoil leaves the loop;
 
-until all have landed. Ctrl-C ends the loop where it is: the result is marked
-incomplete and holds everything so far.
+until all have landed. One :class:`Flight` per run holds the world, the transport and
+the coordinator and flies these steps; :func:`fly` builds it and runs it. Ctrl-C ends
+the loop where it is: the result is marked incomplete and holds everything so far.
 """
 
 from __future__ import annotations
@@ -43,8 +44,8 @@ from ..sim.simulator import TruthSimulator
 from ..sim.vehicle_faults import VehicleFaults
 from ..wind.field import WindField
 
-__all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "RunResult", "RunSettings", "agent_specs", "coordinator", "fly",
-           "flight_separation", "plan_initial"]
+__all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "Flight", "Period", "RunResult", "RunSettings", "agent_specs",
+           "coordinator", "fly", "flight_separation", "plan_initial"]
 
 @dataclass
 class RunResult:
@@ -140,49 +141,22 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
     wall0 = time.perf_counter()
     build0 = build_time_s()
     tree = settings or Settings()
-    settings = tree.run
     seed = sc.seed if seed is None else int(seed)
     n = sc.n
     flown = list(range(n)) if only is None else sorted(set(only))
     for a in flown:
         if not 0 <= a < n:
             raise ValueError(f"parafoil {a + 1} is outside 1..{n}")
-    T = 1.0 / sc.rates.control_hz
-    specs = agent_specs(sc, tree, alone=len(flown) == 1)
     events = EventLog(events_path)
-    x_all = sc.initial_states()
-    params = sc.vehicle_params(seed)
-    wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
-                     turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field,
-                     forecast_error=sc.wind.forecast_error, profile=sc.wind.forecast)
-    sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim),
-                         faults=VehicleFaults(sc.faults, flown, sc.vehicle.trim_brake))
-    if wind.banded:  # a diagnostic run: say so in its record
-        lo, hi = wind.band
-        events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
-    faults = FaultInjector(sc.faults, seed, events)
-    transport = make_transport(specs, settings.jobs, settings.address or None)
-    if faults:  # the link and the agents' computers as the faults make them
-        transport = FaultyLink(transport, faults, T)
-    setup = time.perf_counter() - wall0
-    coord = coordinator(sc, tree, transport, events)
-    replan = coord.replan
-    nav = Navigation(sc.navigation, seed, flown, sim.config.wind_dt)
-    sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence), tuple(sc.landing.center))
-    if sensing.mode == "truth":
-        sensing.set_truth(wind)
-    sensing.station(0.0, wind)
-    top = float(np.max(x_all[flown, 2])) - sc.landing.altitude + 100.0
-    sensing.sonde(wind, top)
-    wind_table = sensing.table(0.0, top)
+    flight = Flight(sc, seed, tree, flown, events, progress, started=wall0)
+    transport, coord = flight.transport, flight.coord
     plan, reports, complete = None, [], True
     try:
-        plan = _initial_plan(coord, sc, tree, wind_table)
-        _loop(sc, sim, coord, transport, flown, T, events, settings, tree.phases, progress, faults, sensing, nav,
-              wind_table)
+        plan = flight.plan()
+        flight.run()
     except KeyboardInterrupt:
         complete = False
-        events.emit("interrupted", sim.t)
+        events.emit("interrupted", flight.sim.t)
     finally:
         try:  # the agents' records, also of an interrupted run
             reports = transport.map([(a, "report", None) for a in range(n)])
@@ -190,12 +164,13 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
             transport.close()
             events.close()
     return RunResult(scenario=sc.name, seed=seed, n=n, flown=flown, landing_points=sc.landing.points_array(),
-                     plan=plan, reports=reports, rounds=coord.rounds, events=events.events, sim=sim,
-                     d_s=replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
-                     workers=transport.workers, setup_time_s=setup, wall_time_s=time.perf_counter() - wall0,
-                     complete=complete, codegen_build_s=build_time_s() - build0, faults=tuple(sc.faults),
+                     plan=plan, reports=reports, rounds=coord.rounds, events=events.events, sim=flight.sim,
+                     d_s=coord.replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
+                     workers=transport.workers, setup_time_s=flight.setup_time_s,
+                     wall_time_s=time.perf_counter() - wall0, complete=complete,
+                     codegen_build_s=build_time_s() - build0, faults=tuple(sc.faults),
                      noncooperative=dict(coord.noncooperative), fault_counts=dict(coord.counts),
-                     wind_profiles=list(sensing.snapshots))
+                     wind_profiles=list(flight.sensing.snapshots))
 
 
 def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
@@ -250,92 +225,215 @@ def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tupl
     return plan, events.events
 
 
-def _loop(sc, sim, coord: Coordinator, transport, flown, T, events: EventLog, settings: RunSettings,
-          phases, progress, faults: FaultInjector | None = None, sensing: WindSensing | None = None,
-          nav: Navigation | None = None, wind_table=None) -> None:
-    """The two-rate loop until every flown vehicle has landed (with ``faults`` injected,
-    the coordinator's wind profile from ``sensing`` and the states measured by ``nav``)."""
-    z_f = sc.landing.altitude
-    Tg = 1.0 / sc.rates.guidance_hz
-    faults = faults or FaultInjector((), 0, events)
-    nav = nav or Navigation(sc.navigation, 0, flown, sim.config.wind_dt)
-    forecast = sc.wind.forecast
-    steering = (SteeringMonitor(ParafoilParams(), round(settings.steering_window_s / T),
-                                settings.steering_excitation_radps)
-                if settings.steering_effectiveness_min > 0 else None)
-    (r_index,) = state_index("r")
-    t = 0.0
-    while sim.airborne.any():
-        faults.tick(t)
+@dataclass
+class Period:
+    """What the loop knows at one control time ``t`` (agent ids 0-based): the airborne
+    vehicles (their simulator rows ``idx`` and agents ``airborne``), their measured
+    ``states``, positions ``pos`` and ground velocities ``vel``, heights above the
+    landing altitude, those above the ground (``above``) and those whose computer is off
+    (``silent``); then the commands ``U`` for the period and the ``info`` for
+    ``progress``."""
+
+    t: float
+    idx: np.ndarray
+    airborne: list[int]
+    states: dict[int, np.ndarray]
+    above: list[int]
+    pos: np.ndarray
+    vel: np.ndarray
+    silent: set[int]
+    heights: dict[int, float]
+    U: np.ndarray | None = None
+    info: dict = dataclasses.field(default_factory=dict)
+
+
+class Flight:
+    """One coordinated flight: the world (the truth simulator with its vehicles' own
+    dispersed coefficients and turbulence, the wind, the navigation's measurements, the
+    injected faults), the transport to the agents and the coordinator, flown one control
+    period at a time.
+
+    Each period (:meth:`run`) is :meth:`sense` (the faults' schedule, the late replies,
+    the measured states and the beacons' tracks), :meth:`declare` (non-cooperative
+    vehicles and their beacon plans), :meth:`guide` (the due and off-schedule re-plans
+    and the replanning among the airborne), :meth:`control` (every airborne agent's
+    NMPC command), :meth:`advance` (the truth simulator over the period) and
+    :meth:`record` (touchdowns, ``progress``).
+
+    Parameters
+    ----------
+    sc : Scenario
+    seed : int
+        The run's seed (dispersion, turbulence, navigation errors, link losses).
+    tree : Settings
+    flown : list of int
+        The agents flown (0-based; all are priced and allocated).
+    events : EventLog
+    progress : callable, optional
+        ``progress(t, airborne, info)`` after each control period (:func:`fly`).
+    started : float, optional
+        ``time.perf_counter()`` when the run started (:attr:`setup_time_s` counts from it).
+    """
+
+    def __init__(self, sc, seed: int, tree: Settings, flown: list[int], events: EventLog, progress=None,
+                 started: float | None = None):
+        started = time.perf_counter() if started is None else started
+        settings = tree.run
+        self.sc, self.tree, self.settings, self.phases = sc, tree, settings, tree.phases
+        self.flown, self.events, self.progress = list(flown), events, progress
+        self.T = T = 1.0 / sc.rates.control_hz
+        self.Tg = 1.0 / sc.rates.guidance_hz
+        self.z_f = sc.landing.altitude
+        self.forecast = sc.wind.forecast
+        specs = agent_specs(sc, tree, alone=len(flown) == 1)
+        x_all = sc.initial_states()
+        params = sc.vehicle_params(seed)
+        self.wind = wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
+                                     turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field,
+                                     forecast_error=sc.wind.forecast_error, profile=sc.wind.forecast)
+        self.sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim),
+                                  faults=VehicleFaults(sc.faults, flown, sc.vehicle.trim_brake))
+        if wind.banded:  # a diagnostic run: say so in its record
+            lo, hi = wind.band
+            events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
+        self.faults = FaultInjector(sc.faults, seed, events)
+        transport = make_transport(specs, settings.jobs, settings.address or None)
+        if self.faults:  # the link and the agents' computers as the faults make them
+            transport = FaultyLink(transport, self.faults, T)
+        self.transport = transport
+        #: Wall time to build the agents' transport, from ``started``, s.
+        self.setup_time_s = time.perf_counter() - started
+        self.coord = coordinator(sc, tree, transport, events)
+        self.nav = Navigation(sc.navigation, seed, flown, self.sim.config.wind_dt)
+        self.sensing = sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence),
+                                             tuple(sc.landing.center))
+        if sensing.mode == "truth":
+            sensing.set_truth(wind)
+        sensing.station(0.0, wind)
+        top = float(np.max(x_all[flown, 2])) - sc.landing.altitude + 100.0
+        sensing.sonde(wind, top)
+        #: The wind by height sent with the price and guidance requests (:mod:`..coordination.sensing`).
+        self.wind_table = sensing.table(0.0, top)
+        self.steering = (SteeringMonitor(ParafoilParams(), round(settings.steering_window_s / T),
+                                         settings.steering_excitation_radps)
+                         if settings.steering_effectiveness_min > 0 else None)
+        (self.r_index,) = state_index("r")
+
+    def plan(self) -> InitialPlan:
+        """The plan at ``t_0`` (Algorithm 1 lines 1-2 and the first replanning)."""
+        return _initial_plan(self.coord, self.sc, self.tree, self.wind_table)
+
+    def run(self) -> None:
+        """The two-rate loop until every flown vehicle has landed."""
+        t = 0.0
+        while self.sim.airborne.any():
+            p = self.sense(t)
+            self.declare(p)
+            self.guide(p)
+            self.control(p)
+            self.advance(p)
+            self.record(p)
+            t += self.T
+
+    def sense(self, t: float) -> Period:
+        """At control time ``t``: the faults starting or ending now, the late replies
+        taken, every airborne vehicle's measured state, and each beacon's air track."""
+        sim, flown, coord, z_f = self.sim, self.flown, self.coord, self.z_f
+        self.faults.tick(t)
         coord.deliver(t)
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
-        measured = nav.measure(sim, idx)
+        measured = self.nav.measure(sim, idx)
         states = {a: measured[j] for j, a in enumerate(airborne)}
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = measured[:, :3], ground_velocity(measured)  # measured, for the separation checks
-        silent = {a for a in airborne if faults.silent(a, t)}
-        w_here = forecast.at(pos[:, 2] - z_f)
+        silent = {a for a in airborne if self.faults.silent(a, t)}
+        w_here = self.forecast.at(pos[:, 2] - z_f)
         air_track = np.arctan2(vel[:, 1] - w_here[:, 1], vel[:, 0] - w_here[:, 0])  # the beacons', for turn rates
         tracks = coord.declarations.tracks
         for j, a in enumerate(airborne):
             tracks.add(a, air_track[j])
-        if t > 0:
-            declare_silent_or_departed(coord, t, airborne, above, pos, settings, Tg)
-            if steering is not None:
-                declare_steering(coord, t, airborne, above, silent, states, r_index, steering, settings)
-            for j, a in enumerate(airborne):  # the beacons of the non-cooperative
-                if a in coord.noncooperative and a in above:
-                    coord.beacon(a, t, pos[j], vel[j], z_f, forecast.mean_between(0.0, pos[j, 2] - z_f),
-                                 tracks.turn_rate(a, T))
-        due = [a for a in coord.due(t, above) if a not in silent] if t > 0 else []
-        heights = {a: states[a][2] - z_f for a in airborne}
-        extra = coord.proximity_replans(t, pos, vel, idx, flown, heights, above, due) if t > 0 else []
+        return Period(t=t, idx=idx, airborne=airborne, states=states, above=above, pos=pos, vel=vel, silent=silent,
+                      heights={a: states[a][2] - z_f for a in airborne})
+
+    def declare(self, p: Period) -> None:
+        """After release: the vehicles found silent, departed or not steering declared
+        non-cooperative, and the declared ones' plans from their beacons (beyond the
+        paper)."""
+        if p.t <= 0:
+            return
+        coord, settings = self.coord, self.settings
+        declare_silent_or_departed(coord, p.t, p.airborne, p.above, p.pos, settings, self.Tg)
+        if self.steering is not None:
+            declare_steering(coord, p.t, p.airborne, p.above, p.silent, p.states, self.r_index, self.steering,
+                             settings)
+        for j, a in enumerate(p.airborne):  # the beacons of the non-cooperative
+            if a in coord.noncooperative and a in p.above:
+                coord.beacon(a, p.t, p.pos[j], p.vel[j], self.z_f,
+                             self.forecast.mean_between(0.0, p.pos[j, 2] - self.z_f),
+                             coord.declarations.tracks.turn_rate(a, self.T))
+
+    def guide(self, p: Period) -> None:
+        """The guidance round (Algorithm 2 line 4, Algorithm 1 lines 4-10) when agents are
+        due or pairs close off schedule, with the wind profile brought up to date."""
+        coord, t, silent = self.coord, p.t, p.silent
+        due = [a for a in coord.due(t, p.above) if a not in silent] if t > 0 else []
+        extra = coord.proximity_replans(t, p.pos, p.vel, p.idx, self.flown, p.heights, p.above, due) \
+            if t > 0 else []
         extra = [a for a in extra if a not in silent]
-        info = {}
-        if sensing is not None:
-            sensing.station(t, sim.wind)
-        if (due or extra) and sensing is not None and sensing.sends:
-            wind_table = sensing.table(t, max(heights.values(), default=0.0) + 100.0)
+        sensing = self.sensing
+        sensing.station(t, self.sim.wind)
+        if (due or extra) and sensing.sends:
+            self.wind_table = sensing.table(t, max(p.heights.values(), default=0.0) + 100.0)
         if due or extra:
-            low = {a for a in airborne if heights[a] < phases.replan_floor_m}
-            rec = coord.guidance_round(t, states, due, airborne, settings.replanning, extra, frozen=low | silent,
-                                       wind=wind_table)
-            info["guidance_max_s"] = rec.guidance_max_s
-        near = _neighbours(pos, vel, idx, flown, settings.neighbour_radius_m)
-        asked = [(k, a) for k, a in zip(idx, airborne) if a not in silent]  # a dead computer answers nothing
-        cmds = transport.map([(a, "control", ControlRequest(t=t, x=states[a], neighbours=near.get(a)))
-                              for _, a in asked], errors="return")
-        U = sim.u.copy()
+            low = {a for a in p.airborne if p.heights[a] < self.phases.replan_floor_m}
+            rec = coord.guidance_round(t, p.states, due, p.airborne, self.settings.replanning, extra,
+                                       frozen=low | silent, wind=self.wind_table)
+            p.info["guidance_max_s"] = rec.guidance_max_s
+
+    def control(self, p: Period) -> None:
+        """Every airborne agent whose computer runs returns its command for the period
+        (eq. 27-31); a vehicle without one flies on with the command in force."""
+        t, flown, events, T = p.t, self.flown, self.events, self.T
+        near = _neighbours(p.pos, p.vel, p.idx, flown, self.settings.neighbour_radius_m)
+        asked = [(k, a) for k, a in zip(p.idx, p.airborne) if a not in p.silent]  # a dead computer answers nothing
+        cmds = self.transport.map([(a, "control", ControlRequest(t=t, x=p.states[a], neighbours=near.get(a)))
+                                   for _, a in asked], errors="return")
+        U = self.sim.u.copy()
         for (k, _), c in zip(asked, cmds):
             if isinstance(c, AgentError):  # the vehicle flies on with the command in force
                 events.emit("agent_error", t, agent=flown[k] + 1, method="control", error=str(c).splitlines()[0],
                             fallback="last command held")
                 continue
             U[k] = c.u_lr
-            if steering is not None:
-                steering.command(c.agent, c.u_lr)
-            if sensing is not None:
-                sensing.take(c.agent, c.wind_sample)
+            if self.steering is not None:
+                self.steering.command(c.agent, c.u_lr)
+            self.sensing.take(c.agent, c.wind_sample)
             if c.late:
                 events.emit("late_solve", t, agent=c.agent + 1, solve="nmpc", solve_time_s=c.solve_time_s,
                             slot_s=T)
             if not c.success:
                 events.emit("solver_failure", t, agent=c.agent + 1, solve="nmpc",
                             fallback="shifted previous solution applied")
-        info["nmpc_max_s"] = max((c.solve_time_s for c in cmds if not isinstance(c, AgentError)), default=0.0)
-        sim.advance(T, U)
-        for k in idx[~sim.airborne[idx]]:  # landed during this period
+        p.info["nmpc_max_s"] = max((c.solve_time_s for c in cmds if not isinstance(c, AgentError)), default=0.0)
+        p.U = U
+
+    def advance(self, p: Period) -> None:
+        """The truth simulator flies every vehicle for one period with the commands."""
+        self.sim.advance(self.T, p.U)
+
+    def record(self, p: Period) -> None:
+        """The touchdowns of the period (``touchdown`` events) and ``progress``."""
+        sim, flown, coord = self.sim, self.flown, self.coord
+        for k in p.idx[~sim.airborne[p.idx]]:  # landed during this period
             a = flown[k]
             pt = coord.points[coord.assignment[a]]
             td = sim.touchdown_state[k]
-            events.emit("touchdown", float(sim.touchdown_time[k]), agent=a + 1, x=float(td[0]), y=float(td[1]),
-                        landing_error_m=float(np.hypot(td[0] - pt[0], td[1] - pt[1])))
-        t += T
-        if progress is not None:
-            info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
-            progress(t, int(sim.airborne.sum()), info)
-
+            self.events.emit("touchdown", float(sim.touchdown_time[k]), agent=a + 1, x=float(td[0]), y=float(td[1]),
+                             landing_error_m=float(np.hypot(td[0] - pt[0], td[1] - pt[1])))
+        if self.progress is not None:
+            p.info["altitude_m"] = {flown[k]: float(sim.x[k, 2]) for k in np.flatnonzero(sim.airborne)}
+            self.progress(p.t + self.T, int(sim.airborne.sum()), p.info)
 
 
 def _neighbours(pos, vel, idx, flown, radius: float) -> dict:
