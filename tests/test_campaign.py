@@ -221,6 +221,29 @@ def _flight_stats(stats):
                        for sc, per in stats["groups"].items()})
 
 
+#: A campaign flown on other workers in another order: its statistics to round-off (the
+#: stored runs are the same flights; a mean over landings summed from other parts can
+#: differ in its last bit).
+ROUND_OFF = 1e-12
+
+
+def _same_flight_stats(a, b):
+    """Whether two campaigns' flight statistics agree: counts and lists exactly, numbers to
+    :data:`ROUND_OFF` relative."""
+    fa, fb = _flight_stats(a), _flight_stats(b)
+
+    def same(x, y):
+        if isinstance(x, dict):
+            return isinstance(y, dict) and x.keys() == y.keys() and all(same(x[k], y[k]) for k in x)
+        if isinstance(x, list):
+            return isinstance(y, list) and len(x) == len(y) and all(map(same, x, y))
+        if isinstance(x, float) and isinstance(y, float):
+            return x == pytest.approx(y, rel=ROUND_OFF, abs=1e-300)
+        return x == y
+
+    return same(fa, fb)
+
+
 def _rows(out):
     """The stored run rows by run id."""
     return {p.name[:-len(".parquet")]: pq.read_table(p).to_pylist()[0] for p in (Path(out) / "runs").glob("*.parquet")}
@@ -439,7 +462,7 @@ def test_a_campaign_finishes_on_the_other_node_when_a_node_dies(campaign, tmp_pa
         assert not any("Error" in (r["error"] or "") and "still airborne" not in r["error"] for r in rows.values())
         m = json.loads(manifest.read_text())
         assert {r["node_id"] for r in rows.values()} == set(m["nodes"]) and len(m["nodes"]) == 2  # runs on both
-        assert _flight_stats(build_report(out)) == _flight_stats(ref)
+        assert _same_flight_stats(build_report(out), ref)
     finally:
         for p in (node, head):
             if p is not None:
@@ -479,7 +502,7 @@ def test_a_lost_local_runtime_stops_the_campaign_and_the_same_command_completes_
     assert f"{6 - len(rows)} runs flown, {len(rows)} already stored" in again.stdout
     rows = _rows(out)
     assert len(rows) == 6 and sorted(rows) == sorted(json.loads((out / "manifest.json").read_text())["run_ids"])
-    assert _flight_stats(build_report(out)) == _flight_stats(ref)
+    assert _same_flight_stats(build_report(out), ref)
 
 
 @pytest.mark.xdist_group("ray")
