@@ -201,9 +201,10 @@ def test_the_bench_refuses_bad_input_with_one_line(tmp_path):
 
 
 def test_a_campaign_directory_re_flies_its_unsafe_runs_with_their_settings(tmp_path, monkeypatch):
-    """campaign_escapes flies the stored rows with a pair within d_s (and only those), each
-    with its scenario, variant settings and seed from the directory's campaign.toml, and
-    says when the flight no longer has the stored number of pairs."""
+    """campaign_escapes flies the stored rows of the campaign as last run (its manifest's
+    run ids) with a pair within d_s (and only those), each with its scenario, variant
+    settings and seed from the directory's campaign.toml, and says when the flight no
+    longer has the stored number of pairs."""
     import pandas as pd
 
     import paraswarm.analysis.escape as esc
@@ -214,8 +215,10 @@ def test_a_campaign_directory_re_flies_its_unsafe_runs_with_their_settings(tmp_p
     (tmp_path / "runs").mkdir()
     rows = [dict(run_id=f"r{k}", scenario="paper", variant=v, seed=s, status=st, separation_violations=n, d_s=50.0)
             for k, (v, s, st, n) in enumerate([("base", 1, "ok", 0), ("base", 2, "ok", 1), ("wide", 3, "ok", 2),
-                                                ("wide", 1, "failed", 1)])]
+                                                ("wide", 1, "failed", 1), ("base", 3, "ok", 1)])]
     pd.DataFrame(rows).to_parquet(tmp_path / "runs" / "part.parquet")
+    # r4: a run of another program, not of the campaign as last run
+    (tmp_path / "manifest.json").write_text(json.dumps({"run_ids": ["r0", "r1", "r2", "r3"]}))
     flown = []
     head_on, _ = _head_on()
 

@@ -334,10 +334,12 @@ class RunEscape:
 
 # ------------------------------------------------------------------ flights
 def _check_replayable(faults) -> None:
+    from ..sim.vehicle_faults import VEHICLE_KINDS
+
     for f in faults or ():
-        if getattr(f, "kind", "") == "canopy":
-            raise ValueError("a run with a canopy fault changes a vehicle's parameters in flight; "
-                             "the escape oracle replays fixed parameters only")
+        if getattr(f, "kind", "") in VEHICLE_KINDS:
+            raise ValueError(f"a run with a {f.kind} fault flies a vehicle the truth changes in flight (its "
+                             "parameters or its controls); the escape oracle replays healthy vehicles only")
 
 
 def flight_from_result(res: RunResult, sc, settings: Settings | None = None, label: str | None = None) -> Flight:
@@ -414,7 +416,7 @@ def flight_from_directory(path: "str | Path", scenario: "str | Path | None" = No
         events = [json.loads(line) for line in (d / "events.jsonl").read_text(encoding="utf-8").splitlines() if line]
     _check_replayable(sc.faults)
     params_all = sc.vehicle_params(seed)
-    d_s = float(tree.landing.d_s) if hasattr(tree.landing, "d_s") else float(sc.landing.safety_distance)
+    d_s = float(sc.landing.safety_distance)
     return Flight(label=f"{d.name} ({summary['scenario']} seed {seed})", ids=ids, params=[params_all[a] for a in ids],
                   x0=sc.initial_states()[ids], wind=lambda k, copies=1: truth_wind(sc, seed, [ids[k]] * copies, tree),
                   config=sc.sim_config(tree.sim), trim_brake=float(sc.vehicle.trim_brake), t=times, x=x, u=u,
@@ -616,25 +618,31 @@ def campaign_escapes(directory: "str | Path", lookahead_s: float = DEFAULT_LOOKA
                      manoeuvres=MANOEUVRES, progress=None) -> list[RunEscape]:
     """The oracle over every run of a campaign directory stored with a pair within ``d_s``.
 
-    Each such run (``runs/`` rows with ``status = ok`` and ``separation_violations > 0``)
-    is flown again with :func:`~paraswarm.loop.coordinated.fly` from the directory's
+    Each such run of the campaign as last run (the manifest's run ids; ``runs/`` rows with
+    ``status = ok`` and ``separation_violations > 0``) is flown again, waiting for its
+    compiled code as a campaign's runs do, with :func:`~paraswarm.loop.coordinated.fly` from the directory's
     ``campaign.toml`` (its scenario, the variant's settings and the seed), then judged;
     a re-flown run whose pairs within ``d_s`` no longer match the stored count says so in
     its :attr:`RunEscape.note`. ``progress(message)`` is called before each flight.
     """
-    import pandas as pd
+    import os
+    from types import SimpleNamespace
 
+    from ..campaign.engine import ResultStore
+    from ..campaign.report import read_manifest
     from ..campaign.spec import load_campaign
 
     d = Path(directory)
     if not (d / "runs").is_dir() or not (d / "campaign.toml").is_file():
         raise ValueError(f"{d}: not a campaign directory (runs/ and campaign.toml)")
-    rows = pd.read_parquet(d / "runs")
-    rows = rows[(rows["status"] == "ok") & (rows["separation_violations"] > 0)]
-    rows = rows.sort_values(["scenario", "variant", "seed"])
+    planned = set(read_manifest(d)["run_ids"])
+    stored, _ = ResultStore(d).read()
+    rows = sorted((SimpleNamespace(**r) for r in stored if r["run_id"] in planned and r["status"] == "ok"
+                   and r["separation_violations"] > 0), key=lambda r: (r.scenario, r.variant, r.seed))
     specs = {(r.scenario, r.variant, int(r.seed)): r for r in load_campaign(d / "campaign.toml").runs()}
+    os.environ.setdefault("PARASWARM_CODEGEN_WAIT", "1")  # as campaign.execute.fly_run: the same flights
     out = []
-    for row in rows.itertuples():
+    for row in rows:
         key = (row.scenario, row.variant, int(row.seed))
         label = f"{row.scenario}/{row.variant} seed {int(row.seed)}"
         spec = specs.get(key)
