@@ -670,7 +670,8 @@ def plan_cmd(scenario: str, out: Path, assignments, settings_from, **short) -> N
             click.echo(f"parafoil {tr['id']}: landing point {tr['landing_point'] + 1} not met (miss "
                        f"{float(np.hypot(m['x_m'], m['y_m'])):.1f} m horizontal, {m['h_m']:.1f} m in altitude, "
                        f"{np.degrees(m['psi_rad']):.1f} deg in heading)", err=True)
-    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}")
+    click.echo(f"wrote {out / 'plan.json'}, {out / 'plan_3d.png'}, {out / 'plan_distances.png'}"
+               + (f", {out / 'drop.kml'}, {out / 'drop.geojson'}" if sc.origin is not None else ""))
 
 
 @main.command("run")
