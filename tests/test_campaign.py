@@ -383,6 +383,8 @@ def _campaign_cmd(spec_file, out, *extra):
 
 
 _ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+#: Ray's command line, of this interpreter's Ray (``ray`` need not be on the PATH).
+_RAY = [sys.executable, "-m", "ray.scripts.scripts"]
 
 
 
@@ -422,18 +424,18 @@ def test_a_campaign_finishes_on_the_other_node_when_a_node_dies(campaign, tmp_pa
     again, the statistics the undisturbed campaign's, both nodes in the manifest."""
     spec_file, _, _, ref = campaign
     port = _free_port()
-    head = subprocess.Popen(["ray", "start", "--head", "--block", "--num-cpus", "1", "--port", str(port),
+    head = subprocess.Popen([*_RAY, "start", "--head", "--block", "--num-cpus", "1", "--port", str(port),
                              "--include-dashboard", "false", "--disable-usage-stats"], env=_ENV,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     node = None
     try:
         address = f"127.0.0.1:{port}"
-        _wait_for(lambda: subprocess.run(["ray", "status", "--address", address], env=_ENV,
+        _wait_for(lambda: subprocess.run([*_RAY, "status", "--address", address], env=_ENV,
                                          capture_output=True).returncode == 0, 120, "the head node")
-        node = subprocess.Popen(["ray", "start", "--address", address, "--block", "--num-cpus", "1",
+        node = subprocess.Popen([*_RAY, "start", "--address", address, "--block", "--num-cpus", "1",
                                  "--disable-usage-stats"], env=_ENV, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
-        _wait_for(lambda: "/2.0 CPU" in subprocess.run(["ray", "status", "--address", address], env=_ENV,
+        _wait_for(lambda: "/2.0 CPU" in subprocess.run([*_RAY, "status", "--address", address], env=_ENV,
                                                           capture_output=True, text=True).stdout, 120,
                   "the second node")
         out = tmp_path / "cluster"
