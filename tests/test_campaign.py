@@ -387,8 +387,6 @@ _ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "RAY_USAGE_STATS_ENABLED": "0"}
 _RAY = [sys.executable, "-m", "ray.scripts.scripts"]
 
 
-
-
 @pytest.mark.xdist_group("ray")
 def test_a_flight_that_raises_is_stored_failed_and_retry_failed_flies_it_again(campaign, tmp_path):
     spec_file, src, _, stats = campaign

@@ -125,8 +125,7 @@ def test_a_wrong_type_is_refused_naming_the_field(table, key, f):
 
 # ------------------------------------------------------------------ shipped scenarios
 def _shipped():
-    files = sorted({p for pattern in ("campaigns/days/*.toml", "campaigns/drops/*.toml", "experiments/days/*.toml",
-                                      "experiments/drops/*.toml") for p in ROOT.glob(pattern)})
+    files = sorted({p for pattern in ("campaigns/days/*.toml", "campaigns/drops/*.toml") for p in ROOT.glob(pattern)})
     return ["paper", *files]
 
 

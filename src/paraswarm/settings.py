@@ -76,9 +76,6 @@ def setting(default: Any = dataclasses.MISSING, doc: str = "", unit: str = "", *
                    **bounds)
 
 
-_document = document
-
-
 def _check(cond: bool, cls: str, name: str, what: str, value: Any) -> None:
     if not cond:
         raise ValueError(f"{cls}.{name} must {what}, got {value!r}")
@@ -102,7 +99,7 @@ def _choice(obj, name: str, choices: tuple) -> None:
 
 
 # ---------------------------------------------------------------------------- sections
-@_document
+@document
 @dataclass(frozen=True)
 class LandingSettings:
     """Discretisation and IPOPT settings of the landing problem (eq. 11) and of its
@@ -167,7 +164,7 @@ class LandingSettings:
         _choice(self, "avoidance_form", ("ball", "halfspace"))
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class ReplanSettings:
     """Sequential collision-free replanning (eq. 22-25)."""
@@ -232,7 +229,7 @@ class ReplanSettings:
                              f"d_s + buffer_m ({self.d_plan} m)")
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class NMPCSettings:
     """The tracking NMPC (eq. 27-31) on the nominal 6-DOF model. Its period, trim brake
@@ -274,7 +271,7 @@ class NMPCSettings:
         _positive(self, "max_time_s")
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class CorrectionSettings:
     """The moving-horizon correction of the kinematic model (eq. 26) and how the
@@ -301,7 +298,7 @@ class CorrectionSettings:
         _check(0.0 < self.gain <= 1.0, n, "gain", "lie in (0, 1]", self.gain)
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class GuidanceSettings:
     """The agent's guidance between re-plans (beyond the paper unless said). Its period
@@ -329,7 +326,7 @@ class GuidanceSettings:
         _check(0.0 <= self.range_reserve < 1.0, n, "range_reserve", "lie in [0, 1)", self.range_reserve)
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class PhaseSchedule:
     """The flight's altitude schedule: every height threshold, in m above the landing
@@ -350,7 +347,7 @@ class PhaseSchedule:
         _nonneg(self, *(f.name for f in dataclasses.fields(self)))
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class RunSettings:
     """The coordinated closed loop (Algorithms 1-2): replanning, proximity re-plans,
@@ -413,7 +410,7 @@ class RunSettings:
                self.turbulence_band_m)
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class EstimationSettings:
     """The mean wind by height the guidance and NMPC fly in (beyond the paper;
@@ -444,7 +441,7 @@ class EstimationSettings:
         _nonneg(self, "position_process_m", "attitude_process_deg")
 
 
-@_document
+@document
 @dataclass(frozen=True)
 class SimSettings:
     """The truth simulator's integration."""

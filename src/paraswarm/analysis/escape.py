@@ -129,10 +129,7 @@ def truth_wind(sc, seed: int, ids: Sequence[int], settings: Settings | None = No
     the field :func:`~paraswarm.loop.coordinated.fly` flies them in (the same seed, stream
     indices, field kind, forecast error and profile, and ``run.turbulence_band_m``)."""
     tree = settings or Settings()
-    ids = [int(i) for i in ids]
-    return WindField(sc.wind.speed, sc.wind.turbulence, len(ids), seed=int(seed), ids=ids,
-                     turbulence_band_m=tree.run.turbulence_band_m, field=sc.wind.turbulence_field,
-                     forecast_error=sc.wind.forecast_error, profile=sc.wind.forecast)
+    return sc.wind_field(seed, ids=ids, turbulence_band_m=tree.run.turbulence_band_m)
 
 
 @dataclass
@@ -175,7 +172,7 @@ class Flight:
     ids: list
     params: list
     x0: np.ndarray
-    wind: Callable[[int], WindField]
+    wind: Callable[[int, int], WindField]
     config: SimConfig
     trim_brake: float
     t: np.ndarray
@@ -359,7 +356,7 @@ def flight_from_result(res: RunResult, sc, settings: Settings | None = None, lab
                   events=list(res.events), d_s=float(res.d_s), seed=seed)
 
 
-def flight_from_simulator(sim: TruthSimulator, wind: Callable[[int], WindField], d_s: float, *, trim_brake: float,
+def flight_from_simulator(sim: TruthSimulator, wind: Callable[[int, int], WindField], d_s: float, *, trim_brake: float,
                           ids=None, events=(), label: str = "flight") -> Flight:
     """The :class:`Flight` of a :class:`TruthSimulator` already flown from ``t = 0``
     (its log's first row is the release); ``wind(k, copies)`` must build ``copies``

@@ -42,7 +42,6 @@ from ..models.sixdof import ground_velocity, state_index
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
 from ..sim.vehicle_faults import VehicleFaults
-from ..wind.field import WindField
 
 __all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "Flight", "Period", "RunResult", "RunSettings", "agent_specs",
            "coordinator", "fly", "flight_separation", "plan_initial"]
@@ -288,9 +287,7 @@ class Flight:
         specs = agent_specs(sc, tree, alone=len(flown) == 1)
         x_all = sc.initial_states()
         params = sc.vehicle_params(seed)
-        self.wind = wind = WindField(sc.wind.speed, sc.wind.turbulence, len(flown), seed=seed, ids=flown,
-                                     turbulence_band_m=settings.turbulence_band_m, field=sc.wind.turbulence_field,
-                                     forecast_error=sc.wind.forecast_error, profile=sc.wind.forecast)
+        self.wind = wind = sc.wind_field(seed, ids=flown, turbulence_band_m=settings.turbulence_band_m)
         self.sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim),
                                   faults=VehicleFaults(sc.faults, flown, sc.vehicle.trim_brake))
         if wind.banded:  # a diagnostic run: say so in its record

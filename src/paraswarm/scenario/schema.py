@@ -284,12 +284,17 @@ class Scenario:
             for i in range(self.n)
         ]
 
-    def wind_field(self, seed: int | None = None):
-        """The wind: constant along +x plus Dryden turbulence (per parafoil or shared)."""
+    def wind_field(self, seed: int | None = None, ids=None, turbulence_band_m: tuple[float, float] = (0.0, np.inf)):
+        """The truth wind of a run of ``seed`` (default the scenario's): the forecast's mean
+        wind with its error and Dryden turbulence (per parafoil or shared), for the vehicles
+        ``ids`` (0-based; default every one), turbulence blowing only within
+        ``turbulence_band_m`` (``run.turbulence_band_m``)."""
         from ..wind.field import WindField
 
         s = self.seed if seed is None else int(seed)
-        return WindField(self.wind.speed, self.wind.turbulence, self.n, seed=s, field=self.wind.turbulence_field,
+        ids = list(range(self.n)) if ids is None else [int(i) for i in ids]
+        return WindField(self.wind.speed, self.wind.turbulence, len(ids), seed=s, ids=ids,
+                         turbulence_band_m=turbulence_band_m, field=self.wind.turbulence_field,
                          forecast_error=self.wind.forecast_error, profile=self.wind.forecast)
 
     def sim_config(self, sim: SimSettings | None = None):
