@@ -56,7 +56,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..loop.coordinated import RunResult, fly
-from ..scenario import load_scenario, loads_scenario
+from ..scenario import load_scenario
 from ..settings import Settings
 from ..sim.simulator import SimConfig, TruthSimulator
 from ..wind.field import WindField
@@ -626,6 +626,7 @@ def campaign_escapes(directory: "str | Path", lookahead_s: float = DEFAULT_LOOKA
     from types import SimpleNamespace
 
     from ..campaign.engine import ResultStore
+    from ..campaign.execute import flight_inputs
     from ..campaign.report import read_manifest
     from ..campaign.spec import load_campaign
 
@@ -649,9 +650,8 @@ def campaign_escapes(directory: "str | Path", lookahead_s: float = DEFAULT_LOOKA
             continue
         if progress is not None:
             progress(f"flying {label}")
-        sc = loads_scenario(spec.scenario_toml, f"<campaign scenario {spec.scenario}>")
-        tree = Settings.from_dict(spec.settings, f"<campaign variant {spec.variant}>")
-        res = fly(sc, spec.seed, tree, only=None if spec.only is None else (spec.only - 1,))
+        sc, tree, only = flight_inputs(spec)
+        res = fly(sc, spec.seed, tree, only=only)
         r = escape_run(flight_from_result(res, sc, tree, label=label), lookahead_s, starts, manoeuvres)
         if len(r.pairs) != int(row.separation_violations):
             r.note = (f"re-flown with {len(r.pairs)} pair(s) within d_s; the stored run had "

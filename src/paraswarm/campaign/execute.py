@@ -20,7 +20,7 @@ from ..scenario import loads_scenario
 from ..settings import Settings
 from .spec import RunSpec
 
-__all__ = ["RUN_COLUMNS", "LANDING_COLUMNS", "PROVENANCE_COLUMNS", "TIMING_KEYS", "fly_run"]
+__all__ = ["RUN_COLUMNS", "LANDING_COLUMNS", "PROVENANCE_COLUMNS", "TIMING_KEYS", "flight_inputs", "fly_run"]
 
 #: The timing keys of ``summary.json`` carried into the run rows as ``timing_<key>_s``.
 TIMING_KEYS = ("pricing", "allocation", "replanning_max", "guidance_max", "nmpc_median", "nmpc_max",
@@ -101,6 +101,14 @@ def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
     return row
 
 
+def flight_inputs(spec: RunSpec):
+    """What :func:`~paraswarm.loop.coordinated.fly` flies ``spec`` with: ``(scenario,
+    settings tree, only)``, ``only`` the 0-based agents or None."""
+    sc = loads_scenario(spec.scenario_toml, f"<campaign scenario {spec.scenario}>")
+    tree = Settings.from_dict(spec.settings, f"<campaign variant {spec.variant}>")
+    return sc, tree, None if spec.only is None else (spec.only - 1,)
+
+
 def _node_id() -> str:
     """The Ray node this process runs on, or ``""`` outside a Ray worker."""
     try:
@@ -135,9 +143,8 @@ def fly_run(spec: RunSpec, attempts: int = 2) -> dict:
     error = ""
     for attempt in range(1, attempts + 1):
         try:
-            sc = loads_scenario(spec.scenario_toml, f"<campaign scenario {spec.scenario}>")
-            tree = Settings.from_dict(spec.settings, f"<campaign variant {spec.variant}>")
-            res = fly(sc, spec.seed, tree, only=None if spec.only is None else (spec.only - 1,))
+            sc, tree, only = flight_inputs(spec)
+            res = fly(sc, spec.seed, tree, only=only)
             run, landings = _rows(spec, res, sc)
             run.update(attempts=attempt, **here)
             return {"run": run, "landings": landings}
