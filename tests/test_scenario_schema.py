@@ -145,6 +145,8 @@ def test_a_shipped_scenario_reads_to_its_files_values_with_the_declared_defaults
     sc = load_scenario(name)
     back = tomllib.loads(dumps_scenario(sc))
     for table in ("wind", "landing", "vehicle", "rates", "navigation"):
+        if table == "wind" and raw.get("wind", {}).get("profile") == "file":
+            continue  # a file's rows, held as a table: tests/test_wind_files.py
         cls = TABLES[table]
         for key, f in file_fields(cls).items():
             value = getattr(getattr(sc, table), f.name)

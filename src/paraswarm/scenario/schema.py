@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,8 @@ from ..settings import Settings, SettingsError, SimSettings
 from ..wind.dryden import Intensity
 from ..wind.field import TURBULENCE_FIELDS
 from ..wind.forecast import ForecastError
+from ..wind.files import FORMATS as FILE_FORMATS
+from ..wind.files import WindFileError, above, read_wind_file
 from ..wind.profile import PROFILES, WindProfile
 from .declared import ScenarioError, TableReader, field_list, file_fields
 from .faults import FaultError, FaultSpec, parse_faults
@@ -84,7 +87,8 @@ class WindSpec:
                                                 "([wind.forecast_error]; beyond the paper)", unit="",
                                             factory=ForecastError)
     profile: str = declare("constant", "the forecast by height: constant, power (speed (h / reference_height_m) "
-                                       "** shear_exponent) or table (beyond the paper)", "", choices=PROFILES)
+                                       "** shear_exponent), table or file (the rows of wind.file, then held as a "
+                                       "table) (beyond the paper)", "", choices=PROFILES + ("file",))
     direction_deg: float = declare(0.0, "the direction the wind blows toward, counter-clockwise from +x "
                                         "(constant, power)", "deg")
     shear_exponent: float = declare(0.14, "the power law's exponent (profile = power only)", "", ge=0.0)
@@ -94,6 +98,11 @@ class WindSpec:
                                "linear between rows and held beyond; gives the speeds and directions (speed and "
                                "direction_deg are not set with it)", "m, m/s, deg", custom=True,
                    shape="list of [h, speed, direction]")
+    file: str = declare("", "profile = file: a CSV, sounding or GRIB2 forecast reaching the highest release, "
+                            "relative to the scenario file (docs/air.md); read into table (then profile = table, "
+                            "file and format empty: the scenario's TOML stands alone)", "", nonempty=True)
+    format: str = declare("", "profile = file: the file's format", "", choices=FILE_FORMATS,
+                          default_doc="from the suffix")
 
     @property
     def forecast(self) -> WindProfile:
@@ -329,11 +338,12 @@ TABLES: dict[str, type] = {
 
 
 # ---------------------------------------------------------------------------- parsing
-def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
+def parse_scenario(raw: dict, source: str = "<memory>", base: "str | Path | None" = None) -> Scenario:
     """Validate a scenario table (as read from TOML) and build a :class:`Scenario`.
 
     Every field is checked against its declaration (:class:`~.declared.TableReader`),
-    then across fields.
+    then across fields. ``wind.file`` is relative to ``base``: by default the folder of
+    ``source`` where ``source`` names a file, else the working directory.
 
     Raises
     ------
@@ -352,7 +362,10 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
     name = r.read(Scenario, "name", raw, "")
     seed = r.read(Scenario, "seed", raw, "")
 
-    wind = _wind(r, r.table(raw, "wind", WindSpec))
+    tl = r.table(raw, "landing", LandingSpec)
+    z_f = r.read(LandingSpec, "altitude", tl, "landing.")
+    tw = r.table(raw, "wind", WindSpec)
+    wind = _wind(r, tw, origin, z_f, _base(source) if base is None else Path(base))
     vehicle = VehicleSpec(**r.read_all(VehicleSpec, r.table(raw, "vehicle", VehicleSpec), "vehicle."))
     tr = r.table(raw, "rates", RatesSpec)
     g_hz = r.read(RatesSpec, "guidance_hz", tr, "rates.")
@@ -381,9 +394,9 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         raise ScenarioError(f"{source}: field 'parafoil': no parafoil given; add at least one [[parafoil]] table")
     if not isinstance(plist, list) or not all(isinstance(p, dict) for p in plist):
         raise r.fail("parafoil", "expected one [[parafoil]] table per vehicle")
-    tl = r.table(raw, "landing", LandingSpec)
-    z_f = r.read(LandingSpec, "altitude", tl, "landing.")
     parafoils = [_parafoil(r, p, f"parafoil[{i + 1}].", z_f, origin) for i, p in enumerate(plist)]
+    if "file" in tw:
+        _check_wind_top(r, wind, parafoils, z_f, tw["file"])
 
     center = r.read(LandingSpec, "center", tl, "landing.")
     d_f = r.read(LandingSpec, "area_radius", tl, "landing.")
@@ -420,6 +433,12 @@ def parse_scenario(raw: dict, source: str = "<memory>") -> Scenario:
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
         faults=faults, navigation=nav, origin=origin,
     )
+
+
+def _base(source: str) -> "Path | None":
+    """The folder of the scenario file ``source`` (None if it names none: the working directory)."""
+    p = Path(source)
+    return p.parent if p.is_file() else None
 
 
 def _origin(r: TableReader, raw: dict) -> "OriginSpec | None":
@@ -460,8 +479,10 @@ def _geo_point(r: TableReader, v: dict, path: str, origin: "OriginSpec | None", 
     return (x, y, agl if agl is not None else msl - origin.ground_msl_m)
 
 
-def _wind(r: TableReader, tw: dict) -> WindSpec:
-    """``[wind]``: the declared fields, the profile's own fields, the table's rows."""
+def _wind(r: TableReader, tw: dict, origin: "OriginSpec | None" = None, z_f: float = 0.0,
+          base: "Path | None" = None) -> WindSpec:
+    """``[wind]``: the declared fields, the profile's own fields, the table's rows (or a
+    file's, :func:`_wind_file`, heights above the landing area at ``z_f``)."""
     p = "wind."
     speed = r.read(WindSpec, "speed", tw, p)
     turb = r.read(WindSpec, "turbulence", tw, p)
@@ -474,8 +495,19 @@ def _wind(r: TableReader, tw: dict) -> WindSpec:
     direction = r.read(WindSpec, "direction_deg", tw, p)
     shear = r.read(WindSpec, "shear_exponent", tw, p)
     ref_h = r.read(WindSpec, "reference_height_m", tw, p)
+    for key in ("file", "format"):
+        if key in tw:
+            r.read(WindSpec, key, tw, p)  # its type and choices first
+            if kind != "file":
+                raise r.fail(f"wind.{key}", f"is used with profile = \"file\" only (profile is {kind!r}); remove it")
     rows = ()
-    if kind == "table":
+    if kind == "file":
+        for key, what in (("direction_deg", "directions"), ("speed", "speeds"), ("table", "rows")):
+            if key in tw:
+                raise r.fail(f"wind.{key}", f"the file gives the {what} with profile = \"file\"; remove {key}")
+        rows = _wind_file(r, tw, origin, z_f, base)
+        kind, speed = "table", rows[0][1]  # the file's rows are held as a table
+    elif kind == "table":
         table = tw.get("table")
         if not isinstance(table, list) or not table:
             raise r.fail("wind.table", "is required with profile = \"table\": rows [height m, speed m/s, "
@@ -499,6 +531,39 @@ def _wind(r: TableReader, tw: dict) -> WindSpec:
         raise r.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
     return WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
                     direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows)
+
+
+def _wind_file(r: TableReader, tw: dict, origin: "OriginSpec | None", z_f: float, base: "Path | None") -> tuple:
+    """``wind.file``'s rows (:mod:`paraswarm.wind.files`), heights above the landing area."""
+    if "file" not in tw:
+        raise r.fail("wind.file", "is required with profile = \"file\": a CSV, sounding or GRIB2 file, e.g. "
+                     "file = \"forecast.csv\" (relative to the scenario file)")
+    name = r.read(WindSpec, "file", tw, "wind.")
+    fmt = r.read(WindSpec, "format", tw, "wind.") or None
+    path = Path(name).expanduser()
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    geo = {} if origin is None else {"latitude_deg": origin.latitude_deg, "longitude_deg": origin.longitude_deg,
+                                     "ground_msl_m": origin.ground_msl_m}
+    try:
+        rows = above(read_wind_file(path, fmt, **geo), z_f)
+    except WindFileError as exc:
+        raise r.fail("wind.file", str(exc)) from None
+    if len(rows) == 0:
+        raise r.fail("wind.file", f"{path.name}: no level above the landing area (landing.altitude = {z_f:g} m "
+                     "above the drop zone's ground); give a file reaching above it")
+    return tuple(tuple(float(v) for v in row) for row in rows)
+
+
+def _check_wind_top(r: TableReader, wind: WindSpec, parafoils: list, z_f: float, name: str) -> None:
+    """The forecast of file ``name`` must reach the highest release (above it the table
+    would hold its top row as far as the releases go)."""
+    top = wind.table[-1][0]
+    k = max(range(len(parafoils)), key=lambda i: parafoils[i].position[2])
+    h = parafoils[k].position[2] - z_f
+    if h > top + 1e-6:
+        raise r.fail("wind.file", f"{name} reaches {top:.0f} m above the landing area, below parafoil "
+                     f"{k + 1}'s release at {h:.0f} m; give a forecast up to the release heights")
 
 
 def _parafoil(r: TableReader, p: dict, pre: str, z_f: float, origin: "OriginSpec | None" = None) -> ParafoilSpec:
