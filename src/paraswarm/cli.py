@@ -674,6 +674,71 @@ def plan_cmd(scenario: str, out: Path, assignments, settings_from, **short) -> N
                + (f", {out / 'drop.kml'}, {out / 'drop.geojson'}" if sc.origin is not None else ""))
 
 
+@main.command("release")
+@click.argument("scenario")
+@click.option("--heading", "heading_deg", type=float, required=True,
+              help="Run-in heading, deg counter-clockwise from +x (the scenario's convention; on the map +x is "
+                   "east: 0 flies east, 90 north; compass bearing = 90 - heading). The vehicles leave with it.")
+@click.option("--ground-speed", "ground_speed", type=float, required=True,
+              help="The aircraft's ground speed along the run-in, m/s.")
+@click.option("--altitude", type=float, required=True,
+              help="Release altitude h in the scenario's frame (as a release position's h; on the map above "
+                   "[origin]'s ground), m.")
+@click.option("--exit-interval", "exit_interval", type=float, default=None,
+              help="Seconds between exits [default: 5, the rule of thumb between solo exits on a skydiving jump "
+                   "run].")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write a scenario TOML with these releases (and FILE.kml, FILE.geojson of the regions and the "
+                   "run-in for a scenario with an [origin]).")
+@_settings_options
+def release_cmd(scenario: str, heading_deg, ground_speed, altitude, exit_interval, out, assignments,
+                settings_from) -> None:
+    """Plan the releases of SCENARIO's vehicles from a straight run-in: each vehicle's launch acceptability
+    region at --altitude (eq. 10's reach in the forecast's wind less the forecast-error margin), the window of
+    first exits along the run-in that puts every vehicle inside its region, and the computed air release point
+    (the largest worst margin). Exit status 1: the run-in opens no window (the message says by how much and
+    what would open one)."""
+    from .planning.release import EXIT_INTERVAL_S, NoWindow
+    from .report.release import plan_drop, release_scenario, release_table
+
+    sc = _load(scenario)
+    tree = _effective_settings(sc, assignments, settings_from)
+    interval = EXIT_INTERVAL_S if exit_interval is None else exit_interval
+    z_f, d_s = sc.landing.altitude, sc.landing.safety_distance
+    lowest = z_f + tree.phases.terminal_m
+    if not np.isfinite(heading_deg):
+        _fail(f"--heading: expected a finite angle in deg (counter-clockwise from +x), got {heading_deg}")
+    if not (np.isfinite(ground_speed) and ground_speed > 0):
+        _fail(f"--ground-speed: expected a positive speed in m/s, got {ground_speed}")
+    if not (np.isfinite(interval) and interval > 0):
+        _fail(f"--exit-interval: expected a positive time in s, got {interval}")
+    if not np.isfinite(altitude) or altitude <= z_f:
+        _fail(f"--altitude: {altitude} m is not above the landing altitude (landing.altitude = {z_f:g} m); "
+              f"give a higher release")
+    if altitude < lowest:
+        _fail(f"--altitude: {altitude:g} m is below the terminal phase's top (landing.altitude + "
+              f"phases.terminal_m = {lowest:g} m), where releases are planned from; give at least {lowest:g}")
+    if ground_speed * interval < d_s:
+        _fail(f"--exit-interval: exits {ground_speed * interval:.1f} m apart (ground speed x interval) are "
+              f"within the safety distance d_s = {d_s:g} m, which the scenario's release check refuses; give "
+              f"at least {d_s / ground_speed:.2f} s")
+    try:
+        drop = plan_drop(sc, tree, np.radians(heading_deg), ground_speed, altitude, interval)
+    except NoWindow as exc:
+        click.echo(f"paraswarm: no release window: {exc.args[0]}", err=True)
+        sys.exit(1)
+    click.echo(release_table(sc, drop))
+    if out is not None:
+        from .report.maps import write_maps
+        from .scenario.io import dumps_scenario
+
+        released = release_scenario(sc, drop, out.stem)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(dumps_scenario(released), encoding="utf-8")
+        maps = write_maps(out.parent, released, regions=drop.regions(), run_in=drop.run_in(), stem=out.stem)
+        click.echo("wrote " + ", ".join([str(out), *(str(out.parent / f) for f in maps)]))
+
+
 @main.command("run")
 @click.argument("scenario", default="paper")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,

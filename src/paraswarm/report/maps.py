@@ -11,7 +11,10 @@ RFC 7946's longitude-latitude order), converted from the local frame by
 * ``release``: each parafoil's release position;
 * ``planned_track``: each parafoil's planned trajectory at ``t_0`` (a 3-D line);
 * ``flown_track``: each flown vehicle's trajectory, every logged sample (a 3-D line);
-* ``touchdown``: where each flown vehicle touched down.
+* ``touchdown``: where each flown vehicle touched down;
+* ``release_region``: a vehicle's launch acceptability region at its release altitude
+  (a polygon; ``paraswarm release``);
+* ``run_in``: the aircraft's run-in at the release altitude (a line; ``paraswarm release``).
 
 A GeoJSON feature's ``properties`` name its ``kind``, the ``parafoil`` (1-based) or the
 landing ``point`` (1-based) and a ``name``; a KML placemark has the same ``name``, in a
@@ -35,13 +38,18 @@ MAP_FILES = ("drop.kml", "drop.geojson")
 PRECISION = 9
 
 _FOLDERS = {"landing_point": "landing points", "release": "releases", "planned_track": "planned tracks",
-            "flown_track": "flown tracks", "touchdown": "touchdowns"}
+            "flown_track": "flown tracks", "touchdown": "touchdowns", "release_region": "release regions",
+            "run_in": "run-in"}
 _COLORS = {"landing_point": simplekml.Color.green, "release": simplekml.Color.yellow,
            "planned_track": simplekml.Color.cyan, "flown_track": simplekml.Color.red,
-           "touchdown": simplekml.Color.red}
+           "touchdown": simplekml.Color.red, "release_region": simplekml.Color.orange,
+           "run_in": simplekml.Color.white}
+#: The kinds drawn as lines and as polygons (the others are points).
+_LINES = ("planned_track", "flown_track", "run_in")
+_POLYGONS = ("release_region",)
 
 
-def map_features(sc, planned=None, flown=None, touchdowns=None) -> list[dict]:
+def map_features(sc, planned=None, flown=None, touchdowns=None, regions=None, run_in=None) -> list[dict]:
     """The features of a drop as plain data: ``{"kind", "name", "parafoil" or "point",
     "coordinates"}``, coordinates ``[(lon_deg, lat_deg, alt_msl_m), ...]``.
 
@@ -55,6 +63,11 @@ def map_features(sc, planned=None, flown=None, touchdowns=None) -> list[dict]:
         Trajectory rows (``t, id, x, y, h, ...``; :data:`~.outputs.TRAJECTORY_COLUMNS`).
     touchdowns : list of (int, float, float), optional
         ``(parafoil id, x, y)`` of each touchdown, m (a NaN position is left out).
+    regions : list of (int, int, array_like, float), optional
+        ``(parafoil id, landing point id, polygon (k, 2), h)`` of each launch
+        acceptability region, m (the polygon closed on writing).
+    run_in : (array_like, float), optional
+        ``(points (k, 2), h)`` of the run-in, m.
     """
     o = sc.origin
     z_f = sc.landing.altitude
@@ -84,6 +97,19 @@ def map_features(sc, planned=None, flown=None, touchdowns=None) -> list[dict]:
         if np.isfinite(x) and np.isfinite(y):
             out.append({"kind": "touchdown", "parafoil": int(pid), "name": f"touchdown {int(pid)}",
                         "coordinates": geo(x, y, z_f)})
+    for pid, point, poly, h in regions or ():
+        xy = np.asarray(poly, dtype=float).reshape(-1, 2)
+        if len(xy) < 3:
+            continue
+        if not np.allclose(xy[0], xy[-1]):
+            xy = np.vstack([xy, xy[:1]])
+        out.append({"kind": "release_region", "parafoil": int(pid), "point": int(point),
+                    "name": f"release region {int(pid)} (landing point {int(point)})",
+                    "coordinates": geo(xy[:, 0], xy[:, 1], np.full(len(xy), h))})
+    if run_in is not None:
+        xy = np.asarray(run_in[0], dtype=float).reshape(-1, 2)
+        out.append({"kind": "run_in", "name": "run-in", "coordinates": geo(xy[:, 0], xy[:, 1],
+                                                                             np.full(len(xy), run_in[1]))})
     return out
 
 
@@ -95,13 +121,17 @@ def _kml(sc, features) -> str:
         if kind not in folders:
             folders[kind] = kml.newfolder(name=_FOLDERS[kind])
             styles[kind] = simplekml.Style()
-            if kind.endswith("_track"):
+            if kind in _LINES or kind in _POLYGONS:
                 styles[kind].linestyle.color = _COLORS[kind]
                 styles[kind].linestyle.width = 2
+                if kind in _POLYGONS:
+                    styles[kind].polystyle.fill = 0
             else:
                 styles[kind].iconstyle.color = _COLORS[kind]
-        if kind.endswith("_track"):
+        if kind in _LINES:
             g = folders[kind].newlinestring(name=f["name"], coords=f["coordinates"])
+        elif kind in _POLYGONS:
+            g = folders[kind].newpolygon(name=f["name"], outerboundaryis=f["coordinates"])
         else:
             g = folders[kind].newpoint(name=f["name"], coords=f["coordinates"])
         g.style = styles[kind]
@@ -114,8 +144,10 @@ def _geojson(sc, features) -> str:
     feats = []
     for f in features:
         props = {k: v for k, v in f.items() if k != "coordinates"}
-        if f["kind"].endswith("_track"):
+        if f["kind"] in _LINES:
             geom = geojson.LineString(f["coordinates"], precision=PRECISION)
+        elif f["kind"] in _POLYGONS:
+            geom = geojson.Polygon([f["coordinates"]], precision=PRECISION)
         else:
             geom = geojson.Point(f["coordinates"][0], precision=PRECISION)
         feats.append(geojson.Feature(geometry=geom, properties=props))
@@ -129,13 +161,16 @@ def _write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def write_maps(out: "str | Path", sc, planned=None, flown=None, touchdowns=None) -> list[str]:
-    """Write ``drop.kml`` and ``drop.geojson`` into ``out`` (arguments as
-    :func:`map_features`'); returns the file names, none for a scenario without origin."""
+def write_maps(out: "str | Path", sc, planned=None, flown=None, touchdowns=None, regions=None, run_in=None,
+               stem: str = "drop") -> list[str]:
+    """Write ``drop.kml`` and ``drop.geojson`` (``stem`` for ``drop``) into ``out``
+    (arguments as :func:`map_features`'); returns the file names, none for a scenario
+    without origin."""
     if getattr(sc, "origin", None) is None:
         return []
     out = Path(out)
-    features = map_features(sc, planned, flown, touchdowns)
-    _write(out / "drop.kml", _kml(sc, features))
-    _write(out / "drop.geojson", _geojson(sc, features) + "\n")
-    return list(MAP_FILES)
+    features = map_features(sc, planned, flown, touchdowns, regions, run_in)
+    names = [f"{stem}.kml", f"{stem}.geojson"]
+    _write(out / names[0], _kml(sc, features))
+    _write(out / names[1], _geojson(sc, features) + "\n")
+    return names
