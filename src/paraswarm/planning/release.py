@@ -51,6 +51,7 @@ from scipy import ndimage
 from scipy.optimize import linear_sum_assignment
 
 from ..models.kinematic import KinematicModel
+from ..settings import LandingSettings
 from .allocation import allocate
 from .landing import LandingOCP, LandingProblem
 
@@ -650,7 +651,9 @@ def verify_region(reach: GlideReach, target, z_f: float, directions, inside_m: f
     outermost point along the ray ``c + rho u(phi)`` (bisection on the closed form to
     0.01 m), then eq. 11 (:meth:`LandingOCP.solve_best_branch
     <.landing.LandingOCP.solve_best_branch>`, the model in the mean wind) from
-    ``rho - inside_m`` and ``rho + outside_m``.
+    ``rho - inside_m`` and ``rho + outside_m``. The default ``ocp`` accepts a solve
+    whose terminal conditions hold to 1 m and 1 deg (the closed form's are exact; the
+    planner's default 5 deg lets a plan reach about ``r`` times that farther).
 
     Returns
     -------
@@ -658,7 +661,7 @@ def verify_region(reach: GlideReach, target, z_f: float, directions, inside_m: f
         ``phi_deg``, ``rho_m``, ``inside_success``, ``outside_success`` and the
         solves' horizontal and heading misses.
     """
-    ocp = ocp or LandingOCP()
+    ocp = ocp or LandingOCP(LandingSettings(terminal_tolerance_m=1.0, terminal_tolerance_deg=1.0))
     target = np.asarray(target, dtype=float)
     c = target - reach.drift
     model = dataclasses.replace(reach.model, w_x=float(reach.wind[0]), w_y=float(reach.wind[1]))
