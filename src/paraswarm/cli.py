@@ -675,7 +675,7 @@ def plan_cmd(scenario: str, out: Path, assignments, settings_from, **short) -> N
 
 
 @main.command("release")
-@click.argument("scenario")
+@click.argument("scenario", default="paper")
 @click.option("--heading", "heading_deg", type=float, required=True,
               help="Run-in heading, deg counter-clockwise from +x (the scenario's convention; on the map +x is "
                    "east: 0 flies east, 90 north; compass bearing = 90 - heading). The vehicles leave with it.")

@@ -138,15 +138,16 @@ def plan_drop(sc, tree, heading: float, ground_speed: float, altitude_m: float, 
                f"short of its region (margin M = {M:.0f} m) at the best release; to open one: "
                + "; ".join(ideas))
         raise NoReleaseWindow(exc.shortfall_m, exc.best, msg) from None
-    verified = _verify(sc, plan, reach)
+    verified = _verify(sc, tree, plan, reach)
     return DropRelease(plan=plan, altitude_m=float(altitude_m), ground_speed=float(ground_speed),
                        interval_s=float(interval_s), margin_m=M, verified=verified)
 
 
-def _verify(sc, plan: ReleasePlan, reach: GlideReach) -> list:
-    """Eq. 11 from each release to its point in the model of the region (the forecast's
-    layers about their mean below the release where the forecast varies with height)."""
-    ocp = LandingOCP(sc.settings.landing)
+def _verify(sc, tree, plan: ReleasePlan, reach: GlideReach) -> list:
+    """Eq. 11 (``tree.landing``'s discretisation and tolerances) from each release to its
+    point in the model of the region (the forecast's layers about their mean below the
+    release where the forecast varies with height)."""
+    ocp = LandingOCP(tree.landing)
     model = dataclasses.replace(reach.model, w_x=reach.wind[0], w_y=reach.wind[1])
     z_f = sc.landing.altitude
     out = []
