@@ -167,6 +167,12 @@ def _latlon(sc, xy) -> tuple[float, float] | None:
     return float(np.ravel(lat)[0]), float(np.ravel(lon)[0])
 
 
+def _on_map(sc, xy) -> str:
+    """`` = lat, lon`` of a point (deg) on the map; empty without an ``[origin]``."""
+    ll = _latlon(sc, xy)
+    return "" if ll is None else f" = {ll[0]:.7f}, {ll[1]:.7f}"
+
+
 def release_table(sc, drop: DropRelease) -> str:
     """The release plan as text: per vehicle its release point, landing point, margin and
     eq. 11's verdict; the window and the CARP."""
@@ -190,13 +196,12 @@ def release_table(sc, drop: DropRelease) -> str:
     s, e = p.window
     w0, w1 = p.window_points
     lines += ["",
-              f"CARP (first exit): ({p.carp[0]:.1f}, {p.carp[1]:.1f}) m"
-              + (" = {:.7f}, {:.7f}".format(*_latlon(sc, p.carp)) if geo else "")
+              f"CARP (first exit): ({p.carp[0]:.1f}, {p.carp[1]:.1f}) m" + _on_map(sc, p.carp)
               + f"; worst margin {p.worst_margin_m:.1f} m; run-in offset {p.offset_m:.1f} m left of the reach centre",
               f"window: first exit from {s:.1f} m to {e:.1f} m along the run-in from the CARP, {p.window_length_m:.1f} "
               f"m = {p.window_length_m / drop.ground_speed:.1f} s long",
-              f"window start ({w0[0]:.1f}, {w0[1]:.1f}) m" + (" = {:.7f}, {:.7f}".format(*_latlon(sc, w0)) if geo else "")
-              + f"; end ({w1[0]:.1f}, {w1[1]:.1f}) m" + (" = {:.7f}, {:.7f}".format(*_latlon(sc, w1)) if geo else "")]
+              f"window start ({w0[0]:.1f}, {w0[1]:.1f}) m" + _on_map(sc, w0)
+              + f"; end ({w1[0]:.1f}, {w1[1]:.1f}) m" + _on_map(sc, w1)]
     return "\n".join(lines)
 
 
