@@ -266,6 +266,21 @@ def test_a_csv_scenario_holds_the_rows_as_a_table_profile(tmp_path):
     assert again.wind == sc.wind
 
 
+def test_a_campaign_of_a_file_scenario_carries_the_rows_not_the_file(tmp_path):
+    from paraswarm.campaign.spec import load_campaign
+
+    (tmp_path / "f.csv").write_text("height_agl_m,speed_mps,direction_deg\n0,2,0\n2000,6,45\n")
+    sc = load_scenario(_scenario(tmp_path, 'profile = "file"\nfile = "f.csv"'))
+    (tmp_path / "c.toml").write_text('name = "c"\nscenarios = ["drop.toml"]\nseeds = [1]\n[[variant]]\n'
+                                     'name = "plain"\n[[variant]]\nname = "rough"\n'
+                                     'wind = { turbulence = "moderate" }\n')
+    runs = load_campaign(tmp_path / "c.toml").runs()
+    (tmp_path / "f.csv").unlink()  # the runs need the file no more
+    winds = {r.variant: loads_scenario(r.scenario_toml, "run.toml").wind for r in runs}
+    assert winds["plain"] == sc.wind and winds["rough"].table == sc.wind.table
+    assert winds["rough"].turbulence == "moderate"
+
+
 def test_a_file_profile_is_measured_from_the_landing_area_and_takes_the_forecast_error(tmp_path):
     (tmp_path / "f.csv").write_text("altitude_msl_m,speed_mps,direction_deg\n431,2,0\n831,6,40\n2431,10,40\n")
     path = _scenario(tmp_path, 'profile = "file"\nfile = "f.csv"\n', release_h=1500.0,
