@@ -329,11 +329,15 @@ def scenario_cmd() -> None:
               help="Known constant wind along +x, m/s.")
 @click.option("--turbulence", default="light", show_default=True, metavar="none|light|moderate|severe",
               help="Dryden turbulence level: none, light, moderate or severe.")
+@click.option("--turbulence-field", "turbulence_field", default="shared", show_default=True,
+              metavar="shared|per-vehicle",
+              help="shared: one turbulence field every vehicle flies through; per-vehicle: each its own (the "
+                   "paper's).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the TOML here (default: standard output).")
 def scenario_generate_cmd(n, seed, layout, spacing, altitude, height_step, levels, per_stick, stick_offset,
                           stick_climb, points, point_spacing, rings, area_radius, safety_distance, wind, turbulence,
-                          out) -> None:
+                          turbulence_field, out) -> None:
     """Generate a mass-drop scenario: N parafoils released in sticks, a grid or a cluster, landing points on
     rings or a grid."""
     from .scenario.generator import generate_mass_drop
@@ -344,7 +348,8 @@ def scenario_generate_cmd(n, seed, layout, spacing, altitude, height_step, level
                                 height_step_m=height_step, levels=levels, per_stick=per_stick,
                                 stick_offset_m=stick_offset, stick_climb_m=stick_climb, points=points,
                                 point_spacing_m=point_spacing, rings=rings, area_radius_m=area_radius,
-                                safety_distance_m=safety_distance, wind_speed=wind, turbulence=turbulence)
+                                safety_distance_m=safety_distance, wind_speed=wind, turbulence=turbulence,
+                                turbulence_field=turbulence_field)
     except ScenarioError as exc:
         _fail(str(exc))
     text = dumps_scenario(sc)

@@ -10,6 +10,7 @@ One frozen dataclass per section, gathered in :class:`Settings`:
 ``guidance``   the agent's guidance policy between re-plans
 ``phases``     the altitude schedule: every height threshold of the flight, in one place
 ``run``        the coordinated closed loop: replanning, proximity re-plans, execution
+``assurance``  separation assurance in flight: intents, conflict prediction, resolution
 ``estimation`` the wind the guidance and NMPC fly in: the forecast, or estimated by height
 ``sim``        the truth simulator's integration
 =============  =======================================================================
@@ -43,7 +44,7 @@ __all__ = [
     "ORDERS", "INITIAL_METHODS", "PROXIMITY_RULES", "WIND_ESTIMATES", "SECTIONS",
     "SettingsError", "setting", "field_doc",
     "LandingSettings", "ReplanSettings", "NMPCSettings", "CorrectionSettings", "GuidanceSettings",
-    "PhaseSchedule", "RunSettings", "EstimationSettings", "SimSettings", "Settings", "parse_assignment",
+    "PhaseSchedule", "RunSettings", "AssuranceSettings", "EstimationSettings", "SimSettings", "Settings", "parse_assignment",
 ]
 
 #: Replanning orders (eq. 23): the paper's ascending control energy, and alternatives.
@@ -412,6 +413,41 @@ class RunSettings:
 
 @document
 @dataclass(frozen=True)
+class AssuranceSettings:
+    """Separation assurance in flight (beyond the paper; :mod:`paraswarm.coordination.assurance`):
+    the agents' broadcast intents, conflict prediction at the control rate with a
+    turbulence margin, and coordinated full-authority resolution enforced in the NMPC."""
+
+    enabled: bool = setting(False, "predict and resolve losses of separation every control period (false: the "
+                                  "replanning and the NMPC's soft separation term only)")
+    lookahead_s: float = setting(25.0, "how far ahead conflicts are predicted and manoeuvres simulated", "s",
+                                 gt=0.0)
+    margin_sigma: float = setting(1.0, "the prediction margin in standard deviations of the pair's relative "
+                                       "turbulent drift along their line of sight", "", ge=0.0)
+    margin_max_m: float = setting(15.0, "cap of that drift margin", "m", ge=0.0)
+    margin_horizon_s: float = setting(10.0, "the drift margin stops growing beyond this look-ahead (the "
+                                            "tracking NMPC corrects slower drift)", "s", gt=0.0)
+    buffer_m: float = setting(5.0, "a pair is in conflict when predicted within d_s + buffer_m + the drift "
+                                   "margin", "m", ge=0.0)
+    clear_m: float = setting(5.0, "a combination is chosen when predicted this far clear of the conflict "
+                                  "distance; an advisory ends when tracking is predicted d_s + buffer_m + this apart",
+                             "m", ge=0.0)
+    stale_growth_mps: float = setting(1.0, "growth rate of the uncertainty of a vehicle known only by its "
+                                           "beacon (no fresh intent: lost link, silent or declared)", "m/s",
+                                      ge=0.0)
+    r_manoeuvre: float = setting(1.0, "NMPC weight of the controls' departure from the manoeuvre's under an "
+                                      "advisory", "", gt=0.0)
+    q_slack: float = setting(100.0, "NMPC weight of the squared slack of the distance constraints under an "
+                                    "advisory", "1/m^2", gt=0.0)
+    slack_linear: float = setting(100.0, "NMPC weight of the slack itself (an exact penalty)", "1/m", ge=0.0)
+
+    def __post_init__(self):
+        _positive(self, "lookahead_s", "margin_horizon_s", "r_manoeuvre", "q_slack")
+        _nonneg(self, "margin_sigma", "margin_max_m", "buffer_m", "clear_m", "stale_growth_mps", "slack_linear")
+
+
+@document
+@dataclass(frozen=True)
 class EstimationSettings:
     """The mean wind by height the guidance and NMPC fly in (beyond the paper;
     :mod:`paraswarm.wind.estimation`)."""
@@ -461,7 +497,8 @@ class SimSettings:
 #: The sections of the tree, in order: name -> class.
 SECTIONS: dict[str, type] = {
     "landing": LandingSettings, "replan": ReplanSettings, "nmpc": NMPCSettings, "correction": CorrectionSettings,
-    "guidance": GuidanceSettings, "phases": PhaseSchedule, "run": RunSettings, "estimation": EstimationSettings,
+    "guidance": GuidanceSettings, "phases": PhaseSchedule, "run": RunSettings, "assurance": AssuranceSettings,
+    "estimation": EstimationSettings,
     "sim": SimSettings,
 }
 
@@ -481,6 +518,7 @@ class Settings:
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     phases: PhaseSchedule = field(default_factory=PhaseSchedule)
     run: RunSettings = field(default_factory=RunSettings)
+    assurance: AssuranceSettings = field(default_factory=AssuranceSettings)
     estimation: EstimationSettings = field(default_factory=EstimationSettings)
     sim: SimSettings = field(default_factory=SimSettings)
 

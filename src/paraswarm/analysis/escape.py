@@ -7,8 +7,8 @@ physical floor (none would). The oracle tells the two apart after the flight, kn
 what no vehicle knew in flight: the truth turbulence the run flew.
 
 For every pair that came within ``d_s`` it takes start times: the first time the pair
-was predicted in conflict (the run's ``conflict`` events naming the pair and its
-``proximity`` events naming both vehicles, at or before the closest approach) and given
+was predicted in conflict (the run's ``conflict`` and ``separation_advisory`` events naming
+the pair and its ``proximity`` events naming both vehicles, at or before the closest approach) and given
 numbers of seconds before the flown closest approach. From each start it flies both
 vehicles of the pair, from their logged states, under every combination of a set of
 open-loop full-authority manoeuvres (:data:`MANOEUVRES`: each vehicle's deflections
@@ -436,14 +436,14 @@ def _unsafe_pairs(flight: Flight) -> list[tuple[int, int, float, float]]:
 
 
 def _first_prediction(events, a: int, b: int, t_max: float) -> dict | None:
-    """The earliest ``conflict`` event naming vehicles ``a``, ``b`` (1-based) or ``proximity``
-    event naming both, at or before ``t_max``."""
+    """The earliest ``conflict`` or ``separation_advisory`` event naming vehicles ``a``,
+    ``b`` (1-based) or ``proximity`` event naming both, at or before ``t_max``."""
     hits = []
     for e in events:
         kind, t = e.get("type"), float(e.get("t", math.inf))
         if t > t_max + 1e-9:
             continue
-        if kind == "conflict" and sorted(e.get("pair", ())) == sorted((a, b)):
+        if kind in ("conflict", "separation_advisory") and sorted(e.get("pair", ())) == sorted((a, b)):
             hits.append(e)
         elif kind == "proximity" and {a, b} <= set(e.get("agents", ())):
             hits.append(e)

@@ -65,7 +65,7 @@ _STR = {"run_id", "scenario", "variant", "status", "error", "escalation_steps", 
 _BOOL = {"git_dirty"}
 _INT = {"seed", "attempts", "n_parafoils", "separation_violations", "solver_failures", "late_solves", "parafoil",
         "plan_pairs_within_ds", "agent_errors", "terminal_misses", "rejected_messages", "lost_messages",
-        "separation_violations_healthy"}
+        "separation_violations_healthy", "advisories"}
 
 
 def _schema(columns) -> pa.Schema:

@@ -37,8 +37,8 @@ RUN_COLUMNS = ("run_id", "scenario", "variant", "seed", "status", "error", "atte
                "min_separation_time_s", "separation_violations", "solver_failures", "late_solves", "agent_errors",
                "terminal_misses", "noncooperative", "rejected_messages", "lost_messages", "min_separation_healthy_m",
                "separation_violations_healthy", "healthy_max_landing_error_m", "flight_time_s", "wall_time_s", "real_time_factor", "d_s",
-               "plan_min_separation_m", "plan_pairs_within_ds", "escalation_steps",
-               *(f"timing_{k}_s" for k in TIMING_KEYS), *PROVENANCE_COLUMNS)
+               "plan_min_separation_m", "plan_pairs_within_ds", "escalation_steps", "advisories", "advisory_s",
+               "advisory_closest_m", *(f"timing_{k}_s" for k in TIMING_KEYS), *PROVENANCE_COLUMNS)
 
 #: Columns of ``landings/``: one row per landing. ``x`` is along the known wind, so the
 #: error along the wind is the touchdown's ``x`` minus the point's.
@@ -76,6 +76,8 @@ def _rows(spec: RunSpec, res, sc) -> tuple[dict, list[dict]]:
            "plan_min_separation_m": _num(plan.min_separation_m) if plan is not None else math.nan,
            "plan_pairs_within_ds": len(plan.conflicts) if plan is not None else 0,
            "escalation_steps": ",".join(res.plan.steps_needed) if res.plan is not None else "",
+           "advisories": int(s["advisories"]), "advisory_s": float(s["advisory_s"]),
+           "advisory_closest_m": _num(s["advisory_closest_m"]),
            **{f"timing_{k}_s": _num(ts.get(k)) for k in TIMING_KEYS}}
     landings = []
     pts = res.assigned_points
@@ -96,7 +98,7 @@ def _failed(spec: RunSpec, error: str, attempts: int) -> dict:
                error=error, n_parafoils=0, separation_violations=0, solver_failures=0, late_solves=0,
                agent_errors=0, terminal_misses=0, attempts=attempts, plan_pairs_within_ds=0, escalation_steps="",
                min_separation_pair="", noncooperative="", rejected_messages=0, lost_messages=0,
-               separation_violations_healthy=0)
+               separation_violations_healthy=0, advisories=0, advisory_s=0.0)
     row.update({c: "" for c in PROVENANCE_COLUMNS}, git_dirty=None, code_hash=spec.code)
     return row
 

@@ -152,6 +152,13 @@ def group_stats(runs: list[dict], landings: list[dict]) -> dict:
                rtf_median=float(np.median(rtf)) if rtf.size else math.nan,
                rtf_min=float(rtf.min()) if rtf.size else math.nan,
                solver_failures=int(sum(r["solver_failures"] for r in ok)))
+    # the separation assurance's advisories (rows without the columns count none)
+    adv = np.array([r.get("advisories", 0) or 0 for r in ok], dtype=float)
+    close = np.array([r.get("advisory_closest_m", math.nan) for r in ok], dtype=float)
+    close = close[np.isfinite(close)]
+    out.update(advisory_runs=int(np.sum(adv > 0)), advisories_mean=float(adv.mean()) if adv.size else math.nan,
+               advisory_s_mean=float(np.mean([r.get("advisory_s", 0.0) or 0.0 for r in ok])) if ok else math.nan,
+               advisory_closest_min_m=float(close.min()) if close.size else math.nan)
     return out
 
 

@@ -110,6 +110,12 @@ class NMPCResult:
     iterations: int
     solve_time_s: float
     cost: float
+    #: (N, 3) the predicted positions ``(x, y, h)`` at ``t_n + l T``, l = 1..N, under
+    #: :attr:`u` (the intent an agent broadcasts); ``None`` when the prediction failed.
+    positions: np.ndarray | None = None
+    #: Under an advisory (:meth:`NMPCTracker.solve_advisory`): the largest slack of the
+    #: distance constraints, m (0: every constraint met in the linearised prediction).
+    slack_m: float = 0.0
 
 
 class NMPCTracker:
@@ -208,6 +214,7 @@ class NMPCTracker:
         self._A = A
         self._ub = np.tile([0.0, 1.0, 1.0], N)
         self._qp = _dense_qp(2 * N, 3 * N)
+        self._adv_qp: dict[int, ca.Function] = {}
         self._U = None
 
     # ------------------------------------------------------------------ model
@@ -344,7 +351,123 @@ class NMPCTracker:
         Uo = self._project(U)
         self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()  # warm start: shifted by one interval
         return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
-                          solve_time_s=time.perf_counter() - t0, cost=cost)
+                          solve_time_s=time.perf_counter() - t0, cost=cost, positions=self._positions(ctx, x0, Uo))
+
+    def _positions(self, ctx: SolveContext, x0, U) -> np.ndarray | None:
+        """The predicted positions ``(N, 3)`` under ``U`` from ``x0`` (a value rollout)."""
+        P = np.asarray(self._horizon_value(np.asarray(x0, float), np.asarray(U, float).ravel(), ctx.wind))
+        P = P.reshape(self.settings.horizon, 4)[:, :3]
+        return P.copy() if np.all(np.isfinite(P)) else None
+
+    # ------------------------------------------------------------------ under an advisory
+    def solve_advisory(self, x0, u_manoeuvre, threats, required, settings, gust=None,
+                       gust_tau_s=None) -> NMPCResult:
+        """The NMPC under a separation advisory (beyond the paper;
+        :mod:`paraswarm.coordination.assurance`): landing tracking is overridden.
+
+        Minimises ``r ||U - U_m||^2 + sum_kl (q s_kl^2 + c s_kl)`` over the controls
+        ``U`` and one slack ``s_kl >= 0`` per threat and interval, subject to the eq. 28
+        prediction, eq. 30 and the distance constraints ``||p_l - q_kl|| + s_kl >= d_kl``
+        (l = 1..N): ``U_m``
+        the manoeuvre's command held, ``q_kl`` the threat's predicted position and
+        ``d_kl`` the required distance. Each Gauss-Newton SQP iteration linearises the
+        distances about the current prediction (``n_kl^T dp_l``, ``n_kl`` the unit
+        vector from the threat) and solves the dense QP in ``(dU, s)`` (qpOASES); the
+        slack keeps the QP feasible when the threats cannot be cleared. The step is
+        taken with backtracking on the exact penalty ``r ||U - U_m||^2 + sum_kl (q v_kl^2
+        + c v_kl)``, ``v_kl = max(0, d_kl - ||p_l - q_kl||)``.
+
+        Parameters
+        ----------
+        x0 : (12,) the predicted state at ``t_n``.
+        u_manoeuvre : (2,) the manoeuvre's ``(delta_s, delta_a)``.
+        threats : (K, N, 3) the others' predicted positions at ``t_n + l T``, m.
+        required : (K, N) the distance to keep from each, m.
+        settings : AssuranceSettings
+            ``r_manoeuvre``, ``q_slack``, ``slack_linear``.
+        gust, gust_tau_s : optional
+            As :meth:`solve`.
+        """
+        s = self.settings
+        N = s.horizon
+        t0 = time.perf_counter()
+        ctx = self.context(x0, None, None, gust, gust_tau_s)
+        Q = np.asarray(threats, float).reshape(-1, N, 3)
+        R = np.asarray(required, float).reshape(-1, N)
+        K = len(Q)
+        x0 = np.asarray(x0, float)
+        um = np.tile(np.asarray(u_manoeuvre, float).ravel()[:2], N)
+        if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(Q)) and np.all(np.isfinite(R))):
+            return self._failed("non_finite_input", 0, t0, np.nan)
+        U = self._project(self._U if self._U is not None else um).ravel()
+        sr, qs, c = math.sqrt(settings.r_manoeuvre), float(settings.q_slack), float(settings.slack_linear)
+
+        def distances(Uv):
+            P = np.asarray(self._horizon_value(x0, Uv, ctx.wind)).reshape(N, 4)[:, :3]
+            return P, np.linalg.norm(P[None] - Q, axis=2)
+
+        def merit(Uv):
+            P, d = distances(Uv)
+            if not np.all(np.isfinite(d)):
+                return math.inf, 0.0
+            v = np.maximum(R - d, 0.0)
+            return float(sr ** 2 * np.sum((Uv - um) ** 2) + np.sum(qs * v ** 2 + c * v)), float(v.max(initial=0.0))
+
+        cost, viol = merit(U)
+        if not np.isfinite(cost):
+            return self._failed("non_finite_prediction", 0, t0, cost, um)
+        qp = self._advisory_qp(K)
+        n = 2 * N + K * N
+        status, ok, it = "max_iter", True, 0
+        A30 = np.hstack([self._A, np.zeros((3 * N, K * N))])
+        for it in range(1, s.max_iter + 1):
+            P, dP = self._horizon(x0, U, ctx.wind)
+            P = np.asarray(P).reshape(N, 4)[:, :3]
+            D = np.asarray(dP).reshape(N, 4, 2 * N)[:, :3, :]
+            diff = P[None] - Q  # (K, N, 3)
+            dist = np.maximum(np.linalg.norm(diff, axis=2), 1e-6)
+            nrm = diff / dist[..., None]
+            # rows: -n^T dP dU - s_kl <= d - R
+            Ad = -np.einsum("knc,ncj->knj", nrm, D).reshape(K * N, 2 * N)
+            A = np.vstack([A30, np.hstack([Ad, -np.eye(K * N)])])
+            ub = np.concatenate([self._ub - self._A @ U, (dist - R).ravel()])
+            # 1/2 z^T H z + g^T z of r ||U + dU - U_m||^2 + q s^2 + c s, z = (dU, s)
+            H = 2.0 * np.diag(np.r_[np.full(2 * N, sr ** 2 + 1e-8), np.full(K * N, qs)])
+            g = np.r_[2.0 * sr ** 2 * (U - um), np.full(K * N, c)]
+            sol = qp(h=H, g=g, a=A, lba=-np.inf, uba=ub, lbx=np.r_[np.full(2 * N, -np.inf), np.zeros(K * N)],
+                     ubx=np.full(n, np.inf))
+            if not qp.stats().get("success", False):
+                status, ok = "qp_failed", False
+                break
+            dU = np.asarray(sol["x"]).ravel()[:2 * N]
+            alpha, cn, vn = 1.0, math.inf, viol
+            while alpha >= 0.1:
+                cn, vn = merit(U + alpha * dU)
+                if cn <= cost:
+                    break
+                alpha *= 0.5
+            if cn > cost:
+                status = "converged" if float(np.max(np.abs(dU))) < 1e-3 else "no_decrease"
+                break
+            step = float(np.max(np.abs(alpha * dU)))
+            U, cost, viol = U + alpha * dU, cn, vn
+            if step < 1e-4:
+                status = "converged"
+                break
+            if time.perf_counter() - t0 > s.max_time_s:
+                status = "time_limit"
+                break
+        Uo = self._project(U)
+        self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()
+        return NMPCResult(u=Uo, success=ok, status=status, iterations=it, solve_time_s=time.perf_counter() - t0,
+                          cost=cost, positions=self._positions(ctx, x0, Uo), slack_m=viol)
+
+    def _advisory_qp(self, K: int) -> ca.Function:
+        """This tracker's dense QP of an advisory with ``K`` threats (built on first use)."""
+        if K not in self._adv_qp:
+            N = self.settings.horizon
+            self._adv_qp[K] = _dense_qp(2 * N + K * N, 3 * N + K * N)
+        return self._adv_qp[K]
 
     def fallback(self) -> np.ndarray:
         """The command a solve that is not used leaves in force next period: the first of
@@ -550,6 +673,7 @@ class NMPCTracker:
         """Forget the warm start, and the QP solver's too."""
         self._U = None
         self._qp = _dense_qp(2 * self.settings.horizon, 3 * self.settings.horizon)
+        self._adv_qp = {}
 
     def fresh(self) -> "NMPCTracker":
         """A tracker for another vehicle sharing this one's compiled functions, with its

@@ -181,6 +181,7 @@ class Agent:
         self.point: tuple[float, float] | None = None
         self.u_sa: np.ndarray | None = None
         self._fallback: np.ndarray | None = None  # the shifted previous solution of the last NMPC solve
+        self._probe: NMPCTracker | None = None  # the tracking solve beside an advisory's (its own warm start)
         self.meas: list[tuple[float, np.ndarray]] = []
         self.applied: dict[float, float] = {}
         self.next_guidance = self.Tg
@@ -458,15 +459,30 @@ class Agent:
         t_ref = self.policy.reference_time(ref, t + T, x_pred[2])
         times = t_ref + T * np.arange(1, N + 1)
         nb = None
-        if req.neighbours is not None and len(req.neighbours):
+        if req.neighbour_paths is not None and len(req.neighbour_paths):
+            nb = np.asarray(req.neighbour_paths, dtype=float).reshape(-1, N, 3)
+        elif req.neighbours is not None and len(req.neighbours):
             q = np.asarray(req.neighbours, dtype=float).reshape(-1, 6)
             lead = T * np.arange(2, N + 2)  # the horizon's times t + T + l T, from the measurement at t
             nb = q[:, None, :3] + lead[None, :, None] * q[:, None, 3:]
         fallback = self.nmpc.fallback()
-        res = self.nmpc.solve(x_pred, self.policy.reference_states(ref, times),
-                              ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
-                              landing=(*self.point, self.spec.z_f),
-                              gust=None if fc is None else fc.gust, gust_tau_s=None if fc is None else fc.tau_s)
+        gust, tau = (None, None) if fc is None else (fc.gust, fc.tau_s)
+        adv = req.advisory
+        tracking = None
+        if adv is not None:  # a separation advisory overrides the landing tracking (beyond the paper)
+            res = self.nmpc.solve_advisory(x_pred, adv.u, adv.threats, adv.required, self.settings.assurance,
+                                           gust=gust, gust_tau_s=tau)
+            # what tracking would fly from here (its own warm start): the advisory's end is judged on it
+            if self._probe is None:
+                self._probe = self.nmpc.fresh()
+            tracking = self._probe.solve(x_pred, self.policy.reference_states(ref, times),
+                                         ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
+                                         landing=(*self.point, self.spec.z_f), gust=gust, gust_tau_s=tau)
+        else:
+            self._probe = None
+            res = self.nmpc.solve(x_pred, self.policy.reference_states(ref, times),
+                                  ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
+                                  landing=(*self.point, self.spec.z_f), gust=gust, gust_tau_s=tau)
         self.applied[round(t, 6)] = float(u_now[0])
         late = res.solve_time_s > T
         self.recorder.log("nmpc", t, solve_time_s=res.solve_time_s, success=bool(res.success), late=bool(late))
@@ -474,8 +490,31 @@ class Agent:
         # depend on the machine's load; one whose command reaches the vehicle after its
         # slot is replaced by the shifted previous solution (:meth:`overrun`).
         self.u_sa, self._fallback = res.u[0], fallback
+        intent = track = None
+        if self.settings.assurance.enabled and res.positions is not None:
+            intent = self._intent(res.positions, t_ref, adv is not None)
+            track = intent if tracking is None or tracking.positions is None else \
+                self._intent(tracking.positions, t_ref, False)
         return Command(agent=self.id, t_apply=t, u_lr=controls_sa_to_lr(u_now), solve_time_s=res.solve_time_s,
-                       success=res.success, late=late, wind_sample=self._wind_sample(z))
+                       success=res.success, late=late, wind_sample=self._wind_sample(z), intent=intent,
+                       tracking_intent=track, u_next=np.asarray(res.u[0], float).copy())
+
+    def _intent(self, horizon, t_ref: float, advised: bool) -> np.ndarray:
+        """The predicted positions ``(M, 3)`` broadcast with a command (the separation
+        assurance's intent; beyond the paper): the NMPC's horizon ``horizon`` (N, 3), then
+        to ``assurance.lookahead_s`` along the reference offset by the horizon's last
+        departure from it, or, under an advisory, straight on at the horizon's last
+        velocity."""
+        T, N = self.T, len(horizon)
+        M = max(int(round(self.settings.assurance.lookahead_s / T)), N + 1)
+        extra = np.arange(1, M - N + 1)
+        if advised or self.ref is None:
+            v = (horizon[-1] - horizon[-2]) / T if N > 1 else np.zeros(3)
+            tail = horizon[-1] + (extra * T)[:, None] * v
+        else:
+            ref = self.policy.reference_states(self.ref, t_ref + T * np.arange(N, M + 1))[:, :3]
+            tail = ref[1:] + (horizon[-1] - ref[0])
+        return np.vstack([horizon, tail])
 
     def overrun(self, msg: DeadlineMissed) -> None:
         """The command solved at ``msg.t`` (the last :meth:`control`) came after its slot:

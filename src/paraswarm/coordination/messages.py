@@ -157,12 +157,18 @@ class ControlRequest:
 
     ``neighbours``: the other airborne vehicles' measured positions and ground
     velocities at ``t``, (K, 6) ``(x, y, h, x', y', h')`` (m, m/s), for the NMPC's
-    separation term; ``None``: none near.
+    separation term, extrapolated along straight lines; ``None``: none near.
+    ``neighbour_paths``: instead, their predictions (K, N, 3) at the NMPC horizon's times
+    ``t + (l + 1) T`` (their intents, :mod:`.assurance`; beyond the paper).
+    ``advisory``: a separation advisory to fly
+    (:class:`~paraswarm.coordination.assurance.Advisory`), or ``None``.
     """
 
     t: float
     x: np.ndarray
     neighbours: np.ndarray | None = None
+    neighbour_paths: np.ndarray | None = None
+    advisory: object = None
 
 
 @dataclass(frozen=True)
@@ -181,7 +187,12 @@ class Command:
     (eq. 3, 30-31): solved one period earlier from the predicted ``x(t_apply)``, as the
     paper's timing has it (the solve made with this reply is for the next period).
     ``wind_sample``: the agent's observed wind ``(height m, w_x, w_y, noise std m/s)``
-    for the coordinator's wind profile (beyond the paper), or ``None``."""
+    for the coordinator's wind profile (beyond the paper), or ``None``. ``intent``: its
+    predicted positions (M, 3) at ``t_apply + (l + 1) T``, l = 1..M (the solve's horizon,
+    extended along its reference), ``tracking_intent`` the same of the landing tracking it
+    would fly were an advisory in force to end (the intent itself without one), and
+    ``u_next`` the ``(delta_s, delta_a)`` it solved for ``t_apply + T`` (the separation
+    assurance's; beyond the paper)."""
 
     agent: int
     t_apply: float
@@ -190,6 +201,9 @@ class Command:
     success: bool
     late: bool
     wind_sample: tuple | None = None
+    intent: np.ndarray | None = None
+    tracking_intent: np.ndarray | None = None
+    u_next: np.ndarray | None = None
 
 
 #: The channels of an agent's :class:`~paraswarm.coordination.recorder.Recorder`

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..codegen import build_time_s
 from ..coordination.agent import AgentSpec
+from ..coordination.assurance import SeparationAssurance
 from ..coordination.coordinator import Coordinator, InitialPlan, RoundRecord
 from ..coordination.events import EventLog
 from ..coordination.messages import AgentReport, ControlRequest
@@ -38,6 +39,7 @@ from ..coordination.declarations import SteeringMonitor, declare_silent_or_depar
 from .faults import FaultInjector, FaultyLink
 from .navigation import Navigation
 from ..models.params import ParafoilParams
+from ..models.trim import kinematic_speeds
 from ..models.sixdof import ground_velocity, state_index
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
@@ -71,6 +73,9 @@ class RunResult:
     noncooperative: dict = dataclasses.field(default_factory=dict)  # agent -> declared at, s
     fault_counts: dict = dataclasses.field(default_factory=dict)  # rejected_messages, lost_messages
     wind_profiles: list = dataclasses.field(default_factory=list)  # (t, (K, 3) table) sent (WindSensing.snapshots)
+    #: The separation assurance's record: advisories (onsets), pair-seconds under advisory,
+    #: the least measured distance of a pair under one (m); empty with it off.
+    assurance: dict = dataclasses.field(default_factory=dict)
 
     @property
     def unhealthy(self) -> set[int]:
@@ -169,7 +174,7 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
                      wall_time_s=time.perf_counter() - wall0, complete=complete,
                      codegen_build_s=build_time_s() - build0, faults=tuple(sc.faults),
                      noncooperative=dict(coord.noncooperative), fault_counts=dict(coord.counts),
-                     wind_profiles=list(flight.sensing.snapshots))
+                     wind_profiles=list(flight.sensing.snapshots), assurance=flight.assurance_record())
 
 
 def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
@@ -315,6 +320,21 @@ class Flight:
                                          settings.steering_excitation_radps)
                          if settings.steering_effectiveness_min > 0 else None)
         (self.r_index,) = state_index("r")
+        #: The separation assurance (``assurance.enabled``; beyond the paper), or None.
+        self.assurance = None
+        if tree.assurance.enabled and len(flown) > 1:
+            ks = kinematic_speeds(None, sc.vehicle.trim_brake)
+            self.assurance = SeparationAssurance(tree.assurance, sc.landing.safety_distance, T, tree.nmpc.horizon,
+                                                 sc.vehicle.trim_brake, str(sc.wind.turbulence),
+                                                 sc.wind.turbulence_field, float(np.hypot(ks.v_h, ks.v_d)), events)
+
+    def assurance_record(self) -> dict:
+        """:attr:`RunResult.assurance` of this flight."""
+        a = self.assurance
+        if a is None:
+            return {}
+        return {"advisories": a.count, "advisory_s": a.seconds,
+                "advisory_closest_m": a.closest_m if np.isfinite(a.closest_m) else None}
 
     def plan(self) -> InitialPlan:
         """The plan at ``t_0`` (Algorithm 1 lines 1-2 and the first replanning)."""
@@ -377,6 +397,8 @@ class Flight:
         due = [a for a in coord.due(t, p.above) if a not in silent] if t > 0 else []
         extra = coord.proximity_replans(t, p.pos, p.vel, p.idx, self.flown, p.heights, p.above, due) \
             if t > 0 else []
+        if self.assurance is not None:  # advisories ended: re-plan from where the vehicles are
+            extra = sorted(set(extra) | {a for a in self.assurance.take_replans() if a in p.above and a not in due})
         extra = [a for a in extra if a not in silent]
         sensing = self.sensing
         sensing.station(t, self.sim.wind)
@@ -392,10 +414,15 @@ class Flight:
         """Every airborne agent whose computer runs returns its command for the period
         (eq. 27-31); a vehicle without one flies on with the command in force."""
         t, flown, events, T = p.t, self.flown, self.events, self.T
-        near = _neighbours(p.pos, p.vel, p.idx, flown, self.settings.neighbour_radius_m)
         asked = [(k, a) for k, a in zip(p.idx, p.airborne) if a not in p.silent]  # a dead computer answers nothing
-        cmds = self.transport.map([(a, "control", ControlRequest(t=t, x=p.states[a], neighbours=near.get(a)))
-                                   for _, a in asked], errors="return")
+        if self.assurance is None:
+            near = _neighbours(p.pos, p.vel, p.idx, flown, self.settings.neighbour_radius_m)
+            requests = {a: ControlRequest(t=t, x=p.states[a], neighbours=near.get(a)) for _, a in asked}
+        else:
+            advisories, paths = self._assure(p)
+            requests = {a: ControlRequest(t=t, x=p.states[a], neighbour_paths=paths.get(a),
+                                          advisory=advisories.get(a)) for _, a in asked}
+        cmds = self.transport.map([(a, "control", requests[a]) for _, a in asked], errors="return")
         U = self.sim.u.copy()
         for (k, _), c in zip(asked, cmds):
             if isinstance(c, AgentError):  # the vehicle flies on with the command in force
@@ -403,6 +430,8 @@ class Flight:
                             fallback="last command held")
                 continue
             U[k] = c.u_lr
+            if self.assurance is not None:
+                self.assurance.take(c.agent, t, c.intent, None if c.late else c.u_next, c.tracking_intent)
             if self.steering is not None:
                 self.steering.command(c.agent, c.u_lr)
             self.sensing.take(c.agent, c.wind_sample)
@@ -414,6 +443,16 @@ class Flight:
                             fallback="shifted previous solution applied")
         p.info["nmpc_max_s"] = max((c.solve_time_s for c in cmds if not isinstance(c, AgentError)), default=0.0)
         p.U = U
+
+    def _assure(self, p: Period) -> tuple[dict, dict]:
+        """The separation assurance's period (:meth:`SeparationAssurance.step`) among the
+        vehicles above the ground: the advisories and the neighbours' predictions."""
+        rows = [j for j, a in enumerate(p.airborne) if a in p.above]
+        agents = [p.airborne[j] for j in rows]
+        w = self.forecast.at(np.array([p.heights[a] for a in agents])) if agents else np.zeros((0, 2))
+        winds = {a: np.array([w[k, 0], w[k, 1], 0.0]) for k, a in enumerate(agents)}
+        blind = set(p.silent) | set(self.coord.noncooperative)
+        return self.assurance.step(p.t, agents, p.states, p.pos[rows], p.vel[rows], p.heights, winds, stale=blind, fixed=blind, radius=self.settings.neighbour_radius_m)
 
     def advance(self, p: Period) -> None:
         """The truth simulator flies every vehicle for one period with the commands."""

@@ -29,7 +29,8 @@ from .plot import agent_color, axes3d, circle, landing_area, paths3d
 
 __all__ = ["RUN_FIGURES", "SOLVE_SERIES", "RunData", "RunFigure", "fig04_initial", "fig05_wind", "fig06_pricing",
            "fig07_pricing_time", "fig08_replanning", "fig09_centralized", "fig10_correction", "fig11_dispersion",
-           "fig12_closed_loop", "fig13_solve_times", "fig14_distances", "fig15_wind_observer", "fig16_wind_profile",
+           "advisory_spans", "fig12_closed_loop", "fig13_solve_times", "fig14_distances", "fig15_wind_observer",
+           "fig16_wind_profile",
            "relative_distances", "run_figures", "trajectories_3d"]
 
 
@@ -507,7 +508,7 @@ def fig13_solve_times(guidance: tuple[np.ndarray, np.ndarray], replanning: tuple
 
 
 def fig14_distances(t: np.ndarray, closest: np.ndarray | None, d_s: float, t_without: np.ndarray | None = None,
-                    closest_without: np.ndarray | None = None) -> Figure:
+                    closest_without: np.ndarray | None = None, advisories: Sequence | None = None) -> Figure:
     """Fig. 14 of the seed paper: the closest airborne pair in the closed loop, with and without replanning.
 
     Parameters
@@ -521,13 +522,21 @@ def fig14_distances(t: np.ndarray, closest: np.ndarray | None, d_s: float, t_wit
         Safety distance, m.
     t_without, closest_without : arrays, optional
         The same for the flight without replanning (nor NMPC separation).
+    advisories : sequence of (float, float, str), optional
+        The separation advisories of the flight: ``(start s, end s, pair label)``, shaded
+        (beyond the paper).
 
     Returns
     -------
     matplotlib.figure.Figure
-        One axes: a line per flight, labelled with its minimum, and ``d_s`` dashed.
+        One axes: a line per flight, labelled with its minimum, ``d_s`` dashed and the
+        advisories shaded.
     """
     f, ax = plt.subplots(figsize=(8, 4.5))
+    for k, (t0, t1, label) in enumerate(advisories or ()):
+        ax.axvspan(t0, t1, color="tab:orange", alpha=0.18, lw=0,
+                   label="separation advisory" if k == 0 else None)
+        ax.text(t0, 7.6 * d_s, label, fontsize=6, color="tab:orange", va="top")
     for lab, tt, d, style in (("with replanning", t, closest, "-"),
                               ("without replanning (nor NMPC separation)", t_without, closest_without, "--")):
         if d is not None:
@@ -792,7 +801,24 @@ def _fig14(run: RunData) -> dict:
     out = {"t": t, "closest": closest, "d_s": run.result.d_s}
     if run.companions.get("no_replan") is not None:
         out["t_without"], out["closest_without"] = _closest_pair(run.companions["no_replan"])
+    spans = advisory_spans(run.result.events, float(run.result.sim.t))
+    if spans:
+        out["advisories"] = spans
     return out
+
+
+def advisory_spans(events, t_end: float) -> list[tuple[float, float, str]]:
+    """``(start, end, "a-b")`` of each separation advisory in a run's ``events`` (one open
+    at the end of the record ends at ``t_end``)."""
+    open_, spans = {}, []
+    for e in events:
+        key = tuple(e.get("pair", ()))
+        if e["type"] == "separation_advisory" and key not in open_:
+            open_[key] = float(e["t"])
+        elif e["type"] == "separation_clear" and key in open_:
+            spans.append((open_.pop(key), float(e["t"]), f"{key[0]}-{key[1]}"))
+    spans += [(t0, t_end, f"{k[0]}-{k[1]}") for k, t0 in open_.items()]
+    return sorted(spans)
 
 
 def _wind_estimates(run: RunData) -> dict:

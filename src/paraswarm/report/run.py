@@ -130,6 +130,11 @@ def run_summary(res: RunResult, sc, extra: dict | None = None) -> dict:
         "guidance_rounds": len(rounds),
         "loop_replans": int(sum(len(r.replanned) for r in rounds)),
         "loop_conflicts_detected": int(sum(r.conflicts for r in rounds)),
+        # the separation assurance (beyond the paper): advisories begun, pair-seconds under
+        # advisory, the least measured distance of a pair under one (None: none, or off)
+        "advisories": int(res.assurance.get("advisories", 0)),
+        "advisory_s": float(res.assurance.get("advisory_s", 0.0)),
+        "advisory_closest_m": res.assurance.get("advisory_closest_m"),
     }
     out["corrections"] = {str(r.agent + 1): [{"t": c[0], "lambda_h": c[1], "lambda_d": c[2]} for c in r.corrections]
                           for r in reps if r.agent in flown}

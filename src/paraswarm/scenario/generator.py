@@ -46,6 +46,7 @@ import math
 
 import numpy as np
 
+from ..wind.field import TURBULENCE_FIELDS
 from .schema import Scenario, ScenarioError, parse_scenario, release_conflicts
 
 __all__ = ["LAYOUTS", "POINT_LAYOUTS", "TURBULENCE", "generate_mass_drop", "landing_points"]
@@ -226,7 +227,7 @@ def generate_mass_drop(n: int, seed: int = 0, *, layout: str = "stick", spacing_
                        points: str = "rings", point_spacing_m: float = 80.0, rings: int | None = None,
                        wind_speed: float = 3.0, turbulence: str = "light", safety_distance_m: float = 50.0,
                        area_radius_m: float = 300.0, heading_scatter_deg: float = 5.0,
-                       trim_brake: float = 0.25) -> Scenario:
+                       trim_brake: float = 0.25, turbulence_field: str = "shared") -> Scenario:
     """A validated :class:`Scenario` of ``n`` parafoils dropped in a formation (module doc).
 
     Distances in m, angles in degrees; the wind blows along +x, so upwind is -x.
@@ -261,6 +262,10 @@ def generate_mass_drop(n: int, seed: int = 0, *, layout: str = "stick", spacing_
         Known constant wind along +x, m/s.
     turbulence : {"none", "light", "moderate", "severe"}
         Dryden level.
+    turbulence_field : {"shared", "per-vehicle"}
+        The turbulence world: one field every vehicle flies through (the default: nearby
+        vehicles meet nearly the same gust), or every vehicle its own realisation (the
+        seed paper's).
     safety_distance_m : float
         d_s.
     heading_scatter_deg : float
@@ -283,6 +288,7 @@ def generate_mass_drop(n: int, seed: int = 0, *, layout: str = "stick", spacing_
 
     layout = _choice(layout, LAYOUTS, "--layout")
     turbulence = _choice(turbulence, TURBULENCE, "--turbulence")
+    turbulence_field = _choice(turbulence_field, TURBULENCE_FIELDS, "--turbulence-field")
     if n < 1:
         raise ScenarioError(f"generate: --n must be at least 1, got {n}")
     if seed < 0:
@@ -340,7 +346,7 @@ def generate_mass_drop(n: int, seed: int = 0, *, layout: str = "stick", spacing_
     raw = {
         "name": f"massdrop-{tag}{n}-s{seed}",
         "seed": int(seed),
-        "wind": {"speed": wind_speed, "turbulence": turbulence},
+        "wind": {"speed": wind_speed, "turbulence": turbulence, "turbulence_field": turbulence_field},
         "landing": {"center": [0.0, 0.0], "area_radius": area_radius_m, "safety_distance": safety_distance_m,
                     "altitude": 0.0, "heading_deg": 180.0,
                     "points": landing_points(n, point_spacing_m, points, area_radius_m, rings)},
