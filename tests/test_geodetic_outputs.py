@@ -229,5 +229,6 @@ def test_paraswarm_run_writes_lat_lon_and_the_maps(tmp_path):
     touch = [f for f in gj["features"] if f["properties"]["kind"] == "touchdown"]
     assert np.abs(np.array(touch[0]["geometry"]["coordinates"][:2]) - [lon[0], lat[0]]).max() < DEG
     marks = _kml_placemarks(out / "drop.kml")
-    assert set(marks) == {"landing points", "releases", "planned tracks", "flown tracks", "touchdowns"}
+    assert set(marks) == {"landing points", "releases", "planned tracks", "flown tracks", "touchdowns",
+                          "failure footprints"}
     assert np.abs(np.array(marks["flown tracks"][0].geometry.coords)[:, :2] - c[:, :2]).max() < DEG

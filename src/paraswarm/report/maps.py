@@ -14,7 +14,10 @@ RFC 7946's longitude-latitude order), converted from the local frame by
 * ``touchdown``: where each flown vehicle touched down;
 * ``release_region``: a vehicle's launch acceptability region at its release altitude
   (a polygon; ``paraswarm release``);
-* ``run_in``: the aircraft's run-in at the release altitude (a line; ``paraswarm release``).
+* ``run_in``: the aircraft's run-in at the release altitude (a line; ``paraswarm release``);
+* ``footprint``: each flown vehicle's failure footprint, a line through the touchdowns
+  of its open-loop glides along the flight, on the landing altitude
+  (:mod:`~paraswarm.report.footprint`).
 
 A GeoJSON feature's ``properties`` name its ``kind``, the ``parafoil`` (1-based) or the
 landing ``point`` (1-based) and a ``name``; a KML placemark has the same ``name``, in a
@@ -39,17 +42,18 @@ PRECISION = 9
 
 _FOLDERS = {"landing_point": "landing points", "release": "releases", "planned_track": "planned tracks",
             "flown_track": "flown tracks", "touchdown": "touchdowns", "release_region": "release regions",
-            "run_in": "run-in"}
+            "run_in": "run-in", "footprint": "failure footprints"}
 _COLORS = {"landing_point": simplekml.Color.green, "release": simplekml.Color.yellow,
            "planned_track": simplekml.Color.cyan, "flown_track": simplekml.Color.red,
            "touchdown": simplekml.Color.red, "release_region": simplekml.Color.orange,
-           "run_in": simplekml.Color.white}
+           "run_in": simplekml.Color.white, "footprint": simplekml.Color.magenta}
 #: The kinds drawn as lines and as polygons (the others are points).
-_LINES = ("planned_track", "flown_track", "run_in")
+_LINES = ("planned_track", "flown_track", "run_in", "footprint")
 _POLYGONS = ("release_region",)
 
 
-def map_features(sc, planned=None, flown=None, touchdowns=None, regions=None, run_in=None) -> list[dict]:
+def map_features(sc, planned=None, flown=None, touchdowns=None, regions=None, run_in=None,
+                 footprints=None) -> list[dict]:
     """The features of a drop as plain data: ``{"kind", "name", "parafoil" or "point",
     "coordinates"}``, coordinates ``[(lon_deg, lat_deg, alt_msl_m), ...]``.
 
@@ -68,6 +72,9 @@ def map_features(sc, planned=None, flown=None, touchdowns=None, regions=None, ru
         acceptability region, m (the polygon closed on writing).
     run_in : (array_like, float), optional
         ``(points (k, 2), h)`` of the run-in, m.
+    footprints : list of (int, array_like, array_like), optional
+        ``(parafoil id, x, y)`` of each vehicle's failure footprint points in time
+        order, m (NaN points left out; a vehicle with fewer than two points has no line).
     """
     o = sc.origin
     z_f = sc.landing.altitude
@@ -110,6 +117,12 @@ def map_features(sc, planned=None, flown=None, touchdowns=None, regions=None, ru
         xy = np.asarray(run_in[0], dtype=float).reshape(-1, 2)
         out.append({"kind": "run_in", "name": "run-in", "coordinates": geo(xy[:, 0], xy[:, 1],
                                                                              np.full(len(xy), run_in[1]))})
+    for pid, x, y in footprints or ():
+        x, y = np.asarray(x, dtype=float).ravel(), np.asarray(y, dtype=float).ravel()
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.sum() >= 2:
+            out.append({"kind": "footprint", "parafoil": int(pid), "name": f"footprint {int(pid)}",
+                        "coordinates": geo(x[ok], y[ok], np.full(int(ok.sum()), z_f))})
     return out
 
 
@@ -162,14 +175,14 @@ def _write(path: Path, text: str) -> None:
 
 
 def write_maps(out: "str | Path", sc, planned=None, flown=None, touchdowns=None, regions=None, run_in=None,
-               stem: str = "drop") -> list[str]:
+               stem: str = "drop", footprints=None) -> list[str]:
     """Write ``drop.kml`` and ``drop.geojson`` (``stem`` for ``drop``) into ``out``
     (arguments as :func:`map_features`'); returns the file names, none for a scenario
     without origin."""
     if getattr(sc, "origin", None) is None:
         return []
     out = Path(out)
-    features = map_features(sc, planned, flown, touchdowns, regions, run_in)
+    features = map_features(sc, planned, flown, touchdowns, regions, run_in, footprints)
     names = [f"{stem}.kml", f"{stem}.geojson"]
     _write(out / names[0], _kml(sc, features))
     _write(out / names[1], _geojson(sc, features) + "\n")

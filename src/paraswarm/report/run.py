@@ -203,6 +203,11 @@ def write_run(out: "str | Path", res: RunResult, sc, companions: dict | None = N
     write_trajectories_csv(out / "trajectories.csv", rows, getattr(sc, "origin", None))
     write_json(out / "references.json", _references(res))
     written = ["summary.json", "trajectories.csv", "references.json", "events.jsonl"]
+    from .footprint import footprint_lines, run_footprints, write_footprints_csv
+
+    fps = run_footprints(res, sc)
+    write_footprints_csv(out / "footprints.csv", fps, getattr(sc, "origin", None))
+    written.append("footprints.csv")
     if getattr(sc, "origin", None) is not None:
         planned = []
         if res.plan is not None:
@@ -210,7 +215,8 @@ def write_run(out: "str | Path", res: RunResult, sc, companions: dict | None = N
                 tr = res.plan.final_solutions[a].trajectory.sample(1.0)
                 planned.append((a + 1, tr["x"], tr["y"], tr["h"]))
         touchdowns = [(a + 1, *res.touchdown[k]) for k, a in enumerate(res.flown)]
-        written += write_maps(out, sc, planned=planned, flown=rows, touchdowns=touchdowns)
+        written += write_maps(out, sc, planned=planned, flown=rows, touchdowns=touchdowns,
+                              footprints=footprint_lines(fps))
     figs = fig.run_figures(out, res, sc, rows, companions) if figures and len(rows) else {}
     written += list(figs.values())
     summary["files"] = written + ["report.html"]
