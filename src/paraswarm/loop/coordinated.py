@@ -82,8 +82,14 @@ class RunResult:
         """Agents hit by a vehicle fault (``agent-off``, ``controls-stuck``, ``canopy``)."""
         return {f.agent for f in self.faults if f.unhealthy and f.agent is not None}
 
+    #: Each agent's landing point at the end of the run (index into ``landing_points``): the
+    #: plan's as the coordinator revised it in flight (``[[retarget]]``); empty: the plan's.
+    assigned: list = dataclasses.field(default_factory=list)
+
     @property
     def assignment(self) -> list[int]:
+        if self.assigned:
+            return list(self.assigned)
         return self.plan.assignment if self.plan is not None else []
 
     @property
@@ -167,10 +173,10 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
         finally:
             transport.close()
             events.close()
-    return RunResult(scenario=sc.name, seed=seed, n=n, flown=flown, landing_points=sc.landing.points_array(),
+    return RunResult(scenario=sc.name, seed=seed, n=n, flown=flown, landing_points=coord.points.copy(),
                      plan=plan, reports=reports, rounds=coord.rounds, events=events.events, sim=flight.sim,
                      d_s=coord.replan.d_s, transport=getattr(transport, "name", type(transport).__name__),
-                     workers=transport.workers, setup_time_s=flight.setup_time_s,
+                     workers=transport.workers, setup_time_s=flight.setup_time_s, assigned=list(coord.assignment),
                      wall_time_s=time.perf_counter() - wall0, complete=complete,
                      codegen_build_s=build_time_s() - build0, faults=tuple(sc.faults),
                      noncooperative=dict(coord.noncooperative), fault_counts=dict(coord.counts),
@@ -341,11 +347,16 @@ class Flight:
         return _initial_plan(self.coord, self.sc, self.tree, self.wind_table)
 
     def run(self) -> None:
-        """The two-rate loop until every flown vehicle has landed."""
+        """The two-rate loop until every flown vehicle has landed; the scenario's
+        ``[[retarget]]`` events are answered before the period's guidance."""
+        from ..coordination.retarget import Retargeting
+
+        retarget = Retargeting.of_flight(self)
         t = 0.0
         while self.sim.airborne.any():
             p = self.sense(t)
             self.declare(p)
+            retarget.step(p, self.wind_table)
             self.guide(p)
             self.control(p)
             self.advance(p)

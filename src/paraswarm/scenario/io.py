@@ -11,6 +11,7 @@ import tomli_w
 
 from .builtin import BUILTIN_NAMES, builtin_raw
 from .faults import fault_table
+from .retargets import retarget_table
 from .schema import Scenario, ScenarioError, parse_scenario
 
 __all__ = ["load_scenario", "loads_scenario", "dumps_scenario", "scenario_toml"]
@@ -89,6 +90,7 @@ def dumps_scenario(scenario: Scenario) -> str:
             "altitude": sc.landing.altitude,
             "heading_deg": sc.landing.heading_deg,
             "points": sc.landing.points_spec,
+            **({"alternates": sc.landing.alternates_spec} if sc.landing.alternates_spec else {}),
         },
         "vehicle": {"aero_dispersion": sc.vehicle.aero_dispersion, "trim_brake": sc.vehicle.trim_brake,
                     "turn_fraction": sc.vehicle.turn_fraction},
@@ -106,6 +108,7 @@ def dumps_scenario(scenario: Scenario) -> str:
         ],
         **({"navigation": dataclasses.asdict(sc.navigation)} if not sc.navigation.exact else {}),
         **({"fault": fault_table(sc.faults)} if sc.faults else {}),
+        **({"retarget": retarget_table(sc.retargets)} if sc.retargets else {}),
     }
     header = (
         f"# paraswarm scenario '{sc.name}'. Units: m, m/s, deg, Hz, s. Ground frame: origin at the\n"

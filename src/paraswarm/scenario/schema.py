@@ -43,6 +43,7 @@ from ..wind.profile import PROFILES, WindProfile
 from .declared import ScenarioError, TableReader, field_list, file_fields
 from .faults import FaultError, FaultSpec, parse_faults
 from .geodetic import GeoPoint, OriginSpec
+from .retargets import RetargetSpec, parse_alternates, parse_retargets
 
 __all__ = [
     "ScenarioError",
@@ -56,6 +57,7 @@ __all__ = [
     "NavigationSpec",
     "OriginSpec",
     "GeoPoint",
+    "RetargetSpec",
     "TABLES",
     "parse_scenario",
     "release_conflicts",
@@ -144,6 +146,12 @@ class LandingSpec:
                                      "{ lat, lon } (deg)", "m", key="points", custom=True,
                                shape="list of [x, y] or { lat, lon }, or a circle table",
                                absent={"circle_radius": 100.0}, default_doc="`{ circle_radius = 100.0 }`")
+    alternates: tuple[tuple[float, float], ...] = declare((), "alternate points in ground coordinates",
+                                                          "m", derived="landing.alternates")
+    alternates_spec: Any = declare((), "safe points anywhere in the ground frame, used in flight only by a vehicle "
+                                       "left without an open landing point in reach ([[retarget]]; beyond the "
+                                       "paper); with an [origin] a point may be { lat, lon } (deg)", "m",
+                                   key="alternates", custom=True, shape="list of [x, y] or { lat, lon }")
 
     @property
     def heading(self) -> float:
@@ -274,6 +282,8 @@ class Scenario:
     origin: "OriginSpec | None" = declare(None, "the local frame's origin on the map: x east, y north, h up "
                                                 "(beyond the paper; scenario.geodetic)", "", custom=True,
                                           shape="table")
+    retargets: tuple[RetargetSpec, ...] = declare((), "landing points closed or moved in flight (beyond the paper; "
+                                                      "scenario.retargets)", "", key="retarget", custom=True)
 
     @property
     def n(self) -> int:
@@ -333,7 +343,7 @@ class Scenario:
 TABLES: dict[str, type] = {
     "": Scenario, "wind": WindSpec, "wind.forecast_error": ForecastError, "landing": LandingSpec,
     "landing.points": PointsCircle, "vehicle": VehicleSpec, "rates": RatesSpec, "parafoil": ParafoilSpec,
-    "navigation": NavigationSpec, "origin": OriginSpec,
+    "navigation": NavigationSpec, "origin": OriginSpec, "retarget": RetargetSpec,
 }
 
 
@@ -411,10 +421,14 @@ def parse_scenario(raw: dict, source: str = "<memory>", base: "str | Path | None
             "landing.points",
             f"{len(points)} landing points for {len(parafoils)} parafoils; give at least one point per parafoil",
         )
+    geo = lambda v, path: _geo_point(r, v, path, origin, height=False)  # noqa: E731  a point { lat, lon }
+    alt_spec = tl.get("alternates", ())
     landing = LandingSpec(
         center=center, area_radius=d_f, safety_distance=d_s, altitude=z_f, heading_deg=heading,
-        points=tuple(points), points_spec=spec,
+        points=tuple(points), points_spec=spec, alternates=parse_alternates(r, alt_spec, geo),
+        alternates_spec=alt_spec,
     )
+    retargets = parse_retargets(r, raw.get("retarget"), points, center, d_f, landing.alternates, len(parafoils), geo)
     try:
         faults = parse_faults(raw.get("fault"), len(parafoils))
     except FaultError as exc:
@@ -431,7 +445,7 @@ def parse_scenario(raw: dict, source: str = "<memory>", base: "str | Path | None
     return Scenario(
         name=name, seed=seed, wind=wind, landing=landing, vehicle=vehicle, rates=rates,
         parafoils=tuple(parafoils), settings=settings, settings_raw=settings_raw, source=source, raw=raw,
-        faults=faults, navigation=nav, origin=origin,
+        faults=faults, navigation=nav, origin=origin, retargets=retargets,
     )
 
 
@@ -679,6 +693,7 @@ __doc__ = __doc__ + field_list({
     "``[vehicle]``": VehicleSpec, "``[rates]``": RatesSpec, "``[[parafoil]]``": ParafoilSpec,
     "``[navigation]``": NavigationSpec, "``[origin]`` (beyond the paper; :mod:`.geodetic`)": OriginSpec,
     "a point on the map (``{ lat, lon }``; beyond the paper)": GeoPoint,
+    "``[[retarget]]`` (beyond the paper; :mod:`.retargets`)": RetargetSpec,
 }) + """
 
 ``[settings.SECTION]``
