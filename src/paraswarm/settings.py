@@ -422,9 +422,11 @@ class AssuranceSettings:
                                   "replanning and the NMPC's soft separation term only)")
     lookahead_s: float = setting(25.0, "how far ahead conflicts are predicted and manoeuvres simulated", "s",
                                  gt=0.0)
-    margin_sigma: float = setting(1.0, "the prediction margin in standard deviations of the pair's relative "
+    resolve_s: float = setting(10.0, "conflicts predicted to begin within this look-ahead get manoeuvres; later "
+                                     "ones are left to the re-planning", "s", gt=0.0)
+    margin_sigma: float = setting(0.5, "the prediction margin in standard deviations of the pair's relative "
                                        "turbulent drift along their line of sight", "", ge=0.0)
-    margin_max_m: float = setting(15.0, "cap of that drift margin", "m", ge=0.0)
+    margin_max_m: float = setting(10.0, "cap of that drift margin", "m", ge=0.0)
     margin_horizon_s: float = setting(10.0, "the drift margin stops growing beyond this look-ahead (the "
                                             "tracking NMPC corrects slower drift)", "s", gt=0.0)
     buffer_m: float = setting(5.0, "a pair is in conflict when predicted within d_s + buffer_m + the drift "
@@ -442,7 +444,7 @@ class AssuranceSettings:
     slack_linear: float = setting(100.0, "NMPC weight of the slack itself (an exact penalty)", "1/m", ge=0.0)
 
     def __post_init__(self):
-        _positive(self, "lookahead_s", "margin_horizon_s", "r_manoeuvre", "q_slack")
+        _positive(self, "lookahead_s", "resolve_s", "margin_horizon_s", "r_manoeuvre", "q_slack")
         _nonneg(self, "margin_sigma", "margin_max_m", "buffer_m", "clear_m", "stale_growth_mps", "slack_linear")
 
 

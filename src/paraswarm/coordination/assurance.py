@@ -22,6 +22,11 @@ deviations of the pair's relative turbulent drift along their line of sight at t
 world, the shared field's correlation in the shared one), capped at ``margin_max_m``, plus
 the stale uncertainties.
 
+**Two horizons.** A conflict predicted to begin later than ``resolve_s`` is left to the
+re-planning (the guidance rounds' eq. 25 and the proximity re-plans, which re-plan whole
+trajectories); one predicted to begin sooner is resolved by manoeuvres, as a resolution
+advisory follows a traffic advisory.
+
 **Coordinated resolution.** A pair in conflict gets complementary manoeuvres: each
 cooperative member's candidates are its intent and the full-authority manoeuvres of
 :func:`~paraswarm.control.manoeuvres.manoeuvres`, each simulated on the nominal 6-DOF
@@ -47,8 +52,8 @@ constraint with a penalised slack (the QP stays feasible), as a control barrier
 function's constraint keeps a safe set. Each candidate is held over the NMPC's horizon,
 then straight flight at the trim. The advisory ends when the pair is farther apart than
 ``d_s + buffer_m + clear_m`` and its members' tracking intents (each member's NMPC also
-solves its landing tracking beside the advisory's) are predicted that far apart over the
-look-ahead (without the drift margin: the margin starts an advisory, it does not hold one);
+solves its landing tracking beside the advisory's) are predicted clear of the conflict
+distance over ``resolve_s``;
 then both re-plan from where they are (an off-schedule guidance re-plan) and track again.
 
 Events: ``separation_advisory`` (pair, predicted least distance and its time, each
@@ -281,6 +286,10 @@ class SeparationAssurance:
                 conflicts.append((int(np.argmax(sl < 0)), agents[i], agents[j], float(D[i, j].min()),
                                   float(self.tau[int(np.argmin(D[i, j]))])))
         conflicts.sort()
+        # conflicts that begin beyond resolve_s are the re-planning's (the guidance rounds and the
+        # proximity re-plans); nearer ones get manoeuvres
+        near_k = int(round(s.resolve_s / self.T))
+        conflicts = [c for c in conflicts if c[0] < near_k or (c[1], c[2]) in self.active]
         # the advisories in force that can end now
         for key in list(self.active):
             a, b = key
@@ -401,8 +410,9 @@ class SeparationAssurance:
             return False
         pa = self._path(a, self._t, self._pos[ia], vel[ia], None, False, self.tracking)[0]
         pb = self._path(b, self._t, self._pos[ib], vel[ib], None, False, self.tracking)[0]
-        # without the drift margin: tracking again is predicted clear of d_s + buffer_m + clear_m
-        return float(np.min(np.linalg.norm(pa - pb, axis=1))) >= self.d_s + s.buffer_m + s.clear_m
+        # tracking again is predicted clear of the conflict distance over the resolution window
+        near = max(int(round(s.resolve_s / self.T)), 1)
+        return float(self._slack(pa, pb, 0.5 * (h[ia] + h[ib]), 0.0)[:near].min()) >= 0.0
 
     def _advisories(self, paths, chosen, rollouts, h) -> dict:
         out = {}
