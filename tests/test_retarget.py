@@ -6,6 +6,7 @@ closed, a point moved, and a vehicle out of reach of every open point going to t
 nearest alternate it can reach."""
 
 import itertools
+import json
 import tomllib
 
 import numpy as np
@@ -16,8 +17,10 @@ from paraswarm.cli import main
 from paraswarm.coordination.retarget import ALTERNATE_COST, REACH_FRACTION, choose, glide_reach
 from paraswarm.loop.coordinated import fly
 from paraswarm.models.trim import kinematic_speeds
+from paraswarm.report.run import write_run
 from paraswarm.scenario import ScenarioError, dumps_scenario, load_scenario, loads_scenario, parse_scenario
 from paraswarm.scenario.builtin import builtin_raw
+from paraswarm.settings import Settings
 
 ALTERNATES = [[0.0, -400.0], [-400.0, 0.0]]
 
@@ -173,12 +176,12 @@ def test_a_vehicle_without_an_open_point_in_reach_takes_the_nearest_alternate_it
 
 
 # ------------------------------------------------------------------ flights
-def _fly(raw, seconds, seed=101):
+def _fly(raw, seconds, seed=101, settings=None):
     def stop(t, airborne, info):
         if t >= seconds:
             raise KeyboardInterrupt
 
-    return fly(parse_scenario(raw, "flight.toml"), seed, progress=stop)
+    return fly(parse_scenario(raw, "flight.toml"), seed, settings, progress=stop)
 
 
 def _events(res, kind):
@@ -195,8 +198,16 @@ def _plans_at(res, t):
     return out
 
 
-def test_a_point_closed_in_flight_is_left_and_every_vehicle_replans_to_its_new_point():
-    res = _fly(_raw([{"at_s": 8.0, "point": 1, "action": "close"}]), 10.0)
+@pytest.fixture(scope="module")
+def closed():
+    """The paper's drop with point 1 closed at 8 s, flown to 10 s (the pricing verified, for Fig. 6)."""
+    raw = _raw([{"at_s": 8.0, "point": 1, "action": "close"}])
+    tree = Settings().merged({"run": {"verify_pricing": True}}, "test")
+    return parse_scenario(raw, "closed.toml"), _fly(raw, 10.0, settings=tree)
+
+
+def test_a_point_closed_in_flight_is_left_and_every_vehicle_replans_to_its_new_point(closed):
+    _, res = closed
     assert not res.complete
     (ev,) = _events(res, "retarget")
     assert ev["t"] == 8.0 and ev["point"] == 1 and ev["action"] == "close"
@@ -217,6 +228,16 @@ def test_a_point_closed_in_flight_is_left_and_every_vehicle_replans_to_its_new_p
         if a in moved:
             assert np.hypot(*(end - res.landing_points[res.assignment[a]])) < 5.0, (a, end)
     assert res.assigned_points.tolist() == [res.landing_points[k].tolist() for k in res.assignment]
+
+
+def test_a_retargeted_run_writes_its_outputs_with_the_final_points(closed, tmp_path):
+    sc, res = closed
+    summary = write_run(tmp_path, res, sc)
+    assert summary["landing_points"] == res.landing_points.tolist() and len(summary["landing_points"]) == 8
+    assert summary["assignment"] == res.assignment and 0 not in summary["assignment"]
+    for name in ("fig06_pricing.png", "fig12_closed_loop.png", "report.html"):  # the t0 pricing, the final points
+        assert (tmp_path / name).is_file(), name
+    assert json.loads((tmp_path / "summary.json").read_text())["assignment"] == res.assignment
 
 
 def test_a_moved_point_is_flown_to_where_it_moved():

@@ -215,7 +215,7 @@ def fig06_pricing(paths: Sequence[np.ndarray], cost_resolved: np.ndarray, cost_s
     ax.set_title("Fig. 6a: parafoil 1 to each landing point (re-solved)", fontsize=9)
     ax.legend(fontsize=7)
     ax2 = f.add_subplot(122)
-    m = len(landing_points)
+    m = cost_sensitivity.shape[1]  # the points priced at t0 (alternates follow them in a retargeted run)
     for i in range(cost_sensitivity.shape[0]):
         c = agent_color(i)
         ax2.plot(np.arange(1, m + 1), cost_resolved[i], "o-", color=c, lw=1, label=f"{i + 1} re-solve")
