@@ -82,7 +82,7 @@ BAD = [
      r"field 'retarget\[3\]\.point': closing point 3 at 3 s leaves 3 open"),
     ("close", None, r"field 'retarget': expected \[\[retarget\]\] tables"),
     (None, [[0.0, "x"]], r"field 'landing\.alternates\[1\]\[1\]': expected a number"),
-    (None, [{"lat": 1.0, "lon": 2.0}], r"field 'landing\.alternates\[1\]': is given in latitude/longitude, which needs"),
+    (None, [{"lat": 1.0, "lon": 2.0}], r"field 'landing\.alternates\[1\]': is given in latitude/longitude"),
     (None, "far", r"field 'landing\.alternates': expected a list"),
 ]
 

@@ -280,12 +280,13 @@ class Retargeting:
         held = {asg[a] for a in range(len(asg)) if a not in rows}
         cols = [k for k in open_cols if k not in held]
         at = [open_cols.index(k) for k in cols]  # each column in the priced points
-        kept = [{"agent": a + 1, **self._label(asg[a]), "reason": self._why_kept(a, p, silent)}
+        kept = [{"agent": a + 1, **self._label(asg[a]), "reason": self._why_kept(a, silent)}
                 for a in range(len(asg)) if a not in rows and asg[a] in self.closed and a in p.airborne]
         changes: list[dict] = []
         new: set[int] = set()  # the vehicles flying a new plan
         if cands:
-            cost = np.array([np.asarray(rows[a].second_order, dtype=float)[at] for a in cands]).reshape(len(cands), -1)
+            cost = np.array([np.asarray(rows[a].second_order, dtype=float)[at] for a in cands])
+            cost = cost.reshape(len(cands), -1)
             ok = np.array([bool(rows[a].reference_ok) for a in cands])
             xy = np.array([p.states[a][:2] for a in cands])
             h = np.array([p.states[a][2] - self.z_f for a in cands])
@@ -327,7 +328,8 @@ class Retargeting:
             fresh = new - low - silent - set(coord.noncooperative)
             coord.separation.replan(sorted(p.airborne), t, fresh, lambda calls: coord._map_in_flight(t, calls))
 
-    def _why_kept(self, a: int, p, silent: set) -> str:
+    def _why_kept(self, a: int, silent: set) -> str:
+        """Why airborne agent ``a`` was not re-allocated."""
         if a in silent:
             return "silent: keeps its point"
         if a in self.coord.noncooperative:
