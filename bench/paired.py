@@ -1,14 +1,17 @@
 """Paired comparison of a campaign's variants, seed by seed.
 
-Run: python bench/paired.py CAMPAIGN_DIR [--base proposed] [--seeds 17-40]
+Run: python bench/paired.py CAMPAIGN_DIR [CAMPAIGN_DIR ...] [--base proposed] [--seeds 17-40] [--common]
 
-Reads the campaign's Parquet parts (runs/, landings/) and prints per variant: runs,
+Reads the campaigns' Parquet parts (runs/, landings/; several directories: their
+variants side by side, e.g. two campaigns flown at once) and prints per variant: runs,
 runs with a pair within d_s (with the Wilson 95 % interval), t0 plans with a pair
 within d_s, the landing-error statistics (CEP50, CEP90, P99, max); then, against
 ``--base``, per seed paired differences of the mean and the max landing error (mean
 and a 95 % bootstrap interval), the discordant unsafe runs (only base unsafe / only
 the variant unsafe), and the differences of the landings' CEP50, P90 and P99 with a
-95 % interval from resampling seeds. ``--seeds A-B`` restricts to those seeds.
+95 % interval from resampling seeds. ``--seeds A-B`` restricts to those seeds;
+``--common`` to the seeds every variant has flown (campaigns still under way). With the
+separation assurance's columns, the runs with advisories and the least distance under one.
 
 The statistics are :mod:`paraswarm.campaign.stats`' (the Wilson interval, the
 percentiles, the bootstrap intervals), their resamples drawn from one generator seeded
@@ -34,17 +37,23 @@ MEAN_RESAMPLES = 10000
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("campaign", type=Path)
+    ap.add_argument("campaign", type=Path, nargs="+")
     ap.add_argument("--base", default="proposed")
     ap.add_argument("--seeds", default=None)
+    ap.add_argument("--common", action="store_true")
     args = ap.parse_args()
-    runs = pd.concat([pd.read_parquet(p) for p in sorted((args.campaign / "runs").glob("*.parquet"))])
-    lands = pd.concat([pd.read_parquet(p) for p in sorted((args.campaign / "landings").glob("*.parquet"))])
+    runs = pd.concat([pd.read_parquet(p) for c in args.campaign for p in sorted((c / "runs").glob("*.parquet"))])
+    lands = pd.concat([pd.read_parquet(p) for c in args.campaign
+                       for p in sorted((c / "landings").glob("*.parquet"))])
     if args.seeds:
         lo, hi = (int(v) for v in args.seeds.split("-"))
         runs, lands = runs[runs.seed.between(lo, hi)], lands[lands.seed.between(lo, hi)]
+    if args.common:
+        keep = set.intersection(*(set(g.seed) for _, g in runs[runs.status == "ok"].groupby("variant")))
+        runs, lands = runs[runs.seed.isin(keep)], lands[lands.seed.isin(keep)]
     rng = np.random.default_rng(0)
-    print(f"{args.campaign.name}: seeds {runs.seed.min()}-{runs.seed.max()}")
+    print(f"{', '.join(c.name for c in args.campaign)}: seeds {runs.seed.min()}-{runs.seed.max()} "
+          f"({runs.seed.nunique()} seeds)")
     print(f"{'scenario':<22} {'variant':<14} {'runs':>4} {'unsafe':>6} {'95% CI':>15} {'plan<d_s':>8} "
           f"{'CEP50':>6} {'CEP90':>6} {'P99':>6} {'max':>6} {'min sep':>7}")
     for (scn, var), g in runs.groupby(["scenario", "variant"]):
@@ -68,6 +77,13 @@ def main() -> None:
             print(f"{scn:<22} {var:<14} {k}/{len(g)} [{100 * lo:5.1f},{100 * hi:5.1f}]%, "
                   f"{g.min_separation_healthy_m.min():.1f} m, {g.healthy_max_landing_error_m.max():.1f} m; "
                   f"declared in {nc} runs")
+    if "advisories" in runs:
+        print(f"\n{'scenario':<22} {'variant':<14} runs with advisories, advisories per run, pair-seconds under "
+              f"advisory per run, least distance under one")
+        for (scn, var), g in runs[runs.status == "ok"].groupby(["scenario", "variant"]):
+            adv = g.advisories.fillna(0)
+            print(f"{scn:<22} {var:<14} {int((adv > 0).sum())}/{len(g)}, {adv.mean():.2f}, "
+                  f"{g.advisory_s.fillna(0).mean():.1f} s, {g.advisory_closest_m.min():.1f} m")
     print(f"\npaired by seed against {args.base!r} (variant minus base)")
     for scn, g in runs[runs.status == "ok"].groupby("scenario"):
         base = g[g.variant == args.base].set_index("seed")

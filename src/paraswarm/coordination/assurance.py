@@ -79,7 +79,7 @@ __all__ = ["Advisory", "PairAdvisory", "SeparationAssurance"]
 MAX_THREATS = 4
 #: Without a clear combination, the manoeuvres in force are kept unless another is
 #: predicted this much farther apart, m (no reversals for little).
-KEEP_M = 5.0
+KEEP_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -350,26 +350,25 @@ class SeparationAssurance:
                                                                                        radius)
 
     def _choose(self, scored, current):
-        """The combination to fly of ``scored`` ``[(score m, (ca, cb))]``: the manoeuvres in
-        force while they are predicted clear (score >= 0), else the least disruptive of
-        the combinations predicted clear by ``clear_m`` (:meth:`disruption`, then the
-        larger score), else the largest score."""
+        """The combination to fly of ``scored`` ``[(score m, (ca, cb))]``. A pair under an
+        advisory keeps its manoeuvres while they are predicted clear (score >= 0) or within
+        :data:`KEEP_M` of the best, else takes the combination predicted farthest apart
+        (no reversal for little). A new advisory takes the least disruptive of the
+        combinations predicted clear by ``clear_m`` (:meth:`disruption`, then the larger
+        score), else the largest score."""
         names = {c: self._name(c) for _, pair in scored for c in pair}
+        best_sc, best = max(scored, key=lambda x: x[0])
         if current is not None:
             for sc, pair in scored:
-                if (names[pair[0]], names[pair[1]]) == current.choice and sc >= 0.0:
+                if (names[pair[0]], names[pair[1]]) == current.choice and (sc >= 0.0 or sc >= best_sc - KEEP_M):
                     return pair, sc
+            return best, best_sc
         clear = [(self.disruption(p[0]) + self.disruption(p[1]), -sc, p) for sc, p in scored
                  if sc >= self.settings.clear_m]
         if clear:
             _, neg, pair = min(clear)
             return pair, -neg
-        sc, pair = max(scored, key=lambda x: x[0])
-        if current is not None:  # no reversal for less than KEEP_M
-            for sc_c, pair_c in scored:
-                if (names[pair_c[0]], names[pair_c[1]]) == current.choice and sc_c >= sc - KEEP_M:
-                    return pair_c, sc_c
-        return pair, sc
+        return best, best_sc
 
     def disruption(self, c: int) -> int:
         """How far candidate ``c`` departs from the landing (the intent 0, straight flight
