@@ -127,6 +127,20 @@ def test_advisory_moves_away_from_its_threat_and_predicts_what_it_flies():
     np.testing.assert_allclose(res.positions, np.array(P), atol=1e-9)
 
 
+def test_tracking_solve_returns_its_prediction_only_when_asked():
+    tracker = NMPCTracker(NMPCSettings(), wind=(3.0, 0.0, 0.0))
+    x0 = _state(0.0, 0.0, 1000.0, 0.0)
+    own = _straight(tracker, x0, 10)
+    ref = np.column_stack([own + np.array([0.0, 15.0, 0.0]), np.zeros(10)])  # a reference 15 m aside
+    assert tracker.fresh().solve(x0, ref, np.zeros(10)).positions is None
+    res = tracker.fresh().solve(x0, ref, np.zeros(10), positions=True)
+    x, P = x0, []
+    for u in res.u:
+        x = tracker.predict(x, u)
+        P.append(x[:3])
+    np.testing.assert_allclose(res.positions, np.array(P), atol=1e-9)
+
+
 # ---------------------------------------------------------------------------- resolution
 def _assurance(turbulence="none", field="per-vehicle", events=None, **kw):
     return SeparationAssurance(AssuranceSettings(enabled=True, **kw), D_S, 1.0, 10, TRIM, turbulence, field, 17.0,

@@ -111,7 +111,8 @@ class NMPCResult:
     solve_time_s: float
     cost: float
     #: (N, 3) the predicted positions ``(x, y, h)`` at ``t_n + l T``, l = 1..N, under
-    #: :attr:`u` (the intent an agent broadcasts); ``None`` when the prediction failed.
+    #: :attr:`u` (the intent an agent broadcasts); ``None`` when not asked for or when
+    #: the prediction failed.
     positions: np.ndarray | None = None
     #: Under an advisory (:meth:`NMPCTracker.solve_advisory`): the largest slack of the
     #: distance constraints, m (0: every constraint met in the linearised prediction).
@@ -268,7 +269,7 @@ class NMPCTracker:
 
     # ------------------------------------------------------------------ solve
     def solve(self, x0, ref_states, ref_rates, neighbours=None, landing=None, gust=None,
-              gust_tau_s=None) -> NMPCResult:
+              gust_tau_s=None, positions: bool = False) -> NMPCResult:
         """Solve eq. 31 from ``x0`` for references at ``t_n + l T``, ``l = 1..N``.
 
         Parameters
@@ -290,6 +291,9 @@ class NMPCTracker:
             ``gust_tau_s`` inf holds it). Default: the known wind only (the paper).
         gust_tau_s : float or (3,), optional
             Correlation time of each component, s (required with ``gust``).
+        positions : bool
+            Also return the predicted positions under the solution
+            (:attr:`NMPCResult.positions`; one more rollout).
         """
         s = self.settings
         ctx = self.context(x0, neighbours, landing, gust, gust_tau_s)
@@ -351,7 +355,8 @@ class NMPCTracker:
         Uo = self._project(U)
         self._U = np.vstack([Uo[1:], Uo[-1:]]).ravel()  # warm start: shifted by one interval
         return NMPCResult(u=Uo, success=ok, status=status, iterations=it,
-                          solve_time_s=time.perf_counter() - t0, cost=cost, positions=self._positions(ctx, x0, Uo))
+                          solve_time_s=time.perf_counter() - t0, cost=cost,
+                          positions=self._positions(ctx, x0, Uo) if positions else None)
 
     def _positions(self, ctx: SolveContext, x0, U) -> np.ndarray | None:
         """The predicted positions ``(N, 3)`` under ``U`` from ``x0`` (a value rollout)."""

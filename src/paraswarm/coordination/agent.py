@@ -477,12 +477,14 @@ class Agent:
                 self._probe = self.nmpc.fresh()
             tracking = self._probe.solve(x_pred, self.policy.reference_states(ref, times),
                                          ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
-                                         landing=(*self.point, self.spec.z_f), gust=gust, gust_tau_s=tau)
+                                         landing=(*self.point, self.spec.z_f), gust=gust, gust_tau_s=tau,
+                                         positions=True)
         else:
             self._probe = None
             res = self.nmpc.solve(x_pred, self.policy.reference_states(ref, times),
                                   ref.trajectory.control(t_ref + T * np.arange(N)), neighbours=nb,
-                                  landing=(*self.point, self.spec.z_f), gust=gust, gust_tau_s=tau)
+                                  landing=(*self.point, self.spec.z_f), gust=gust, gust_tau_s=tau,
+                                  positions=self.settings.assurance.enabled)
         self.applied[round(t, 6)] = float(u_now[0])
         late = res.solve_time_s > T
         self.recorder.log("nmpc", t, solve_time_s=res.solve_time_s, success=bool(res.success), late=bool(late))
