@@ -78,3 +78,20 @@ def _spec(sc, agent: int = 0, **kw) -> AgentSpec:
 
 def _specs(sc, ids):
     return [_spec(sc, i) for i in ids]
+
+
+def small_drop(tmp_path, n: int):
+    """``campaigns/drops/dz-12.toml`` with its first ``n`` parafoils and ``n + 1`` landing
+    points, written under ``tmp_path``; returns its path."""
+    import tomllib
+    from pathlib import Path
+
+    import tomli_w
+
+    dz = Path(__file__).resolve().parents[1] / "campaigns" / "drops" / "dz-12.toml"
+    raw = tomllib.loads(dz.read_text(encoding="utf-8"))
+    raw["parafoil"] = raw["parafoil"][:n]
+    raw["landing"]["points"] = raw["landing"]["points"][:n + 1]
+    path = tmp_path / "dz-small.toml"
+    path.write_text(tomli_w.dumps(raw), encoding="utf-8")
+    return path

@@ -14,6 +14,7 @@ from pathlib import Path
 import geojson
 import numpy as np
 import pytest
+from conftest import small_drop
 import tomli_w
 
 from paraswarm.report.maps import map_features, write_maps
@@ -143,13 +144,8 @@ def test_no_maps_without_an_origin(tmp_path):
 
 
 def _small_drop(tmp_path, n=2):
-    """dz-12.toml with its first ``n`` parafoils and ``n + 1`` landing points."""
-    raw = tomllib.loads(DZ.read_text(encoding="utf-8"))
-    raw["parafoil"] = raw["parafoil"][:n]
-    raw["landing"]["points"] = raw["landing"]["points"][:n + 1]
-    path = tmp_path / "dz-small.toml"
-    path.write_text(tomli_w.dumps(raw), encoding="utf-8")
-    return path
+    """dz-12.toml with its first ``n`` parafoils and ``n + 1`` landing points (:func:`conftest.small_drop`)."""
+    return small_drop(tmp_path, n)
 
 
 def _paraswarm(*args):

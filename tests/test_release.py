@@ -9,14 +9,13 @@ import json
 import math
 import subprocess
 import sys
-import tomllib
 import warnings
 from pathlib import Path
 
 import geojson
 import numpy as np
 import pytest
-import tomli_w
+from conftest import small_drop
 from click.testing import CliRunner
 
 from paraswarm.cli import main
@@ -179,13 +178,8 @@ def test_bad_input_exits_2_naming_the_option(args, option):
 
 
 def _small_drop(tmp_path, n=3):
-    """dz-12.toml with its first ``n`` parafoils and ``n + 1`` landing points."""
-    raw = tomllib.loads(DZ.read_text(encoding="utf-8"))
-    raw["parafoil"] = raw["parafoil"][:n]
-    raw["landing"]["points"] = raw["landing"]["points"][:n + 1]
-    path = tmp_path / "dz-small.toml"
-    path.write_text(tomli_w.dumps(raw), encoding="utf-8")
-    return path
+    """dz-12.toml with its first ``n`` parafoils and ``n + 1`` landing points (:func:`conftest.small_drop`)."""
+    return small_drop(tmp_path, n)
 
 
 def test_no_window_message_exit_1_and_its_altitude_opens_one(tmp_path):
