@@ -325,15 +325,8 @@ class NMPCTracker:
                 status, ok = "qp_failed", False
                 break
             dU = np.asarray(qp["x"]).ravel()
-            alpha = 1.0
-            while True:  # backtracking on the cost, value-only rollouts
-                Un = U + alpha * dU
-                cn = self._cost(ctx, x0, Un, ref, uref, W)
-                if not np.isfinite(cn):  # a diverging trial rollout is no decrease
-                    cn = math.inf
-                if cn <= cost or alpha < 0.1:
-                    break
-                alpha *= 0.5
+            alpha, cn = _backtrack(lambda Uv: self._cost(ctx, x0, Uv, ref, uref, W), U, dU, cost)
+            Un = U + alpha * dU
             if cn > cost:
                 if float(np.max(np.abs(dU))) < 1e-3:
                     status = "converged"
@@ -445,17 +438,13 @@ class NMPCTracker:
                 status, ok = "qp_failed", False
                 break
             dU = np.asarray(sol["x"]).ravel()[:2 * N]
-            alpha, cn, vn = 1.0, math.inf, viol
-            while alpha >= 0.1:
-                cn, vn = merit(U + alpha * dU)
-                if cn <= cost:
-                    break
-                alpha *= 0.5
+            alpha, cn = _backtrack(lambda Uv: merit(Uv)[0], U, dU, cost, smallest=1.0 / 8.0)
             if cn > cost:
                 status = "converged" if float(np.max(np.abs(dU))) < 1e-3 else "no_decrease"
                 break
             step = float(np.max(np.abs(alpha * dU)))
-            U, cost, viol = U + alpha * dU, cn, vn
+            U, cost = U + alpha * dU, cn
+            viol = merit(U)[1]
             if step < 1e-4:
                 status = "converged"
                 break
@@ -694,6 +683,21 @@ class NMPCTracker:
         other = copy.copy(self)
         other.reset()
         return other
+
+
+def _backtrack(cost_of, U, dU, cost: float, smallest: float = 1.0 / 16.0) -> tuple[float, float]:
+    """Backtracking on a cost along the step ``dU`` from ``U`` (value-only rollouts):
+    the first ``alpha`` of 1, 1/2, ..., down to ``smallest``, whose cost does not exceed
+    ``cost``; a diverging trial (not finite) is no decrease. Returns ``(alpha, its
+    cost)``, the last trial's when none decreases."""
+    alpha = 1.0
+    while True:
+        cn = cost_of(U + alpha * dU)
+        if not np.isfinite(cn):
+            cn = math.inf
+        if cn <= cost or alpha * 0.5 < smallest:
+            return alpha, cn
+        alpha *= 0.5
 
 
 def _dense_qp(n: int, m: int) -> ca.Function:
