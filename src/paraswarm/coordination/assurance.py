@@ -42,8 +42,9 @@ order of the earliest predicted violation; a vehicle given a manoeuvre keeps it 
 later pairs of the period (clusters). Of the combinations predicted clear the least
 disruptive is flown (:meth:`SeparationAssurance.disruption`: the intent, then straight
 flight, then half turns and brake changes, then full turns), as a resolution advisory asks
-for the least change that resolves; the manoeuvres in force are kept while they are
-predicted clear; without a clear combination the one predicted farthest apart.
+for the least change that resolves, else the one predicted farthest apart. A pair under an
+advisory keeps its manoeuvres while they are predicted clear or within :data:`KEEP_M` of
+the best combination (no reversals for little), else takes the one predicted farthest apart.
 
 **Enforcement.** A member with a manoeuvre flies it through its NMPC
 (:meth:`~paraswarm.control.nmpc.NMPCTracker.solve_advisory`): the landing tracking is
@@ -77,7 +78,7 @@ __all__ = ["Advisory", "PairAdvisory", "SeparationAssurance"]
 
 #: An advisory names at most this many threats to a member's NMPC (the nearest).
 MAX_THREATS = 4
-#: Without a clear combination, the manoeuvres in force are kept unless another is
+#: Manoeuvres in force predicted no longer clear are kept unless another combination is
 #: predicted this much farther apart, m (no reversals for little).
 KEEP_M = 10.0
 
@@ -207,8 +208,8 @@ class SeparationAssurance:
         first = {}
         for a in agents:  # before a vehicle's first intent: the straight manoeuvre from its state
             if a not in self.intents and a not in stale:
-                u = self.commands.get(a, np.array(self.candidates[0].u))
-                first[a] = self.predictor.predict(states[a], u, [self.candidates[0].u], self._wind(a))[0]
+                first[a] = self.predictor.predict(states[a], self._in_force(a), [self.candidates[0].u],
+                                                  self._wind(a))[0]
         P, U = zip(*(self._path(a, t, pos[j], vel[j], first.get(a), a in stale) for j, a in enumerate(agents)))
         return _Paths(agents=list(agents), pos=np.array(P), unc=np.array(U), index={a: j for j, a in enumerate(agents)})
 
@@ -262,7 +263,8 @@ class SeparationAssurance:
         agents = list(agents)
         self._winds, self._t, self._pos = winds, float(t), np.asarray(pos, float)
         if len(agents) < 2:
-            self._end_all(t, set(agents))
+            for key in list(self.active):
+                self._end(key, t, "landed")
             return {}, {}
         stale = set(stale)
         paths = self._paths(t, agents, states, pos, vel, stale)
@@ -298,7 +300,7 @@ class SeparationAssurance:
                 continue
             if any(c[1:3] == key for c in conflicts):
                 continue
-            if self._clear(paths, a, b, states, now, vel, h):
+            if self._clear(paths, a, b, now, vel, h):
                 self._end(key, t, "clear")
         chosen: dict[int, int] = {}   # agent -> candidate index (-1: its intent)
         rollouts: dict[int, np.ndarray] = {}
@@ -313,9 +315,7 @@ class SeparationAssurance:
                 else:
                     options[v] = [-1] + list(range(len(self.candidates)))
                     if v not in rollouts:
-                        u_now = self.commands.get(v, np.array([self.candidates[0].u[0], 0.0]))
-                        rollouts[v] = self.predictor.predict(states[v], u_now, [m.u for m in self.candidates],
-                                                             self._wind(v))
+                        rollouts[v] = self._rollouts(v, states[v])
             scored = []
             current = self.active.get(key)
             for ca in options[a]:
@@ -324,7 +324,7 @@ class SeparationAssurance:
                     pb = paths.pos[paths.index[b]] if cb < 0 else rollouts[b][cb]
                     scored.append((self._score(paths, a, b, pa, pb, h, chosen, rollouts), (ca, cb)))
             best, score = self._choose(scored, current)
-            if best is None or best == (-1, -1):
+            if best == (-1, -1):
                 continue  # nothing predicted better than the intents: no manoeuvre to give
             chosen[a], chosen[b] = best
             names = (self._name(best[0]), self._name(best[1]))
@@ -342,10 +342,8 @@ class SeparationAssurance:
             for v, nm in zip(key, adv.choice):
                 if v not in chosen and nm != "intent" and v in paths.index and v not in fixed:
                     if v not in rollouts:
-                        u_now = self.commands.get(v, np.array([self.candidates[0].u[0], 0.0]))
-                        rollouts[v] = self.predictor.predict(states[v], u_now, [m.u for m in self.candidates],
-                                                             self._wind(v))
-                    chosen[v] = [m.name for m in self.candidates].index(nm)
+                        rollouts[v] = self._rollouts(v, states[v])
+                    chosen[v] = self._index(nm)
         return self._advisories(paths, chosen, rollouts, h), self._neighbour_paths(paths, chosen, rollouts, now,
                                                                                        radius)
 
@@ -378,6 +376,19 @@ class SeparationAssurance:
         return {"straight": 1, "half-right": 2, "half-left": 2, "full-brake": 2, "no-brake": 2,
                 "brake-right": 3, "brake-left": 3}.get(self.candidates[c].name, 4)
 
+    def _in_force(self, v: int) -> np.ndarray:
+        """The command vehicle ``v`` flies over the next period (its last ``u_next``; before
+        its first reply the straight glide at the trim)."""
+        return self.commands.get(v, np.array(self.candidates[0].u, float))
+
+    def _rollouts(self, v: int, state) -> np.ndarray:
+        """Vehicle ``v``'s predictions ``(M, S, 3)`` under every candidate from ``state``."""
+        return self.predictor.predict(state, self._in_force(v), [m.u for m in self.candidates], self._wind(v))
+
+    def _index(self, name: str) -> int:
+        """The candidate index of a manoeuvre's name (-1: the intent)."""
+        return -1 if name == "intent" else [m.name for m in self.candidates].index(name)
+
     def _name(self, c: int) -> str:
         return "intent" if c < 0 else self.candidates[c].name
 
@@ -401,7 +412,7 @@ class SeparationAssurance:
                 score = min(score, float(self._slack(pv, pc, 0.5 * (h[iv] + h[j]), paths.unc[iv] + paths.unc[j]).min()))
         return score
 
-    def _clear(self, paths, a, b, states, now, vel, h) -> bool:
+    def _clear(self, paths, a, b, now, vel, h) -> bool:
         """Whether the advisory of ``(a, b)`` can end (the module's rule)."""
         s = self.settings
         ia, ib = paths.index[a], paths.index[b]
@@ -453,10 +464,6 @@ class SeparationAssurance:
         self.replan.update(v for v in key)
         self.events.emit("separation_clear", t, pair=[key[0] + 1, key[1] + 1], duration_s=t - adv.start,
                          closest_m=adv.closest_m if math.isfinite(adv.closest_m) else None, reason=why)
-
-    def _end_all(self, t: float, present: set) -> None:
-        for key in list(self.active):
-            self._end(key, t, "landed")
 
     def take_replans(self) -> list[int]:
         """The agents whose advisories ended (to re-plan from where they are), once."""
