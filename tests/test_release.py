@@ -234,3 +234,25 @@ def test_released_scenario_is_on_the_map_and_plans(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     data = json.loads((plan_out / "plan.json").read_text(encoding="utf-8"))
     assert len(data["trajectories"]) == 3 and all(tr["reachable"] for tr in data["trajectories"])
+
+
+def test_released_scenario_of_a_wind_file_loads_from_another_folder(tmp_path):
+    """A source whose forecast is a file (``wind.file``, relative to the source) released into
+    another folder: the command succeeds and the written scenario holds the file's wind."""
+    import shutil
+    import tomllib
+
+    import tomli_w
+
+    src_dir, out_dir = tmp_path / "zone", tmp_path / "elsewhere" / "deep"
+    src_dir.mkdir()
+    path = _small_drop(src_dir)
+    shutil.copy(Path(__file__).resolve().parents[1] / "campaigns" / "drops" / "dz-12-forecast.csv", src_dir)
+    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    raw["wind"] = {"profile": "file", "file": "dz-12-forecast.csv", "turbulence": raw["wind"].get("turbulence", "light")}
+    path.write_text(tomli_w.dumps(raw), encoding="utf-8")
+    out = out_dir / "released.toml"
+    r = _invoke("release", path, "--heading", "20", "--ground-speed", "45", "--altitude", "1200", "--out", out)
+    assert r.exit_code == 0, r.output
+    src, sc = load_scenario(path), load_scenario(out)
+    assert sc.wind.table == src.wind.table and len(src.wind.table) >= 6

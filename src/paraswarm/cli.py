@@ -737,8 +737,11 @@ def release_cmd(scenario: str, heading_deg, ground_speed, altitude, exit_interva
         from .report.maps import write_maps
         from .scenario.io import dumps_scenario
 
-        released = release_scenario(sc, drop, out.stem)
         out.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            released = release_scenario(sc, drop, out.stem, out.parent)
+        except ScenarioError as exc:
+            _fail(f"--out: the released scenario does not load: {exc}")
         out.write_text(dumps_scenario(released), encoding="utf-8")
         maps = write_maps(out.parent, released, regions=drop.regions(), run_in=drop.run_in(), stem=out.stem)
         click.echo("wrote " + ", ".join([str(out), *(str(out.parent / f) for f in maps)]))

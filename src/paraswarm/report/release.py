@@ -24,7 +24,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -205,15 +207,27 @@ def release_table(sc, drop: DropRelease) -> str:
     return "\n".join(lines)
 
 
-def release_scenario(sc, drop: DropRelease, name: str | None = None):
+def release_scenario(sc, drop: DropRelease, name: str | None = None, folder: "str | Path | None" = None):
     """The scenario with the plan's releases: vehicle ``k`` at its release point and
     altitude, heading the run-in's, in the trim glide at ``vehicle.trim_brake`` (its
     body velocity and pitch; no roll, no rates); on the map (an ``[origin]``) the
-    positions as ``{ lat, lon, height_agl_m }``."""
+    positions as ``{ lat, lon, height_agl_m }``.
+
+    ``folder`` is where the scenario will be written (default: the working directory):
+    a wind file of the source (``wind.file``, relative to the source's folder) is named
+    relative to it, so that the written scenario reads the same file."""
     p = drop.plan
     g = glide(None, sc.vehicle.trim_brake)
     raw = copy.deepcopy(sc.raw)
     raw["name"] = name or f"{sc.name}-release"
+    folder = Path(folder) if folder is not None else Path.cwd()
+    wind = raw.get("wind")
+    if isinstance(wind, dict) and isinstance(wind.get("file"), str):
+        source = Path(sc.source)
+        path = Path(wind["file"])
+        if not path.is_absolute():
+            path = (source.parent if source.is_file() else Path.cwd()) / path
+        wind["file"] = Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
     foils = []
     for i, P in enumerate(p.releases):
         if sc.origin is not None:
@@ -226,4 +240,4 @@ def release_scenario(sc, drop: DropRelease, name: str | None = None):
                       "attitude_deg": [0.0, g.theta_deg, math.degrees(p.heading)],
                       "velocity_body": [float(v) for v in g.state[6:9]], "rates_deg": [0.0, 0.0, 0.0]})
     raw["parafoil"] = foils
-    return parse_scenario(raw, source=f"{sc.source} released")
+    return parse_scenario(raw, source=f"{sc.source} released", base=folder)
