@@ -322,3 +322,49 @@ def test_pricing_falls_back_to_casadi_when_the_kkt_solve_is_singular(ocp, paper_
     np.testing.assert_allclose(got.second_order, expected.second_order, rtol=1e-9)
     with pytest.raises(ValueError, match="method must be"):
         price_points(ocp, ref, pts, method="exact")
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_heading_reachable_is_the_turn_made_while_sinking(km, sign):
+    """Eq. 10 sinks at v_d + lambda_d and turns at most psi_dot_max: the closed-form bound on
+    the heading change by the landing altitude, either way round."""
+    pr = LandingProblem(x0=(0.0, 0.0, 120.0, 0.3), model=km, target=(100.0, 0.0))
+    turn = km.psi_dot_max * 120.0 / (km.v_d + km.lambda_d)
+    assert pr.heading_reachable(0.3 + sign * (turn - 1e-6))
+    assert not pr.heading_reachable(0.3 + sign * (turn + 1e-6))
+
+
+def test_branches_a_vehicle_cannot_turn_to_are_not_solved(ocp, km):
+    """Low over the ground a neighbouring branch (a full turn more) cannot be flown before
+    the landing altitude: solve_branches does not solve it; high up it does."""
+    calls = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(ocp, name)
+
+        def solve(self, problem, **kw):
+            calls.append(kw.get("psi_target"))
+            return ocp.solve(problem, **kw)
+
+    low = LandingProblem(x0=(0.0, 0.0, 60.0, 0.0), model=km, target=(150.0, 60.0), psi_f=math.pi / 2)
+    first = ocp.solve(low)
+    assert not first.success  # 60 m up, 160 m away and a quarter turn: the glide's heading misses
+    assert not low.heading_reachable(first.psi_target + 2 * math.pi)
+    assert not low.heading_reachable(first.psi_target - 2 * math.pi)
+    assert LandingOCP.solve_branches(Counting(), low, first) is first and calls == []
+    high = LandingProblem(x0=(0.0, 0.0, 1500.0, 0.0), model=km, target=(150.0, 60.0), psi_f=math.pi / 2)
+    assert high.heading_reachable(first.psi_target + 2 * math.pi)
+
+
+@pytest.mark.parametrize("ahead_m,short", [(700.0, True), (560.0, False)])
+def test_short_of_range_marks_a_point_beyond_the_glide(ocp, km, ahead_m, short):
+    """300 m up the glide carries the vehicle some 557 m (downwind): a point 700 m ahead is
+    met across at an altitude below the ground (short of range); one 560 m ahead is a success."""
+    pr = LandingProblem(x0=(0.0, 0.0, 300.0, 0.0), model=km, target=(ahead_m, 0.0), psi_f=0.0)
+    sol = ocp.solve(pr)
+    tol = ocp.settings.terminal_tolerance_m
+    assert sol.converged and sol.success is not short
+    assert sol.short_of_range(tol) is short
+    if short:
+        assert np.hypot(*sol.terminal_miss[:2]) <= tol and sol.terminal_miss[2] < -tol

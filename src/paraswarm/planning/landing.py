@@ -304,12 +304,17 @@ class LandingOCP:
         """``first``, a solve of ``problem`` on one heading branch, or where it is not a
         success the best (:attr:`LandingSolution.rank`) of it and cold solves on the two
         neighbouring branches (beyond the paper: a converged solve can sit on the wrong
-        branch with a large terminal miss; ``warm``, optional, starts the neighbours)."""
+        branch with a large terminal miss; ``warm``, optional, starts the neighbours). A
+        neighbour whose heading the vehicle cannot turn to before the landing altitude
+        (:meth:`LandingProblem.heading_reachable`) cannot be a success and is not solved."""
         if first.success:
             return first
         best = first
         for dk in (-1, 1):
-            sol = self.solve(problem, warm=warm, psi_target=first.psi_target + 2 * math.pi * dk)
+            psi = first.psi_target + 2 * math.pi * dk
+            if not problem.heading_reachable(psi):
+                continue
+            sol = self.solve(problem, warm=warm, psi_target=psi)
             if sol.rank > best.rank:
                 best = sol
         return best

@@ -125,6 +125,15 @@ class LandingProblem:
         """Terminal heading ``psi_f + 2 pi k``; default ``k``: :attr:`nearest_branch`."""
         return self.psi_f + 2 * math.pi * (self.nearest_branch if k is None else k)
 
+    def heading_reachable(self, psi_target: float) -> bool:
+        """Whether a plan can meet the terminal heading ``psi_target`` at the landing
+        altitude: under eq. 10 the vehicle sinks at ``v_d + lambda_d`` and turns at most
+        ``psi_dot_max``, so by ``z_f`` its heading has changed by at most ``psi_dot_max
+        (h_0 - z_f) / (v_d + lambda_d)`` (a branch beyond that cannot be a success)."""
+        m = self.model
+        turn = m.psi_dot_max * (self.x0[2] - self.z_f) / (m.v_d + m.lambda_d)
+        return bool(abs(psi_target - self.x0[3]) <= turn)
+
     def parameter_blocks(self, psi_target: float) -> dict:
         """The blocks of :data:`LANDING_PARAMETERS` for the terminal heading ``psi_target``."""
         return {"theta": self.target, "x0": self.x0, "kin": self.model.theta, "z_f": self.z_f, "psi_f": psi_target,
@@ -214,6 +223,19 @@ class LandingSolution:
         """Order of preference among solves of one problem (larger is better): a success,
         then a converged solve, then the lower objective."""
         return (self.success, self.converged, -self.objective if np.isfinite(self.objective) else -np.inf)
+
+    def short_of_range(self, tolerance_m: float) -> bool:
+        """The plan converged onto the landing point (across, within ``tolerance_m``) but
+        reaches it more than ``tolerance_m`` below the landing altitude, on the heading
+        branch of the shortest turn (``|psi_target - psi_0| <= pi``): the point is beyond
+        the planning model's glide from this start. Another start of the same problem or
+        another branch (a longer turn, a longer path) cannot bring it within reach
+        (beyond the paper; the guidance's retries skip such a plan)."""
+        m = self.terminal_miss
+        if not self.converged or self.problem is None or not np.all(np.isfinite(m)):
+            return False
+        turn = abs(self.psi_target - float(self.problem.x0[3]))
+        return bool(np.hypot(m[0], m[1]) <= tolerance_m and m[2] < -tolerance_m and turn <= math.pi)
 
     @property
     def reachable(self) -> bool:
