@@ -1,6 +1,7 @@
 """Paired comparison of a campaign's variants, seed by seed.
 
 Run: python bench/paired.py CAMPAIGN_DIR [CAMPAIGN_DIR ...] [--base proposed] [--seeds 17-40] [--common]
+     [--pool-scenarios]
 
 Reads the campaigns' Parquet parts (runs/, landings/; several directories: their
 variants side by side, e.g. two campaigns flown at once) and prints per variant: runs,
@@ -10,7 +11,9 @@ within d_s, the landing-error statistics (CEP50, CEP90, P99, max); then, against
 and a 95 % bootstrap interval), the discordant unsafe runs (only base unsafe / only
 the variant unsafe), and the differences of the landings' CEP50, P90 and P99 with a
 95 % interval from resampling seeds. ``--seeds A-B`` restricts to those seeds;
-``--common`` to the seeds every variant has flown (campaigns still under way). With the
+``--common`` to the seeds every variant has flown (campaigns still under way);
+``--pool-scenarios`` pairs across scenarios (one drop whose variants are scenario files,
+e.g. its releases placed otherwise). With the
 separation assurance's columns, the runs with advisories and the least distance under one.
 
 The statistics are :mod:`paraswarm.campaign.stats`' (the Wilson interval, the
@@ -41,10 +44,15 @@ def main() -> None:
     ap.add_argument("--base", default="proposed")
     ap.add_argument("--seeds", default=None)
     ap.add_argument("--common", action="store_true")
+    ap.add_argument("--pool-scenarios", action="store_true",
+                    help="pair across scenarios: one drop whose variants are different scenario files")
     args = ap.parse_args()
     runs = pd.concat([pd.read_parquet(p) for c in args.campaign for p in sorted((c / "runs").glob("*.parquet"))])
     lands = pd.concat([pd.read_parquet(p) for c in args.campaign
                        for p in sorted((c / "landings").glob("*.parquet"))])
+    if args.pool_scenarios:
+        label = " / ".join(sorted(set(runs.scenario)))
+        runs, lands = runs.assign(scenario=label), lands.assign(scenario=label)
     if args.seeds:
         lo, hi = (int(v) for v in args.seeds.split("-"))
         runs, lands = runs[runs.seed.between(lo, hi)], lands[lands.seed.between(lo, hi)]
