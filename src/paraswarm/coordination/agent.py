@@ -88,6 +88,10 @@ class AgentSpec:
     navigation : NavigationSpec or None
         The navigation sensor's error levels and latency (the scenario's ``[navigation]``;
         beyond the paper), for the state filter; ``None``: exact measurements.
+    start_s : float
+        When the agent starts, s: its vehicle's release plus the opening phase (beyond
+        the paper; 0: at ``t_0``, the paper's). Its first scheduled guidance re-plan comes
+        then (after ``t_0``), and its first command is its reference's there.
     """
 
     agent: int
@@ -105,6 +109,7 @@ class AgentSpec:
     turbulence: str = "none"
     forecast: WindProfile | None = None
     navigation: object = None
+    start_s: float = 0.0
 
     def __post_init__(self):
         try:
@@ -184,7 +189,10 @@ class Agent:
         self._probe: NMPCTracker | None = None  # the tracking solve beside an advisory's (its own warm start)
         self.meas: list[tuple[float, np.ndarray]] = []
         self.applied: dict[float, float] = {}
-        self.next_guidance = self.Tg
+        # the first re-plan: one guidance period after t0, or when a later start comes
+        self.next_guidance = spec.start_s if spec.start_s > 0 else self.Tg
+        #: The agent has been asked for a command (:meth:`control`).
+        self.controlling = False
         self.policy = GuidancePolicy(s, self.Tg, spec.alone, spec.turbulence)
         self.forecast = spec.forecast or WindProfile(speed=spec.wind_speed)
         #: The wind by height flown in: the forecast, or the forecast plus an estimated
@@ -446,6 +454,11 @@ class Agent:
         x = self._state(t, req.x)
         z = self._observe(t, x)
         ref = self.ref
+        if not self.controlling and self.spec.start_s > 0:
+            # starting after t0 (beyond the paper): the vehicle flew the trim command until now,
+            # and the command from now is the reference's here, as at t0
+            self.u_sa = self.nmpc.control_reference([ref.trajectory.control(t)[0]])[0]
+        self.controlling = True
         rs = ref.trajectory.state(t)[0]
         cross = -(z[0] - rs[0]) * math.sin(rs[3]) + (z[1] - rs[1]) * math.cos(rs[3])
         self.recorder.log("tracking", t, cross_track_m=float(cross), altitude_m=float(z[2] - rs[2]))

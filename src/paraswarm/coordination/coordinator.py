@@ -103,11 +103,13 @@ class Coordinator:
 
     def initial_plan(self, t: float, states: dict[int, np.ndarray], method: str = "sequential",
                      replanning: bool = True, verify: bool = False, compare_centralized: bool = False,
-                     centralized_max_time_s: float = 120.0, wind: np.ndarray | None = None) -> InitialPlan:
+                     centralized_max_time_s: float = 120.0, wind: np.ndarray | None = None,
+                     times: dict[int, float] | None = None) -> InitialPlan:
         """Algorithm 1 lines 1-2 and the first detection / replanning (or eq. 8):
-        :meth:`InitialPlanner.plan <paraswarm.coordination.initial_plan.InitialPlanner.plan>`."""
+        :meth:`InitialPlanner.plan <paraswarm.coordination.initial_plan.InitialPlanner.plan>`
+        (``times``: each agent's release time, where its ``states`` hold)."""
         return self.initial.plan(t, states, method, replanning, verify, compare_centralized,
-                                 centralized_max_time_s, wind)
+                                 centralized_max_time_s, wind, times)
 
     def declare_noncooperative(self, a: int, t: float, reason: str) -> None:
         """From ``t`` agent ``a`` is non-cooperative (:meth:`Declarations.declare

@@ -48,6 +48,9 @@ class Declarations:
         #: guidance reply came, s.
         self.noncooperative: dict[int, float] = {}
         self.last_heard: dict[int, float] = {}
+        #: When each agent started after ``t_0`` (a vehicle released later, or through an
+        #: opening phase; beyond the paper), s.
+        self.started: dict[int, float] = {}
         #: Every vehicle's air track as its beacon shows it (the declared ones' turn rates).
         self.tracks = BeaconTracks()
 
@@ -55,9 +58,15 @@ class Declarations:
         """A valid guidance reply of agent ``a`` came at ``t``."""
         self.last_heard[a] = float(t)
 
+    def start(self, a: int, t: float) -> None:
+        """Agent ``a`` starts at ``t`` (after its release and opening phase): its silence
+        counts from then."""
+        self.started[a] = float(t)
+
     def silent_for(self, a: int, t: float) -> float:
-        """How long agent ``a`` has sent no valid guidance reply, s (since its plan at t0)."""
-        return float(t - self.last_heard.get(a, 0.0))
+        """How long agent ``a`` has sent no valid guidance reply, s (since its plan at t0,
+        or since it started, :meth:`start`)."""
+        return float(t - max(self.last_heard.get(a, 0.0), self.started.get(a, 0.0)))
 
     def declare(self, a: int, t: float, reason: str) -> None:
         """From ``t`` agent ``a`` is non-cooperative: its plan is its beacon's prediction

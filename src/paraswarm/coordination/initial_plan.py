@@ -115,12 +115,13 @@ class InitialPlanner:
 
     def plan(self, t: float, states: dict[int, np.ndarray], method: str = "sequential", replanning: bool = True,
              verify: bool = False, compare_centralized: bool = False, centralized_max_time_s: float = 120.0,
-             wind: np.ndarray | None = None) -> InitialPlan:
+             wind: np.ndarray | None = None, times: dict[int, float] | None = None) -> InitialPlan:
         """Algorithm 1 lines 1-2 and the first detection / replanning (or eq. 8).
 
         Parameters
         ----------
-        states : measured 12-states of every agent at ``t``.
+        t : the plan's time, s (the events' and the conflict detection's start).
+        states : measured 12-states of every agent at ``t``, or at its ``times``.
         method : ``sequential`` | ``centralized`` | ``centralized-aligned``.
         replanning : False detects only (the paper's Fig. 14 comparison).
         verify : the agents also re-solve every point (the pricing figures).
@@ -129,12 +130,17 @@ class InitialPlanner:
         centralized_max_time_s : the eq. 8 solve's time limit, s.
         wind : the wind by height sent with the price requests (rows ``(height m, d_x,
             d_y)``, the deviation from the forecast, :mod:`.sensing`), or None.
+        times : each agent's release time, s (beyond the paper: a staggered release), at
+            which its ``states`` hold: it is priced and planned from there (its
+            trajectory starts then, and the conflict detection compares the plans on
+            absolute time over the times both are airborne); None: every agent at ``t``.
         """
         agents = sorted(states)
         ev = self.events
+        at = {a: float(t) if times is None else float(times.get(a, t)) for a in agents}
         t0 = time.perf_counter()
         rows: list[CostRow] = self.transport.map(
-            [(a, "price", PriceRequest(t=t, x=states[a], points=self.points, verify=verify, wind=wind))
+            [(a, "price", PriceRequest(t=at[a], x=states[a], points=self.points, verify=verify, wind=wind))
              for a in agents])
         t_rows = time.perf_counter() - t0
         for r in rows:

@@ -265,7 +265,8 @@ class Retargeting:
         asg = coord.initial.assignment
         points = coord.points
         silent = set(getattr(p, "silent", ()))
-        cands = [a for a in p.airborne if a in p.above and a not in silent and a not in coord.noncooperative]
+        cands = [a for a in p.airborne if a in p.above and a not in silent and a not in coord.noncooperative
+                 and a not in getattr(p, "opening", ())]  # an agent not started is not asked
         open_cols = [k for k in range(len(points)) if k not in self.closed]
         replies = self.transport.map([(a, "price", PriceRequest(t=t, x=p.states[a], points=points[open_cols],
                                                                 wind=wind)) for a in cands], errors="return")

@@ -13,9 +13,21 @@ replanning (or the centralized baseline). Then, on the control clock ``T_track``
 - the truth simulator flies every vehicle (own dispersed coefficients, own Dryden
   turbulence) for one period; a landed parafoil leaves the loop;
 
-until all have landed. One :class:`Flight` per run holds the world, the transport and
-the coordinator and flies these steps; :func:`fly` builds it and runs it. Ctrl-C ends
-the loop where it is: the result is marked incomplete and holds everything so far.
+until all have been released and have landed. One :class:`Flight` per run holds the
+world, the transport and the coordinator and flies these steps; :func:`fly` builds it
+and runs it. Ctrl-C ends the loop where it is: the result is marked incomplete and holds
+everything so far.
+
+Staggered release and the opening phase (beyond the paper, which releases every vehicle
+at ``t_0`` under control at once): a vehicle leaves the aircraft at its ``release_s``
+and glides uncontrolled at the trim command (``vehicle.trim_brake`` on both sides) for
+``vehicle.opening_s``; only then does its agent start (a ``release`` and an
+``agent_start`` event). Until it starts its agent is neither asked for commands nor due
+for guidance, is never asked to re-solve and is not judged silent, departed or not
+steering; it is measured and, airborne, a hazard in the separation checks and the
+others' NMPC neighbour lists. Its plan at ``t_0`` is posed from its release state at its
+release time; its first in-flight re-plan comes when its agent starts. A vehicle not yet
+released keeps its plan at ``t_0`` in the replanning among the airborne, frozen.
 """
 
 from __future__ import annotations
@@ -40,7 +52,7 @@ from .faults import FaultInjector, FaultyLink
 from .navigation import Navigation
 from ..models.params import ParafoilParams
 from ..models.trim import kinematic_speeds
-from ..models.sixdof import ground_velocity, state_index
+from ..models.sixdof import controls_sa_to_lr, ground_velocity, state_index
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
 from ..sim.vehicle_faults import VehicleFaults
@@ -186,12 +198,13 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
 def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
     """What each of scenario ``sc``'s agents is built from, with the settings tree
     ``tree`` (``alone``: only one vehicle is flown)."""
+    starts = sc.start_times()
     return [AgentSpec(agent=i, settings=tree, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
                       guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
                       alone=alone, turbulence=str(sc.wind.turbulence), forecast=sc.wind.forecast,
-                      navigation=sc.navigation)
+                      navigation=sc.navigation, start_s=float(starts[i]))
             for i in range(sc.n)]
 
 
@@ -205,10 +218,15 @@ def coordinator(sc, tree: Settings, transport, events: EventLog) -> Coordinator:
 
 
 def _initial_plan(coord: Coordinator, sc, tree: Settings, wind=None) -> InitialPlan:
+    """The plan at ``t_0 = 0`` with the settings ``tree.run``: each vehicle priced and
+    planned from its release state at its release time (``release_s``; beyond the paper,
+    whose vehicles are all released at ``t_0``)."""
     s = tree.run
     x = sc.initial_states()
+    release = sc.release_times()
+    times = {i: float(release[i]) for i in range(sc.n)} if np.any(release > 0) else None
     return coord.initial_plan(0.0, {i: x[i] for i in range(sc.n)}, s.method, s.replanning, s.verify_pricing,
-                              s.compare_centralized, s.centralized_max_time_s, wind)
+                              s.compare_centralized, s.centralized_max_time_s, wind, times=times)
 
 
 def plan_initial(sc, settings: Settings | None = None, events_path=None) -> tuple[InitialPlan, list[dict]]:
@@ -240,9 +258,11 @@ class Period:
     """What the loop knows at one control time ``t`` (agent ids 0-based): the airborne
     vehicles (their simulator rows ``idx`` and agents ``airborne``), their measured
     ``states``, positions ``pos`` and ground velocities ``vel``, heights above the
-    landing altitude, those above the ground (``above``) and those whose computer is off
-    (``silent``); then the commands ``U`` for the period and the ``info`` for
-    ``progress``."""
+    landing altitude, those above the ground (``above``), those whose computer is off
+    (``silent``), those in their opening phase (``opening``: released, their agent not
+    started; beyond the paper), those whose agent starts now (``starting``) and those not
+    yet released (``pending``); then the commands ``U`` for the period and the ``info``
+    for ``progress``."""
 
     t: float
     idx: np.ndarray
@@ -253,6 +273,9 @@ class Period:
     vel: np.ndarray
     silent: set[int]
     heights: dict[int, float]
+    opening: set[int] = dataclasses.field(default_factory=set)
+    starting: set[int] = dataclasses.field(default_factory=set)
+    pending: list[int] = dataclasses.field(default_factory=list)
     U: np.ndarray | None = None
     info: dict = dataclasses.field(default_factory=dict)
 
@@ -298,9 +321,18 @@ class Flight:
         specs = agent_specs(sc, tree, alone=len(flown) == 1)
         x_all = sc.initial_states()
         params = sc.vehicle_params(seed)
+        release = sc.release_times()
+        #: Each agent's release time and when its agent starts (release plus the opening), s.
+        self.release_s = {a: float(release[a]) for a in flown}
+        self.start_s = {a: float(release[a] + sc.vehicle.opening_s) for a in flown}
+        #: The trim command ``(delta_l, delta_r)`` flown during the opening phase.
+        self.trim_lr = controls_sa_to_lr(np.array([sc.vehicle.trim_brake, 0.0]))
+        self._started: set[int] = {a for a in flown if self.start_s[a] <= 0.0}
+        self._appeared: set[int] = set()
         self.wind = wind = sc.wind_field(seed, ids=flown, turbulence_band_m=settings.turbulence_band_m)
         self.sim = TruthSimulator([params[a] for a in flown], x_all[flown], wind, sc.sim_config(tree.sim),
-                                  faults=VehicleFaults(sc.faults, flown, sc.vehicle.trim_brake))
+                                  faults=VehicleFaults(sc.faults, flown, sc.vehicle.trim_brake),
+                                  release_s=release[flown])
         if wind.banded:  # a diagnostic run: say so in its record
             lo, hi = wind.band
             events.emit("turbulence_band", 0.0, low_m=lo, high_m=hi if np.isfinite(hi) else None)
@@ -353,7 +385,7 @@ class Flight:
 
         retarget = Retargeting.of_flight(self)
         t = 0.0
-        while self.sim.airborne.any():
+        while not self.sim.all_landed:
             p = self.sense(t)
             self.declare(p)
             retarget.step(p, self.wind_table)
@@ -371,6 +403,7 @@ class Flight:
         coord.deliver(t)
         idx = np.flatnonzero(sim.airborne)
         airborne = [flown[k] for k in idx]
+        opening, starting = self._opening(t, idx)
         measured = self.nav.measure(sim, idx)
         states = {a: measured[j] for j, a in enumerate(airborne)}
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
@@ -382,7 +415,35 @@ class Flight:
         for j, a in enumerate(airborne):
             tracks.add(a, air_track[j])
         return Period(t=t, idx=idx, airborne=airborne, states=states, above=above, pos=pos, vel=vel, silent=silent,
-                      heights={a: states[a][2] - z_f for a in airborne})
+                      heights={a: states[a][2] - z_f for a in airborne}, opening=opening, starting=starting,
+                      pending=[flown[k] for k in np.flatnonzero(sim.pending)])
+
+    def _opening(self, t: float, idx) -> tuple[set[int], set[int]]:
+        """At control time ``t``, of the airborne vehicles ``idx`` (simulator rows): those
+        in their opening phase and those whose agent starts now (beyond the paper). The
+        vehicles released since the last period are ``release`` events (at the time they
+        appeared), the agents starting ``agent_start`` events; an agent's silence counts
+        from its start."""
+        sim, flown = self.sim, self.flown
+        opening, starting = set(), set()
+        for k in idx:
+            a = flown[k]
+            if a not in self._appeared:
+                self._appeared.add(a)
+                if self.release_s[a] > 0.0:
+                    self.events.emit("release", float(sim.release_time[k]), agent=a + 1,
+                                     release_s=self.release_s[a])
+            if a in self._started:
+                continue
+            if t < self.start_s[a] - 1e-9:
+                opening.add(a)
+                continue
+            self._started.add(a)
+            starting.add(a)
+            self.coord.declarations.start(a, t)
+            self.events.emit("agent_start", t, agent=a + 1, release_s=self.release_s[a],
+                             opening_s=self.start_s[a] - self.release_s[a])
+        return opening, starting
 
     def declare(self, p: Period) -> None:
         """After release: the vehicles found silent, departed or not steering declared
@@ -391,10 +452,13 @@ class Flight:
         if p.t <= 0:
             return
         coord, settings = self.coord, self.settings
-        declare_silent_or_departed(coord, p.t, p.airborne, p.above, p.pos, settings, self.Tg)
+        # a vehicle whose agent has not started, or starts now (not yet re-planned), is not judged
+        judged = [j for j, a in enumerate(p.airborne) if a not in p.opening and a not in p.starting]
+        declare_silent_or_departed(coord, p.t, [p.airborne[j] for j in judged], p.above, p.pos[judged], settings,
+                                   self.Tg)
         if self.steering is not None:
-            declare_steering(coord, p.t, p.airborne, p.above, p.silent, p.states, self.r_index, self.steering,
-                             settings)
+            declare_steering(coord, p.t, [p.airborne[j] for j in judged], p.above, p.silent, p.states,
+                             self.r_index, self.steering, settings)
         for j, a in enumerate(p.airborne):  # the beacons of the non-cooperative
             if a in coord.noncooperative and a in p.above:
                 coord.beacon(a, p.t, p.pos[j], p.vel[j], self.z_f,
@@ -405,27 +469,31 @@ class Flight:
         """The guidance round (Algorithm 2 line 4, Algorithm 1 lines 4-10) when agents are
         due or pairs close off schedule, with the wind profile brought up to date."""
         coord, t, silent = self.coord, p.t, p.silent
-        due = [a for a in coord.due(t, p.above) if a not in silent] if t > 0 else []
+        idle = silent | p.opening  # no agent to ask: its computer is off, or it has not started
+        due = [a for a in coord.due(t, p.above) if a not in idle] if t > 0 else []
         extra = coord.proximity_replans(t, p.pos, p.vel, p.idx, self.flown, p.heights, p.above, due) \
             if t > 0 else []
         if self.assurance is not None:  # advisories ended: re-plan from where the vehicles are
             extra = sorted(set(extra) | {a for a in self.assurance.take_replans() if a in p.above and a not in due})
-        extra = [a for a in extra if a not in silent]
+        extra = [a for a in extra if a not in idle]
         sensing = self.sensing
         sensing.station(t, self.sim.wind)
         if (due or extra) and sensing.sends:
             self.wind_table = sensing.table(t, max(p.heights.values(), default=0.0) + 100.0)
         if due or extra:
             low = {a for a in p.airborne if p.heights[a] < self.phases.replan_floor_m}
-            rec = coord.guidance_round(t, p.states, due, p.airborne, self.settings.replanning, extra,
-                                       frozen=low | silent, wind=self.wind_table)
+            # the vehicles still to be released keep their plans at t0 among the others', frozen
+            pending = [a for a in p.pending if a in coord.trajs]
+            rec = coord.guidance_round(t, p.states, due, p.airborne + pending, self.settings.replanning, extra,
+                                       frozen=low | idle | set(pending), wind=self.wind_table)
             p.info["guidance_max_s"] = rec.guidance_max_s
 
     def control(self, p: Period) -> None:
         """Every airborne agent whose computer runs returns its command for the period
         (eq. 27-31); a vehicle without one flies on with the command in force."""
         t, flown, events, T = p.t, self.flown, self.events, self.T
-        asked = [(k, a) for k, a in zip(p.idx, p.airborne) if a not in p.silent]  # a dead computer answers nothing
+        # a dead computer answers nothing; an agent not started is not asked
+        asked = [(k, a) for k, a in zip(p.idx, p.airborne) if a not in p.silent and a not in p.opening]
         if self.assurance is None:
             near = _neighbours(p.pos, p.vel, p.idx, flown, self.settings.neighbour_radius_m)
             requests = {a: ControlRequest(t=t, x=p.states[a], neighbours=near.get(a)) for _, a in asked}
@@ -435,6 +503,9 @@ class Flight:
                                           advisory=advisories.get(a)) for _, a in asked}
         cmds = self.transport.map([(a, "control", requests[a]) for _, a in asked], errors="return")
         U = self.sim.u.copy()
+        for k, a in zip(p.idx, p.airborne):  # the opening phase: uncontrolled, at the trim command
+            if a in p.opening:
+                U[k] = self.trim_lr
         for (k, _), c in zip(asked, cmds):
             if isinstance(c, AgentError):  # the vehicle flies on with the command in force
                 events.emit("agent_error", t, agent=flown[k] + 1, method="control", error=str(c).splitlines()[0],
@@ -462,7 +533,7 @@ class Flight:
         agents = [p.airborne[j] for j in rows]
         w = self.forecast.at(np.array([p.heights[a] for a in agents])) if agents else np.zeros((0, 2))
         winds = {a: np.array([w[k, 0], w[k, 1], 0.0]) for k, a in enumerate(agents)}
-        blind = set(p.silent) | set(self.coord.noncooperative)
+        blind = set(p.silent) | set(self.coord.noncooperative) | p.opening
         return self.assurance.step(p.t, agents, p.states, p.pos[rows], p.vel[rows], p.heights, winds, stale=blind, fixed=blind, radius=self.settings.neighbour_radius_m)
 
     def advance(self, p: Period) -> None:

@@ -208,10 +208,12 @@ def release_table(sc, drop: DropRelease) -> str:
 
 
 def release_scenario(sc, drop: DropRelease, name: str | None = None, folder: "str | Path | None" = None):
-    """The scenario with the plan's releases: vehicle ``k`` at its release point and
-    altitude, heading the run-in's, in the trim glide at ``vehicle.trim_brake`` (its
-    body velocity and pitch; no roll, no rates); on the map (an ``[origin]``) the
-    positions as ``{ lat, lon, height_agl_m }``.
+    """The scenario with the plan's releases: vehicle ``k`` (``k = 0`` the first exit) at
+    its release point along the run-in and the release altitude, released at ``k``
+    times the interval between exits (``release_s``: the stick leaves one after another),
+    heading the run-in's, in the trim glide at ``vehicle.trim_brake`` (its body velocity
+    and pitch; no roll, no rates); on the map (an ``[origin]``) the positions as ``{ lat,
+    lon, height_agl_m }``.
 
     ``folder`` is where the scenario will be written (default: the working directory):
     a wind file of the source (``wind.file``, relative to the source's folder) is named
@@ -238,6 +240,7 @@ def release_scenario(sc, drop: DropRelease, name: str | None = None, folder: "st
         label = sc.parafoils[i].label or f"vehicle {i + 1}"
         foils.append({"label": f"{label} exit {i + 1}", "position": pos,
                       "attitude_deg": [0.0, g.theta_deg, math.degrees(p.heading)],
-                      "velocity_body": [float(v) for v in g.state[6:9]], "rates_deg": [0.0, 0.0, 0.0]})
+                      "velocity_body": [float(v) for v in g.state[6:9]], "rates_deg": [0.0, 0.0, 0.0],
+                      "release_s": float(i * drop.interval_s)})
     raw["parafoil"] = foils
     return parse_scenario(raw, source=f"{sc.source} released", base=folder)

@@ -93,7 +93,8 @@ def dumps_scenario(scenario: Scenario) -> str:
             **({"alternates": sc.landing.alternates_spec} if sc.landing.alternates_spec else {}),
         },
         "vehicle": {"aero_dispersion": sc.vehicle.aero_dispersion, "trim_brake": sc.vehicle.trim_brake,
-                    "turn_fraction": sc.vehicle.turn_fraction},
+                    "turn_fraction": sc.vehicle.turn_fraction,
+                    **({"opening_s": sc.vehicle.opening_s} if sc.vehicle.opening_s else {})},
         "rates": {"guidance_hz": sc.rates.guidance_hz, "control_hz": sc.rates.control_hz},
         **({"settings": sc.settings_raw} if sc.settings_raw else {}),
         "parafoil": [
@@ -103,6 +104,7 @@ def dumps_scenario(scenario: Scenario) -> str:
                 "attitude_deg": list(p.attitude_deg),
                 "velocity_body": list(p.velocity_body),
                 "rates_deg": list(p.rates_deg),
+                **({"release_s": p.release_s} if p.release_s else {}),
             }
             for p in sc.parafoils
         ],

@@ -65,6 +65,9 @@ __all__ = [
     "MIN_BODY_SPEED",
 ]
 
+#: Two release times closer than this are the same time (the release check), s.
+RELEASE_SAME_TIME_S = 1e-9
+
 #: Flight-envelope bounds on the initial body speed |(u, v, w)|, m/s.
 MIN_BODY_SPEED = 5.0
 MAX_BODY_SPEED = 40.0
@@ -176,6 +179,9 @@ class VehicleSpec:
                                       "straight flight", "", ge=0.0, lt=1.0)
     turn_fraction: float = declare(0.8, "share of the steady turn rate at trim_brake with the largest admissible "
                                         "delta_a that the planner may use (psi_dot_max)", "", gt=0.0, le=1.0)
+    opening_s: float = declare(0.0, "the opening phase: from a vehicle's release until its canopy flies and its "
+                                    "agent starts; meanwhile it glides uncontrolled at trim_brake (beyond the "
+                                    "paper)", "s", ge=0.0)
 
 
 @document
@@ -205,6 +211,8 @@ class ParafoilSpec:
                                                                             f"{MAX_BODY_SPEED:g}] m/s", "m/s",
                                                         axes=("u", "v", "w"))
     rates_deg: tuple[float, float, float] = declare((0.0, 0.0, 0.0), "body rates", "deg/s", axes=("p", "q", "r"))
+    release_s: float = declare(0.0, "when the vehicle leaves the aircraft, at its release state; not in the air "
+                                    "before (a stick's exits one after another; beyond the paper)", "s", ge=0.0)
     label: str = declare("", "a name for the vehicle", "")
     position_geodetic: Any = declare(None, "the release position as given on the map ({ lat, lon, height_agl_m or "
                                            "altitude_msl_m }), None for [x, y, h]", "",
@@ -291,8 +299,17 @@ class Scenario:
         return len(self.parafoils)
 
     def initial_states(self) -> np.ndarray:
-        """(N, 12) initial states."""
+        """(N, 12) initial states (each vehicle's release state)."""
         return np.array([p.state() for p in self.parafoils])
+
+    def release_times(self) -> np.ndarray:
+        """(N,) release times ``release_s``, s (beyond the paper, which releases all at ``t = 0``)."""
+        return np.array([p.release_s for p in self.parafoils], dtype=float)
+
+    def start_times(self) -> np.ndarray:
+        """(N,) when each vehicle's agent starts: its release plus ``vehicle.opening_s``, s
+        (beyond the paper)."""
+        return self.release_times() + self.vehicle.opening_s
 
     def vehicle_params(self, seed: int | None = None) -> list[ParafoilParams]:
         """Each parafoil's dispersed parameters (stream ``(seed, 1, i)`` for vehicle i)."""
@@ -605,8 +622,8 @@ def _parafoil(r: TableReader, p: dict, pre: str, z_f: float, origin: "OriginSpec
     return spec
 
 
-def release_conflicts(positions, d_s: float) -> np.ndarray:
-    """The pairs released within the safety distance, closest first.
+def release_conflicts(positions, d_s: float, times=None) -> np.ndarray:
+    """The pairs released within the safety distance at the same time, closest first.
 
     Parameters
     ----------
@@ -614,6 +631,11 @@ def release_conflicts(positions, d_s: float) -> np.ndarray:
         Release positions [x, y, h], m.
     d_s : float
         Safety distance, m.
+    times : array_like, shape (N,), optional
+        Release times, s (beyond the paper); only pairs released at the same time are
+        compared (a stick's exits leave one after another from the same aircraft track:
+        a later exit's closeness to those before it is the plan's conflict detection's,
+        on absolute time). Default: all released together.
 
     Returns
     -------
@@ -633,14 +655,18 @@ def release_conflicts(positions, d_s: float) -> np.ndarray:
         return np.empty((0, 3))
     d = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
     keep = d < d_s
+    if times is not None:
+        tr = np.asarray(times, dtype=float).reshape(-1)
+        keep &= np.abs(tr[pairs[:, 0]] - tr[pairs[:, 1]]) <= RELEASE_SAME_TIME_S
     pairs, d = pairs[keep], d[keep]
     order = np.lexsort((pairs[:, 1], pairs[:, 0], d))
     return np.column_stack([pairs[order], d[order]])
 
 
 def _check_release(c: TableReader, parafoils: list[ParafoilSpec], d_s: float) -> None:
-    """Refuse a release that starts two parafoils within ``d_s`` of each other."""
-    bad = release_conflicts([p.position for p in parafoils], d_s)
+    """Refuse a release that starts two parafoils within ``d_s`` of each other at the
+    same time (``release_s``; :func:`release_conflicts`)."""
+    bad = release_conflicts([p.position for p in parafoils], d_s, [p.release_s for p in parafoils])
     if len(bad) == 0:
         return
     i, j, d = int(bad[0, 0]), int(bad[0, 1]), float(bad[0, 2])
@@ -652,7 +678,8 @@ def _check_release(c: TableReader, parafoils: list[ParafoilSpec], d_s: float) ->
     more = f" ({len(bad)} pairs in all)" if len(bad) > 1 else ""
     raise c.fail(f"parafoil[{j + 1}].position",
                  f"parafoil {name(i)} and {name(j)} are released {d:.1f} m apart, within the safety distance "
-                 f"{d_s:g} m{more}: move one or lower landing.safety_distance")
+                 f"{d_s:g} m{more}, at the same time: move one, release it later (release_s) or lower "
+                 "landing.safety_distance")
 
 
 def _points(c: TableReader, spec, center, d_f: float, n: int,

@@ -12,6 +12,12 @@ Touchdown is the crossing of the landing altitude: within the window where it ha
 the altitude is interpolated by the cubic Hermite polynomial through both window ends
 (values and derivatives), its root gives the touchdown time, and the full state is
 interpolated there the same way. A landed vehicle leaves the integration.
+
+A vehicle may be released later than ``t = 0`` (its ``release_s``; beyond the paper,
+which releases every vehicle at once): before it is released it is not in the air (not
+integrated, neither airborne nor landed) and its state is held at its release state; it
+appears there at the first wind window starting at or after its release time. The
+flight ends once every vehicle has been released and has landed.
 """
 
 from __future__ import annotations
@@ -137,10 +143,23 @@ class TruthSimulator:
         Injected vehicle faults (beyond the paper): stuck lines and torn canopies
         (:mod:`~paraswarm.sim.vehicle_faults`), applied at the start of each
         :meth:`advance` at the time the advances so far add up to.
+    release_s : array_like, shape (N,), optional
+        Each vehicle's release time, s (beyond the paper; default every one at ``t =
+        0``): until then it is :attr:`pending` at its initial state ``x0``, and it
+        appears at the first wind window starting at or after it.
+
+    Attributes
+    ----------
+    airborne : ndarray of bool (N,)
+        Released and not yet landed.
+    pending : ndarray of bool (N,)
+        Not yet released.
+    release_time : ndarray (N,)
+        When each vehicle appeared (the start of its first window), s; NaN while pending.
     """
 
     def __init__(self, params, x0, wind: WindField, config: SimConfig | None = None,
-                 faults: VehicleFaults | None = None):
+                 faults: VehicleFaults | None = None, release_s=None):
         self.params = list(params)
         self.n = len(self.params)
         if self.n == 0:
@@ -161,11 +180,16 @@ class TruthSimulator:
         self.x = x0.copy()
         self.u = np.zeros((self.n, 2))
         self.last_wind = wind.mean_at(x0[:, 2] - self.config.landing_altitude)
-        self.airborne = x0[:, 2] > self.config.landing_altitude
+        rel = np.zeros(self.n) if release_s is None else np.array(release_s, dtype=float).reshape(self.n)
+        if not np.all(np.isfinite(rel) & (rel >= 0.0)):
+            raise ValueError(f"release times must be finite and >= 0 s, got {rel.tolist()}")
+        self.release_s = rel
+        self.pending = np.ones(self.n, dtype=bool)
+        self.release_time = np.full(self.n, np.nan)
+        self.airborne = np.zeros(self.n, dtype=bool)
         self.touchdown_time = np.full(self.n, np.nan)
         self.touchdown_state = np.full((self.n, N_STATE), np.nan)
-        self.touchdown_time[~self.airborne] = 0.0
-        self.touchdown_state[~self.airborne] = x0[~self.airborne]
+        self._release()
         self.log = SimLog()
         self._step = rk4_window_function(self.config.substeps)
         self._vfun = _airspeed_function()
@@ -175,8 +199,8 @@ class TruthSimulator:
     # ------------------------------------------------------------------ API
     @property
     def all_landed(self) -> bool:
-        """True once every vehicle has touched down."""
-        return not bool(np.any(self.airborne))
+        """True once every vehicle has been released and has touched down."""
+        return not bool(np.any(self.airborne) or np.any(self.pending))
 
     def set_params(self, k: int, params) -> None:
         """Vehicle ``k`` (0-based) flies with ``params`` from now on (a degraded canopy)."""
@@ -237,6 +261,21 @@ class TruthSimulator:
             self._maps[key] = Evaluator(base.map(n))
         return self._maps[key]
 
+    def _release(self) -> None:
+        """The pending vehicles whose release time has come (``release_s <= t``) appear at
+        their held state: airborne, or landed there at once if it is not above the
+        landing altitude."""
+        due = self.pending & (self.release_s <= self.t + 1e-9)
+        if not np.any(due):
+            return
+        self.pending[due] = False
+        self.release_time[due] = self.t
+        up = due & (self.x[:, 2] > self.config.landing_altitude)
+        self.airborne[up] = True
+        down = due & ~up
+        self.touchdown_time[down] = self.t
+        self.touchdown_state[down] = self.x[down]
+
     def _record(self) -> None:
         xs = np.where(self.airborne[:, None], self.x, np.nan)
         self.log.t.append(self.t)
@@ -248,6 +287,13 @@ class TruthSimulator:
         cfg = self.config
         idx = np.flatnonzero(self.airborne)
         n = idx.size
+        if n == 0:  # every vehicle released so far has landed and more are to come
+            self.wind.step(self.x[:, 2] - cfg.landing_altitude, np.zeros(self.n), tau, active=self.airborne,
+                           position=self.x[:, :2])
+            self._record()
+            self.t += tau
+            self._release()
+            return
         X = self.x[idx].T
         P = self.P[idx].T
         # Airspeed through the frozen field: relative to the wind of the last window.
@@ -272,6 +318,7 @@ class TruthSimulator:
             self._touchdown(idx[ci], X[:, ci].T, X1[ci], U[:, ci], W[:, ci], P[:, ci], tau)
         self.x[idx] = X1
         self.t += tau
+        self._release()
 
     def _touchdown(self, ids, x0, x1, U, W, P, tau) -> None:
         """Cubic-Hermite interpolation of the landing-altitude crossing in a window."""
