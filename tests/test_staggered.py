@@ -271,3 +271,68 @@ def test_release_out_writes_a_stick_leaving_one_after_another(tmp_path, interval
     assert np.all(np.diff(sc.release_times()) > 0)
     pos = np.array([p.position for p in sc.parafoils])
     assert np.allclose(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1), 45.0 * interval, atol=1e-3)
+
+
+# ------------------------------------------------------------------ in flight, period by period
+def test_a_vehicle_in_its_opening_is_measured_and_a_neighbour_but_its_agent_is_not_asked():
+    """Second vehicle released at 6 s, opening 4 s (the first one's over [0, 4)): over
+    [6, 10) the first vehicle's NMPC is told its measured position and velocity, and it is
+    in the separation record, while its own agent gets no request at all; from 10 s it
+    is asked."""
+    from paraswarm.coordination.events import EventLog
+    from paraswarm.loop.coordinated import Flight
+
+    sc = _scenario((0.0, 6.0), 4.0)
+    flight = Flight(sc, 1, Settings(), [0, 1], EventLog())
+    calls = []
+    send = flight.transport.map
+
+    def spy(batch, **kw):
+        calls.extend((t_now, a, method, req) for a, method, req in batch)
+        return send(batch, **kw)
+
+    try:
+        flight.plan()
+        flight.transport.map = spy
+        for k in range(12):
+            t_now = float(k)
+            p = flight.sense(t_now)
+            assert (1 in p.opening) == (6.0 <= t_now < 10.0) and (1 in p.pending) == (t_now < 6.0)
+            assert (0 in p.opening) == (t_now < 4.0)
+            flight.declare(p)
+            flight.guide(p)
+            flight.control(p)
+            if 1 in p.opening:
+                j = p.airborne.index(1)
+                near = calls[-1][3].neighbours if calls[-1][1] == 0 else None
+                assert near is not None and np.allclose(near[0, :3], p.pos[j])
+                np.testing.assert_array_equal(p.U[p.idx[j]], controls_sa_to_lr(np.array([sc.vehicle.trim_brake, 0.0])))
+            flight.advance(p)
+            flight.record(p)
+    finally:
+        flight.transport.close()
+    asked = sorted({t_now for t_now, a, _, _ in calls if a == 1})
+    assert asked and asked[0] == 10.0
+    assert {m for t_now, a, m, _ in calls if a == 1 and t_now == 10.0} == {"guidance", "control"}
+    assert min(t_now for t_now, a, _, _ in calls if a == 0) == 4.0
+    d = flight_separation_at(flight, 8.0)
+    assert np.isfinite(d) and d > 0
+
+
+def flight_separation_at(flight, t_s: float) -> float:
+    """The pair's distance in the flight's separation record at ``t_s``."""
+    from paraswarm.loop.coordinated import flight_separation
+
+    t, pairs, d = flight_separation(flight.sim)
+    return float(d[0, int(np.argmin(np.abs(t - t_s)))])
+
+
+@pytest.mark.parametrize("release_s", [0.0, 60.0])
+def test_the_model_correction_skips_the_release_transient_after_each_release(release_s):
+    from paraswarm.coordination.guidance import correction_window
+
+    c = Settings().correction
+    meas = [(release_s + k, np.zeros(4)) for k in range(40)]
+    win = correction_window(meas, c, release_s)
+    assert win[0][0] >= release_s + c.start_s - 1e-9 and win[-1][0] == release_s + 39
+    assert correction_window(meas[:int(c.start_s) + 2], c, release_s) is None  # two usable only

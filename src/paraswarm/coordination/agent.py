@@ -88,6 +88,9 @@ class AgentSpec:
     navigation : NavigationSpec or None
         The navigation sensor's error levels and latency (the scenario's ``[navigation]``;
         beyond the paper), for the state filter; ``None``: exact measurements.
+    release_s : float
+        Its vehicle's release time, s (beyond the paper; 0: at ``t_0``, the paper's): the
+        model correction skips the release transient after it.
     start_s : float
         When the agent starts, s: its vehicle's release plus the opening phase (beyond
         the paper; 0: at ``t_0``, the paper's). Its first scheduled guidance re-plan comes
@@ -109,6 +112,7 @@ class AgentSpec:
     turbulence: str = "none"
     forecast: WindProfile | None = None
     navigation: object = None
+    release_s: float = 0.0
     start_s: float = 0.0
 
     def __post_init__(self):
@@ -221,7 +225,7 @@ class Agent:
             self.model = self.km0
             self.nmpc.wind = np.array([w[0], w[1], 0.0])
         s = self.settings
-        self.correction = ModelCorrection(s, self.km0, self.T, spec.trim_brake)
+        self.correction = ModelCorrection(s, self.km0, self.T, spec.trim_brake, spec.release_s)
         self.observer = WindObserver(s.nmpc, self.nmpc.wind, self.T, math.hypot(self.km0.v_h, self.km0.v_d),
                                      spec.turbulence, s.phases.observer_ceiling_m)
         if not self.wind.uniform and self.meas:  # a glide rebuilt in flight: start from the wind here

@@ -258,22 +258,25 @@ def glide_table(points: int = 12):
     return b, np.array([q.v_h for q in sp]), np.array([q.v_d for q in sp])
 
 
-def correction_window(meas, settings: CorrectionSettings):
+def correction_window(meas, settings: CorrectionSettings, release_s: float = 0.0):
     """The measurements eq. 26 is solved on: the last ``horizon + 1`` at or after
-    ``start_s``.
+    ``start_s`` from the vehicle's release.
 
     Parameters
     ----------
     meas : list of (float, (4,) ndarray)
         ``(t, (x, y, h, psi))`` in time order.
     settings : CorrectionSettings
+    release_s : float
+        The vehicle's release time, s (beyond the paper: a staggered release; its release
+        transient follows it).
 
     Returns
     -------
     list of (float, ndarray) or None
         ``None`` with fewer than 3 usable measurements.
     """
-    usable = [(tm, m) for (tm, m) in meas if tm >= settings.start_s - 1e-9]
+    usable = [(tm, m) for (tm, m) in meas if tm >= release_s + settings.start_s - 1e-9]
     if len(usable) < 3:
         return None
     return usable[-(settings.horizon + 1):]
@@ -338,13 +341,17 @@ class ModelCorrection:
         ``T_track``, the measurements' spacing, s.
     trim_brake : float
         The planning trim's symmetric brake (held where no command was recorded).
+    release_s : float
+        The vehicle's release time, s (:func:`correction_window`; beyond the paper).
     """
 
-    def __init__(self, settings: Settings, nominal: KinematicModel, period_s: float, trim_brake: float):
+    def __init__(self, settings: Settings, nominal: KinematicModel, period_s: float, trim_brake: float,
+                 release_s: float = 0.0):
         self.settings = settings
         self.nominal = nominal
         self.period_s = period_s
         self.trim_brake = trim_brake
+        self.release_s = float(release_s)
 
     def correct(self, model: KinematicModel, meas, height_m: float, applied: dict,
                 wind=None) -> CorrectionStep | None:
@@ -373,7 +380,7 @@ class ModelCorrection:
         c = self.settings.correction
         if not c.enabled or height_m < self.settings.phases.correction_floor_m:
             return None
-        recent = correction_window(meas, c)
+        recent = correction_window(meas, c, self.release_s)
         if recent is None:
             return None
         window = np.array([m for _, m in recent])

@@ -198,13 +198,13 @@ def fly(sc, seed: int | None = None, settings: Settings | None = None, *, only=N
 def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
     """What each of scenario ``sc``'s agents is built from, with the settings tree
     ``tree`` (``alone``: only one vehicle is flown)."""
-    starts = sc.start_times()
+    releases, starts = sc.release_times(), sc.start_times()
     return [AgentSpec(agent=i, settings=tree, wind_speed=sc.wind.speed, trim_brake=sc.vehicle.trim_brake,
                       turn_fraction=sc.vehicle.turn_fraction, center=tuple(sc.landing.center),
                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
                       guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
                       alone=alone, turbulence=str(sc.wind.turbulence), forecast=sc.wind.forecast,
-                      navigation=sc.navigation, start_s=float(starts[i]))
+                      navigation=sc.navigation, release_s=float(releases[i]), start_s=float(starts[i]))
             for i in range(sc.n)]
 
 
