@@ -363,10 +363,10 @@ class Agent:
         A scheduled update also sets the next guidance time (the phase is judged at the
         model's sink before the correction). A solve on the current heading branch that is
         no success (:attr:`LandingSolution.success`: IPOPT failed or the terminal
-        conditions are missed) is retried cold, then on the neighbouring branches
-        (:meth:`LandingOCP.solve_branches`), unless it is short of range
-        (:meth:`LandingSolution.short_of_range`: the point lies beyond the glide, which
-        no start and no longer turn changes); the best converged plan is taken, even one
+        conditions are missed) is retried cold, then, unless the better of the two is short
+        of range (:meth:`LandingSolution.short_of_range`: the point lies beyond the glide on
+        the shortest turn, which no longer turn changes), on the neighbouring branches
+        (:meth:`LandingOCP.solve_branches`); the best converged plan is taken, even one
         that still misses (the closest approach the model has; ``success`` False and
         status ``Terminal_Miss`` in the reply), and only when none converged is the
         previous reference kept (``success`` False).
@@ -389,11 +389,11 @@ class Agent:
         branch = self.ref.psi_target + 2 * math.pi * round((z[3] - rs[3]) / (2 * math.pi))
         problem = self._problem(z, t, self.point, plan_model)
         new = self.ocp.solve(problem, warm=self.ocp.shifted_guess(self.ref, problem, branch), psi_target=branch)
-        if not new.success and not new.short_of_range(self.ocp.settings.terminal_tolerance_m):
-            # the shifted plan can be a poor start after a large deviation (a point beyond
-            # the glide stays beyond it from any start and on any other branch)
+        if not new.success:  # the shifted plan can be a poor start after a large deviation
             cold = self.ocp.solve(problem, psi_target=branch)
-            new = self.ocp.solve_branches(problem, cold if cold.rank > new.rank else new)
+            new = cold if cold.rank > new.rank else new
+            if not new.short_of_range(self.ocp.settings.terminal_tolerance_m):  # no longer turn adds range
+                new = self.ocp.solve_branches(problem, new)
         elapsed = time.perf_counter() - t0
         self.recorder.log("guidance", t, solve_time_s=elapsed, success=bool(new.converged),
                           scheduled=bool(req.scheduled))

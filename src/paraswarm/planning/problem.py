@@ -228,9 +228,9 @@ class LandingSolution:
         """The plan converged onto the landing point (across, within ``tolerance_m``) but
         reaches it more than ``tolerance_m`` below the landing altitude, on the heading
         branch of the shortest turn (``|psi_target - psi_0| <= pi``): the point is beyond
-        the planning model's glide from this start. Another start of the same problem or
-        another branch (a longer turn, a longer path) cannot bring it within reach
-        (beyond the paper; the guidance's retries skip such a plan)."""
+        the planning model's glide from this start. Another branch (a longer turn, a
+        longer path) cannot bring it within reach (beyond the paper; the guidance does not
+        retry such a plan on the neighbouring branches)."""
         m = self.terminal_miss
         if not self.converged or self.problem is None or not np.all(np.isfinite(m)):
             return False
