@@ -1,6 +1,7 @@
 """Landing planning (eq. 11-21) against independent truth: exact re-integration,
 re-solves, brute-force assignment, the paper's Table 2."""
 
+import dataclasses
 import itertools
 import math
 
@@ -334,12 +335,16 @@ def test_heading_reachable_is_the_turn_made_while_sinking(km, sign):
     assert not pr.heading_reachable(0.3 + sign * (turn + 1e-6))
 
 
-def test_branches_a_vehicle_cannot_turn_to_are_not_solved(ocp, km):
+@pytest.mark.parametrize("prune", [True, False])
+def test_branches_a_vehicle_cannot_turn_to_are_not_solved(ocp, km, prune):
     """Low over the ground a neighbouring branch (a full turn more) cannot be flown before
-    the landing altitude: solve_branches does not solve it; high up it does."""
+    the landing altitude: solve_branches does not solve it (``landing.prune_branches``;
+    without it both neighbours are solved); high up it can be flown."""
     calls = []
 
     class Counting:
+        settings = dataclasses.replace(ocp.settings, prune_branches=prune)
+
         def __getattr__(self, name):
             return getattr(ocp, name)
 
@@ -352,7 +357,12 @@ def test_branches_a_vehicle_cannot_turn_to_are_not_solved(ocp, km):
     assert not first.success  # 60 m up, 160 m away and a quarter turn: the glide's heading misses
     assert not low.heading_reachable(first.psi_target + 2 * math.pi)
     assert not low.heading_reachable(first.psi_target - 2 * math.pi)
-    assert LandingOCP.solve_branches(Counting(), low, first) is first and calls == []
+    best = LandingOCP.solve_branches(Counting(), low, first)
+    if prune:
+        assert best is first and calls == []
+    else:
+        assert sorted(calls) == pytest.approx([first.psi_target - 2 * math.pi, first.psi_target + 2 * math.pi])
+        assert not best.success
     high = LandingProblem(x0=(0.0, 0.0, 1500.0, 0.0), model=km, target=(150.0, 60.0), psi_f=math.pi / 2)
     assert high.heading_reachable(first.psi_target + 2 * math.pi)
 

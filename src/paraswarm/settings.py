@@ -144,6 +144,8 @@ class LandingSettings:
                                                "is a failure and other heading branches are tried (beyond the "
                                                "paper)", "m")
     terminal_tolerance_deg: float = setting(5.0, "the same for the terminal heading", "deg")
+    prune_branches: bool = setting(True, "do not retry a failed solve on a branch it cannot gain from: one not "
+                                         "turnable before z_f, or after a re-plan short of range (beyond the paper)")
     reach_weight: float = setting(0.0, "cost per metre and node outside the point's reach disc less the margin (0: "
                                        "none; 0.03 for strong-wind days, mean wind ~6 m/s; beyond the paper)", "1/m")
 

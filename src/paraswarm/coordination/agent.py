@@ -366,9 +366,9 @@ class Agent:
         conditions are missed) is retried cold, then, unless the better of the two is short
         of range (:meth:`LandingSolution.short_of_range`: the point lies beyond the glide on
         the shortest turn, which no longer turn changes), on the neighbouring branches
-        (:meth:`LandingOCP.solve_branches`); the best converged plan is taken, even one
-        that still misses (the closest approach the model has; ``success`` False and
-        status ``Terminal_Miss`` in the reply), and only when none converged is the
+        (:meth:`LandingOCP.solve_branches`; ``landing.prune_branches``); the best
+        converged plan is taken, even one that still misses (the closest approach the
+        model has; ``success`` False and status ``Terminal_Miss`` in the reply), and only when none converged is the
         previous reference kept (``success`` False).
         """
         t = float(req.t)
@@ -392,7 +392,8 @@ class Agent:
         if not new.success:  # the shifted plan can be a poor start after a large deviation
             cold = self.ocp.solve(problem, psi_target=branch)
             new = cold if cold.rank > new.rank else new
-            if not new.short_of_range(self.ocp.settings.terminal_tolerance_m):  # no longer turn adds range
+            land = self.ocp.settings
+            if not (land.prune_branches and new.short_of_range(land.terminal_tolerance_m)):  # no longer turn adds range
                 new = self.ocp.solve_branches(problem, new)
         elapsed = time.perf_counter() - t0
         self.recorder.log("guidance", t, solve_time_s=elapsed, success=bool(new.converged),

@@ -306,13 +306,14 @@ class LandingOCP:
         neighbouring branches (beyond the paper: a converged solve can sit on the wrong
         branch with a large terminal miss; ``warm``, optional, starts the neighbours). A
         neighbour whose heading the vehicle cannot turn to before the landing altitude
-        (:meth:`LandingProblem.heading_reachable`) cannot be a success and is not solved."""
+        (:meth:`LandingProblem.heading_reachable`) cannot be a success and is not solved
+        (``landing.prune_branches``)."""
         if first.success:
             return first
         best = first
         for dk in (-1, 1):
             psi = first.psi_target + 2 * math.pi * dk
-            if not problem.heading_reachable(psi):
+            if self.settings.prune_branches and not problem.heading_reachable(psi):
                 continue
             sol = self.solve(problem, warm=warm, psi_target=psi)
             if sol.rank > best.rank:
