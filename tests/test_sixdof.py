@@ -4,7 +4,7 @@
 * closed-form power of the aerodynamic forces (lift and side force do no work);
 * energy bookkeeping along a high-accuracy integration;
 * the side force opposing sideslip; derivatives against finite differences;
-* Galilean invariance of the air-relative apparent-mass form.
+* Galilean invariance of the air-relative apparent-mass form (rates and a held turn in wind).
 """
 
 import casadi as ca
@@ -61,9 +61,16 @@ def reference_rhs(x, ds, da, wind, P: ParafoilParams):
     W = _skew(w)
     I = np.eye(3)
     A = np.block([[P.m * I + ma, -ma @ r], [r @ ma, J + Ja - r @ ma @ r]])
-    B = np.block([[-W @ (P.m * I + ma), W @ ma @ r], [-r @ W @ ma, -(W @ (J + Ja) - r @ W @ ma @ r)]])
-    v_am = v - P.am_air * (C @ np.asarray(wind))
-    sdot = np.linalg.solve(A, np.concatenate([Fa + Fg, Ma]) + B @ np.concatenate([v_am, w]))
+    # the rigid body's momentum in the inertial velocity, the apparent mass's in v_am
+    # (air-relative for am_air = 1), whose rate d/dt (C w) = -omega x C w in a steady wind
+    Z = np.zeros((3, 3))
+    B_rigid = np.block([[-W @ (P.m * I), Z], [Z, -W @ J]])
+    B_app = np.block([[-W @ ma, W @ ma @ r], [-r @ W @ ma, -(W @ Ja - r @ W @ ma @ r)]])
+    Cw = C @ np.asarray(wind)
+    v_am = v - P.am_air * Cw
+    frame = -P.am_air * np.concatenate([ma, r @ ma]) @ (W @ Cw)
+    rhs = np.concatenate([Fa + Fg, Ma]) + B_rigid @ np.concatenate([v, w]) + B_app @ np.concatenate([v_am, w])
+    sdot = np.linalg.solve(A, rhs + frame)
     return np.concatenate([[rdot[0], rdot[1], -rdot[2]], odot, sdot])
 
 
@@ -184,17 +191,54 @@ def test_energy_bookkeeping_no_wind(trim050):
 
 
 def test_apparent_mass_galilean_invariance(rng, trim050):
-    """Air-relative form: body accelerations depend on v_B - C w only (not on w itself)."""
+    """Air-relative form: the air-relative velocity's rate d/dt (v_B - C w) = v_B' -
+    omega x C w and omega' are those of the same air-relative state in still air."""
     m = SixDOF()
     for _ in range(10):
         x = random_state(rng, trim050)
         w = rng.normal(0, 4, 3)
-        C = np.asarray(ca.Function("C", [], [sixdof_terms(ca.DM(x), 0.0, 0.0, ca.DM(w), ca.DM(m.p))["va"]])()["o0"])
+        va = np.asarray(ca.Function("C", [], [sixdof_terms(ca.DM(x), 0.0, 0.0, ca.DM(w), ca.DM(m.p))["va"]])()["o0"])
         x_rel = x.copy()
-        x_rel[6:9] = C.ravel()  # same air-relative velocity, no wind
+        x_rel[6:9] = va.ravel()  # same air-relative velocity, no wind
         a_wind = m.rhs_sa(x, [0.4, 0.1], w)[6:]
         a_still = m.rhs_sa(x_rel, [0.4, 0.1], [0, 0, 0])[6:]
-        np.testing.assert_allclose(a_wind, a_still, rtol=1e-9, atol=1e-9)
+        omega, Cw = x[9:12], x[6:9] - va.ravel()
+        np.testing.assert_allclose(a_wind[:3] + np.cross(omega, Cw), a_still[:3], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(a_wind[3:], a_still[3:], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("wind", [(3.0, 0.0, 0.0), (-4.0, 5.0, 1.0)])
+def test_a_held_turn_in_a_uniform_wind_is_the_still_air_turn_drifted(trim050, wind):
+    """Frame invariance along a trajectory: 60 s of a held turn in a steady uniform wind
+    (high-accuracy integration) track the still-air turn moved by w t, with the same
+    attitude and rates and the body velocity shifted by C w (the wind in body axes)."""
+    m = SixDOF()
+    u = [0.4, 0.6]  # delta_s, delta_a: a steady turn
+    w = np.asarray(wind)
+    x0_still = trim050.state.copy()
+    x0_wind = x0_still.copy()
+    C0 = _body_from_ground(x0_still[3:6])
+    x0_wind[6:9] += C0 @ w
+    kw = dict(method="DOP853", rtol=1e-11, atol=1e-9, dense_output=True)
+    still = solve_ivp(lambda t, x: m.rhs_sa(x, u, (0, 0, 0)), (0, 60), x0_still, **kw)
+    windy = solve_ivp(lambda t, x: m.rhs_sa(x, u, w), (0, 60), x0_wind, **kw)
+    for t in (10.0, 30.0, 60.0):
+        xs, xw = still.sol(t), windy.sol(t)
+        drift = np.array([w[0], w[1], -w[2]]) * t  # ground axes z down; the state holds h up
+        np.testing.assert_allclose(xw[0:3], xs[0:3] + drift, atol=1e-5)
+        np.testing.assert_allclose(xw[3:6], xs[3:6], atol=1e-6)
+        np.testing.assert_allclose(xw[6:9], xs[6:9] + _body_from_ground(xs[3:6]) @ w, atol=1e-6)
+        np.testing.assert_allclose(xw[9:12], xs[9:12], atol=1e-6)
+    assert abs(still.sol(60.0)[5] - x0_still[5]) > 3.0  # it turned (more than half a turn)
+
+
+def _body_from_ground(att):
+    phi, th, psi = att
+    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
+    R1 = np.array([[1, 0, 0], [0, cf, sf], [0, -sf, cf]])
+    R2 = np.array([[ct, 0, -st], [0, 1, 0], [st, 0, ct]])
+    R3 = np.array([[cp, sp, 0], [-sp, cp, 0], [0, 0, 1]])
+    return R1 @ R2 @ R3
 
 
 @pytest.mark.slow

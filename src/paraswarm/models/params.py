@@ -53,8 +53,9 @@ class ParafoilParams:
     am_air : float
         Model option, 1 or 0: the velocity in the apparent-mass terms of eq. 2 is the
         air-relative one (1, default) or the inertial ``v_B`` as eq. 2 is printed (0).
-        Both are identical in still air. With wind, the printed form is not Galilean
-        invariant: a sustained 5 m/s downdraft, well inside light turbulence at the
+        The air-relative form solves eq. 2 for the air-relative rates and adds the
+        frame term ``v_B' = v_a' - omega x C w`` (docs/model.md). Both are identical in
+        still air. With wind, the printed form is not Galilean invariant: a sustained 5 m/s downdraft, well inside light turbulence at the
         paper's release altitudes, makes it tumble from Table 1's parafoil 4 state,
         while the air-relative form settles to the same trim as in still air
         (``tests/test_sixdof.py::test_apparent_mass_galilean_invariance``).

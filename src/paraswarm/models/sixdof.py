@@ -208,11 +208,19 @@ def sixdof_terms(x, delta_s, delta_a, wind, p) -> dict:
     Bm = ca.vertcat(ca.horzcat(B11, B12), ca.horzcat(B21, B22))
     # Velocity the apparent mass sees: air-relative (am_air = 1) or inertial as in the
     # seed's eq. 2 literally (am_air = 0); identical in still air.
-    v_am = vB - P.am_air * (C @ wind)
+    Cw = C @ wind
+    v_am = vB - P.am_air * Cw
     s = ca.vertcat(v_am, om)
     Bs = Bm @ s
     rhs = ca.vertcat(F_aero + F_grav, M_aero) + Bs
     sdot = ca.solve(A, rhs)
+    # Air-relative form (beyond the paper): eq. 2 solved for the air-relative rates
+    # d/dt (v_B - C w) and omega'; with the wind steady in ground axes, d/dt (C w) =
+    # -omega x C w, so v_B' = v_a' - omega x C w. This makes the model Galilean invariant:
+    # in a uniform wind every state relative to the air is the still-air one and the
+    # track is the still-air track drifted by the wind. The wind's own rate along the
+    # path (gusts, shear) is left out of the apparent-mass term (m_a w', some 20 N).
+    sdot = ca.vertcat(sdot[0:3] - P.am_air * ca.cross(om, Cw), sdot[3:6])
 
     xdot = ca.vertcat(rdot[0], rdot[1], -rdot[2], phidot, thetadot, psidot, sdot)
     return dict(
