@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import dataclasses
 import math
 import subprocess
 import sys
@@ -68,11 +69,13 @@ def test_dubins_length_is_the_shortest_of_curvature_bounded_paths():
     assert 500.0 < float(dubins_length(x, y, 0.0, psi, r)) <= 2 * math.pi * r + 500.0 + 1e-6
 
 
-def test_region_boundary_against_eq11_resolves():
-    """Just inside the closed-form boundary eq. 11 meets its terminal conditions; just outside no branch does."""
+@pytest.mark.parametrize("opening_s, H", [(0.0, 1000.0), (20.0, 1500.0)])
+def test_region_boundary_against_eq11_resolves(opening_s, H):
+    """Just inside the closed-form boundary eq. 11 meets its terminal conditions; just outside no branch does
+    (with an opening phase, eq. 11 posed where its straight glide ends; from high enough that c itself is
+    reachable, so that the rays from c cross the boundary once)."""
     m = _model()
-    H = 1000.0
-    reach = GlideReach(m, H, (3.0, 0.0), 0.0, math.pi)
+    reach = GlideReach(m, H, (3.0, 0.0), 0.0, math.pi, opening_s=opening_s)
     L = reach.path_length
     phis = np.radians([0.0, 60.0, 90.0, 150.0, 180.0, 240.0, 300.0])
     rows = verify_region(reach, (40.0, -30.0), 0.0, phis, inside_m=0.01 * L, outside_m=0.02 * L)
@@ -86,6 +89,28 @@ def test_region_boundary_against_eq11_resolves():
     for row in rows:
         u = np.array([math.cos(math.radians(row["phi_deg"])), math.sin(math.radians(row["phi_deg"]))])
         assert abs(float(shape.signed_distance(row["rho_m"] * u))) < shape.spacing_m
+
+
+def test_an_opening_phase_keeps_the_straight_reach_and_never_adds_any():
+    """Straight ahead (terminal heading the run-in's) the reach is L with or without the opening's straight
+    (it lies on the shortest path); everywhere else the region with an opening lies inside the one without
+    (a path from the release may always begin with that straight: the triangle inequality), and strictly
+    inside where the vehicle must turn round at once."""
+    m = _model()
+    for psi_f in (0.0, math.pi, 2.0):
+        plain = GlideReach(m, 1000.0, (0.0, 0.0), 0.0, psi_f)
+        opened = dataclasses.replace(plain, opening_s=20.0)
+        L = plain.path_length
+        if psi_f == 0.0:
+            for reach in (plain, opened):
+                assert float(reach.excess(np.array([-L + 1e-6, 0.0]))) <= 1e-6  # c straight ahead at L
+                assert float(reach.excess(np.array([-L - 1.0, 0.0]))) > 0.0
+        g = np.stack(np.meshgrid(np.linspace(-1.2 * L, 1.2 * L, 61), np.linspace(-1.2 * L, 1.2 * L, 61)), -1)
+        assert np.all(opened.excess(g) >= plain.excess(g) - 1e-9)
+        if psi_f == math.pi:  # c just behind the release: a turn round at once is cut by the straight
+            assert float(opened.excess(np.array([50.0, 0.0]))) > float(plain.excess(np.array([50.0, 0.0]))) + 1.0
+    with pytest.raises(ValueError, match="opening_s"):
+        GlideReach(m, 100.0, (0.0, 0.0), 0.0, 0.0, opening_s=100.0 / m.v_d)
 
 
 def test_region_polygon_is_the_margin_level_of_the_exact_distance():

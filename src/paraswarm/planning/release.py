@@ -134,6 +134,10 @@ class GlideReach:
         Heading at release, rad (counter-clockwise from ``+x``).
     psi_f : float
         Terminal heading, rad.
+    opening_s : float
+        The opening phase, s: from its release the vehicle glides straight at ``psi0``
+        for this long (uncontrolled, at the trim glide) before it can turn; the path's
+        first ``v_h opening_s`` metres are that straight (``vehicle.opening_s``; 0: none).
     """
 
     model: KinematicModel
@@ -141,11 +145,29 @@ class GlideReach:
     wind: tuple[float, float]
     psi0: float
     psi_f: float
+    opening_s: float = 0.0
 
     def __post_init__(self):
         if not (np.isfinite(self.height_m) and self.height_m > 0):
             raise ValueError(f"GlideReach: height_m must be a positive height above the landing altitude, got "
                              f"{self.height_m!r}")
+        if not (np.isfinite(self.opening_s) and 0.0 <= self.opening_s < self.duration):
+            raise ValueError(f"GlideReach: opening_s must lie in [0, {self.duration:.1f}) s (the descent from "
+                             f"{self.height_m:g} m), got {self.opening_s!r}")
+
+    @property
+    def opening_m(self) -> float:
+        """``v_h opening_s``, the straight air path of the opening phase, m."""
+        return self.model.v_h * self.opening_s
+
+    def after_opening(self, release, wind=None) -> tuple[np.ndarray, float]:
+        """Where a vehicle released at ``release`` (..., 2) is when its opening ends: the
+        ground position (the straight glide at ``psi0`` plus ``wind``'s drift, default
+        the descent's mean) and its height above the landing altitude, m."""
+        w = np.asarray(self.wind if wind is None else wind, dtype=float)
+        e = np.array([math.cos(self.psi0), math.sin(self.psi0)])
+        P = np.asarray(release, dtype=float) + self.opening_s * (self.model.v_h * e + w)
+        return P, self.height_m - self.model.v_d * self.opening_s
 
     @property
     def duration(self) -> float:
@@ -169,9 +191,13 @@ class GlideReach:
 
     def excess(self, q) -> np.ndarray:
         """``dubins_length - L`` (m) from the release offsets ``q`` (..., 2) ``= P - c``
-        (``c`` the landing point less the drift): ``<= 0`` where the point is reachable."""
+        (``c`` the landing point less the drift): ``<= 0`` where the point is reachable.
+        With an opening phase the Dubins path starts where the opening's straight ends,
+        ``q + opening_m (cos psi0, sin psi0)`` in the air, and has ``L - opening_m`` left."""
         q = np.asarray(q, dtype=float)
-        return dubins_length(-q[..., 0], -q[..., 1], self.psi0, self.psi_f, self.radius) - self.path_length
+        o = self.opening_m
+        qx, qy = q[..., 0] + o * math.cos(self.psi0), q[..., 1] + o * math.sin(self.psi0)
+        return dubins_length(-qx, -qy, self.psi0, self.psi_f, self.radius) - (self.path_length - o)
 
     def reachable(self, release, target) -> np.ndarray:
         """Whether ``target`` (2,) is reachable from the releases ``release`` (..., 2)."""
@@ -651,7 +677,8 @@ def verify_region(reach: GlideReach, target, z_f: float, directions, inside_m: f
     outermost point along the ray ``c + rho u(phi)`` (bisection on the closed form to
     0.01 m), then eq. 11 (:meth:`LandingOCP.solve_best_branch
     <.landing.LandingOCP.solve_best_branch>`, the model in the mean wind) from
-    ``rho - inside_m`` and ``rho + outside_m``. The default ``ocp`` accepts a solve
+    ``rho - inside_m`` and ``rho + outside_m`` (posed where the opening phase ends, if
+    the reach has one: :meth:`GlideReach.after_opening`). The default ``ocp`` accepts a solve
     whose terminal conditions hold to 1 m and 1 deg (the closed form's are exact; the
     planner's default 5 deg lets a plan reach about ``r`` times that farther).
 
@@ -671,8 +698,8 @@ def verify_region(reach: GlideReach, target, z_f: float, directions, inside_m: f
         rho = _ray_boundary(reach, u)
         row = {"phi_deg": float(np.degrees(phi)), "rho_m": rho}
         for key, r in (("inside", rho - inside_m), ("outside", rho + outside_m)):
-            P = c + r * u
-            prob = LandingProblem(x0=(float(P[0]), float(P[1]), z_f + reach.height_m, reach.psi0), model=model,
+            P, h = reach.after_opening(c + r * u)
+            prob = LandingProblem(x0=(float(P[0]), float(P[1]), z_f + h, reach.psi0), model=model,
                                   target=(float(target[0]), float(target[1])), z_f=z_f, psi_f=reach.psi_f)
             sol = ocp.solve_best_branch(prob)
             row[f"{key}_success"] = bool(sol.success)

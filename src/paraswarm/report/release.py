@@ -117,7 +117,8 @@ def plan_drop(sc, tree, heading: float, ground_speed: float, altitude_m: float, 
     model = planning_model(sc)
     wind_at = lambda h: sc.wind.forecast.mean_between(0.0, h)  # noqa: E731
     margin_at = lambda h: forecast_margin(sc, tree, h, model)  # noqa: E731
-    reach = GlideReach(model, H, tuple(float(v) for v in wind_at(H)), float(heading), sc.landing.heading)
+    reach = GlideReach(model, H, tuple(float(v) for v in wind_at(H)), float(heading), sc.landing.heading,
+                       opening_s=float(sc.vehicle.opening_s))
     M = margin_at(H)
     shape = ReachShape(reach, M)
     spacing = ground_speed * interval_s
@@ -148,13 +149,19 @@ def plan_drop(sc, tree, heading: float, ground_speed: float, altitude_m: float, 
 def _verify(sc, tree, plan: ReleasePlan, reach: GlideReach) -> list:
     """Eq. 11 (``tree.landing``'s discretisation and tolerances) from each release to its
     point in the model of the region (the forecast's layers about their mean below the
-    release where the forecast varies with height)."""
+    release where the forecast varies with height), posed where the vehicle's opening
+    phase ends (``vehicle.opening_s``: the straight glide at the run-in heading, drifted
+    by the forecast's mean over its heights)."""
     ocp = LandingOCP(tree.landing)
     model = dataclasses.replace(reach.model, w_x=reach.wind[0], w_y=reach.wind[1])
     z_f = sc.landing.altitude
     out = []
+    fc = sc.wind.forecast
+    h_open = reach.height_m - reach.model.v_d * reach.opening_s  # where the opening phase ends
+    w_open = reach.wind if fc.uniform or reach.opening_s == 0 else fc.mean_between(h_open, reach.height_m)
     for P, j in zip(plan.releases, plan.assignment):
-        prob = LandingProblem(x0=(float(P[0]), float(P[1]), z_f + reach.height_m, reach.psi0), model=model,
+        P, h = reach.after_opening(P, w_open)
+        prob = LandingProblem(x0=(float(P[0]), float(P[1]), z_f + h, reach.psi0), model=model,
                               target=tuple(float(v) for v in plan.targets[j]), z_f=z_f, psi_f=reach.psi_f)
         if not sc.wind.forecast.uniform:
             prob = prob.with_profile(sc.wind.forecast.at)
