@@ -10,6 +10,8 @@ import pytest
 
 from paraswarm.loop.coordinated import flight_separation, fly
 from paraswarm.loop.single import fly_single
+from paraswarm.planning.conflicts import detect_conflicts
+from paraswarm.report.run import separation_summary
 from paraswarm.settings import RunSettings, Settings
 
 
@@ -19,7 +21,10 @@ def paper_run(sc):
 
 
 @pytest.mark.slow
-def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
+def test_coordinated_run_lands_everyone_and_measures_separation(paper_run, sc):
+    """Everyone lands; the plan at t0 keeps d_s; the flight's separation (which the loop
+    does not guarantee in flight: its rate is the campaigns' measure, docs/safety.md) is
+    the direct pairwise distance, and the run's summary lists exactly the pairs within d_s."""
     r = paper_run
     assert r.complete and r.flown == list(range(sc.n))
     assert np.all(np.isfinite(r.touchdown_time_s))
@@ -30,7 +35,9 @@ def test_coordinated_run_lands_everyone_and_keeps_separation(paper_run, sc):
     i, j = pairs[int(np.nanargmin(np.nanmin(d, axis=1)))]
     direct = np.nanmin(np.linalg.norm(x[:, i, :3] - x[:, j, :3], axis=1))
     assert np.nanmin(d) == pytest.approx(direct, abs=1e-9)
-    assert np.nanmin(d) > sc.landing.safety_distance
+    assert detect_conflicts(r.plan.final, r.d_s, 0.1).min_separation_m > sc.landing.safety_distance
+    within = {tuple(int(v) + 1 for v in pairs[k]) for k in range(len(pairs)) if np.nanmin(d[k]) < r.d_s}
+    assert {tuple(p) for p in separation_summary(r)["separation_violations"]} == within
     # guidance rounds fall on the control clock; every 10 s (0.1 Hz) all agents update
     assert all(abs(rd.t - round(rd.t)) < 1e-9 for rd in r.rounds)
     for t_round in (10.0, 20.0, 30.0):
