@@ -169,9 +169,19 @@ def test_a_vehicle_without_an_open_point_in_reach_takes_the_nearest_alternate_it
     assert out == [3, 0] and why[0] == "no open point in reach: nearest alternate in reach"
     out, why = choose(cost, reach, alternate, dist, [False, True], [0, 1], np.zeros((2, 2)), np.zeros((4, 2)), 0.0)
     assert out[0] == 3  # a failed reference solve: no open point counts as in reach
+    glide = reach.copy()
+    glide[0, 0] = True  # its own point open and in glide reach: a failed solve does not send it away
+    out, why = choose(cost, glide, alternate, dist, [False, True], [0, 1], np.zeros((2, 2)), np.zeros((4, 2)), 0.0)
+    assert out == [0, 1] and why[0] == "kept: its reference solve failed, its point in glide reach"
+    out, why = choose(cost, glide, alternate, dist, [False, True], [-1, 1], np.zeros((2, 2)), np.zeros((4, 2)), 0.0)
+    assert out[0] == 3  # its point closed: the nearest alternate in reach
     none = np.zeros_like(reach)
     out, why = choose(cost, none, alternate, dist, [True, True], [0, 1], np.zeros((2, 2)), np.zeros((4, 2)), 0.0)
-    assert out == [2, 3] and why == ["no point in reach: nearest alternate"] * 2  # the nearest alternates left
+    # nothing in reach: the nearest of the alternates left and its own point (vehicle 0: alternate 2 at
+    # 500 m before its point at 900 m; vehicle 1: its point at 200 m before alternate 3 at 400 m)
+    assert out == [2, 1] and why == ["no point in reach: nearest alternate", "no point in reach: its own the nearest"]
+    out, why = choose(cost, none, alternate, dist, [True, True], [-1, -1], np.zeros((2, 2)), np.zeros((4, 2)), 0.0)
+    assert out == [2, 3] and why == ["no point in reach: nearest alternate"] * 2  # both points closed
     assert ALTERNATE_COST > 1e6
 
 

@@ -31,9 +31,10 @@ A point is within a vehicle's reach when its priced cost is finite and below the
 failure cost, the vehicle's reference solve succeeded, and the point lies within
 :data:`REACH_FRACTION` of the still-air glide range (the trim's ``v_h`` times the
 descent time ``h / v_d``) about where the forecast's mean wind below it drifts the
-vehicle over its descent. A vehicle with no open point in reach goes to the nearest
-alternate in reach (by that drifted distance), or, with none in reach, to the nearest
-alternate left; the others are allocated eq. 18's way with the alternates priced above
+vehicle over its descent. A vehicle whose reference solve failed keeps its point where
+that point is open and in glide reach; any other vehicle with no open point in reach goes to the nearest
+alternate in reach (by that drifted distance), or, with none in reach, to the nearest of
+the alternates left and its own point if open (it is not sent farther); the others are allocated eq. 18's way with the alternates priced above
 every open point (:data:`ALTERNATE_COST`), so that as few vehicles as possible take an
 alternate and, among those allocations, the priced cost is least. The vehicles whose
 point changes then exchange their new points for fewer crossing straight approaches
@@ -130,16 +131,28 @@ def choose(cost, reach, alternate, distance, reference_ok, current, starts, poin
     out, why = [-1] * n, ["no point left: keeps its point"] * n
     stranded = [i for i in range(n) if not (usable[i] & ~alternate).any()]
     taken: set[int] = set()
+    cur = [int(c) for c in np.asarray(current).reshape(n)]
+    for i in [i for i in stranded if not ok[i] and cur[i] >= 0 and reach[i, cur[i]]]:
+        # its reference solve failed, its point is open and in glide reach: nothing says it
+        # cannot land there, so it is not sent off to an alternate
+        out[i] = cur[i]
+        taken.add(cur[i])
+        why[i] = "kept: its reference solve failed, its point in glide reach"
+    stranded = [i for i in stranded if out[i] < 0]
     for i in sorted(stranded, key=lambda i: (int((reach[i] & alternate).sum()), i)):  # fewest options first
         left = [c for c in range(C) if alternate[c] and c not in taken]
-        if not left:
-            continue
         near = [c for c in left if reach[i, c]]
-        out[i] = min(near or left, key=lambda c: (distance[i, c], c))
+        own = [cur[i]] if cur[i] >= 0 and cur[i] not in taken and not near else []
+        if not (left or own):
+            continue
+        # with nothing in reach, the nearest of the alternates left and its own open point:
+        # a vehicle is not sent from its point to an alternate farther still
+        out[i] = min(near or left + own, key=lambda c: (distance[i, c], c))
         taken.add(out[i])
-        why[i] = ("no open point in reach: nearest alternate in reach" if near
-                  else "no point in reach: nearest alternate")
-    rest = [i for i in range(n) if i not in stranded]
+        why[i] = ("no open point in reach: nearest alternate in reach" if near else
+                  "no point in reach: its own the nearest" if out[i] == cur[i] else
+                  "no point in reach: nearest alternate")
+    rest = [i for i in range(n) if i not in stranded and out[i] < 0]
     free = [c for c in range(C) if c not in taken]
     if rest:
         tiered = np.where(usable, cost, UNREACHED_COST + distance) + np.where(alternate, ALTERNATE_COST, 0.0)[None, :]
