@@ -32,9 +32,10 @@ failure cost, the vehicle's reference solve succeeded, and the point lies within
 :data:`REACH_FRACTION` of the still-air glide range (the trim's ``v_h`` times the
 descent time ``h / v_d``) about where the forecast's mean wind below it drifts the
 vehicle over its descent. A vehicle whose reference solve failed keeps its point where
-that point is open and in glide reach; any other vehicle with no open point in reach goes to the nearest
-alternate in reach (by that drifted distance), or, with none in reach, to the nearest of
-the alternates left and its own point if open (it is not sent farther); the others are allocated eq. 18's way with the alternates priced above
+that point is open and in glide reach; any other vehicle with no open point in reach
+goes to the nearest alternate in reach (by that drifted distance), or, with none in
+reach, to the nearest of the alternates left and its own point if open (it is not sent
+farther); the others are allocated eq. 18's way with the alternates priced above
 every open point (:data:`ALTERNATE_COST`), so that as few vehicles as possible take an
 alternate and, among those allocations, the priced cost is least. The vehicles whose
 point changes then exchange their new points for fewer crossing straight approaches
@@ -127,11 +128,11 @@ def choose(cost, reach, alternate, distance, reference_ok, current, starts, poin
     reach = np.asarray(reach, dtype=bool).reshape(n, C)
     distance = np.asarray(distance, dtype=float).reshape(n, C)
     ok = np.asarray(reference_ok, dtype=bool).reshape(n)
+    cur = [int(c) for c in np.asarray(current).reshape(n)]
     usable = reach & np.isfinite(cost) & (cost < FAILED_COST) & ok[:, None]
     out, why = [-1] * n, ["no point left: keeps its point"] * n
     stranded = [i for i in range(n) if not (usable[i] & ~alternate).any()]
     taken: set[int] = set()
-    cur = [int(c) for c in np.asarray(current).reshape(n)]
     for i in [i for i in stranded if not ok[i] and cur[i] >= 0 and reach[i, cur[i]]]:
         # its reference solve failed, its point is open and in glide reach: nothing says it
         # cannot land there, so it is not sent off to an alternate
@@ -162,7 +163,7 @@ def choose(cost, reach, alternate, distance, reference_ok, current, starts, poin
         for i, j in zip(rest, allocate(sub)):
             if j < len(free):
                 out[i] = free[j]
-        moved = [i for i in rest if out[i] >= 0 and out[i] != current[i]]
+        moved = [i for i in rest if out[i] >= 0 and out[i] != cur[i]]
         if len(moved) > 1:  # the movers exchange their new points for fewer crossing approaches
             ks = [out[i] for i in moved]
             perm, _ = reallocate(tiered[np.ix_(moved, ks)], np.asarray(starts, dtype=float)[moved],
@@ -173,14 +174,14 @@ def choose(cost, reach, alternate, distance, reference_ok, current, starts, poin
             c = out[i]
             if c < 0:
                 continue
-            if c == current[i]:
+            if c == cur[i]:
                 why[i] = "kept"
             elif alternate[c]:
                 why[i] = "alternate: no open point left for it" if usable[i, c] else "alternate out of reach"
             elif not usable[i, c]:
                 why[i] = "out of reach: no point in reach left"
             else:
-                why[i] = "re-allocated" if current[i] >= 0 else "its point closed"
+                why[i] = "re-allocated" if cur[i] >= 0 else "its point closed"
     return out, why
 
 

@@ -160,6 +160,12 @@ class GlideReach:
         """``v_h opening_s``, the straight air path of the opening phase, m."""
         return self.model.v_h * self.opening_s
 
+    @property
+    def opened_height_m(self) -> float:
+        """``H - v_d opening_s``, the height above the landing altitude where the opening
+        phase ends, m."""
+        return self.height_m - self.model.v_d * self.opening_s
+
     def after_opening(self, release, wind=None) -> tuple[np.ndarray, float]:
         """Where a vehicle released at ``release`` (..., 2) is when its opening ends: the
         ground position (the straight glide at ``psi0`` plus ``wind``'s drift, default
@@ -167,7 +173,7 @@ class GlideReach:
         w = np.asarray(self.wind if wind is None else wind, dtype=float)
         e = np.array([math.cos(self.psi0), math.sin(self.psi0)])
         P = np.asarray(release, dtype=float) + self.opening_s * (self.model.v_h * e + w)
-        return P, self.height_m - self.model.v_d * self.opening_s
+        return P, self.opened_height_m
 
     @property
     def duration(self) -> float:

@@ -157,14 +157,14 @@ def _verify(sc, tree, plan: ReleasePlan, reach: GlideReach) -> list:
     z_f = sc.landing.altitude
     out = []
     fc = sc.wind.forecast
-    h_open = reach.height_m - reach.model.v_d * reach.opening_s  # where the opening phase ends
-    w_open = reach.wind if fc.uniform or reach.opening_s == 0 else fc.mean_between(h_open, reach.height_m)
+    w_open = reach.wind if fc.uniform or reach.opening_s == 0 else fc.mean_between(reach.opened_height_m,
+                                                                                   reach.height_m)
     for P, j in zip(plan.releases, plan.assignment):
         P, h = reach.after_opening(P, w_open)
         prob = LandingProblem(x0=(float(P[0]), float(P[1]), z_f + h, reach.psi0), model=model,
                               target=tuple(float(v) for v in plan.targets[j]), z_f=z_f, psi_f=reach.psi_f)
-        if not sc.wind.forecast.uniform:
-            prob = prob.with_profile(sc.wind.forecast.at)
+        if not fc.uniform:
+            prob = prob.with_profile(fc.at)
         out.append(bool(ocp.solve_best_branch(prob).success))
     return out
 
