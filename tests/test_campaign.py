@@ -416,10 +416,11 @@ def test_a_flight_that_raises_is_stored_failed_and_retry_failed_flies_it_again(c
 @pytest.mark.xdist_group("ray")
 @pytest.mark.slow
 def test_a_campaign_finishes_on_the_other_node_when_a_node_dies(campaign, tmp_path):
-    """A Ray cluster of two one-CPU nodes on this machine; once the second node has flown a
-    run, it is killed (its raylet and workers, SIGKILL) while it flies the next. The
-    campaign finishes on the head: every run stored exactly once, the lost one flown
-    again, the statistics the undisturbed campaign's, both nodes in the manifest."""
+    """A Ray cluster of two one-CPU nodes on this machine; while a worker of the second node
+    flies a run (its process title ``ray::fly_run``), the node is killed (its raylet and
+    workers, SIGKILL). The campaign finishes on the head: every run stored exactly once,
+    the lost one flown again, the statistics the undisturbed campaign's, both nodes in the
+    manifest and every stored run from one of them."""
     spec_file, _, _, ref = campaign
     port = _free_port()
     head = subprocess.Popen([*_RAY, "start", "--head", "--block", "--num-cpus", "1", "--port", str(port),
@@ -440,16 +441,23 @@ def test_a_campaign_finishes_on_the_other_node_when_a_node_dies(campaign, tmp_pa
         proc = subprocess.Popen(_campaign_cmd(spec_file, out, "--address", address, "--workers", "2"), env=_ENV,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
-        def node_ids():
-            return {r["node_id"] for r in _rows(out).values()} if (out / "runs").exists() else set()
+        def flying_on_node():
+            """Whether a worker of the second node is executing a run."""
+            for pid in _descendants(node.pid):
+                try:
+                    if Path(f"/proc/{pid}/cmdline").read_bytes().startswith(b"ray::fly_run"):
+                        return True
+                except OSError:
+                    continue
+            return False
 
         manifest = out / "manifest.json"
         _wait_for(manifest.exists, 300, "the manifest")
         nodes = json.loads(manifest.read_text())["nodes"]
         assert len(nodes) == 2
-        _wait_for(lambda: len(node_ids()) == 2 or proc.poll() is not None, 600, "a run on each node")
+        _wait_for(lambda: flying_on_node() or proc.poll() is not None, 600, "a run on the second node")
         assert proc.poll() is None, proc.communicate()
-        stored_before = len(_rows(out))
+        stored_before = len(_rows(out)) if (out / "runs").exists() else 0
         _kill([node.pid, *_descendants(node.pid)])  # the whole node, at once
         node.wait(timeout=30)
         stdout, stderr = proc.communicate(timeout=900)
@@ -461,7 +469,7 @@ def test_a_campaign_finishes_on_the_other_node_when_a_node_dies(campaign, tmp_pa
         assert all(r["status"] == "ok" for r in rows.values() if r["variant"] == "proposed")
         assert not any("Error" in (r["error"] or "") and "still airborne" not in r["error"] for r in rows.values())
         m = json.loads(manifest.read_text())
-        assert {r["node_id"] for r in rows.values()} == set(m["nodes"]) and len(m["nodes"]) == 2  # runs on both
+        assert {r["node_id"] for r in rows.values()} <= set(m["nodes"]) and len(m["nodes"]) == 2
         assert _same_flight_stats(build_report(out), ref)
     finally:
         for p in (node, head):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 import subprocess
+import traceback
 
 import numpy as np
 import pytest
@@ -24,7 +25,8 @@ def run_dir(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("run")
     res = CliRunner().invoke(main, ["run", "--out", str(out), "--seed", "2"])
-    assert res.exit_code == 0, res.output
+    why = "".join(traceback.format_exception(*res.exc_info)) if res.exc_info and res.exit_code else ""
+    assert res.exit_code == 0, res.output[-3000:] + why
     return out
 
 
