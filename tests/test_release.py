@@ -281,3 +281,36 @@ def test_released_scenario_of_a_wind_file_loads_from_another_folder(tmp_path):
     assert r.exit_code == 0, r.output
     src, sc = load_scenario(path), load_scenario(out)
     assert sc.wind.table == src.wind.table and len(src.wind.table) >= 6
+
+
+@pytest.mark.parametrize("time_s", [0.0, 30.0])
+def test_a_dropsonde_known_before_the_drop_is_the_wind_the_release_is_planned_in(tmp_path, time_s):
+    """``[wind.sonde]`` at ``time_s = 0`` plans the release as a scenario whose forecast is the
+    sonde's profile with the sonde's error as its forecast error (the same releases, the
+    same margin); a sonde that arrives in flight leaves the plan the forecast's."""
+    import tomllib
+
+    import tomli_w
+
+    from paraswarm.report.release import plan_drop
+
+    path = _small_drop(tmp_path)
+    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    rows = [[0.0, 5.0, 40.0], [600.0, 7.0, 55.0], [1500.0, 9.0, 70.0]]
+    err = {"speed_std": 0.4, "direction_std_deg": 4.0, "layer_m": 250.0}
+    turbulence = raw["wind"].get("turbulence", "light")
+    variants = {"sonde": {**raw["wind"], "sonde": {"table": rows, "time_s": time_s, **err}},
+                "as_forecast": {"profile": "table", "table": rows, "turbulence": turbulence, "forecast_error": err}}
+    scs = {}
+    for name, wind in variants.items():
+        f = tmp_path / f"{name}.toml"
+        f.write_text(tomli_w.dumps({**raw, "wind": wind}), encoding="utf-8")
+        scs[name] = load_scenario(f)
+    ref = scs["as_forecast"] if time_s == 0 else load_scenario(path)
+    a, b = (plan_drop(sc, sc.settings, 20.0, 45.0, 1200.0, 5.0) for sc in (scs["sonde"], ref))
+    assert a.margin_m == pytest.approx(b.margin_m, rel=1e-12)
+    np.testing.assert_allclose(a.plan.releases, b.plan.releases, rtol=0, atol=1e-9)
+    assert list(a.plan.assignment) == list(b.plan.assignment)
+    if time_s == 0:  # the sonde's wind is not the forecast's: the plans differ
+        c = plan_drop(load_scenario(path), ref.settings, 20.0, 45.0, 1200.0, 5.0)
+        assert np.max(np.abs(np.asarray(c.plan.releases) - np.asarray(a.plan.releases))) > 50.0

@@ -70,6 +70,8 @@ def _raw_with(table, key, value):
         raw["landing"]["points"] = {"circle_radius": 100.0, key: value} if key != "circle_radius" else {key: value}
     elif table == "wind.forecast_error":
         raw["wind"]["forecast_error"] = {key: value}
+    elif table == "wind.sonde":
+        raw["wind"]["sonde"] = {key: value}
     elif table == "parafoil":
         raw["parafoil"][0][key] = value
     elif table:

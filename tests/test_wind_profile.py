@@ -344,3 +344,155 @@ def test_in_a_profile_eq_26_and_the_observer_start_from_the_wind_at_the_vehicles
     agent._trim(agent.spec)
     for w in (agent.nmpc.wind, agent.observer.known, agent.observer.estimate):
         np.testing.assert_allclose(w[:2], sc.wind.forecast.at(800.0)[0])
+
+
+# ------------------------------------------------------------------ a dropsonde's profile from a file
+SONDE_ROWS = ((0.0, 5.0, 40.0), (600.0, 7.0, 55.0), (1500.0, 9.0, 70.0))
+
+
+def _sonde(time_s=30.0, **kw):
+    from paraswarm.scenario.schema import SondeSpec
+
+    return SondeSpec(table=SONDE_ROWS, time_s=time_s, **{"speed_std": 0.4, "direction_std_deg": 4.0, **kw})
+
+
+@pytest.mark.parametrize("mode", ["none", "own", "shared"])
+def test_a_sondes_profile_reaches_the_coordinator_at_its_time(mode):
+    """Before ``time_s`` nothing of it is sent; from then the deviation sent is the
+    profile's from the forecast, at every height of the table (no samples yet)."""
+    fc = WindProfile(speed=3.0)
+    s = WindSensing(EstimationSettings(wind=mode), fc, "light", sonde=_sonde())
+    assert s.sends and s.table(0.0, 1000.0) is None and s.table(29.9, 1000.0) is None
+    tb = s.table(30.0, 1000.0)
+    assert s.sonde_arrived == 30.0 and tb[-1, 0] >= 1000.0
+    np.testing.assert_allclose(tb[:, 1:], _sonde().profile.at(tb[:, 0]) - fc.at(tb[:, 0]), rtol=0, atol=1e-12)
+
+
+def test_the_shared_estimate_is_regressed_about_the_sondes_profile_whenever_its_samples_came():
+    """Samples taken before the sonde's arrival are regressed about its profile as those
+    taken after: the tables are the same; a sample on the profile moves nothing; one
+    1 m/s off pulls the estimate at its height toward it, less than all the way."""
+    fc = WindProfile(speed=3.0)
+    sd = _sonde()
+    samples = [(1, 400.0, 6.0, 4.0, 0.8), (2, 800.0, 4.0, 6.5, 0.8), (1, 420.0, 6.2, 4.1, 0.8)]
+    early = WindSensing(EstimationSettings(wind="shared"), fc, "light", sonde=sd)
+    for a, *smp in samples:
+        early.take(a, tuple(smp))
+    early.table(10.0, 1000.0)
+    late = WindSensing(EstimationSettings(wind="shared"), fc, "light", sonde=sd)
+    late.table(30.0, 1000.0)
+    for a, *smp in samples:
+        late.take(a, tuple(smp))
+    np.testing.assert_allclose(early.table(30.0, 1000.0), late.table(31.0, 1000.0), rtol=0, atol=1e-12)
+    on = WindSensing(EstimationSettings(wind="shared"), fc, "light", sonde=sd)
+    w500 = sd.profile.at(500.0)[0]
+    on.take(0, (500.0, w500[0], w500[1], 0.5))
+    tb = on.table(30.0, 1000.0)
+    np.testing.assert_allclose(tb[:, 1:], sd.profile.at(tb[:, 0]) - fc.at(tb[:, 0]), rtol=0, atol=1e-12)
+    off = WindSensing(EstimationSettings(wind="shared"), fc, "light", sonde=sd)
+    off.take(0, (500.0, w500[0] + 1.0, w500[1], 0.5))
+    tb = off.table(30.0, 1000.0)
+    pulled = tb[tb[:, 0] == 500.0, 1][0] - (w500[0] - fc.at(500.0)[0, 0])
+    far = tb[tb[:, 0] == 1000.0, 1][0] - (sd.profile.at(1000.0)[0, 0] - fc.at(1000.0)[0, 0])
+    assert 0.05 < pulled < 1.0 and abs(far) < pulled
+
+
+def test_an_own_estimate_is_regressed_about_the_coordinators_table_whenever_its_samples_came():
+    from paraswarm.coordination.agent import Agent
+    from paraswarm.loop.coordinated import agent_specs
+
+    sc = load_scenario("campaigns/days/real-air.toml")
+    tree = sc.settings.merged({"estimation": {"wind": "own"}}, "test")
+    table = np.array([[0.0, 1.0, -1.0], [600.0, 2.0, 0.5], [2000.0, 1.5, -0.5]])
+    samples = [(400.0, np.array([5.0, 1.0]), 0.8), (900.0, np.array([7.0, -2.0]), 0.8)]
+    early, late = (Agent(agent_specs(sc, tree)[0]) for _ in range(2))
+    for h, w, n in samples:
+        early._own_sample(h, w, n)
+    early._take_wind(table)
+    late._take_wind(table)
+    for h, w, n in samples:
+        late._own_sample(h, w, n)
+    heights = np.arange(0.0, 1001.0, 50.0)
+    np.testing.assert_allclose(early._own_profile(1000.0).at(heights), late._own_profile(1000.0).at(heights),
+                               rtol=0, atol=1e-12)
+    fresh = Agent(agent_specs(sc, tree)[0])
+    fresh._take_wind(table)
+    prior = fresh._own_prior(500.0)
+    fresh._own_sample(500.0, prior, 0.8)  # a sample on the prior mean moves nothing
+    np.testing.assert_allclose(fresh._own_profile(1000.0).at(heights), fresh.wind.at(heights), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fresh.wind.at(heights), EstimatedProfile(sc.wind.forecast, table).at(heights))
+
+
+def test_the_truths_mean_is_the_sondes_profile_with_its_own_error():
+    """With a dropsonde's profile the truth is drawn about it: exactly it for a zero error;
+    the forecast (3 m/s along +x) is then only what the guidance knows before it arrives."""
+    import tomllib
+
+    raw = tomllib.loads(dumps_scenario(load_scenario("paper")))
+    del raw["landing"]["heading_deg"]  # into the wind
+    raw["wind"]["sonde"] = {"table": [list(r) for r in SONDE_ROWS], "speed_std": 0.0, "direction_std_deg": 0.0}
+    from paraswarm.scenario.schema import parse_scenario
+
+    sc = parse_scenario(raw, "s.toml")
+    h = np.array([0.0, 300.0, 900.0, 1400.0])
+    np.testing.assert_allclose(sc.wind_field(seed=4).mean_at(h)[:, :2], sc.wind.sonde.profile.at(h), rtol=0,
+                               atol=1e-12)
+    assert sc.landing.heading_deg == pytest.approx(180.0 + 40.0)  # into the sonde's wind at the ground
+    raw["wind"]["sonde"].update(speed_std=0.5, direction_std_deg=5.0)
+    sc = parse_scenario(raw, "s.toml")
+    wf = WindField(sc.wind.speed, "light", sc.n, seed=4, profile=sc.wind.sonde.profile,
+                   forecast_error=ForecastError(0.5, 5.0, 300.0))
+    np.testing.assert_allclose(sc.wind_field(seed=4).mean_at(h), wf.mean_at(h), rtol=0, atol=1e-12)
+    assert np.max(np.abs(wf.mean_at(h)[:, :2] - sc.wind.sonde.profile.at(h))) > 1e-3
+
+
+@pytest.mark.parametrize("time_s, sent_at", [(0.0, 0.0), (40.0, 40.0), (5000.0, None)])
+def test_a_flight_flies_the_sondes_profile_from_its_time(time_s, sent_at):
+    """One parafoil of the paper's scenario in still air whose truth is a dropsonde's profile
+    (zero error): the profile sent first at the first guidance round from ``time_s`` on;
+    known before the drop or 40 s into the flight it lands within 2 m, never known (the
+    forecast's 3 m/s along +x against 5-9 m/s at 40-70 deg) more than 15 m off."""
+    import tomllib
+
+    from paraswarm.loop.coordinated import fly
+    from paraswarm.scenario.schema import parse_scenario
+
+    raw = tomllib.loads(dumps_scenario(load_scenario("paper")))
+    raw["wind"].update(turbulence="none", sonde={"table": [list(r) for r in SONDE_ROWS], "time_s": time_s,
+                                                 "speed_std": 0.0, "direction_std_deg": 0.0})
+    sc = parse_scenario(raw, "s.toml")
+    res = fly(sc, 1, sc.settings, only=(1,))
+    assert res.complete
+    if sent_at is None:
+        assert res.wind_profiles == [] and res.landing_error_m[0] > 15.0
+        return
+    t_first = res.wind_profiles[0][0]
+    assert sent_at <= t_first < sent_at + 1.0 / sc.rates.guidance_hz + 1e-9
+    assert res.landing_error_m[0] < 2.0
+
+
+def test_a_simulated_dropsonde_beside_a_sonde_profile_is_refused_in_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from paraswarm.cli import main
+
+    raw = tomllib_loads_paper()
+    raw["wind"]["sonde"] = {"table": [list(r) for r in SONDE_ROWS]}
+    import tomli_w
+
+    f = tmp_path / "s.toml"
+    f.write_text(tomli_w.dumps(raw), encoding="utf-8")
+    r = CliRunner().invoke(main, ["run", str(f), "--out", str(tmp_path / "o"), "--set", "estimation.dropsonde=true"])
+    lines = r.output.strip().splitlines()
+    assert r.exit_code == 2 and len(lines) == 1 and "estimation.dropsonde" in lines[0], r.output
+    raw["settings"] = {"estimation": {"dropsonde": True}}
+    f.write_text(tomli_w.dumps(raw), encoding="utf-8")
+    with pytest.raises(Exception, match=r"field 'settings.estimation.dropsonde': "):
+        load_scenario(f)
+
+
+def tomllib_loads_paper() -> dict:
+    """The paper's scenario as a TOML table."""
+    import tomllib
+
+    return tomllib.loads(dumps_scenario(load_scenario("paper")))

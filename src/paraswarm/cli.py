@@ -116,7 +116,7 @@ def _effective_settings(sc, assignments=(), settings_from: Path | None = None, f
         tree = base
         for key, value, source in pairs:
             tree = tree.merged({key: value}, source)
-        sc.sim_config(tree.sim)  # the simulator's settings against the scenario's rates
+        sc.check_settings(tree)  # the simulator's and the estimation's settings against the scenario
     except (SettingsError, ValueError) as exc:
         _fail(str(exc))
     return tree

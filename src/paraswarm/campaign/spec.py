@@ -233,7 +233,7 @@ def parse_campaign(raw: dict, source: str = "<memory>", base: Path | None = None
         for label, sc in scenarios:
             try:
                 tree = sc.settings.merged(v.set, f"{source}: variant '{v.name}'") if v.set else sc.settings
-                sc.sim_config(tree.sim)
+                sc.check_settings(tree)
             except (SettingsError, ValueError) as exc:
                 raise CampaignError(f"{exc} (scenario {label!r})") from None
             try:

@@ -204,6 +204,10 @@ class Agent:
         self.wind = EstimatedProfile(self.forecast)
         e = s.estimation
         self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m) if e.wind == "own" else None
+        #: ``own``: the coordinator's table the own estimate is regressed about (a dropsonde's
+        #: profile from a file; ``None``: the forecast), and the raw samples, re-based when it changes.
+        self._own_base: np.ndarray | None = None
+        self._own_samples: list[tuple[float, np.ndarray, float]] = []
         self._trim(spec)
         nav = spec.navigation
         self.nav_filter = None if nav is None or nav.exact or not e.state_filter else NavigationFilter(
@@ -254,8 +258,36 @@ class Agent:
     def _take_wind(self, table) -> None:
         """Fly in the forecast plus the deviation ``table`` (rows ``(height, d_x, d_y)``)
         the coordinator sent; ``None`` keeps the profile in use."""
-        if table is not None:
-            self.wind = EstimatedProfile(self.forecast, table)
+        if table is None:
+            return
+        self.wind = EstimatedProfile(self.forecast, table)
+        if self.own_wind is None:
+            return
+        table = np.asarray(table, dtype=float)
+        if self._own_base is not None and self._own_base.shape == table.shape and np.array_equal(self._own_base, table):
+            return
+        self._own_base = table  # a new prior mean: the samples so far are regressed about it again
+        e = self.settings.estimation
+        self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m)
+        for h, w, noise in self._own_samples:
+            self.own_wind.add(self.id, h, w - self._own_prior(h), noise)
+
+    def _own_prior(self, h: float) -> np.ndarray:
+        """``own``: the prior mean wind ``(2,)`` at height ``h``: the forecast plus the
+        coordinator's table when it sent one."""
+        if self._own_base is None:
+            return self.forecast.at(h)[0]
+        return EstimatedProfile(self.forecast, self._own_base).at(h)[0]
+
+    def _own_profile(self, top_m: float) -> EstimatedProfile:
+        """``own``: the wind by height of the own estimate (about the prior mean) up to ``top_m``."""
+        tb = self.own_wind.table(top_m)
+        if self._own_base is not None:
+            base = self._own_base
+            tb = tb.copy()
+            tb[:, 1] += np.interp(tb[:, 0], base[:, 0], base[:, 1])
+            tb[:, 2] += np.interp(tb[:, 0], base[:, 0], base[:, 2])
+        return EstimatedProfile(self.forecast, tb)
 
     def _mean_below(self, height: float) -> np.ndarray:
         """The wind ``(2,)`` the profile in use averages below ``height`` (the drift of a
@@ -388,7 +420,7 @@ class Agent:
         height = self._height(z)
         self._take_wind(req.wind)
         if self.own_wind is not None and self.own_wind.samples:
-            self.wind = EstimatedProfile(self.forecast, self.own_wind.table(height + 100.0))
+            self.wind = self._own_profile(height + 100.0)
         sink = self.model.v_d + self.model.lambda_d
         low = self.policy.terminal(height, sink)
         if req.scheduled:  # eq. 26 belongs to the guidance period (its filter's memory is in periods)
@@ -558,8 +590,15 @@ class Agent:
         w = self.observer.estimate
         noise = math.hypot(float(np.asarray(intensities(max(h, 0.0), self.spec.turbulence)[0])), e.model_std_mps)
         if self.own_wind is not None:
-            self.own_wind.add(self.id, h, w[:2] - self.forecast.at(h)[0], noise)
+            self._own_sample(h, w, noise)
         return (float(h), float(w[0]), float(w[1]), float(noise))
+
+    def _own_sample(self, h: float, w, noise: float) -> None:
+        """``own``: pool a sample of the wind ``w`` at height ``h`` in this agent's estimator,
+        as its deviation from the prior mean (:meth:`_own_prior`)."""
+        self.own_wind.add(self.id, h, np.asarray(w[:2], dtype=float) - self._own_prior(h), noise)
+        if self._own_base is None:  # kept to be re-based if a table comes
+            self._own_samples.append((float(h), np.array(w[:2], dtype=float), float(noise)))
 
     def _observe_wind(self, t: float, x, u_now, z) -> WindForecast | None:
         """Update the wind observer with the measurement ``x`` at ``t`` and the command

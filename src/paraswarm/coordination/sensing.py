@@ -10,9 +10,18 @@ estimated deviation from the forecast with each guidance request, so the vehicle
 come later fly in what the earlier ones measured below them. With ``"truth"`` it sends
 the true mean profile's deviation (an oracle, the bound the estimate is measured
 against); with ``"none"`` and ``"own"`` nothing.
+
+A dropsonde's profile read from a file (the scenario's ``[wind.sonde]``) reaches the
+coordinator at its ``time_s``: from then on it is what the coordinator knows of the mean
+wind in place of the forecast. With ``"none"`` and ``"own"`` the coordinator sends its
+deviation from the forecast; with ``"shared"`` it becomes the estimate's prior mean, its
+error (``speed_std``, ``direction_std_deg``, ``layer_m``) the prior's spread and
+correlation height, and the samples taken so far and later are regressed about it.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -40,6 +49,8 @@ class WindSensing:
         The Dryden level (a station sample's noise).
     center : (float, float)
         The landing-area centre, where the ground station stands, m.
+    sonde : SondeSpec, optional
+        A dropsonde's profile from a file and the time it arrives (``[wind.sonde]``).
 
     Attributes
     ----------
@@ -49,7 +60,7 @@ class WindSensing:
     """
 
     def __init__(self, settings: EstimationSettings, forecast: WindProfile, turbulence: str = "none",
-                 center=(0.0, 0.0)):
+                 center=(0.0, 0.0), sonde=None):
         self.settings = settings
         self.center = tuple(float(c) for c in center)
         self.forecast = forecast
@@ -59,13 +70,50 @@ class WindSensing:
             if self.mode == "shared" else None
         self.truth: np.ndarray | None = None
         self.snapshots: list[tuple[float, np.ndarray]] = []
+        self.sonde_spec = sonde if sonde is not None and sonde.given else None
+        #: When the dropsonde's profile arrived (``None``: not yet, or none), s.
+        self.sonde_arrived: float | None = None
+        self._samples: list[tuple] = []  # (source, height, w_x, w_y, noise): re-based when the sonde arrives
         self._next_station = 0.0
         self._dirty = True
 
     @property
     def sends(self) -> bool:
-        """The coordinator sends a profile with its requests (shared or truth)."""
-        return self.mode in ("shared", "truth")
+        """The coordinator sends a profile with its requests (shared or truth, or a dropsonde's
+        profile from a file once it has arrived)."""
+        return self.mode in ("shared", "truth") or self.sonde_spec is not None
+
+    def base(self, heights) -> np.ndarray:
+        """The prior mean wind ``(m, 2)`` at ``heights``: the dropsonde's profile once it
+        has arrived, else the forecast."""
+        return (self.sonde_spec.profile if self.sonde_arrived is not None else self.forecast).at(heights)
+
+    def _add(self, source, height_m: float, w, noise: float) -> None:
+        if self.sonde_spec is not None and self.sonde_arrived is None:  # kept to be re-based on its arrival
+            self._samples.append((source, float(height_m), float(w[0]), float(w[1]), float(noise)))
+        self.estimator.add(source, height_m, np.asarray(w[:2], float) - self.base(height_m)[0], noise)
+        self._dirty = True
+
+    def arrive(self, t: float) -> bool:
+        """Take the dropsonde's profile in when it is due by ``t``; True when it arrived now.
+
+        With ``shared`` the estimate is rebuilt about it: the prior's spread the sonde's
+        error (the speed error and the direction error at the profile's mean speed, each
+        component's share), its correlation height the sonde's, the samples so far again
+        as deviations from the profile."""
+        if self.sonde_spec is None or self.sonde_arrived is not None or t < self.sonde_spec.time_s - 1e-9:
+            return False
+        self.sonde_arrived = float(t)
+        if self.estimator is not None:
+            sd = self.sonde_spec
+            speed = float(np.mean(np.hypot(*self.sonde_spec.profile.at(np.array([r[0] for r in sd.table])).T)))
+            std = math.hypot(sd.speed_std, speed * math.radians(sd.direction_std_deg)) / math.sqrt(2.0)
+            self.estimator = ProfileEstimator(max(std, 1e-3), sd.layer_m, self.settings.bin_m)
+            samples, self._samples = self._samples, []
+            for source, h, wx, wy, noise in samples:
+                self._add(source, h, (wx, wy), noise)
+        self._dirty = True
+        return True
 
     def set_truth(self, wind_field) -> None:
         """The oracle's table from the truth's mean wind (``wind_field.mean_at``)."""
@@ -77,8 +125,7 @@ class WindSensing:
         if self.estimator is None or sample is None:
             return
         h, wx, wy, noise = sample
-        self.estimator.add(int(agent), h, np.array([wx, wy]) - self.forecast.at(h)[0], noise)
-        self._dirty = True
+        self._add(int(agent), h, (wx, wy), noise)
 
     def station(self, t: float, wind_field) -> None:
         """The ground station's readings due by ``t`` (``estimation.ground_station``)."""
@@ -87,9 +134,8 @@ class WindSensing:
         while self._next_station <= t + 1e-9:
             w = wind_field.station(STATION_HEIGHT_M, STATION_PERIOD_S, self.center)
             noise = float(self._reading_noise(STATION_HEIGHT_M)[0])
-            self.estimator.add("station", STATION_HEIGHT_M, w[:2] - self.forecast.at(STATION_HEIGHT_M)[0], noise)
+            self._add("station", STATION_HEIGHT_M, w[:2], noise)
             self._next_station += STATION_PERIOD_S
-            self._dirty = True
 
     def sonde(self, wind_field, top_m: float) -> None:
         """A dropsonde's profile over the landing area before the drop
@@ -102,10 +148,8 @@ class WindSensing:
         step = self.settings.bin_m
         heights = (np.arange(max(int(np.ceil(float(top_m) / step)), 1), 0, -1) - 0.5) * step  # bin centres
         w = wind_field.sonde(heights, self.center)
-        dev = w[:, :2] - self.forecast.at(heights)
-        for h, d, noise in zip(heights, dev, self._reading_noise(heights)):
-            self.estimator.add("sonde", float(h), d, float(noise))
-        self._dirty = True
+        for h, wh, noise in zip(heights, w, self._reading_noise(heights)):
+            self._add("sonde", float(h), wh[:2], float(noise))
 
     def _reading_noise(self, heights) -> np.ndarray:
         """A fixed sensor's reading noise at ``heights`` (m): the turbulence there (Dryden's
@@ -115,16 +159,22 @@ class WindSensing:
         return np.hypot(sigma, self.settings.model_std_mps)
 
     def table(self, t: float, top_m: float) -> np.ndarray | None:
-        """The deviation table to send at ``t`` for vehicles up to ``top_m``; ``None``
-        when nothing is sent (none, own; shared before any sample)."""
+        """The deviation from the forecast to send at ``t`` for vehicles up to ``top_m``
+        (rows ``(height m, d_x, d_y)``); ``None`` when nothing is sent (none, own without a
+        dropsonde's profile or before it arrives; shared before any sample or profile)."""
         if self.mode == "truth":
             if self.truth is not None and not self.snapshots:
                 self.snapshots.append((float(t), self.truth))
             return self.truth
-        if self.estimator is None or not self.estimator.samples:
+        self.arrive(t)
+        sampled = self.estimator is not None and self.estimator.samples > 0
+        if not sampled and self.sonde_arrived is None:
             return None
-        if self._dirty:
-            tb = self.estimator.table(top_m)
-            self.snapshots.append((float(t), tb))
+        if self._dirty or not self.snapshots:
+            grid = np.arange(0.0, max(top_m, GRID_STEP_M) + GRID_STEP_M, GRID_STEP_M)
+            dev = self.base(grid) - self.forecast.at(grid)
+            if sampled:
+                dev = dev + self.estimator.deviation(grid)
+            self.snapshots.append((float(t), np.column_stack([grid, dev])))
             self._dirty = False
         return self.snapshots[-1][1]

@@ -346,7 +346,7 @@ class Flight:
         self.coord = coordinator(sc, tree, transport, events)
         self.nav = Navigation(sc.navigation, seed, flown, self.sim.config.wind_dt)
         self.sensing = sensing = WindSensing(tree.estimation, sc.wind.forecast, str(sc.wind.turbulence),
-                                             tuple(sc.landing.center))
+                                             tuple(sc.landing.center), sonde=sc.wind.sonde)
         if sensing.mode == "truth":
             sensing.set_truth(wind)
         sensing.station(0.0, wind)

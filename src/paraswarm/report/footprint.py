@@ -168,14 +168,15 @@ def footprints(t, x, u, profile: WindProfile, landing_altitude: float = 0.0, eve
 def run_footprints(res: RunResult, sc, every_s: float | None = None) -> list[Footprint]:
     """The failure footprints of a flown run ``res`` of scenario ``sc``
     (:func:`footprints`): every ``every_s`` s (default the guidance period,
-    ``1 / rates.guidance_hz``), in ``sc``'s forecast wind to its landing altitude, on
-    the run's own integration settings."""
+    ``1 / rates.guidance_hz``), in the wind ``sc`` knows at release (its forecast, or a
+    dropsonde's profile that arrives before the drop) to its landing altitude, on the
+    run's own integration settings."""
     every = 1.0 / sc.rates.guidance_hz if every_s is None else float(every_s)
     t, x, u, _ = res.sim.log.arrays()
     F = len(res.flown)
     if len(t) == 0:
         x, u = np.zeros((0, F, N_STATE)), np.zeros((0, F, 2))
-    return footprints(t, x, u, sc.wind.forecast, sc.landing.altitude, every, ids=res.flown,
+    return footprints(t, x, u, sc.wind.at_release[0], sc.landing.altitude, every, ids=res.flown,
                       config=res.sim.config)
 
 

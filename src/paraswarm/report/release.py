@@ -5,7 +5,9 @@ releases, the map features of the regions and the run-in.
 The vehicles are the scenario's (exit order = its ``[[parafoil]]`` order), the planning
 model that of the loop's plan at ``t_0`` (the trim glide at ``vehicle.trim_brake`` with
 ``vehicle.turn_fraction`` of the turn rate; :class:`~paraswarm.models.kinematic.KinematicModel`),
-the wind the forecast's mean over the descent, the terminal heading ``landing.heading_deg``.
+the wind the known profile's mean over the descent (the forecast, or a dropsonde's profile
+that arrives before the drop: :attr:`~paraswarm.scenario.schema.WindSpec.at_release`),
+the terminal heading ``landing.heading_deg``.
 
 The forecast-error margin at a release height ``H`` above the landing altitude is
 
@@ -15,7 +17,7 @@ with ``k`` ``guidance.reach_margin_sigma``: the first term is the guidance's rea
 (:func:`~paraswarm.coordination.guidance.reach_margin`: the along-wind distance of a
 one-sigma Dryden gust held over the descent), the second the drift of a one-sigma
 forecast error of the mean wind (``[wind.forecast_error]`` ``speed_std`` and
-``direction_std_deg``) held over the whole descent ``T`` (the errors taken as fully
+``direction_std_deg``; a dropsonde's own, ``[wind.sonde]``, when its profile is the one known) held over the whole descent ``T`` (the errors taken as fully
 correlated in height: an upper bound; zero for an exact forecast).
 """
 
@@ -95,8 +97,8 @@ def forecast_margin(sc, tree, height_m: float, model: KinematicModel) -> float:
     """``M(H)`` of the module's docstring, m."""
     k = tree.guidance.reach_margin_sigma
     gust = float(reach_margin([height_m], model.v_d, sc.wind.turbulence, tree)[0])
-    fe = sc.wind.forecast_error
-    wbar = float(np.hypot(*sc.wind.forecast.mean_between(0.0, height_m)))
+    known, fe = sc.wind.at_release
+    wbar = float(np.hypot(*known.mean_between(0.0, height_m)))
     T = height_m / model.v_d
     return gust + k * T * math.hypot(fe.speed_std, wbar * math.radians(fe.direction_std_deg))
 
@@ -115,7 +117,8 @@ def plan_drop(sc, tree, heading: float, ground_speed: float, altitude_m: float, 
     z_f = sc.landing.altitude
     H = altitude_m - z_f
     model = planning_model(sc)
-    wind_at = lambda h: sc.wind.forecast.mean_between(0.0, h)  # noqa: E731
+    known = sc.wind.at_release[0]
+    wind_at = lambda h: known.mean_between(0.0, h)  # noqa: E731
     margin_at = lambda h: forecast_margin(sc, tree, h, model)  # noqa: E731
     reach = GlideReach(model, H, tuple(float(v) for v in wind_at(H)), float(heading), sc.landing.heading,
                        opening_s=float(sc.vehicle.opening_s))
@@ -156,7 +159,7 @@ def _verify(sc, tree, plan: ReleasePlan, reach: GlideReach) -> list:
     model = dataclasses.replace(reach.model, w_x=reach.wind[0], w_y=reach.wind[1])
     z_f = sc.landing.altitude
     out = []
-    fc = sc.wind.forecast
+    fc = sc.wind.at_release[0]
     w_open = reach.wind if fc.uniform or reach.opening_s == 0 else fc.mean_between(reach.opened_height_m,
                                                                                    reach.height_m)
     for P, j in zip(plan.releases, plan.assignment):
@@ -223,20 +226,21 @@ def release_scenario(sc, drop: DropRelease, name: str | None = None, folder: "st
     lon, height_agl_m }``.
 
     ``folder`` is where the scenario will be written (default: the working directory):
-    a wind file of the source (``wind.file``, relative to the source's folder) is named
-    relative to it, so that the written scenario reads the same file."""
+    a wind file of the source (``wind.file``, ``wind.sonde.file``, relative to the source's
+    folder) is named relative to it, so that the written scenario reads the same file."""
     p = drop.plan
     g = glide(None, sc.vehicle.trim_brake)
     raw = copy.deepcopy(sc.raw)
     raw["name"] = name or f"{sc.name}-release"
     folder = Path(folder) if folder is not None else Path.cwd()
     wind = raw.get("wind")
-    if isinstance(wind, dict) and isinstance(wind.get("file"), str):
-        source = Path(sc.source)
-        path = Path(wind["file"])
-        if not path.is_absolute():
-            path = (source.parent if source.is_file() else Path.cwd()) / path
-        wind["file"] = Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
+    for table in (wind, wind.get("sonde") if isinstance(wind, dict) else None):
+        if isinstance(table, dict) and isinstance(table.get("file"), str):
+            source = Path(sc.source)
+            path = Path(table["file"])
+            if not path.is_absolute():
+                path = (source.parent if source.is_file() else Path.cwd()) / path
+            table["file"] = Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
     foils = []
     for i, P in enumerate(p.releases):
         if sc.origin is not None:

@@ -65,6 +65,15 @@ def _profile_fields(wind) -> dict:
     return out
 
 
+def _sonde_fields(wind) -> dict:
+    """``[wind.sonde]`` with its profile as a table (the file read), when there is one."""
+    sd = wind.sonde
+    if not sd.given:
+        return {}
+    return {"sonde": {"table": [list(r) for r in sd.table], "time_s": sd.time_s, "speed_std": sd.speed_std,
+                      "direction_std_deg": sd.direction_std_deg, "layer_m": sd.layer_m}}
+
+
 def dumps_scenario(scenario: Scenario) -> str:
     """The scenario as TOML text (its fields as written, defaults filled in).
 
@@ -82,7 +91,7 @@ def dumps_scenario(scenario: Scenario) -> str:
                     if sc.wind.turbulence_field != "per-vehicle" else {}),
                  **({"forecast_error": dataclasses.asdict(sc.wind.forecast_error)}
                     if not sc.wind.forecast_error.zero else {}),
-                 **_profile_fields(sc.wind)},
+                 **_profile_fields(sc.wind), **_sonde_fields(sc.wind)},
         "landing": {
             "center": list(sc.landing.center),
             "area_radius": sc.landing.area_radius,

@@ -75,6 +75,44 @@ MAX_BODY_SPEED = 40.0
 
 @document
 @dataclass(frozen=True)
+class SondeSpec:
+    """A dropsonde's measured profile, read during the mission (``[wind.sonde]``; beyond the
+    paper). The truth's mean wind is drawn about it (its own error, not the forecast's),
+    and from ``time_s`` the guidance flies it in place of the forecast."""
+
+    file: str = declare("", "a CSV, sounding or GRIB2 profile reaching the highest release, relative to the "
+                            "scenario file; read into table (then file and format empty)", "", nonempty=True)
+    format: str = declare("", "the file's format", "", choices=FILE_FORMATS, default_doc="from the suffix")
+    table: tuple = declare((), "the profile's rows [height m, speed m/s, direction deg] (or the file's), heights "
+                               "increasing, linear between rows and held beyond", "m, m/s, deg", custom=True,
+                           shape="list of [h, speed, direction]")
+    time_s: float = declare(0.0, "mission time its profile reaches the coordinator (0: before the drop, so the "
+                                 "plan at t0 and paraswarm release fly it)", "s", ge=0.0)
+    speed_std: float = declare(0.5, "standard deviation of the truth's speed departure from the profile (the "
+                                    "sonde's own error, minutes old and off the track)", "m/s", ge=0.0)
+    direction_std_deg: float = declare(5.0, "standard deviation of the truth's direction departure from the "
+                                            "profile", "deg", ge=0.0)
+    layer_m: float = declare(300.0, "correlation height of both departures", "m", gt=0.0)
+
+    @property
+    def given(self) -> bool:
+        """Whether the scenario has a dropsonde profile."""
+        return bool(self.table)
+
+    @property
+    def profile(self) -> WindProfile:
+        """The profile as a wind by height."""
+        return WindProfile(kind="table", speed=self.table[0][1], table=self.table)
+
+    @property
+    def error(self) -> ForecastError:
+        """The truth's departure from the profile, as a forecast error."""
+        return ForecastError(speed_std=self.speed_std, direction_std_deg=self.direction_std_deg,
+                             layer_m=self.layer_m)
+
+
+@document
+@dataclass(frozen=True)
 class WindSpec:
     """The forecast's mean wind (by default constant along +x), the turbulence level and
     field, and the forecast's error (``[wind]``)."""
@@ -108,13 +146,34 @@ class WindSpec:
                             "file and format empty: the scenario's TOML stands alone)", "", nonempty=True)
     format: str = declare("", "profile = file: the file's format", "", choices=FILE_FORMATS,
                           default_doc="from the suffix")
+    sonde: SondeSpec = declare(doc="a dropsonde's profile read during the mission: the truth is drawn about it "
+                                   "and the guidance flies it from its time ([wind.sonde]; beyond the paper)",
+                               unit="", factory=SondeSpec, custom=True)
 
     @property
     def forecast(self) -> WindProfile:
-        """The forecast's wind by height (what the guidance knows)."""
+        """The forecast's wind by height (what the guidance knows before a dropsonde's
+        profile arrives)."""
         return WindProfile(kind=self.profile, speed=self.speed, direction_deg=self.direction_deg,
                            shear_exponent=self.shear_exponent, reference_height_m=self.reference_height_m,
                            table=self.table)
+
+    @property
+    def truth_mean(self) -> tuple[WindProfile, ForecastError]:
+        """The profile the truth's mean wind is drawn about, and its error: the dropsonde's
+        with its error when there is one, else the forecast with ``forecast_error``."""
+        if self.sonde.given:
+            return self.sonde.profile, self.sonde.error
+        return self.forecast, self.forecast_error
+
+    @property
+    def at_release(self) -> tuple[WindProfile, ForecastError]:
+        """What is known of the wind when the stick is released, and its error: the
+        dropsonde's profile when it arrives before the drop (``time_s = 0``), else the
+        forecast (release planning, the failure footprints)."""
+        if self.sonde.given and self.sonde.time_s == 0.0:
+            return self.sonde.profile, self.sonde.error
+        return self.forecast, self.forecast_error
 
 
 @document
@@ -139,8 +198,8 @@ class LandingSpec:
     safety_distance: float = declare(50.0, "d_s: the distance every pair must keep (replanning, detection, the "
                                            "NMPC's separation sphere)", "m", gt=0.0)
     altitude: float = declare(0.0, "landing altitude z_f; every height in phases.* is measured from it", "m")
-    heading_deg: float = declare(180.0, "terminal heading psi_f; by default into the forecast's wind at the ground "
-                                        "(180 for the paper's wind along +x)", "deg",
+    heading_deg: float = declare(180.0, "terminal heading psi_f; by default into the wind known at release at the "
+                                        "ground (the forecast's, or [wind.sonde]'s at time_s = 0; 180 for the paper's)", "deg",
                                  default_doc="into the wind")
     points: tuple[tuple[float, float], ...] = declare((), "landing points theta^k in ground coordinates", "m",
                                                       derived="landing.points")
@@ -322,16 +381,18 @@ class Scenario:
 
     def wind_field(self, seed: int | None = None, ids=None, turbulence_band_m: tuple[float, float] = (0.0, np.inf)):
         """The truth wind of a run of ``seed`` (default the scenario's): the forecast's mean
-        wind with its error and Dryden turbulence (per parafoil or shared), for the vehicles
+        wind with its error (a dropsonde's profile with its own, :attr:`WindSpec.truth_mean`)
+        and Dryden turbulence (per parafoil or shared), for the vehicles
         ``ids`` (0-based; default every one), turbulence blowing only within
         ``turbulence_band_m`` (``run.turbulence_band_m``)."""
         from ..wind.field import WindField
 
         s = self.seed if seed is None else int(seed)
         ids = list(range(self.n)) if ids is None else [int(i) for i in ids]
+        profile, error = self.wind.truth_mean
         return WindField(self.wind.speed, self.wind.turbulence, len(ids), seed=s, ids=ids,
                          turbulence_band_m=turbulence_band_m, field=self.wind.turbulence_field,
-                         forecast_error=self.wind.forecast_error, profile=self.wind.forecast)
+                         forecast_error=error, profile=profile)
 
     def sim_config(self, sim: SimSettings | None = None):
         """The truth simulator's configuration: the integration settings ``sim``
@@ -354,11 +415,27 @@ class Scenario:
         return SimConfig(dt=sim.dt, wind_dt=sim.wind_dt, landing_altitude=self.landing.altitude,
                          max_time=sim.max_time)
 
+    def check_settings(self, tree: Settings) -> None:
+        """A settings tree against this scenario: the simulator's (:meth:`sim_config`) and
+        the estimation's (a simulated dropsonde, ``estimation.dropsonde``, beside the
+        scenario's own ``[wind.sonde]``).
+
+        Raises
+        ------
+        ValueError
+            The first conflict, naming the setting and the fix.
+        """
+        self.sim_config(tree.sim)
+        if tree.estimation.dropsonde and self.wind.sonde.given:
+            raise ValueError(f"estimation.dropsonde: scenario {self.name!r} has its dropsonde's profile in "
+                             "[wind.sonde]; set estimation.dropsonde = false (a simulated sonde) or remove [wind.sonde]")
+
 
 #: The tables of a scenario file and the class declaring each one's fields, in the
 #: order the documentation lists them (``""``: the top level).
 TABLES: dict[str, type] = {
-    "": Scenario, "wind": WindSpec, "wind.forecast_error": ForecastError, "landing": LandingSpec,
+    "": Scenario, "wind": WindSpec, "wind.forecast_error": ForecastError, "wind.sonde": SondeSpec,
+    "landing": LandingSpec,
     "landing.points": PointsCircle, "vehicle": VehicleSpec, "rates": RatesSpec, "parafoil": ParafoilSpec,
     "navigation": NavigationSpec, "origin": OriginSpec, "retarget": RetargetSpec,
 }
@@ -412,6 +489,9 @@ def parse_scenario(raw: dict, source: str = "<memory>", base: "str | Path | None
         settings = Settings().merged(settings_raw, source)
     except SettingsError as exc:
         raise ScenarioError(str(exc).replace("setting '", "field 'settings.")) from None
+    if settings.estimation.dropsonde and wind.sonde.given:
+        raise r.fail("settings.estimation.dropsonde", "the scenario's dropsonde is its [wind.sonde] profile; "
+                     "remove dropsonde = true (a simulated sonde) or [wind.sonde]")
     if settings.sim.wind_dt > 1.0 / c_hz:
         raise r.fail("settings.sim.wind_dt", f"must not exceed the control period ({1.0 / c_hz} s), "
                      f"got {settings.sim.wind_dt}")
@@ -423,12 +503,14 @@ def parse_scenario(raw: dict, source: str = "<memory>", base: "str | Path | None
         raise r.fail("parafoil", "expected one [[parafoil]] table per vehicle")
     parafoils = [_parafoil(r, p, f"parafoil[{i + 1}].", z_f, origin) for i, p in enumerate(plist)]
     if "file" in tw:
-        _check_wind_top(r, wind, parafoils, z_f, tw["file"])
+        _check_wind_top(r, wind.table, parafoils, z_f, tw["file"], "wind.file", "forecast")
+    if isinstance(tw.get("sonde"), dict) and "file" in tw["sonde"]:
+        _check_wind_top(r, wind.sonde.table, parafoils, z_f, tw["sonde"]["file"], "wind.sonde.file", "sonde")
 
     center = r.read(LandingSpec, "center", tl, "landing.")
     d_f = r.read(LandingSpec, "area_radius", tl, "landing.")
     d_s = r.read(LandingSpec, "safety_distance", tl, "landing.")
-    into_wind = 180.0 + math.degrees(float(wind.forecast.direction(0.0)[0]))  # the forecast's, at the ground
+    into_wind = 180.0 + math.degrees(float(wind.at_release[0].direction(0.0)[0]))  # the known wind's, at the ground
     heading = r.read(LandingSpec, "heading_deg", tl, "landing.", absent=into_wind)
     _check_release(r, parafoils, d_s)
     spec = r.read(LandingSpec, "points_spec", tl, "landing.")
@@ -539,19 +621,7 @@ def _wind(r: TableReader, tw: dict, origin: "OriginSpec | None" = None, z_f: flo
         rows = _wind_file(r, tw, origin, z_f, base)
         kind, speed = "table", rows[0][1]  # the file's rows are held as a table
     elif kind == "table":
-        table = tw.get("table")
-        if not isinstance(table, list) or not table:
-            raise r.fail("wind.table", "is required with profile = \"table\": rows [height m, speed m/s, "
-                         "direction deg], e.g. [[0.0, 2.0, 0.0], [1500.0, 8.0, 30.0]]")
-        for i, row in enumerate(table):
-            if not isinstance(row, list) or len(row) != 3 or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in row):
-                raise r.fail(f"wind.table[{i}]", f"expected [height m, speed m/s, direction deg], got {row!r}")
-            if row[1] < 0 or row[0] < 0:
-                raise r.fail(f"wind.table[{i}]", f"height and speed must be >= 0, got {row!r}")
-            if i and row[0] <= table[i - 1][0]:
-                raise r.fail(f"wind.table[{i}]", f"heights must increase, got {row[0]!r} after {table[i - 1][0]!r}")
-        rows = tuple(tuple(float(v) for v in row) for row in table)
+        rows = _table_rows(r, tw.get("table"), "wind.table", "profile = \"table\"")
         if "direction_deg" in tw:
             raise r.fail("wind.direction_deg", "the table's rows give the directions with profile = \"table\"; "
                          "remove direction_deg")
@@ -560,17 +630,63 @@ def _wind(r: TableReader, tw: dict, origin: "OriginSpec | None" = None, z_f: flo
         speed = rows[0][1]  # the table's wind at its lowest row stands for the scenario's speed
     elif "table" in tw:
         raise r.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
+    sonde = _sonde(r, tw, origin, z_f, base)
+    if sonde.given and "forecast_error" in tw:
+        raise r.fail("wind.forecast_error", "with [wind.sonde] the truth's mean wind is drawn about the dropsonde's "
+                     "profile with its own error (wind.sonde.speed_std, direction_std_deg, layer_m); remove "
+                     "[wind.forecast_error]")
     return WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
-                    direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows)
+                    direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows,
+                    sonde=sonde)
 
 
-def _wind_file(r: TableReader, tw: dict, origin: "OriginSpec | None", z_f: float, base: "Path | None") -> tuple:
-    """``wind.file``'s rows (:mod:`paraswarm.wind.files`), heights above the landing area."""
+def _table_rows(r: TableReader, table, path: str, used: str) -> tuple:
+    """Rows ``[height m, speed m/s, direction deg]`` of the table at ``path``, validated."""
+    if not isinstance(table, list) or not table:
+        raise r.fail(path, f"is required with {used}: rows [height m, speed m/s, direction deg], e.g. "
+                     "[[0.0, 2.0, 0.0], [1500.0, 8.0, 30.0]]")
+    for i, row in enumerate(table):
+        if not isinstance(row, list) or len(row) != 3 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in row):
+            raise r.fail(f"{path}[{i}]", f"expected [height m, speed m/s, direction deg], got {row!r}")
+        if row[1] < 0 or row[0] < 0:
+            raise r.fail(f"{path}[{i}]", f"height and speed must be >= 0, got {row!r}")
+        if i and row[0] <= table[i - 1][0]:
+            raise r.fail(f"{path}[{i}]", f"heights must increase, got {row[0]!r} after {table[i - 1][0]!r}")
+    return tuple(tuple(float(v) for v in row) for row in table)
+
+
+def _sonde(r: TableReader, tw: dict, origin: "OriginSpec | None", z_f: float, base: "Path | None") -> SondeSpec:
+    """``[wind.sonde]``: its declared fields, then its profile from ``file`` or ``table``."""
+    if "sonde" not in tw:
+        return SondeSpec()
+    ts, p = tw["sonde"], "wind.sonde."
+    if not isinstance(ts, dict):
+        raise r.fail("wind.sonde", f"expected a table [wind.sonde] {{ file = \"sonde.csv\" }}, got "
+                     f"{type(ts).__name__}")
+    r.unknown(ts, file_fields(SondeSpec), p)
+    values = r.read_all(SondeSpec, ts, p)
+    if ("file" in ts) == ("table" in ts):
+        raise r.fail("wind.sonde", "give its profile as exactly one of file (a CSV, sounding or GRIB2 file, "
+                     "relative to the scenario file) and table (rows [height m, speed m/s, direction deg])")
+    if "format" in ts and "file" not in ts:
+        raise r.fail("wind.sonde.format", "is used with wind.sonde.file only; remove it")
+    if "file" in ts:
+        rows = _wind_file(r, ts, origin, z_f, base, SondeSpec, p)
+    else:
+        rows = _table_rows(r, ts["table"], "wind.sonde.table", "[wind.sonde]")
+    return SondeSpec(**{**values, "file": "", "format": "", "table": rows})
+
+
+def _wind_file(r: TableReader, tw: dict, origin: "OriginSpec | None", z_f: float, base: "Path | None",
+               cls: type = WindSpec, p: str = "wind.") -> tuple:
+    """The rows of the file ``tw['file']`` names (``wind.file``, ``wind.sonde.file``;
+    :mod:`paraswarm.wind.files`), heights above the landing area."""
     if "file" not in tw:
-        raise r.fail("wind.file", "is required with profile = \"file\": a CSV, sounding or GRIB2 file, e.g. "
+        raise r.fail(f"{p}file", "is required with profile = \"file\": a CSV, sounding or GRIB2 file, e.g. "
                      "file = \"forecast.csv\" (relative to the scenario file)")
-    name = r.read(WindSpec, "file", tw, "wind.")
-    fmt = r.read(WindSpec, "format", tw, "wind.") or None
+    name = r.read(cls, "file", tw, p)
+    fmt = r.read(cls, "format", tw, p) or None
     path = Path(name).expanduser()
     if not path.is_absolute() and base is not None:
         path = base / path
@@ -579,22 +695,23 @@ def _wind_file(r: TableReader, tw: dict, origin: "OriginSpec | None", z_f: float
     try:
         rows = above(read_wind_file(path, fmt, **geo), z_f)
     except WindFileError as exc:
-        raise r.fail("wind.file", str(exc)) from None
+        raise r.fail(f"{p}file", str(exc)) from None
     if len(rows) == 0:
-        raise r.fail("wind.file", f"{path.name}: no level above the landing area (landing.altitude = {z_f:g} m "
+        raise r.fail(f"{p}file", f"{path.name}: no level above the landing area (landing.altitude = {z_f:g} m "
                      "above the drop zone's ground); give a file reaching above it")
     return tuple(tuple(float(v) for v in row) for row in rows)
 
 
-def _check_wind_top(r: TableReader, wind: WindSpec, parafoils: list, z_f: float, name: str) -> None:
-    """The forecast of file ``name`` must reach the highest release (above it the table
-    would hold its top row as far as the releases go)."""
-    top = wind.table[-1][0]
+def _check_wind_top(r: TableReader, rows: tuple, parafoils: list, z_f: float, name: str, path: str,
+                    what: str) -> None:
+    """The profile of file ``name`` (``rows``, at ``path``) must reach the highest release
+    (above it the table would hold its top row as far as the releases go)."""
+    top = rows[-1][0]
     k = max(range(len(parafoils)), key=lambda i: parafoils[i].position[2])
     h = parafoils[k].position[2] - z_f
     if h > top + 1e-6:
-        raise r.fail("wind.file", f"{name} reaches {top:.0f} m above the landing area, below parafoil "
-                     f"{k + 1}'s release at {h:.0f} m; give a forecast up to the release heights")
+        raise r.fail(path, f"{name} reaches {top:.0f} m above the landing area, below parafoil "
+                     f"{k + 1}'s release at {h:.0f} m; give a {what} up to the release heights")
 
 
 def _parafoil(r: TableReader, p: dict, pre: str, z_f: float, origin: "OriginSpec | None" = None) -> ParafoilSpec:
@@ -716,6 +833,7 @@ def _points(c: TableReader, spec, center, d_f: float, n: int,
 
 __doc__ = __doc__ + field_list({
     "``name``, ``seed``": (Scenario, ("name", "seed")), "``[wind]``": WindSpec, "``[wind.forecast_error]``": ForecastError,
+    "``[wind.sonde]`` (beyond the paper)": SondeSpec,
     "``[landing]``": LandingSpec, "``[landing.points]`` (a circle table)": PointsCircle,
     "``[vehicle]``": VehicleSpec, "``[rates]``": RatesSpec, "``[[parafoil]]``": ParafoilSpec,
     "``[navigation]``": NavigationSpec, "``[origin]`` (beyond the paper; :mod:`.geodetic`)": OriginSpec,
