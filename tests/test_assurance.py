@@ -243,6 +243,44 @@ def test_stale_and_fresh_intents():
     assert np.all(np.diff(p.unc[0]) > 0) and np.all(p.unc[1] == 0)
 
 
+class _Line:
+    """A planned trajectory as the assurance reads one (``t0``, ``t_final``, ``state``): a
+    straight glide from ``start`` at ground velocity ``v`` (heading in the fourth column)."""
+
+    def __init__(self, start, v, t0=0.0, t_final=200.0):
+        self.start, self.v, self.t0, self.t_final = np.asarray(start, float), np.asarray(v, float), t0, t_final
+
+    def state(self, t):
+        t = np.atleast_1d(np.asarray(t, float))
+        xyz = self.start + (t - self.t0)[:, None] * self.v
+        return np.column_stack([xyz, np.zeros(len(t))])
+
+
+@pytest.mark.parametrize("apart", [False, True])
+def test_before_its_first_intent_a_vehicle_is_predicted_along_its_plan(apart):
+    """The head-on pair released without intents: planned head-on they are predicted in
+    conflict (and the prediction is the plan anchored on the measured position); planned
+    to pass 300 m apart they are not, though their straight glides would meet."""
+    a, b = GEOMETRIES["head-on"]
+    x0 = [_state(*a), _state(*b)]
+    from paraswarm.models.sixdof import ground_velocity
+    pos, vel = np.array([x[:3] for x in x0]), ground_velocity(np.array(x0))
+    side = np.array([0.0, 150.0, 0.0]) if apart else np.zeros(3)
+    plans = {0: _Line(pos[0] + side + [3.0, 0.0, 0.0], vel[0] + side / 20.0),
+             1: _Line(pos[1] - side, vel[1] - side / 20.0)}
+    asr = _assurance()
+    predicted = asr._paths(0.0, [0, 1], {0: x0[0], 1: x0[1]}, pos, vel, set(), plans)
+    expect = plans[0].state(asr.tau)[:, :3] + (pos[0] - plans[0].state(0.0)[0, :3])
+    np.testing.assert_allclose(predicted.pos[0], expect, atol=1e-9)
+    adv, _ = asr.step(0.0, [0, 1], {0: x0[0], 1: x0[1]}, pos, vel, {0: 1000.0, 1: 1000.0},
+                      {0: np.zeros(3), 1: np.zeros(3)}, radius=5000.0, plans=plans)
+    assert (asr.count == 0) == apart and (adv == {}) == apart
+    straight = _assurance()
+    straight.step(0.0, [0, 1], {0: x0[0], 1: x0[1]}, pos, vel, {0: 1000.0, 1: 1000.0},
+                  {0: np.zeros(3), 1: np.zeros(3)})
+    assert straight.count == 1
+
+
 def test_a_vehicle_that_cannot_manoeuvre_leaves_it_to_the_other():
     events = EventLog()
     asr = _assurance(events=events)
@@ -278,7 +316,7 @@ def test_closed_loop_advisories_are_flown_recorded_and_marked():
     assert not res.complete
     adv = [e for e in res.events if e["type"] == "separation_advisory"]
     names = {m.name for m in manoeuvres(sc.vehicle.trim_brake)} | {"intent"}
-    assert adv and adv[0]["t"] == 0.0  # active from the release
+    assert adv and adv[0]["t"] <= 3.0  # active from the release: the release encounter's, in its first seconds
     assert all(set(e["manoeuvres"].values()) <= names for e in adv)
     assert res.assurance["advisories"] >= 1 and res.assurance["advisory_s"] > 0
     summary = run_summary(res, sc)
@@ -286,7 +324,7 @@ def test_closed_loop_advisories_are_flown_recorded_and_marked():
     assert summary["advisory_closest_m"] == pytest.approx(res.assurance["advisory_closest_m"])
     spans = advisory_spans(res.events, res.sim.t)
     pair = adv[0]["pair"]
-    assert spans and spans[0][0] == 0.0 and spans[0][2] == f"{pair[0]}-{pair[1]}"
+    assert spans and spans[0][0] == adv[0]["t"] and spans[0][2] == f"{pair[0]}-{pair[1]}"
     # the advisory's closest measured distance is the pair's measured distance in that window
     t, x = res.sim.log.arrays()[:2]
     whole = np.arange(0, len(t), 10)  # the control clock (1 s on the 0.1 s log)

@@ -12,7 +12,9 @@ beacon instead: the straight line of its measured position and ground velocity, 
 uncertainty that grows at ``stale_growth_mps`` with the prediction's age. An intent is
 anchored on the latest measurement (shifted so that it starts at the measured position
 plus a period of the measured velocity: it was predicted a period earlier). Before its
-first intent a vehicle is predicted flying straight at the trim from its state.
+first intent (the release, the first period after an opening) a vehicle is predicted
+along its planned trajectory, the reference its NMPC is about to track (anchored on its
+measured position as an intent is), or without one straight at the trim from its state.
 
 **Conflict prediction.** Over the look-ahead (``lookahead_s``, on the control clock) a pair
 is in conflict when its predicted distance comes within ``d_s + buffer_m`` plus a margin
@@ -204,10 +206,18 @@ class SeparationAssurance:
         age = t - made[0] if made is not None else 0.0
         return np.asarray(pos) + self.tau[:, None] * np.asarray(vel), self.settings.stale_growth_mps * (self.tau + age)
 
-    def _paths(self, t, agents, states, pos, vel, stale) -> _Paths:
+    def _paths(self, t, agents, states, pos, vel, stale, plans=None) -> _Paths:
         first = {}
-        for a in agents:  # before a vehicle's first intent: the straight manoeuvre from its state
-            if a not in self.intents and a not in stale:
+        plans = plans or {}
+        times = t + self.tau
+        for j, a in enumerate(agents):  # before a vehicle's first intent: its plan, else straight on
+            if a in self.intents or a in stale:
+                continue
+            plan = plans.get(a)
+            if plan is not None and plan.t0 - 1e-9 <= t < plan.t_final:
+                P = plan.state(np.concatenate([[t], times]))[:, :3]
+                first[a] = P[1:] + (np.asarray(pos[j], float) - P[0])
+            else:
                 first[a] = self.predictor.predict(states[a], self._in_force(a), [self.candidates[0].u],
                                                   self._wind(a))[0]
         P, U = zip(*(self._path(a, t, pos[j], vel[j], first.get(a), a in stale) for j, a in enumerate(agents)))
@@ -229,7 +239,7 @@ class SeparationAssurance:
 
     # ------------------------------------------------------------------ the period
     def step(self, t: float, agents, states: dict, pos, vel, heights: dict, winds: dict, stale=(),
-             fixed=(), radius: float = math.inf) -> tuple[dict, dict]:
+             fixed=(), radius: float = math.inf, plans: dict | None = None) -> tuple[dict, dict]:
         """Predict, resolve and hold the advisories at control time ``t``.
 
         Parameters
@@ -251,6 +261,9 @@ class SeparationAssurance:
             Vehicles that cannot be given a manoeuvre (they keep their prediction).
         radius : float
             The neighbour predictions returned are of the vehicles within this distance, m.
+        plans : dict, optional
+            Each vehicle's planned trajectory (:class:`~paraswarm.planning.trajectory.KinematicTrajectory`,
+            positions ``(x, y, h)``): its prediction before its first intent.
 
         Returns
         -------
@@ -267,7 +280,7 @@ class SeparationAssurance:
                 self._end(key, t, "landed")
             return {}, {}
         stale = set(stale)
-        paths = self._paths(t, agents, states, pos, vel, stale)
+        paths = self._paths(t, agents, states, pos, vel, stale, plans)
         n = len(agents)
         D = np.linalg.norm(paths.pos[:, None] - paths.pos[None], axis=3)  # (n, n, S)
         now = np.linalg.norm(pos[:, None] - pos[None], axis=2)

@@ -56,6 +56,7 @@ from ..models.sixdof import controls_sa_to_lr, ground_velocity, state_index
 from ..settings import INITIAL_METHODS, PROXIMITY_RULES, RunSettings, Settings
 from ..sim.simulator import TruthSimulator
 from ..sim.vehicle_faults import VehicleFaults
+from ..wind.estimation import EstimatedProfile
 
 __all__ = ["INITIAL_METHODS", "PROXIMITY_RULES", "Flight", "Period", "RunResult", "RunSettings", "agent_specs",
            "coordinator", "fly", "flight_separation", "plan_initial"]
@@ -531,10 +532,13 @@ class Flight:
         vehicles above the ground: the advisories and the neighbours' predictions."""
         rows = [j for j, a in enumerate(p.airborne) if a in p.above]
         agents = [p.airborne[j] for j in rows]
-        w = self.forecast.at(np.array([p.heights[a] for a in agents])) if agents else np.zeros((0, 2))
+        known = EstimatedProfile(self.forecast, self.wind_table)  # the forecast and what has been learnt since
+        w = known.at(np.array([p.heights[a] for a in agents])) if agents else np.zeros((0, 2))
         winds = {a: np.array([w[k, 0], w[k, 1], 0.0]) for k, a in enumerate(agents)}
         blind = set(p.silent) | set(self.coord.noncooperative) | p.opening
-        return self.assurance.step(p.t, agents, p.states, p.pos[rows], p.vel[rows], p.heights, winds, stale=blind, fixed=blind, radius=self.settings.neighbour_radius_m)
+        plans = {a: self.coord.trajs[a] for a in agents if a in self.coord.trajs}
+        return self.assurance.step(p.t, agents, p.states, p.pos[rows], p.vel[rows], p.heights, winds, stale=blind,
+                                   fixed=blind, radius=self.settings.neighbour_radius_m, plans=plans)
 
     def advance(self, p: Period) -> None:
         """The truth simulator flies every vehicle for one period with the commands."""
