@@ -316,7 +316,7 @@ def test_closed_loop_advisories_are_flown_recorded_and_marked():
     assert not res.complete
     adv = [e for e in res.events if e["type"] == "separation_advisory"]
     names = {m.name for m in manoeuvres(sc.vehicle.trim_brake)} | {"intent"}
-    assert adv and adv[0]["t"] <= 3.0  # active from the release: the release encounter's, in its first seconds
+    assert adv and adv[0]["t"] <= 3.0  # the release encounter's advisory, in its first seconds
     assert all(set(e["manoeuvres"].values()) <= names for e in adv)
     assert res.assurance["advisories"] >= 1 and res.assurance["advisory_s"] > 0
     summary = run_summary(res, sc)

@@ -262,8 +262,9 @@ def test_released_scenario_is_on_the_map_and_plans(tmp_path):
 
 
 def test_released_scenario_of_a_wind_file_loads_from_another_folder(tmp_path):
-    """A source whose forecast is a file (``wind.file``, relative to the source) released into
-    another folder: the command succeeds and the written scenario holds the file's wind."""
+    """A source whose forecast and dropsonde profile are files (``wind.file``,
+    ``wind.sonde.file``, relative to the source) released into another folder: the command
+    succeeds and the written scenario holds the files' winds."""
     import shutil
     import tomllib
 
@@ -274,20 +275,24 @@ def test_released_scenario_of_a_wind_file_loads_from_another_folder(tmp_path):
     path = _small_drop(src_dir)
     shutil.copy(Path(__file__).resolve().parents[1] / "campaigns" / "drops" / "dz-12-forecast.csv", src_dir)
     raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    raw["wind"] = {"profile": "file", "file": "dz-12-forecast.csv", "turbulence": raw["wind"].get("turbulence", "light")}
+    shutil.copy(Path(__file__).resolve().parents[1] / "campaigns" / "drops" / "dz-12-sonde.csv", src_dir)
+    raw["wind"] = {"profile": "file", "file": "dz-12-forecast.csv", "turbulence": raw["wind"].get("turbulence", "light"),
+                   "sonde": {"file": "dz-12-sonde.csv", "time_s": 20.0}}
     path.write_text(tomli_w.dumps(raw), encoding="utf-8")
     out = out_dir / "released.toml"
     r = _invoke("release", path, "--heading", "20", "--ground-speed", "45", "--altitude", "1200", "--out", out)
     assert r.exit_code == 0, r.output
     src, sc = load_scenario(path), load_scenario(out)
     assert sc.wind.table == src.wind.table and len(src.wind.table) >= 6
+    assert sc.wind.sonde == src.wind.sonde and len(src.wind.sonde.table) >= 6  # the sonde's file too
 
 
 @pytest.mark.parametrize("time_s", [0.0, 30.0])
 def test_a_dropsonde_known_before_the_drop_is_the_wind_the_release_is_planned_in(tmp_path, time_s):
     """``[wind.sonde]`` at ``time_s = 0`` plans the release as a scenario whose forecast is the
     sonde's profile with the sonde's error as its forecast error (the same releases, the
-    same margin); a sonde that arrives in flight leaves the plan the forecast's."""
+    same margin); a sonde that arrives in flight leaves the plan the forecast's, with the
+    forecast's own error (``[wind.forecast_error]`` beside the sonde) as its margin."""
     import tomllib
 
     import tomli_w
@@ -299,18 +304,20 @@ def test_a_dropsonde_known_before_the_drop_is_the_wind_the_release_is_planned_in
     rows = [[0.0, 5.0, 40.0], [600.0, 7.0, 55.0], [1500.0, 9.0, 70.0]]
     err = {"speed_std": 0.4, "direction_std_deg": 4.0, "layer_m": 250.0}
     turbulence = raw["wind"].get("turbulence", "light")
-    variants = {"sonde": {**raw["wind"], "sonde": {"table": rows, "time_s": time_s, **err}},
-                "as_forecast": {"profile": "table", "table": rows, "turbulence": turbulence, "forecast_error": err}}
+    fc_err = {"speed_std": 1.0, "direction_std_deg": 10.0, "layer_m": 300.0}
+    variants = {"sonde": {**raw["wind"], "forecast_error": fc_err, "sonde": {"table": rows, "time_s": time_s, **err}},
+                "as_forecast": {"profile": "table", "table": rows, "turbulence": turbulence, "forecast_error": err},
+                "forecast": {**raw["wind"], "forecast_error": fc_err}}
     scs = {}
     for name, wind in variants.items():
         f = tmp_path / f"{name}.toml"
         f.write_text(tomli_w.dumps({**raw, "wind": wind}), encoding="utf-8")
         scs[name] = load_scenario(f)
-    ref = scs["as_forecast"] if time_s == 0 else load_scenario(path)
+    ref = scs["as_forecast"] if time_s == 0 else scs["forecast"]
     a, b = (plan_drop(sc, sc.settings, 20.0, 45.0, 1200.0, 5.0) for sc in (scs["sonde"], ref))
     assert a.margin_m == pytest.approx(b.margin_m, rel=1e-12)
     np.testing.assert_allclose(a.plan.releases, b.plan.releases, rtol=0, atol=1e-9)
     assert list(a.plan.assignment) == list(b.plan.assignment)
     if time_s == 0:  # the sonde's wind is not the forecast's: the plans differ
-        c = plan_drop(load_scenario(path), ref.settings, 20.0, 45.0, 1200.0, 5.0)
+        c = plan_drop(scs["forecast"], ref.settings, 20.0, 45.0, 1200.0, 5.0)
         assert np.max(np.abs(np.asarray(c.plan.releases) - np.asarray(a.plan.releases))) > 50.0

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 from paraswarm.coordination.sensing import WindSensing
 from paraswarm.models.kinematic import KinematicModel
 from paraswarm.planning.landing import WIND_KNOTS, LandingOCP, LandingProblem
-from paraswarm.scenario import load_scenario, loads_scenario
+from paraswarm.scenario import ScenarioError, load_scenario, loads_scenario
 from paraswarm.scenario.io import dumps_scenario
 from paraswarm.settings import EstimationSettings
 from paraswarm.wind import WindField
@@ -398,14 +398,20 @@ def test_the_shared_estimate_is_regressed_about_the_sondes_profile_whenever_its_
 
 
 def test_an_own_estimate_is_regressed_about_the_coordinators_table_whenever_its_samples_came():
+    """``own`` with a dropsonde's profile to come: an agent's samples taken before the
+    coordinator's table arrives are regressed about it as those taken after (the same
+    estimate), and a sample on the prior mean leaves the wind the forecast plus the table."""
+    import dataclasses
+
     from paraswarm.coordination.agent import Agent
     from paraswarm.loop.coordinated import agent_specs
 
     sc = load_scenario("campaigns/days/real-air.toml")
     tree = sc.settings.merged({"estimation": {"wind": "own"}}, "test")
+    spec = dataclasses.replace(agent_specs(sc, tree)[0], sonde=True)
     table = np.array([[0.0, 1.0, -1.0], [600.0, 2.0, 0.5], [2000.0, 1.5, -0.5]])
     samples = [(400.0, np.array([5.0, 1.0]), 0.8), (900.0, np.array([7.0, -2.0]), 0.8)]
-    early, late = (Agent(agent_specs(sc, tree)[0]) for _ in range(2))
+    early, late = Agent(spec), Agent(spec)
     for h, w, n in samples:
         early._own_sample(h, w, n)
     early._take_wind(table)
@@ -415,7 +421,7 @@ def test_an_own_estimate_is_regressed_about_the_coordinators_table_whenever_its_
     heights = np.arange(0.0, 1001.0, 50.0)
     np.testing.assert_allclose(early._own_profile(1000.0).at(heights), late._own_profile(1000.0).at(heights),
                                rtol=0, atol=1e-12)
-    fresh = Agent(agent_specs(sc, tree)[0])
+    fresh = Agent(spec)
     fresh._take_wind(table)
     prior = fresh._own_prior(500.0)
     fresh._own_sample(500.0, prior, 0.8)  # a sample on the prior mean moves nothing
@@ -440,6 +446,9 @@ def test_the_truths_mean_is_the_sondes_profile_with_its_own_error():
     assert sc.landing.heading_deg == pytest.approx(180.0 + 40.0)  # into the sonde's wind at the ground
     raw["wind"]["sonde"].update(speed_std=0.5, direction_std_deg=5.0)
     sc = parse_scenario(raw, "s.toml")
+    raw["wind"]["forecast_error"] = {"speed_std": 2.0, "direction_std_deg": 30.0}  # the forecast's: not the truth's
+    np.testing.assert_array_equal(parse_scenario(raw, "s.toml").wind_field(seed=4).mean_at(h),
+                                  sc.wind_field(seed=4).mean_at(h))
     wf = WindField(sc.wind.speed, "light", sc.n, seed=4, profile=sc.wind.sonde.profile,
                    forecast_error=ForecastError(0.5, 5.0, 300.0))
     np.testing.assert_allclose(sc.wind_field(seed=4).mean_at(h), wf.mean_at(h), rtol=0, atol=1e-12)
@@ -466,8 +475,11 @@ def test_a_flight_flies_the_sondes_profile_from_its_time(time_s, sent_at):
     if sent_at is None:
         assert res.wind_profiles == [] and res.landing_error_m[0] > 15.0
         return
-    t_first = res.wind_profiles[0][0]
+    t_first, table = res.wind_profiles[0]
     assert sent_at <= t_first < sent_at + 1.0 / sc.rates.guidance_hz + 1e-9
+    assert table[-1, 0] >= SONDE_ROWS[-1][0]  # to the profile's top
+    np.testing.assert_allclose(table[:, 1:], sc.wind.sonde.profile.at(table[:, 0]) - sc.wind.forecast.at(table[:, 0]),
+                               rtol=0, atol=1e-12)
     assert res.landing_error_m[0] < 2.0
 
 
@@ -487,7 +499,7 @@ def test_a_simulated_dropsonde_beside_a_sonde_profile_is_refused_in_one_line(tmp
     assert r.exit_code == 2 and len(lines) == 1 and "estimation.dropsonde" in lines[0], r.output
     raw["settings"] = {"estimation": {"dropsonde": True}}
     f.write_text(tomli_w.dumps(raw), encoding="utf-8")
-    with pytest.raises(Exception, match=r"field 'settings.estimation.dropsonde': "):
+    with pytest.raises(ScenarioError, match=r"field 'settings.estimation.dropsonde': "):
         load_scenario(f)
 
 

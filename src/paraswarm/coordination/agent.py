@@ -95,6 +95,10 @@ class AgentSpec:
         When the agent starts, s: its vehicle's release plus the opening phase (beyond
         the paper; 0: at ``t_0``, the paper's). Its first scheduled guidance re-plan comes
         then (after ``t_0``), and its first command is its reference's there.
+    sonde : bool
+        A dropsonde's profile may come from the coordinator in flight (the scenario's
+        ``[wind.sonde]``; beyond the paper): with ``estimation.wind = own`` the agent keeps
+        its samples to regress them about it.
     """
 
     agent: int
@@ -114,6 +118,7 @@ class AgentSpec:
     navigation: object = None
     release_s: float = 0.0
     start_s: float = 0.0
+    sonde: bool = False
 
     def __post_init__(self):
         try:
@@ -205,7 +210,8 @@ class Agent:
         e = s.estimation
         self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m) if e.wind == "own" else None
         #: ``own``: the coordinator's table the own estimate is regressed about (a dropsonde's
-        #: profile from a file; ``None``: the forecast), and the raw samples, re-based when it changes.
+        #: profile from a file; ``None``: the forecast), and the raw samples (``spec.sonde``),
+        #: regressed again when it changes.
         self._own_base: np.ndarray | None = None
         self._own_samples: list[tuple[float, np.ndarray, float]] = []
         self._trim(spec)
@@ -597,7 +603,7 @@ class Agent:
         """``own``: pool a sample of the wind ``w`` at height ``h`` in this agent's estimator,
         as its deviation from the prior mean (:meth:`_own_prior`)."""
         self.own_wind.add(self.id, h, np.asarray(w[:2], dtype=float) - self._own_prior(h), noise)
-        if self._own_base is None:  # kept to be re-based if a table comes
+        if self.spec.sonde:  # kept to be regressed again about a table that comes
             self._own_samples.append((float(h), np.array(w[:2], dtype=float), float(noise)))
 
     def _observe_wind(self, t: float, x, u_now, z) -> WindForecast | None:

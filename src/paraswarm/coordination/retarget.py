@@ -53,6 +53,7 @@ from ..models.trim import kinematic_speeds
 from ..planning.allocation import allocate
 from ..planning.plan import FAILED_COST
 from ..planning.reallocation import reallocate
+from ..wind.estimation import EstimatedProfile
 from .events import EventLog
 from .messages import FAULT_STATUSES, LandingPointMsg, PriceRequest
 from .transport import AgentError
@@ -305,7 +306,8 @@ class Retargeting:
             ok = np.array([bool(rows[a].reference_ok) for a in cands])
             xy = np.array([p.states[a][:2] for a in cands])
             h = np.array([p.states[a][2] - self.z_f for a in cands])
-            drift = np.array([self.forecast.mean_between(0.0, max(hh, 0.0)) for hh in h]).reshape(-1, 2)
+            known = EstimatedProfile(self.forecast, wind)  # the forecast and the table sent
+            drift = np.array([known.mean_between(0.0, max(hh, 0.0)) for hh in h]).reshape(-1, 2)
             ks = kinematic_speeds(None, self.trim_brake)
             reach, dist = glide_reach(xy, h, points[cols], ks.v_h, ks.v_d, drift)
             current = [cols.index(asg[a]) if asg[a] in cols else -1 for a in cands]

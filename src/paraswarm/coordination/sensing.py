@@ -171,6 +171,8 @@ class WindSensing:
         if not sampled and self.sonde_arrived is None:
             return None
         if self._dirty or not self.snapshots:
+            if self.sonde_arrived is not None:  # the profile is known to its top, whoever is airborne now
+                top_m = max(top_m, self.sonde_spec.table[-1][0])
             grid = np.arange(0.0, max(top_m, GRID_STEP_M) + GRID_STEP_M, GRID_STEP_M)
             dev = self.base(grid) - self.forecast.at(grid)
             if sampled:

@@ -205,7 +205,8 @@ def agent_specs(sc, tree: Settings, alone: bool = False) -> list[AgentSpec]:
                       z_f=sc.landing.altitude, psi_f=sc.landing.heading, control_period_s=1.0 / sc.rates.control_hz,
                       guidance_period_s=1.0 / sc.rates.guidance_hz, safety_distance=sc.landing.safety_distance,
                       alone=alone, turbulence=str(sc.wind.turbulence), forecast=sc.wind.forecast,
-                      navigation=sc.navigation, release_s=float(releases[i]), start_s=float(starts[i]))
+                      navigation=sc.navigation, release_s=float(releases[i]), start_s=float(starts[i]),
+                      sonde=sc.wind.sonde.given)
             for i in range(sc.n)]
 
 
@@ -367,6 +368,13 @@ class Flight:
                                                  sc.vehicle.trim_brake, str(sc.wind.turbulence),
                                                  sc.wind.turbulence_field, float(np.hypot(ks.v_h, ks.v_d)), events)
 
+    @property
+    def known_wind(self) -> EstimatedProfile:
+        """The coordinator's wind by height: the forecast plus the table it sends
+        (:attr:`wind_table`: its estimate, a dropsonde's profile once arrived), or the
+        forecast alone."""
+        return EstimatedProfile(self.forecast, self.wind_table)
+
     def assurance_record(self) -> dict:
         """:attr:`RunResult.assurance` of this flight."""
         a = self.assurance
@@ -410,7 +418,7 @@ class Flight:
         above = [a for a in airborne if states[a][2] > z_f + 1.0]
         pos, vel = measured[:, :3], ground_velocity(measured)  # measured, for the separation checks
         silent = {a for a in airborne if self.faults.silent(a, t)}
-        w_here = self.forecast.at(pos[:, 2] - z_f)
+        w_here = self.known_wind.at(pos[:, 2] - z_f)
         air_track = np.arctan2(vel[:, 1] - w_here[:, 1], vel[:, 0] - w_here[:, 0])  # the beacons', for turn rates
         tracks = coord.declarations.tracks
         for j, a in enumerate(airborne):
@@ -463,7 +471,7 @@ class Flight:
         for j, a in enumerate(p.airborne):  # the beacons of the non-cooperative
             if a in coord.noncooperative and a in p.above:
                 coord.beacon(a, p.t, p.pos[j], p.vel[j], self.z_f,
-                             self.forecast.mean_between(0.0, p.pos[j, 2] - self.z_f),
+                             self.known_wind.mean_between(0.0, p.pos[j, 2] - self.z_f),
                              coord.declarations.tracks.turn_rate(a, self.T))
 
     def guide(self, p: Period) -> None:
@@ -532,8 +540,7 @@ class Flight:
         vehicles above the ground: the advisories and the neighbours' predictions."""
         rows = [j for j, a in enumerate(p.airborne) if a in p.above]
         agents = [p.airborne[j] for j in rows]
-        known = EstimatedProfile(self.forecast, self.wind_table)  # the forecast and what has been learnt since
-        w = known.at(np.array([p.heights[a] for a in agents])) if agents else np.zeros((0, 2))
+        w = self.known_wind.at(np.array([p.heights[a] for a in agents])) if agents else np.zeros((0, 2))
         winds = {a: np.array([w[k, 0], w[k, 1], 0.0]) for k, a in enumerate(agents)}
         blind = set(p.silent) | set(self.coord.noncooperative) | p.opening
         plans = {a: self.coord.trajs[a] for a in agents if a in self.coord.trajs}

@@ -126,8 +126,9 @@ class WindSpec:
                                                    "flown through by every vehicle (beyond the paper)", "",
                                     choices=TURBULENCE_FIELDS)
     forecast_error: ForecastError = declare(doc="the truth's mean wind departs from the forecast by errors that "
-                                                "vary with height, drawn per drop from the seed "
-                                                "([wind.forecast_error]; beyond the paper)", unit="",
+                                                "vary with height, drawn per drop from the seed ([wind.forecast_error]; "
+                                                "with [wind.sonde] the forecast's error the planning knows; beyond the "
+                                                "paper)", unit="",
                                             factory=ForecastError)
     profile: str = declare("constant", "the forecast by height: constant, power (speed (h / reference_height_m) "
                                        "** shear_exponent), table or file (the rows of wind.file, then held as a "
@@ -161,7 +162,9 @@ class WindSpec:
     @property
     def truth_mean(self) -> tuple[WindProfile, ForecastError]:
         """The profile the truth's mean wind is drawn about, and its error: the dropsonde's
-        with its error when there is one, else the forecast with ``forecast_error``."""
+        with its error when there is one (``forecast_error`` is then the forecast's error
+        as the planner knows it, :attr:`at_release`), else the forecast with
+        ``forecast_error``."""
         if self.sonde.given:
             return self.sonde.profile, self.sonde.error
         return self.forecast, self.forecast_error
@@ -169,8 +172,9 @@ class WindSpec:
     @property
     def at_release(self) -> tuple[WindProfile, ForecastError]:
         """What is known of the wind when the stick is released, and its error: the
-        dropsonde's profile when it arrives before the drop (``time_s = 0``), else the
-        forecast (release planning, the failure footprints)."""
+        dropsonde's profile with its error when it arrives before the drop (``time_s =
+        0``), else the forecast with ``forecast_error`` (release planning, the failure
+        footprints)."""
         if self.sonde.given and self.sonde.time_s == 0.0:
             return self.sonde.profile, self.sonde.error
         return self.forecast, self.forecast_error
@@ -631,10 +635,6 @@ def _wind(r: TableReader, tw: dict, origin: "OriginSpec | None" = None, z_f: flo
     elif "table" in tw:
         raise r.fail("wind.table", f"is used with profile = \"table\" only (profile is {kind!r})")
     sonde = _sonde(r, tw, origin, z_f, base)
-    if sonde.given and "forecast_error" in tw:
-        raise r.fail("wind.forecast_error", "with [wind.sonde] the truth's mean wind is drawn about the dropsonde's "
-                     "profile with its own error (wind.sonde.speed_std, direction_std_deg, layer_m); remove "
-                     "[wind.forecast_error]")
     return WindSpec(speed=speed, turbulence=turb, turbulence_field=field, forecast_error=error, profile=kind,
                     direction_deg=direction, shear_exponent=shear, reference_height_m=ref_h, table=rows,
                     sonde=sonde)
