@@ -317,7 +317,8 @@ def test_flights_are_the_commands_flights(name, monkeypatch, tmp_path):
 
     from click.testing import CliRunner
 
-    import paraswarm.loop.coordinated as coordinated
+    import paraswarm.loop.comparisons  # noqa: F401  imported (bound to the real fly) before the patch:
+    import paraswarm.loop.coordinated as coordinated  # a first import under it would keep the stand-in
     from paraswarm.cli import main
     from paraswarm.scenario import load_scenario
 
