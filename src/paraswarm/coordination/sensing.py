@@ -106,7 +106,7 @@ class WindSensing:
         self.sonde_arrived = float(t)
         if self.estimator is not None:
             sd = self.sonde_spec
-            speed = float(np.mean(np.hypot(*self.sonde_spec.profile.at(np.array([r[0] for r in sd.table])).T)))
+            speed = float(np.mean([row[1] for row in sd.table]))  # the profile's mean speed over its rows
             std = math.hypot(sd.speed_std, speed * math.radians(sd.direction_std_deg)) / math.sqrt(2.0)
             self.estimator = ProfileEstimator(max(std, 1e-3), sd.layer_m, self.settings.bin_m)
             samples, self._samples = self._samples, []
