@@ -209,10 +209,10 @@ class Agent:
         self.wind = EstimatedProfile(self.forecast)
         e = s.estimation
         self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m) if e.wind == "own" else None
-        #: ``own``: the coordinator's table the own estimate is regressed about (a dropsonde's
-        #: profile from a file; ``None``: the forecast), and the raw samples (``spec.sonde``),
-        #: regressed again when it changes.
-        self._own_base: np.ndarray | None = None
+        #: ``own``: the forecast plus the coordinator's table the own estimate is regressed
+        #: about (a dropsonde's profile from a file; ``None``: the forecast alone), and the raw
+        #: samples (``spec.sonde``), regressed again when it changes.
+        self._own_base: EstimatedProfile | None = None
         self._own_samples: list[tuple[float, np.ndarray, float]] = []
         self._trim(spec)
         nav = spec.navigation
@@ -269,10 +269,11 @@ class Agent:
         self.wind = EstimatedProfile(self.forecast, table)
         if self.own_wind is None:
             return
-        table = np.asarray(table, dtype=float)
-        if self._own_base is not None and self._own_base.shape == table.shape and np.array_equal(self._own_base, table):
+        base = self._own_base
+        if base is not None and base.table.shape == self.wind.table.shape and np.array_equal(base.table,
+                                                                                            self.wind.table):
             return
-        self._own_base = table  # a new prior mean: the samples so far are regressed about it again
+        self._own_base = self.wind  # a new prior mean: the samples so far are regressed about it again
         e = self.settings.estimation
         self.own_wind = ProfileEstimator(e.prior_std_mps, e.layer_m, e.bin_m)
         for h, w, noise in self._own_samples:
@@ -281,18 +282,13 @@ class Agent:
     def _own_prior(self, h: float) -> np.ndarray:
         """``own``: the prior mean wind ``(2,)`` at height ``h``: the forecast plus the
         coordinator's table when it sent one."""
-        if self._own_base is None:
-            return self.forecast.at(h)[0]
-        return EstimatedProfile(self.forecast, self._own_base).at(h)[0]
+        return (self.forecast if self._own_base is None else self._own_base).at(h)[0]
 
     def _own_profile(self, top_m: float) -> EstimatedProfile:
         """``own``: the wind by height of the own estimate (about the prior mean) up to ``top_m``."""
         tb = self.own_wind.table(top_m)
         if self._own_base is not None:
-            base = self._own_base
-            tb = tb.copy()
-            tb[:, 1] += np.interp(tb[:, 0], base[:, 0], base[:, 1])
-            tb[:, 2] += np.interp(tb[:, 0], base[:, 0], base[:, 2])
+            tb[:, 1:] += self._own_base.deviation(tb[:, 0])
         return EstimatedProfile(self.forecast, tb)
 
     def _mean_below(self, height: float) -> np.ndarray:
